@@ -1,0 +1,1 @@
+"""Shared types, configuration, errors and paths used by every part of the core."""

@@ -1,0 +1,1 @@
+"""Trajectory prediction: the interface, track history, baselines and the graph-based model."""
