@@ -37,7 +37,6 @@ setup(
     maintainer_email="maintainers@gp3-ros.dev",
     description="GP3Net planner on SUMO and ROS 2 Jazzy",
     license="Apache-2.0",
-    tests_require=["pytest"],
     entry_points={
         "console_scripts": [
             "gp3 = gp3_ros.cli.main:main",

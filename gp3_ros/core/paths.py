@@ -19,7 +19,9 @@ def share_dir() -> Path:
     """Directory holding ``config/`` and ``models/`` (source checkout or installed share)."""
     if (_SOURCE_ROOT / "config").is_dir() and (_SOURCE_ROOT / "package.xml").is_file():
         return _SOURCE_ROOT
-    candidates = [Path(sys.prefix) / "share" / "gp3_ros"]
+    # colcon/pip install: <prefix>/lib/pythonX.Y/site-packages/gp3_ros -> <prefix>/share/gp3_ros
+    candidates = [PACKAGE_DIR.parents[3] / "share" / "gp3_ros" if len(PACKAGE_DIR.parents) > 3
+                  else Path(sys.prefix), Path(sys.prefix) / "share" / "gp3_ros"]
     try:  # pragma: no cover - only on a sourced ROS install
         from ament_index_python.packages import get_package_share_directory
 

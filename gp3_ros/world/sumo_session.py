@@ -1,0 +1,216 @@
+"""One libsumo simulation per process, read in bulk and converted to gp3_ros conventions.
+
+libsumo runs exactly one simulation per process (a second ``start`` silently replaces the first), so
+this module keeps a single :class:`SumoSession` alive and resets it with ``libsumo.load`` (about
+25 ms) instead of restarting. Reads go through libsumo variable subscriptions: each vehicle / person
+is subscribed once when it departs and ``getAllSubscriptionResults`` returns every value of every
+agent in one call, which measured faster than per-agent getters (see docs/world.md).
+
+Conversions (docs/ARCHITECTURE.md "Conventions"): SUMO reports the FRONT BUMPER and an angle in
+degrees clockwise from north; we return box centres and yaw in radians CCW from +x. Persons are
+reported at their centre already. SUMO string ids are mapped to stable int64 ids in order of first
+sight (:class:`IdMap`), kept across ``load`` within one process so ids never collide in a log.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from gp3_ros.core.state import AgentArray
+
+EGO_ID = "ego"
+EGO_TYPE = "gp3_ego"
+
+
+def sumo_angle_to_yaw(angle_deg: np.ndarray | float) -> np.ndarray | float:
+    """SUMO angle (deg, clockwise from north) -> yaw (rad, CCW from +x), wrapped to (-pi, pi]."""
+    yaw = np.radians(90.0 - np.asarray(angle_deg, dtype=np.float64))
+    return np.arctan2(np.sin(yaw), np.cos(yaw))
+
+
+def yaw_to_sumo_angle(yaw: float) -> float:
+    """Inverse of :func:`sumo_angle_to_yaw`, in [0, 360)."""
+    return (90.0 - math.degrees(yaw)) % 360.0
+
+
+def sumo_args(net_path: str | Path, route_files: Sequence[str | Path], seed: int,
+              step_length: float = 0.1, lateral_resolution: float | None = None,
+              extra: Sequence[str] = ()) -> list[str]:
+    """Command line of the simulation (without the binary), options from docs/sumo notes.
+
+    ``collision.action warn`` keeps both parties of a collision in the network (the default
+    ``teleport`` hides collisions of an ego moved by moveToXY), ``time-to-teleport -1`` keeps jams
+    physical. ``lateral_resolution`` (sublane model) only when SUMO drives the ego, otherwise lane
+    changes of the autopilot are one-step jumps.
+    """
+    args = ["-n", str(net_path), "--step-length", f"{step_length}", "--no-step-log",
+            "--no-warnings", "--seed", str(int(seed)), "--collision.action", "warn",
+            "--collision.check-junctions", "true", "--collision.mingap-factor", "0",
+            "--time-to-teleport", "-1", "--ignore-route-errors", "true",
+            "--begin", "0"]
+    routes = [str(r) for r in route_files if r]
+    if routes:
+        args += ["-r", ",".join(routes)]
+    if lateral_resolution is not None and lateral_resolution > 0:
+        args += ["--lateral-resolution", f"{lateral_resolution}"]
+    args += list(extra)
+    return args
+
+
+class IdMap:
+    """Stable non-negative int64 ids for SUMO string ids, assigned in order of first sight."""
+
+    def __init__(self) -> None:
+        self._ids: dict[str, int] = {}
+
+    def get(self, sumo_ids: Sequence[str]) -> np.ndarray:
+        ids = self._ids
+        out = np.empty(len(sumo_ids), np.int64)
+        for i, s in enumerate(sumo_ids):
+            v = ids.get(s)
+            if v is None:
+                v = ids[s] = len(ids)
+            out[i] = v
+        return out
+
+    def lookup(self, sumo_id: str) -> int:
+        return int(self.get([sumo_id])[0])
+
+    def clear(self) -> None:
+        self._ids.clear()
+
+
+@dataclass
+class RawAgents:
+    """Agents as read from SUMO, already converted (centre, yaw) and aligned with ``sumo_ids``."""
+
+    sumo_ids: list[str]
+    agents: AgentArray
+
+
+_SESSION: "SumoSession | None" = None
+
+
+class SumoSession:
+    """The process's libsumo simulation: start once, ``load`` to reset, bulk reads each step.
+
+    Use :func:`get_session` rather than constructing two (libsumo would silently replace the first).
+    """
+
+    def __init__(self) -> None:
+        import libsumo  # imported here: only worker processes need it
+
+        self.ts = libsumo
+        self.running = False
+        self.ids = IdMap()
+        self._veh_vars = (libsumo.constants.VAR_POSITION, libsumo.constants.VAR_ANGLE,
+                          libsumo.constants.VAR_SPEED)
+        self._per_vars = (libsumo.constants.VAR_POSITION, libsumo.constants.VAR_ANGLE,
+                          libsumo.constants.VAR_SPEED)
+        self._dims: dict[str, tuple[float, float]] = {}  # sumo id -> (length, width)
+        self._type_dims: dict[str, tuple[float, float]] = {}
+        self.exclude: set[str] = {EGO_ID}
+        self._tls_ids: list[str] = []
+        self.time = 0.0
+
+    # --- lifecycle -------------------------------------------------------------------------
+    def start(self, args: list[str]) -> None:
+        """(Re)start the simulation with ``args``: ``load`` if running (fast), else ``start``."""
+        sumo_binary = _sumo_binary()
+        if self.running:
+            self.ts.load(args)
+        else:
+            self.ts.start([sumo_binary] + args)
+            self.running = True
+        self._dims.clear()
+        self._tls_ids = list(self.ts.trafficlight.getIDList())
+        self.time = float(self.ts.simulation.getTime())
+
+    def close(self) -> None:
+        if self.running:
+            try:
+                self.ts.close()
+            finally:
+                self.running = False
+
+    # --- stepping --------------------------------------------------------------------------
+    def step(self) -> None:
+        """One simulation step; subscribes every agent that departed in it."""
+        ts = self.ts
+        ts.simulationStep()
+        for vid in ts.simulation.getDepartedIDList():
+            ts.vehicle.subscribe(vid, self._veh_vars)
+        for pid in ts.simulation.getDepartedPersonIDList():
+            ts.person.subscribe(pid, self._per_vars)
+        self.time = float(ts.simulation.getTime())
+
+    # --- reads -----------------------------------------------------------------------------
+    def _dim(self, domain, sumo_id: str) -> tuple[float, float]:
+        d = self._dims.get(sumo_id)
+        if d is None:
+            tid = domain.getTypeID(sumo_id)
+            d = self._type_dims.get(tid)
+            if d is None:
+                d = (float(domain.getLength(sumo_id)), float(domain.getWidth(sumo_id)))
+                if d[0] <= 0:  # persons of some types report 0
+                    d = (0.5, 0.5)
+                self._type_dims[tid] = d
+            self._dims[sumo_id] = d
+        return d
+
+    def _read(self, results: dict, domain, front_bumper: bool) -> RawAgents:
+        c = self.ts.constants
+        pos_k, ang_k, spd_k = c.VAR_POSITION, c.VAR_ANGLE, c.VAR_SPEED
+        sids = [k for k, r in results.items() if pos_k in r and k not in self.exclude]
+        n = len(sids)
+        if n == 0:
+            return RawAgents([], AgentArray.empty())
+        buf = np.array([(*results[k][pos_k], results[k][ang_k], results[k][spd_k]) for k in sids],
+                       dtype=np.float64).reshape(n, 4)
+        dims = np.array([self._dim(domain, k) for k in sids], dtype=np.float64).reshape(n, 2)
+        yaw = sumo_angle_to_yaw(buf[:, 2])
+        xy = buf[:, :2].copy()
+        if front_bumper:
+            half = 0.5 * dims[:, 0]
+            xy[:, 0] -= half * np.cos(yaw)
+            xy[:, 1] -= half * np.sin(yaw)
+        return RawAgents(sids, AgentArray(self.ids.get(sids), xy, yaw, buf[:, 3].copy(),
+                                          dims[:, 0].copy(), dims[:, 1].copy()))
+
+    def vehicles(self) -> RawAgents:
+        """Every background vehicle in the network (the ego excluded), box centres."""
+        return self._read(self.ts.vehicle.getAllSubscriptionResults(), self.ts.vehicle, True)
+
+    def persons(self) -> RawAgents:
+        """Every pedestrian in the network (SUMO reports their centre)."""
+        return self._read(self.ts.person.getAllSubscriptionResults(), self.ts.person, False)
+
+    def tls_states(self) -> dict[str, str]:
+        """Current signal state string per traffic light (one char per link index)."""
+        get = self.ts.trafficlight.getRedYellowGreenState
+        return {t: get(t) for t in self._tls_ids}
+
+    @property
+    def tls_ids(self) -> list[str]:
+        return self._tls_ids
+
+
+def get_session() -> SumoSession:
+    """The process-wide session (created on first use)."""
+    global _SESSION
+    if _SESSION is None:
+        _SESSION = SumoSession()
+    return _SESSION
+
+
+def _sumo_binary() -> str:
+    import sumo
+
+    exe = os.path.join(sumo.SUMO_HOME, "bin", "sumo")
+    return exe if os.path.exists(exe) else "sumo"
