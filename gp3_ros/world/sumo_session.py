@@ -2,9 +2,10 @@
 
 libsumo runs exactly one simulation per process (a second ``start`` silently replaces the first), so
 this module keeps a single :class:`SumoSession` alive and resets it with ``libsumo.load`` (about
-25 ms) instead of restarting. Reads go through libsumo variable subscriptions: each vehicle / person
-is subscribed once when it departs and ``getAllSubscriptionResults`` returns every value of every
-agent in one call, which measured faster than per-agent getters (see docs/world.md).
+25 ms) instead of restarting. Reads go through one libsumo context subscription on the ego: SUMO's C++
+side finds every vehicle and person within the read radius and returns position, angle and speed
+of all of them in one call; per-agent getters over the whole network cost about as much per agent
+but read every agent of the town (see docs/world.md for the measurements).
 
 Conversions (docs/ARCHITECTURE.md "Conventions"): SUMO reports the FRONT BUMPER and an angle in
 degrees clockwise from north; we return box centres and yaw in radians CCW from +x. Persons are
@@ -109,10 +110,10 @@ class SumoSession:
         self.ts = libsumo
         self.running = False
         self.ids = IdMap()
-        self._veh_vars = (libsumo.constants.VAR_POSITION, libsumo.constants.VAR_ANGLE,
-                          libsumo.constants.VAR_SPEED)
-        self._per_vars = (libsumo.constants.VAR_POSITION, libsumo.constants.VAR_ANGLE,
-                          libsumo.constants.VAR_SPEED)
+        c = libsumo.constants
+        self._vars = (c.VAR_POSITION, c.VAR_ANGLE, c.VAR_SPEED)
+        self._persons: set[str] = set()
+        self._context: str | None = None
         self._dims: dict[str, tuple[float, float]] = {}  # sumo id -> (length, width)
         self._type_dims: dict[str, tuple[float, float]] = {}
         self.exclude: set[str] = {EGO_ID}
@@ -129,6 +130,8 @@ class SumoSession:
             self.ts.start([sumo_binary] + args)
             self.running = True
         self._dims.clear()
+        self._persons.clear()
+        self._context = None
         self._tls_ids = list(self.ts.trafficlight.getIDList())
         self.time = float(self.ts.simulation.getTime())
 
@@ -141,16 +144,23 @@ class SumoSession:
 
     # --- stepping --------------------------------------------------------------------------
     def step(self) -> None:
-        """One simulation step; subscribes every agent that departed in it."""
+        """One simulation step; remembers which departed agents are persons."""
         ts = self.ts
         ts.simulationStep()
-        for vid in ts.simulation.getDepartedIDList():
-            ts.vehicle.subscribe(vid, self._veh_vars)
-        for pid in ts.simulation.getDepartedPersonIDList():
-            ts.person.subscribe(pid, self._per_vars)
+        dep = ts.simulation.getDepartedPersonIDList()
+        if dep:
+            self._persons.update(dep)
         self.time = float(ts.simulation.getTime())
 
     # --- reads -----------------------------------------------------------------------------
+    def subscribe_context(self, vehicle_id: str, radius: float) -> None:
+        """Subscribe position/angle/speed of every vehicle and person within ``radius`` of
+        ``vehicle_id``: one C++-side range query per step instead of reading the whole network."""
+        ts, c = self.ts, self.ts.constants
+        ts.vehicle.subscribeContext(vehicle_id, c.CMD_GET_VEHICLE_VARIABLE, radius, self._vars)
+        ts.vehicle.subscribeContext(vehicle_id, c.CMD_GET_PERSON_VARIABLE, radius, self._vars)
+        self._context = vehicle_id
+
     def _dim(self, domain, sumo_id: str) -> tuple[float, float]:
         d = self._dims.get(sumo_id)
         if d is None:
@@ -158,19 +168,17 @@ class SumoSession:
             d = self._type_dims.get(tid)
             if d is None:
                 d = (float(domain.getLength(sumo_id)), float(domain.getWidth(sumo_id)))
-                if d[0] <= 0:  # persons of some types report 0
+                if d[0] <= 0:  # some person types report 0
                     d = (0.5, 0.5)
                 self._type_dims[tid] = d
             self._dims[sumo_id] = d
         return d
 
-    def _read(self, results: dict, domain, front_bumper: bool) -> RawAgents:
-        c = self.ts.constants
-        pos_k, ang_k, spd_k = c.VAR_POSITION, c.VAR_ANGLE, c.VAR_SPEED
-        sids = [k for k, r in results.items() if pos_k in r and k not in self.exclude]
+    def _convert(self, results: dict, sids: list[str], domain, front_bumper: bool) -> RawAgents:
         n = len(sids)
         if n == 0:
             return RawAgents([], AgentArray.empty())
+        pos_k, ang_k, spd_k = self._vars
         buf = np.array([(*results[k][pos_k], results[k][ang_k], results[k][spd_k]) for k in sids],
                        dtype=np.float64).reshape(n, 4)
         dims = np.array([self._dim(domain, k) for k in sids], dtype=np.float64).reshape(n, 2)
@@ -183,13 +191,25 @@ class SumoSession:
         return RawAgents(sids, AgentArray(self.ids.get(sids), xy, yaw, buf[:, 3].copy(),
                                           dims[:, 0].copy(), dims[:, 1].copy()))
 
-    def vehicles(self) -> RawAgents:
-        """Every background vehicle in the network (the ego excluded), box centres."""
-        return self._read(self.ts.vehicle.getAllSubscriptionResults(), self.ts.vehicle, True)
+    def nearby(self) -> tuple[RawAgents, RawAgents]:
+        """(vehicles, persons) within the context radius of the subscribed vehicle, ego excluded.
 
-    def persons(self) -> RawAgents:
-        """Every pedestrian in the network (SUMO reports their centre)."""
-        return self._read(self.ts.person.getAllSubscriptionResults(), self.ts.person, False)
+        Both domains come back in one dict; persons are told apart by the set of departed person
+        ids kept by :meth:`step` (cheaper than a second subscription object). Entries without a
+        position (the default pedestrian type's fake key) are dropped.
+        """
+        if self._context is None:
+            return RawAgents([], AgentArray.empty()), RawAgents([], AgentArray.empty())
+        res = self.ts.vehicle.getContextSubscriptionResults(self._context)
+        pos_k = self._vars[0]
+        persons, excl = self._persons, self.exclude
+        veh, per = [], []
+        for k, r in res.items():
+            if k in excl or pos_k not in r:
+                continue
+            (per if k in persons else veh).append(k)
+        return (self._convert(res, veh, self.ts.vehicle, True),
+                self._convert(res, per, self.ts.person, False))
 
     def tls_states(self) -> dict[str, str]:
         """Current signal state string per traffic light (one char per link index)."""

@@ -1,0 +1,97 @@
+# Traffic rules of the driving world: mission routes, infractions, v_assigned and reward.
+# Loaded by gp3_ros.rules.load_rules_config; definitions in docs/reward_and_infractions.md.
+# Every key is optional in a user file (missing keys keep these defaults).
+
+# mission route planning
+route:
+  # minimum mission route length (shortest-path length), m [0.0, 100000.0]
+  min_length_m: 300.0
+  # random source/destination draws before giving up [1, 100000]
+  max_tries: 200
+  # route progress counted as completed (CARLA: 0.99) [0.5, 1.0]
+  completed_fraction: 0.99
+
+# infraction detection
+infractions:
+  # points of the ego box that must stay on the road: 'corners' (4 inset corners) or 'centre' {corners, centre}
+  layout_check: corners
+  # corners are moved this far into the box before the drivable test (tolerates kerb brushing), m [0.0, 1.0]
+  layout_corner_inset_m: 0.3
+  # pedestrian box side used when length/width are missing or smaller, m [0.0, 2.0]
+  pedestrian_min_size_m: 0.5
+  # distance to the route centre line that ends the episode (paper: 3.5 m) [0.5, 50.0]
+  route_deviation_m: 3.5
+  # heading vs lane tangent difference counted as wrong way, deg [60.0, 180.0]
+  wrong_way_angle_deg: 120.0
+  # wrong-way heading must last this long, s [0.0, 60.0]
+  wrong_way_time_s: 1.0
+  # speed below which the ego counts as stopped (stop signs and halts), m/s [0.0, 2.0]
+  stop_speed_mps: 0.1
+  # a stop sign is obeyed if the ego stopped within this distance driven before entering the junction, m [0.5, 100.0]
+  stop_approach_m: 8.0
+  # halt time (while v_assigned > blocked_assigned_min_mps) that counts as blocked (CARLA agent-blocked: 90 s), s [1.0, 3600.0]
+  blocked_time_s: 90.0
+  # halt time only counts while v_assigned exceeds this (otherwise the ego waits legitimately), m/s [0.0, 30.0]
+  blocked_assigned_min_mps: 0.5
+  # any halt this long is blocked, legitimate or not (gridlock), s [1.0, 36000.0]
+  blocked_absolute_time_s: 300.0
+  # a halt counts as a vehicle halt when a vehicle is in the route corridor within this free distance ahead, m [0.0, 100.0]
+  vehicle_halt_gap_m: 10.0
+  # a via-lane judged for a light/stop sign is not judged again within this time (dedups the two detectors), s [0.0, 600.0]
+  rejudge_time_s: 10.0
+
+# v_assigned
+assigned_speed:
+  # cap on v_assigned and the reward's v_max, m/s [0.5, 60.0]
+  v_max_mps: 12.0
+  # look-ahead along the route for hazards and limit drops, m [5.0, 500.0]
+  horizon_m: 40.0
+  # a vehicle is in the route corridor if |lateral| - its half width is below this, m [0.1, 10.0]
+  corridor_half_width_m: 1.4
+  # same for pedestrians (wider: they step in), m [0.1, 10.0]
+  pedestrian_corridor_half_width_m: 2.5
+  # free gap to a leading vehicle where v_assigned is 0, m [0.0, 100.0]
+  vehicle_stop_m: 4.0
+  # free gap where v_assigned starts to drop, m [0.1, 500.0]
+  vehicle_slow_m: 20.0
+  # free gap to a pedestrian where v_assigned is 0, m [0.0, 100.0]
+  pedestrian_stop_m: 5.0
+  # free gap where v_assigned starts to drop, m [0.1, 500.0]
+  pedestrian_slow_m: 20.0
+  # ego front to red/yellow stop line where v_assigned is 0, m [0.0, 100.0]
+  light_stop_m: 1.0
+  # distance where v_assigned starts to drop, m [0.1, 500.0]
+  light_slow_m: 25.0
+  # ego front to stop-sign line where v_assigned is 0, m [0.0, 100.0]
+  stop_sign_stop_m: 1.0
+  # distance where v_assigned starts to drop, m [0.1, 500.0]
+  stop_sign_slow_m: 20.0
+  # treat a yellow light like red for v_assigned
+  yellow_is_hazard: true
+  # v_assigned <= sqrt(v_lim_ahead^2 + 2 a d) before a lower speed limit ahead (turns), m/s^2 [0.1, 10.0]
+  comfort_decel_mps2: 2.0
+
+# the paper's reward terms
+reward:
+  # deviation at which r_route = route_penalty (paper: 3.5 m) [0.1, 50.0]
+  route_deviation_m: 3.5
+  # r_route when deviated (paper: -1) [-100.0, 0.0]
+  route_penalty: -1.0
+  # r_halt when halted (paper: -1) [-100.0, 0.0]
+  halt_penalty: -1.0
+  # speed at or below which the ego is halted (paper: 0.1) [0.0, 5.0]
+  halt_speed_mps: 0.1
+  # r_halt only while v_assigned > halt_assigned_min_mps (paper: always; see docs)
+  halt_requires_assigned: true
+  # v_assigned above which a halt is penalised, m/s [0.0, 30.0]
+  halt_assigned_min_mps: 0.5
+  # r_pos = -position_coef * |lateral| (paper: 0.5) [0.0, 100.0]
+  position_coef: 0.5
+  # r_hd = -heading_coef * |heading error| rad (paper: 1) [0.0, 100.0]
+  heading_coef: 1.0
+  # r_act when the steer changes more than the threshold (paper: -0.1) [-100.0, 0.0]
+  action_penalty: -0.1
+  # |steer_t - steer_t-1| above which r_act applies (paper: 0.01) [0.0, 2.0]
+  action_threshold: 0.01
+  # r_term on a terminating infraction not already penalised by r_route/r_halt (0 disables; see docs) [-100.0, 0.0]
+  terminal_penalty: -1.0

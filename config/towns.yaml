@@ -1,0 +1,129 @@
+# SUMO towns (gp3_ros/world/towns.py) and background demand (gp3_ros/world/demand.py).
+# Every key is documented in the dataclasses of gp3_ros/world/towns.py; the one-line docs are
+# repeated here. Towns are built on first use into $GP3_CACHE/towns/<name>-<hash>/ (the hash
+# covers the recipe, the build section and the SUMO version, so editing a recipe rebuilds it).
+
+build:
+  # netconvert options for every town
+  netconvert_common: ["--no-turnarounds.except-deadend", "--junctions.corner-detail", "5"]
+  # netconvert options where a town has urban road (sidewalks, crossings, walking areas)
+  netconvert_urban: ["--sidewalks.guess", "--sidewalks.guess.max-speed", "13.9",
+                     "--crossings.guess", "--walkingareas"]
+  # netconvert options where a town has a highway (acceleration / deceleration lanes)
+  netconvert_highway: ["--ramps.guess", "--ramps.ramp-length", "120"]
+  # edges at least this fast (m/s) count as highway when counting ramps
+  highway_min_speed: 21.9
+  # time limit for one netgenerate / netconvert call in s
+  timeout_s: 120.0
+
+demand:
+  # NoCrash-style agents present at once on the reference town (CARLA Town01: regular 20/50,
+  # dense 100/250). A town gets   vehicles    = round(N_veh * lane_km / reference_lane_km)
+  #                               pedestrians = round(N_ped * sidewalk_km / reference_sidewalk_km)
+  # capped by the per-km maxima below (at least 1 where the reference count is > 0 and the town
+  # has the road / sidewalk).
+  densities:
+    empty: {vehicles: 0, pedestrians: 0}
+    regular: {vehicles: 20, pedestrians: 50}
+    dense: {vehicles: 100, pedestrians: 250}
+  # drivable lane length (km) of the reference town: our town01 (Town01-size)
+  reference_lane_km: 4.916
+  # sidewalk length (km) of the reference town: our town01
+  reference_sidewalk_km: 4.916
+  # cap on vehicles per drivable lane km (keeps dense traffic out of gridlock)
+  max_vehicles_per_lane_km: 40.0
+  # cap on pedestrians per sidewalk km
+  max_pedestrians_per_sidewalk_km: 120.0
+  # last departure time of the generated demand in s (episode horizon)
+  end_s: 3600.0
+  # preferred minimum straight-line trip length in m (halved until trips can be drawn on small nets)
+  min_trip_m: 250.0
+  # randomTrips --fringe-factor (weight of trips from the edge of the net)
+  fringe_factor: 1.0
+  # SUMO vClass of the background vehicles
+  vehicle_class: passenger
+  # run SUMO once (binary, 1 s steps) to measure how many agents the demand keeps present and
+  # rescale the flow to the target
+  calibrate: true
+  # calibration: the least simulated time skipped before averaging, in s
+  calibration_warmup_s: 300.0
+  # calibration: mean trip times skipped before averaging (the flow's ramp-up)
+  warmup_trip_times: 2.0
+  # calibration: simulated time averaged over, in s
+  calibration_window_s: 600.0
+  # initial guess: real trip time / free-flow trip time for vehicles
+  vehicle_delay_factor: 1.4
+  # initial guess: mean walking speed in m/s
+  pedestrian_speed: 1.2
+
+# The town recipes, in listing order (`gp3 towns`). kind: urban | highway | mixed.
+# urban: netgenerate network (generator grid|spider|rand, options '--key=value', speed m/s,
+#   lanes per direction, offset [x, y] m, remove_roads 'A-B' (both directions), junction_mix
+#   {node type: share of junctions with >= 3 arms} or empty for --tls.guess with
+#   tls_guess_threshold (sum of incoming lane speeds, m/s; 40 puts lights on every 3- and 4-way
+#   junction of a 50 km/h net)).
+# highway: length_m, lanes per carriageway, speed, ramp_speed, median_m, interchanges (centres, m),
+#   ramp_offset_m, ramp_depth_m, end_loops, connect_urban (interchange indices joined to the grid).
+towns:
+  town01:
+    kind: urban
+    description: "small urban grid with traffic lights at every junction, T-junctions (Town01-like)"
+    seed: 1
+    urban:
+      generator: grid
+      options: ["--grid.x-number=5", "--grid.y-number=4", "--grid.x-length=100",
+                "--grid.y-length=110", "--grid.attach-length=0"]
+      speed: 13.89
+      lanes: 1
+      remove_roads: ["B1-B2", "D1-D2", "C0-C1", "C2-C3"]
+      tls_guess_threshold: 40.0
+  town02:
+    kind: urban
+    description: "smaller dense urban grid with short blocks and traffic lights (Town02-like)"
+    seed: 2
+    urban:
+      generator: grid
+      options: ["--grid.x-number=4", "--grid.y-number=4", "--grid.x-length=70",
+                "--grid.y-length=70", "--grid.attach-length=0"]
+      speed: 11.11
+      lanes: 1
+      remove_roads: ["B1-C1"]
+      tls_guess_threshold: 30.0
+  town03:
+    kind: urban
+    description: "irregular urban town, 1-2 lanes, lights, all-way stops, stop signs and priority junctions (Town03/05-like)"
+    seed: 7
+    urban:
+      generator: rand
+      options: ["--rand.grid", "--rand.iterations=30", "--rand.min-distance=90",
+                "--rand.max-distance=200", "--bidi-probability=1", "--random-lanenumber"]
+      speed: 13.89
+      lanes: 2
+      junction_mix: {traffic_light: 0.3, allway_stop: 0.25, priority_stop: 0.25}
+  town04:
+    kind: mixed
+    description: "a two-lane highway with two interchanges, one joined to an urban grid (Town04-like)"
+    seed: 4
+    urban:
+      generator: grid
+      options: ["--grid.x-number=4", "--grid.y-number=3", "--grid.x-length=100",
+                "--grid.y-length=100", "--grid.attach-length=0"]
+      speed: 13.89
+      lanes: 1
+      offset: [450.0, -420.0]
+      tls_guess_threshold: 40.0
+    highway:
+      length_m: 1800.0
+      lanes: 2
+      speed: 27.78
+      interchanges: [600.0, 1200.0]
+      connect_urban: [0]
+  town06:
+    kind: highway
+    description: "long four-lane highway with three interchanges of on/off ramps (Town06-like)"
+    seed: 6
+    highway:
+      length_m: 3000.0
+      lanes: 4
+      speed: 30.56
+      interchanges: [750.0, 1500.0, 2250.0]

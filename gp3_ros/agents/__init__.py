@@ -1,0 +1,1 @@
+"""Agents that drive the world without a learned policy (SUMO autopilot, random)."""

@@ -1,0 +1,98 @@
+"""``gp3 eval-predictor``: the graph model beside constant velocity / acceleration.
+
+``--model vehicle|pedestrian|PATH --data DIR``: a ``gp3 collect`` output, its ``test/`` part.
+``--benchmark eth-ucy --data ROOT``: the five ETH/UCY leave-one-out splits, each with its shipped
+checkpoint (``models/predictor/eth_ucy/<split>.pt``, or ``--models-dir``) on its test scene; the
+top-level keys are the mean of the five, ``splits`` holds each one.
+Metrics are defined in gp3_ros/prediction/graph/evaluation.py and docs/predictor.md.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from gp3_ros.cli.common import add_json_flag, emit_json, log, progress
+
+
+def register(sub) -> None:
+    p = sub.add_parser("eval-predictor", help="evaluate the trajectory predictor vs baselines",
+                       description=__doc__.split("\n\n")[0])
+    p.add_argument("--model", default=None,
+                   help="vehicle, pedestrian (the shipped weights) or a checkpoint path")
+    p.add_argument("--data", type=Path, required=True,
+                   help="gp3 collect output (its test/ part), or the ETH/UCY root with "
+                        "--benchmark eth-ucy")
+    p.add_argument("--benchmark", choices=["eth-ucy"], default=None,
+                   help="the ETH/UCY five-split benchmark")
+    p.add_argument("--split", default="test", choices=["train", "val", "test"],
+                   help="part of the gp3 collect output (default test)")
+    p.add_argument("--models-dir", type=Path, default=None,
+                   help="directory of <split>.pt for --benchmark (default the shipped ones)")
+    p.add_argument("--config", type=Path, default=None, help="predictor YAML (default shipped)")
+    p.add_argument("--samples", type=int, default=None, help="best-of-N samples (default 20)")
+    add_json_flag(p)
+    p.set_defaults(func=run)
+
+
+def resolve_model_path(spec: str, cfg) -> tuple[Path, str | None]:
+    """'vehicle' / 'pedestrian' -> the shipped file; anything else is a path."""
+    from gp3_ros.core.paths import share_dir
+
+    if spec in ("vehicle", "pedestrian"):
+        rel = getattr(cfg.inference, f"{spec}_weights")
+        p = Path(rel)
+        return (p if p.is_absolute() else share_dir() / p), spec
+    return Path(spec), None
+
+
+def run(args) -> int:
+    import torch
+
+    from gp3_ros.core.errors import InputError
+    from gp3_ros.core.paths import models_dir
+    from gp3_ros.prediction import datasets as D
+    from gp3_ros.prediction.checkpoint import load_checkpoint
+    from gp3_ros.prediction.graph import load_predictor_config
+    from gp3_ros.prediction.graph.evaluation import evaluate, mean_reports, table
+
+    torch.set_num_threads(1)
+    cfg = load_predictor_config(args.config)
+    samples = args.samples if args.samples is not None else cfg.eval.samples
+    if samples < 1:
+        raise InputError(f"--samples = {samples} must be >= 1")
+
+    def eval_on(model, mc, ws, title):
+        rep = evaluate(model, ws, samples=samples, seed=cfg.eval.seed,
+                       batch_size=cfg.eval.batch_size, baseline_config=cfg.baseline,
+                       progress=lambda it: progress(it, desc=title))
+        for line in table(rep, f"{title}: {rep['n_windows']} windows"):
+            log(line)
+        return rep
+
+    if args.benchmark == "eth-ucy":
+        mdir = args.models_dir or models_dir() / "predictor" / "eth_ucy"
+        reports = {}
+        for split in D.ETH_UCY_SPLITS:
+            model, mc, _, _ = load_checkpoint(mdir / f"{split}.pt")
+            ws = D.load_eth_ucy(args.data, split, "test", mc.history, mc.horizon, mc.edge_radius,
+                                mc.max_neighbours)
+            reports[split] = eval_on(model, mc, ws, split)
+        mean = mean_reports(list(reports.values()))
+        for line in table(mean, "mean of the five splits"):
+            log(line)
+        out = {**mean, "splits": reports}
+        out["n_windows"] = int(sum(r["n_windows"] for r in reports.values()))
+    else:
+        if args.model is None:
+            raise InputError("--model is required (vehicle, pedestrian or a checkpoint path)")
+        path, _ = resolve_model_path(args.model, cfg)
+        model, mc, cls, obj = load_checkpoint(path)
+        ws = D.load_collect(args.data, args.split, cls, mc.history, mc.horizon, mc.edge_radius,
+                            mc.max_neighbours, mc.neighbour_classes)
+        if len(ws) == 0:
+            raise InputError(f"--data {args.data}: no {cls} windows in {args.split}/")
+        out = eval_on(model, mc, ws, f"{cls} {args.split}")
+        out["checkpoint"] = str(path)
+    if args.json:
+        emit_json(out)
+    return 0

@@ -1,0 +1,84 @@
+"""``gp3 render``: drive the world a few steps and write a PNG of one GP3Net observation.
+
+Every channel as a labelled tile plus a colour composite, so that a person can check the
+observation at a glance (see docs/observation.md).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from gp3_ros.cli.common import add_json_flag, add_seed, emit_json, log, progress
+
+
+def register(sub) -> None:
+    p = sub.add_parser("render", help="write a PNG of one observation (tiles + composite)",
+                       description="Drive the world N steps (autopilot by default) and write a "
+                                   "PNG of the last observation: every channel as a labelled tile "
+                                   "plus a colour composite.")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--town", default=None, help="town name (default: the default town)")
+    g.add_argument("--net", default=None, help="a SUMO .net.xml instead of a town")
+    p.add_argument("--density", default="regular", help="traffic density (default regular)")
+    add_seed(p)
+    p.add_argument("--steps", type=int, default=80, help="world steps of 0.1 s before the "
+                   "picture (default 80)")
+    p.add_argument("--agent", default="autopilot", choices=["autopilot", "random"],
+                   help="who drives the ego (default autopilot)")
+    p.add_argument("--config", type=Path, default=None,
+                   help="observation config YAML (default config/observation.yaml)")
+    p.add_argument("--out", type=Path, default=Path("observation.png"),
+                   help="output PNG (default observation.png)")
+    add_json_flag(p)
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from gp3_ros.core.errors import InputError
+
+    if args.steps < 0:
+        raise InputError(f"--steps = {args.steps} must be >= 0")
+    if args.out.suffix.lower() != ".png":
+        raise InputError(f"--out {str(args.out)!r} must end in .png")
+    from gp3_ros.agents.autopilot import make_agent
+    from gp3_ros.observation.builder import (ObservationBuilder, load_observation_config)
+    from gp3_ros.observation.render import save_observation
+    from gp3_ros.observation.static_map import StaticMap
+    from gp3_ros.world.towns import resolve_town
+    from gp3_ros.world.world import DrivingWorld
+
+    cfg = load_observation_config(args.config)
+    town = resolve_town(args.town, args.net)
+    agent = make_agent(args.agent, args.seed)
+    smap = StaticMap.from_net(town.net_path, cfg.static_map, px_per_m=cfg.bev.px_per_m)
+    builder = ObservationBuilder(cfg, smap)
+    world = DrivingWorld(None, town, args.density, args.seed, ego_driver=agent.ego_driver)
+    try:
+        state = world.reset(args.seed)
+        agent.reset(state)
+        builder.reset()
+        builder.update(state)
+        info: dict = {}
+        resets = 0
+        for _ in progress(range(args.steps), "driving"):
+            r = world.step(agent.act(state, info))
+            state, info = r.state, r.info
+            if r.terminated or r.truncated:
+                resets += 1
+                state = world.reset(args.seed + resets)
+                agent.reset(state)
+                builder.reset()
+                info = {}
+            builder.update(state)
+        obs = builder.build()
+    finally:
+        world.close()
+    title = (f"{town.name}, {args.density}, seed {args.seed}, t = {state.time:.1f} s, "
+             f"{len(state.vehicles)} vehicles, {len(state.pedestrians)} pedestrians in range")
+    out = save_observation(builder, obs, args.out, title)
+    log(f"wrote {out} ({len(obs.channels)} channels)")
+    if args.json:
+        emit_json({"out": str(out), "town": town.name, "channels": obs.channels,
+                   "shape": list(obs.bev.shape), "measurements": obs.measurements,
+                   "time": state.time})
+    return 0

@@ -1,0 +1,422 @@
+"""The GP3Net observation O = [O_c; O_p; O_f; O_m], built from WorldStates; used by env and ROS.
+
+Call pattern (the gymnasium env and the ROS observation node do exactly this)::
+
+    builder = make_observation_builder("town01")          # or ObservationBuilder(cfg, smap, pred)
+    builder.reset()
+    builder.update(state)                                  # every 0.1 s step
+    obs = builder.build()                                  # Observation(bev, measurements, channels)
+
+``update`` keeps a ring buffer of the past frames O_p needs (k frames, ``stride_steps`` apart; before
+k frames exist the oldest frame is repeated, as Roach does) and one ``TrackHistory`` per class for
+the predictor. ``build`` draws everything in the CURRENT ego frame (past agents included), so the
+CNN sees motion relative to where the ego is now. Pure numpy + OpenCV: the same state sequence
+gives the same observation bit for bit.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import deque
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from gp3_ros.core.config import load_config, param, section
+from gp3_ros.core.errors import ConfigError, InputError
+from gp3_ros.core.state import (LIGHT_GREEN, LIGHT_RED, LIGHT_YELLOW, PEDESTRIAN, VEHICLE,
+                                AgentArray, StopLines, WorldState)
+from gp3_ros.observation.bev import (BevConfig, BevGeometry, agent_corners_px, crop_static,
+                                     draw_route, fill_fixed, fixed_px, polylines_by_state)
+from gp3_ros.observation.future_masks import FutureConfig, FutureMaskGenerator
+from gp3_ros.observation.static_map import LAYER_BITS, StaticMap, StaticMapConfig
+from gp3_ros.prediction.baselines import ConstantVelocityPredictor, KinematicBaselineConfig
+from gp3_ros.prediction.history import TrackHistory
+from gp3_ros.prediction.interface import PredictedTrajectories
+
+MEASUREMENT_NAMES = ["throttle", "brake", "steer", "vx", "vy"]
+
+
+@dataclass
+class ContextConfig:
+    route_width_m: float = param(3.0, "drawn width of the mission route polyline (m)",
+                                 lo=0.1, hi=20.0)
+    lane_solid_value: int = param(255, "lane-boundary channel value of solid boundaries", lo=1,
+                                  hi=255)
+    lane_broken_value: int = param(127, "lane-boundary channel value of broken boundaries", lo=1,
+                                   hi=255)
+    sidewalks: bool = param(False, "add a sidewalk/crossing channel to O_c (not in the paper)")
+
+
+@dataclass
+class PastConfig:
+    frames: int = param(4, "k: past frames in O_p (now included)", lo=1, hi=32)
+    stride_steps: int = param(4, "simulation steps between past frames (4 x 0.1 s = 0.4 s)",
+                              lo=1, hi=100)
+    vehicle_min_size_m: float = param(1.0, "vehicle boxes are drawn at least this long/wide (m)",
+                                      lo=0.0, hi=10.0)
+    pedestrian_min_size_m: float = param(1.0, "pedestrian boxes at least this size (m): visible",
+                                         lo=0.0, hi=10.0)
+    stop_line_width_m: float = param(1.0, "drawn width of light and stop-sign lines (m)",
+                                     lo=0.1, hi=10.0)
+    green_value: int = param(80, "lights channel value of a green light", lo=1, hi=255)
+    yellow_value: int = param(170, "lights channel value of a yellow light", lo=1, hi=255)
+    red_value: int = param(255, "lights channel value of a red light", lo=1, hi=255)
+    stop_sign_value: int = param(210, "lights channel value of a stop-sign line", lo=1, hi=255)
+    stop_signs_channel: bool = param(False, "stop signs get their own channel per frame instead "
+                                     "of sharing the lights channel")
+
+    def validate(self) -> None:
+        vals = [self.green_value, self.yellow_value, self.red_value]
+        if not self.stop_signs_channel:
+            vals.append(self.stop_sign_value)
+        if len(set(vals)) != len(vals):
+            raise ConfigError(f"past light values {vals} must be distinct (green, yellow, red, "
+                              f"stop sign)")
+
+
+@dataclass
+class PredictionConfig:
+    history_length: int = param(8, "observed positions per agent fed to the predictor (3.2 s)",
+                                lo=1, hi=64)
+    stride_steps: int = param(4, "simulation steps between history samples (0.4 s)", lo=1, hi=100)
+    range_m: float = param(50.0, "only agents within this distance of the ego are predicted (m)",
+                           lo=1.0, hi=10000.0)
+    baseline: KinematicBaselineConfig = section(
+        KinematicBaselineConfig, "constant-velocity predictor (default and fallback)")
+
+
+@dataclass
+class ObservationConfig:
+    bev: BevConfig = section(BevConfig, "crop geometry")
+    static_map: StaticMapConfig = section(StaticMapConfig, "static map rasterisation")
+    context: ContextConfig = section(ContextConfig, "O_c context masks")
+    past: PastConfig = section(PastConfig, "O_p past masks")
+    future: FutureConfig = section(FutureConfig, "O_f future occupancy masks")
+    prediction: PredictionConfig = section(PredictionConfig, "trajectory prediction input")
+
+    def validate(self) -> None:
+        if self.future.steps > self.prediction.baseline.horizon:
+            raise ConfigError(f"future.steps = {self.future.steps} exceeds "
+                              f"prediction.baseline.horizon = {self.prediction.baseline.horizon}")
+
+
+def load_observation_config(path: str | Path | None = None) -> ObservationConfig:
+    return load_config(ObservationConfig, path, "observation.yaml")
+
+
+@dataclass
+class Observation:
+    bev: np.ndarray  # (C, H, W) uint8
+    measurements: np.ndarray  # (5,) float32: throttle, brake, steer, vx, vy
+    channels: list[str]
+
+    def as_dict(self) -> dict[str, np.ndarray]:
+        """The gymnasium Dict-space sample."""
+        return {"bev": self.bev, "measurements": self.measurements}
+
+
+@dataclass
+class _Frame:
+    """What O_p needs of one past step, world frame, corners precomputed once."""
+
+    veh_xy: np.ndarray
+    veh_corners: np.ndarray  # (N, 4, 2)
+    ped_xy: np.ndarray
+    ped_corners: np.ndarray
+    lights: StopLines
+    stop_signs: StopLines
+
+
+def _world_corners(a: AgentArray, min_size: float) -> np.ndarray:
+    if len(a) == 0:
+        return np.zeros((0, 4, 2))
+    # identity "matrix": corners in world frame; no culling (radius inf)
+    eye = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+    return agent_corners_px(a, eye, min_size, min_size, np.zeros(2), np.inf)
+
+
+class ObservationBuilder:
+    """Builds O from a stream of WorldStates (see module docstring)."""
+
+    def __init__(self, config: ObservationConfig | None = None, static_map: StaticMap | None = None,
+                 predictor: Any = None):
+        self.config = config or ObservationConfig()
+        c = self.config
+        if static_map is None:
+            raise InputError("ObservationBuilder needs a StaticMap (StaticMap.from_net or "
+                             "make_observation_builder)")
+        if abs(static_map.px_per_m - c.bev.px_per_m) > 1e-9:
+            raise ConfigError(f"bev.px_per_m = {c.bev.px_per_m} differs from the static map's "
+                              f"{static_map.px_per_m}")
+        self.static_map = static_map
+        self.geom = BevGeometry(c.bev)
+        self.future = FutureMaskGenerator(c.future, c.bev)
+        self._predictors = self._resolve_predictors(predictor)
+        self._frames: deque[_Frame] = deque(maxlen=(c.past.frames - 1) * c.past.stride_steps + 1)
+        hist = c.prediction
+        self._tracks = {VEHICLE: TrackHistory(hist.history_length, hist.stride_steps),
+                        PEDESTRIAN: TrackHistory(hist.history_length, hist.stride_steps)}
+        self._state: WorldState | None = None
+        ppm = c.bev.px_per_m
+        self._route_px = max(1, int(round(c.context.route_width_m * ppm)))
+        self._line_px = max(1, int(round(c.past.stop_line_width_m * ppm)))
+        self._light_values = {LIGHT_GREEN: c.past.green_value, LIGHT_YELLOW: c.past.yellow_value,
+                              LIGHT_RED: c.past.red_value}
+        self._lut_road = self._lut(lambda v: 255 if v >> LAYER_BITS["road"] & 1 else 0)
+        sv, bv = c.context.lane_solid_value, c.context.lane_broken_value
+        self._lut_lane = self._lut(lambda v: sv if v >> LAYER_BITS["lane_solid"] & 1 else
+                                   (bv if v >> LAYER_BITS["lane_broken"] & 1 else 0))
+        self._lut_side = self._lut(lambda v: 255 if (v >> LAYER_BITS["sidewalk"] & 1 or
+                                                     v >> LAYER_BITS["crossing"] & 1) else 0)
+        self._table = self._make_table()
+        self.channels = [row[0] for row in self._table]
+        self.timings: dict[str, float] | None = None  # set to {} to accumulate seconds per part
+
+    # ------------------------------------------------------------------------------ set-up
+    @staticmethod
+    def _lut(fn) -> np.ndarray:
+        return np.array([fn(v) for v in range(256)], np.uint8)
+
+    def _resolve_predictors(self, predictor: Any) -> dict[int, Any]:
+        base = ConstantVelocityPredictor(self.config.prediction.baseline)
+        if predictor is None:
+            out = {VEHICLE: base, PEDESTRIAN: base}
+        elif isinstance(predictor, dict):
+            out = {VEHICLE: predictor.get("vehicle", base),
+                   PEDESTRIAN: predictor.get("pedestrian", base)}
+        else:
+            out = {VEHICLE: predictor, PEDESTRIAN: predictor}
+        for cls, p in out.items():
+            if getattr(p, "horizon", 0) < self.config.future.steps:
+                raise ConfigError(f"future.steps = {self.config.future.steps} exceeds the "
+                                  f"{type(p).__name__} horizon {getattr(p, 'horizon', None)}")
+        return out
+
+    def _make_table(self) -> list[tuple[str, str, str, str]]:
+        c = self.config
+        k, stride = c.past.frames, c.past.stride_steps
+        rows = [("road", "O_c", "static map: vehicle lanes + junction areas (sumolib)", "{0, 255}"),
+                ("route", "O_c", f"WorldState.route_xy, {c.context.route_width_m:g} m wide",
+                 "{0, 255}"),
+                ("lane_boundaries", "O_c", "static map: solid (road edge, centre line) / broken "
+                 "(between same-direction lanes)",
+                 f"{{0, {c.context.lane_broken_value} broken, {c.context.lane_solid_value} solid}}")]
+        if c.context.sidewalks:
+            rows.append(("sidewalks", "O_c", "static map: sidewalks, walking areas, crossings",
+                         "{0, 255}"))
+        times = [-(k - 1 - j) * stride * 0.1 for j in range(k)]  # oldest -> now
+        lab = [f"t{t:+.1f}s" if t else "t0" for t in times]
+        p = c.past
+        lights_range = (f"{{0, {p.green_value} green, {p.yellow_value} yellow, {p.red_value} red"
+                        + ("" if p.stop_signs_channel else f", {p.stop_sign_value} stop sign") + "}")
+        rows += [(f"vehicles_{t}", "O_p", "WorldState.vehicles boxes", "{0, 255}") for t in lab]
+        rows += [(f"pedestrians_{t}", "O_p", f"WorldState.pedestrians boxes (>= "
+                  f"{p.pedestrian_min_size_m:g} m)", "{0, 255}") for t in lab]
+        rows += [(f"lights_{t}", "O_p", "WorldState.lights stop lines" +
+                  ("" if p.stop_signs_channel else " + stop_signs"), lights_range) for t in lab]
+        if p.stop_signs_channel:
+            rows += [(f"stop_signs_{t}", "O_p", "WorldState.stop_signs lines",
+                      f"{{0, {p.stop_sign_value}}}") for t in lab]
+        who = "+".join(c.future.classes)
+        for name in self.future.channel_names():
+            rows.append((name, "O_f", f"predicted {who} positions, Gaussian sigma_px = max("
+                         f"{c.future.sigma_floor_px:g}, sigma_m*{c.bev.px_per_m:g}*"
+                         f"{c.future.sigma_scale:g})", "0..255 (peak 255 at the predicted pixel)"))
+        return rows
+
+    def channel_table(self) -> list[tuple[str, str, str, str]]:
+        """Rows (name, group O_c/O_p/O_f, source, value range), in channel order."""
+        return list(self._table)
+
+    @property
+    def n_channels(self) -> int:
+        return len(self._table)
+
+    def observation_space(self):
+        """The gymnasium Dict space of :meth:`Observation.as_dict`."""
+        from gymnasium import spaces
+
+        h, w = self.geom.height, self.geom.width
+        return spaces.Dict({
+            "bev": spaces.Box(0, 255, (self.n_channels, h, w), np.uint8),
+            "measurements": spaces.Box(-np.inf, np.inf, (5,), np.float32),
+        })
+
+    # ------------------------------------------------------------------------------ stream
+    def reset(self) -> None:
+        """Forget the past (new episode)."""
+        self._frames.clear()
+        for t in self._tracks.values():
+            t.reset()
+        self._state = None
+
+    def update(self, state: WorldState) -> None:
+        """Record one 0.1 s step (copies what it keeps: the caller may reuse its arrays)."""
+        p = self.config.past
+        v, ped = state.vehicles, state.pedestrians
+        self._frames.append(_Frame(
+            v.xy.copy(), _world_corners(v, p.vehicle_min_size_m),
+            ped.xy.copy(), _world_corners(ped, p.pedestrian_min_size_m),
+            StopLines(state.lights.segments.copy(), state.lights.state.copy()),
+            StopLines(state.stop_signs.segments.copy(),
+                      np.full(len(state.stop_signs), LIGHT_RED, np.int8))))
+        self._tracks[VEHICLE].push(v, VEHICLE)
+        self._tracks[PEDESTRIAN].push(ped, PEDESTRIAN)
+        self._state = state
+
+    def _tick(self, part: str, t0: float) -> float:
+        t1 = time.perf_counter()
+        if self.timings is not None:
+            self.timings[part] = self.timings.get(part, 0.0) + (t1 - t0)
+        return t1
+
+    def predict(self) -> PredictedTrajectories:
+        """Predictions for the agents within ``prediction.range_m`` of the ego (all classes)."""
+        st = self._state
+        c = self.config
+        horizon = c.prediction.baseline.horizon
+        parts = []
+        ego = np.array([st.ego.x, st.ego.y])
+        for cls in c.future.class_ids:
+            h = self._tracks[cls].histories()
+            if len(h) == 0:
+                continue
+            d = h.xy[:, -1] - ego
+            near = (d[:, 0] ** 2 + d[:, 1] ** 2) <= c.prediction.range_m ** 2
+            if not near.any():
+                continue
+            pred = self._predictors[cls].predict(h.select(near)).check()
+            parts.append(pred)
+        if not parts:
+            return PredictedTrajectories.empty(horizon, self._tracks[VEHICLE].dt)
+        if len(parts) == 1:
+            return parts[0]
+        t = min(p.horizon for p in parts)
+        return PredictedTrajectories(np.concatenate([p.ids for p in parts]),
+                                     np.concatenate([p.agent_class for p in parts]),
+                                     np.concatenate([p.xy[:, :t] for p in parts]),
+                                     np.concatenate([p.sigma[:, :t] for p in parts]), parts[0].dt)
+
+    def build(self) -> Observation:
+        """The observation for the last ``update``d state."""
+        if self._state is None:
+            raise InputError("ObservationBuilder.build() called before update(state)")
+        st = self._state
+        c = self.config
+        geom = self.geom
+        ego = st.ego
+        h, w = geom.height, geom.width
+        bev = np.zeros((self.n_channels, h, w), np.uint8)
+        t0 = time.perf_counter()
+        m = geom.world_to_crop(ego.x, ego.y, ego.yaw)
+        center = np.array([ego.x, ego.y])
+        radius = geom.radius_m
+
+        # O_c ---------------------------------------------------------------------------
+        packed = crop_static(self.static_map, geom, m)
+        import cv2
+
+        cv2.LUT(packed, self._lut_road, dst=bev[0])
+        cv2.LUT(packed, self._lut_lane, dst=bev[2])
+        ch = 3
+        if c.context.sidewalks:
+            cv2.LUT(packed, self._lut_side, dst=bev[3])
+            ch = 4
+        t0 = self._tick("context_crop", t0)
+        draw_route(bev[1], np.asarray(st.route_xy, float).reshape(-1, 2), m, self._route_px,
+                   center, radius + c.context.route_width_m)
+
+        # O_p ---------------------------------------------------------------------------
+        # Every box of every past frame and both classes in one transform, one fillPoly per
+        # (class, frame); every stop line of every frame in one transform, one polylines call per
+        # (frame, state).
+        k, stride = c.past.frames, c.past.stride_steps
+        n = len(self._frames)
+        frames = [self._frames[max(0, n - 1 - (k - 1 - j) * stride)] for j in range(k)]
+        boxes = [f.veh_corners for f in frames] + [f.ped_corners for f in frames]
+        centres = [f.veh_xy for f in frames] + [f.ped_xy for f in frames]
+        counts = np.array([len(x) for x in centres])
+        if counts.sum():
+            xy = np.concatenate(centres)
+            d = xy - center
+            near = (d[:, 0] ** 2 + d[:, 1] ** 2) <= (radius + 10.0) ** 2
+            if near.any():
+                px = fixed_px(np.concatenate(boxes) @ m[:, :2].T + m[:, 2])
+                ends = np.cumsum(counts)
+                for g in np.flatnonzero(counts):
+                    sl = slice(ends[g] - counts[g], ends[g])
+                    sel = px[sl][near[sl]]
+                    if sel.shape[0]:
+                        # g < k: vehicles of frame g; else pedestrians of frame g - k
+                        fill_fixed(bev[ch + g], sel)
+        self._draw_lines(bev, ch, frames, m, center, radius + 10.0)
+        t0 = self._tick("dynamic_layers", t0)
+
+        # O_f ---------------------------------------------------------------------------
+        nf = self.future.n_channels
+        if nf:
+            pred = self.predict()
+            t0 = self._tick("prediction", t0)
+            if len(pred):
+                self.future.stamp(bev[self.n_channels - nf:], self.future._points(pred, m))
+            t0 = self._tick("future_masks", t0)
+
+        meas = np.array([ego.throttle, ego.brake, ego.steer, ego.vx, ego.vy], np.float32)
+        return Observation(bev, meas, list(self.channels))
+
+    def _draw_lines(self, bev: np.ndarray, ch: int, frames: list[_Frame], m: np.ndarray,
+                    center: np.ndarray, cull_radius: float) -> None:
+        """Light and stop-sign lines of every frame: one transform, one cv2 call per colour."""
+        c = self.config
+        k = len(frames)
+        segs = [f.lights.segments for f in frames] + [f.stop_signs.segments for f in frames]
+        counts = np.array([s.shape[0] for s in segs])
+        if not counts.sum():
+            return
+        allseg = np.concatenate(segs)
+        d = allseg[:, 0] - center
+        near = (d[:, 0] ** 2 + d[:, 1] ** 2) <= cull_radius ** 2
+        if not near.any():
+            return
+        px = fixed_px(allseg @ m[:, :2].T + m[:, 2])
+        states = np.concatenate([f.lights.state for f in frames] + [f.stop_signs.state
+                                                                     for f in frames])
+        ends = np.cumsum(counts)
+        for g in np.flatnonzero(counts):
+            sl = slice(ends[g] - counts[g], ends[g])
+            nr = near[sl]
+            if not nr.any():
+                continue
+            j = g % k
+            if g < k:
+                polylines_by_state(bev[ch + 2 * k + j], px[sl][nr], states[sl][nr],
+                                   self._line_px, self._light_values)
+            else:
+                target = bev[ch + 3 * k + j] if c.past.stop_signs_channel else bev[ch + 2 * k + j]
+                polylines_by_state(target, px[sl][nr], states[sl][nr], self._line_px,
+                                   {LIGHT_RED: c.past.stop_sign_value})
+
+    def build_from_state(self, state: WorldState) -> Observation:
+        """One-shot observation of a single state (resets the builder: no past, CV from one frame)."""
+        self.reset()
+        self.update(state)
+        return self.build()
+
+
+def make_observation_builder(town_or_net_path: str | Path, config: ObservationConfig | str | Path |
+                             None = None, predictor: Any = None) -> ObservationBuilder:
+    """A builder for a town name (``gp3_ros.world.towns``) or a ``.net.xml`` path."""
+    if config is None or isinstance(config, (str, Path)):
+        config = load_observation_config(config)
+    p = Path(town_or_net_path)
+    if p.suffix == ".xml" or str(p).endswith(".net.xml") or p.is_file():
+        net = p
+    else:
+        from gp3_ros.world.towns import get_town
+
+        net = get_town(str(town_or_net_path)).net_path
+    smap = StaticMap.from_net(net, config.static_map, px_per_m=config.bev.px_per_m)
+    return ObservationBuilder(config, smap, predictor)

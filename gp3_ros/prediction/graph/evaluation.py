@@ -1,0 +1,195 @@
+"""Metrics of the graph model beside the constant-velocity / -acceleration baselines.
+
+On the same windows (targets with a full history and a full future), for every predictor:
+
+- ``ade`` / ``fde``: mean / final L2 error (m) of the most likely prediction.
+- ``min_ade_20`` / ``min_fde_20``: best of 20 samples (each metric minimised over the samples
+  separately, the usual protocol). The model samples z from p(z|x), then per step a GMM
+  component and a velocity, integrated to positions; a baseline samples 20 trajectories from its
+  Gaussian (one standard-normal offset per sample scaled by the per-step sigma: a coherent
+  trajectory, not per-step jitter).
+- ``nll``: negative log-likelihood (nats) of the ground-truth position per step, averaged over
+  the horizon: the model's integrated GMM marginalised over all z values with p(z|x); a baseline's
+  isotropic Gaussian with its sigma.
+- ``mse``: the paper's MSE, the mean squared L2 error (m^2) of the most likely prediction.
+
+Top-level values are over the full horizon (2.8 s); ``per_step`` gives each metric with the
+horizon cut at every step (``t`` in seconds; ``fde`` there is the error at that step, ``nll``
+the NLL at that step).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import torch
+
+from gp3_ros.prediction.baselines import (ConstantAccelerationPredictor,
+                                          ConstantVelocityPredictor, KinematicBaselineConfig)
+from gp3_ros.prediction.datasets import WindowSet
+from gp3_ros.prediction.interface import AgentHistories
+
+METRICS = ["ade", "fde", "min_ade_20", "min_fde_20", "nll", "mse"]
+
+
+def window_tensors(ws: WindowSet) -> dict[str, torch.Tensor]:
+    h = ws.history
+    node = torch.from_numpy(np.ascontiguousarray(ws.node_xy))
+    return {"node_xy": node[:, :h], "node_valid": torch.ones(node.shape[0], h, dtype=torch.bool),
+            "fut_xy": node[:, h:], "nb_xy": torch.from_numpy(ws.nb_xy),
+            "nb_valid": torch.from_numpy(ws.nb_valid),
+            "nb_class": torch.from_numpy(ws.nb_class.astype(np.int64))}
+
+
+@torch.inference_mode()
+def model_outputs(model, ws: WindowSet, n_samples: int, generator: torch.Generator,
+                  with_nll: bool = True, with_samples: bool = True) -> dict[str, np.ndarray]:
+    """Most likely prediction, per-step NLL and samples of the model on windows (world frame)."""
+    t = window_tensors(ws)
+    inp = model.prepare(t["node_xy"], t["node_valid"], t["nb_xy"], t["nb_valid"], t["nb_class"])
+    x = model.encode(inp)
+    log_pz = torch.log_softmax(model.p_z(x), -1)
+    b = x.shape[0]
+    z_ml = model.latent_onehot(log_pz.argmax(-1))[:, None]
+    ml, ml_sig = model.point_estimate(model.integrate(model.decode(x, z_ml, inp.v_now)))
+    out = {"xy": model.to_world(inp, ml[:, 0]).double().numpy(),
+           "sigma": ml_sig[:, 0].double().numpy()}
+    if with_nll:
+        y = model.local_future(inp, t["fut_xy"])
+        pg = model.integrate(model.decode(x, model.all_latents(b), inp.v_now))
+        lp = model.log_prob(pg, y)  # (B, Z, T)
+        out["nll"] = (-torch.logsumexp(log_pz[..., None] + lp, 1)).double().numpy()
+    if with_samples:
+        zi = torch.multinomial(log_pz.exp(), n_samples, replacement=True, generator=generator)
+        g = model.decode(x, model.latent_onehot(zi), inp.v_now)
+        s = model.sample(g, generator)
+        out["samples"] = model.to_world(inp, s).double().numpy()
+    return out
+
+
+def baseline_outputs(predictor, ws: WindowSet, n_samples: int,
+                     rng: np.random.Generator) -> dict[str, np.ndarray]:
+    h = ws.history
+    m = len(ws)
+    hist = AgentHistories(ws.agent.astype(np.int64), ws.node_class.copy(),
+                          ws.node_xy[:, :h].astype(np.float64), np.ones((m, h), bool),
+                          dt=getattr(predictor, "dt", 0.4))
+    p = predictor.predict(hist)
+    fut = ws.node_xy[:, h:].astype(np.float64)
+    sig = np.maximum(p.sigma, 1e-6)
+    d2 = ((p.xy - fut) ** 2).sum(-1)
+    nll = np.log(2 * math.pi * sig ** 2) + d2 / (2 * sig ** 2)
+    e = rng.standard_normal((m, n_samples, 1, 2))
+    samples = p.xy[:, None] + e * sig[:, None, :, None]
+    return {"xy": p.xy, "sigma": p.sigma, "nll": nll, "samples": samples}
+
+
+class MetricAccumulator:
+    """Sums per-step errors over batches; :meth:`result` gives the JSON-ready dict."""
+
+    def __init__(self, horizon: int, dt: float):
+        self.t_len, self.dt = horizon, dt
+        self.n = 0
+        self.disp = np.zeros(horizon)  # sum of L2 error per step
+        self.sq = np.zeros(horizon)
+        self.nll = np.zeros(horizon)
+        self.min_ade = np.zeros(horizon)  # sum of min over samples of ADE cut at step t
+        self.min_fde = np.zeros(horizon)
+        self.has_nll = False
+        self.has_samples = False
+
+    def add(self, out: dict[str, np.ndarray], fut: np.ndarray) -> None:
+        err = np.linalg.norm(out["xy"] - fut, axis=-1)  # (B, T)
+        self.n += err.shape[0]
+        self.disp += err.sum(0)
+        self.sq += (err ** 2).sum(0)
+        if "nll" in out:
+            self.has_nll = True
+            self.nll += out["nll"].sum(0)
+        if "samples" in out:
+            self.has_samples = True
+            se = np.linalg.norm(out["samples"] - fut[:, None], axis=-1)  # (B, S, T)
+            cum = np.cumsum(se, -1) / np.arange(1, self.t_len + 1)
+            self.min_ade += cum.min(1).sum(0)
+            self.min_fde += se.min(1).sum(0)
+
+    def result(self) -> dict:
+        n = max(self.n, 1)
+        steps = np.arange(1, self.t_len + 1)
+        ade = np.cumsum(self.disp / n) / steps
+        fde = self.disp / n
+        mse = np.cumsum(self.sq / n) / steps
+        per = {"t": (steps * self.dt).round(6).tolist(), "ade": ade.tolist(), "fde": fde.tolist(),
+               "mse": mse.tolist()}
+        res = {"ade": float(ade[-1]), "fde": float(fde[-1])}
+        if self.has_samples:
+            per["min_ade_20"] = (self.min_ade / n).tolist()
+            per["min_fde_20"] = (self.min_fde / n).tolist()
+            res["min_ade_20"] = per["min_ade_20"][-1]
+            res["min_fde_20"] = per["min_fde_20"][-1]
+        if self.has_nll:
+            per["nll"] = (self.nll / n).tolist()
+            res["nll"] = float(np.mean(self.nll / n))
+        res["mse"] = float(mse[-1])
+        res["per_step"] = per
+        return res
+
+
+def evaluate(model, ws: WindowSet, samples: int = 20, seed: int = 0, batch_size: int = 1024,
+             baselines: bool = True, baseline_config: KinematicBaselineConfig | None = None,
+             with_nll: bool = True, with_samples: bool = True, progress=None) -> dict:
+    """The full report on ``ws``: ``{"model": ..., "constant_velocity": ..., ...}``."""
+    horizon = ws.horizon
+    dt = model.cfg.dt if model is not None else 0.4
+    gen = torch.Generator().manual_seed(seed)
+    rng = np.random.default_rng(seed)
+    preds = {}
+    if model is not None:
+        preds["model"] = None
+    if baselines:
+        bc = baseline_config or KinematicBaselineConfig(horizon=horizon)
+        preds["constant_velocity"] = ConstantVelocityPredictor(bc)
+        preds["constant_acceleration"] = ConstantAccelerationPredictor(bc)
+    acc = {k: MetricAccumulator(horizon, dt) for k in preds}
+    starts = range(0, len(ws), batch_size)
+    if progress is not None:
+        starts = progress(starts)
+    for s in starts:
+        b = ws.subset(np.arange(s, min(s + batch_size, len(ws))))
+        fut = b.node_xy[:, ws.history:].astype(np.float64)
+        for name, p in preds.items():
+            if p is None:
+                out = model_outputs(model, b, samples, gen, with_nll, with_samples)
+            else:
+                out = baseline_outputs(p, b, samples, rng)
+            acc[name].add(out, fut)
+    report = {k: a.result() for k, a in acc.items()}
+    report["n_windows"] = len(ws)
+    return report
+
+
+def mean_reports(reports: list[dict]) -> dict:
+    """Element-wise mean of several reports (the ETH/UCY five-split mean)."""
+    out: dict = {}
+    for key in reports[0]:
+        vals = [r[key] for r in reports]
+        if isinstance(vals[0], dict):
+            out[key] = mean_reports(vals)
+        elif isinstance(vals[0], list):
+            out[key] = np.mean(np.asarray(vals, float), 0).tolist()
+        elif isinstance(vals[0], (int, float)):
+            out[key] = float(np.mean(vals))
+    return out
+
+
+def table(report: dict, title: str = "") -> list[str]:
+    """Human-readable lines (metres / nats) for stderr and the docs."""
+    lines = [title] if title else []
+    lines.append(f"{'predictor':24s} " + " ".join(f"{m:>10s}" for m in METRICS))
+    for name, r in report.items():
+        if not isinstance(r, dict) or "ade" not in r:
+            continue
+        vals = " ".join(f"{r.get(m, float('nan')):10.3f}" for m in METRICS)
+        lines.append(f"{name:24s} {vals}")
+    return lines

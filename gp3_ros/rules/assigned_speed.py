@@ -1,0 +1,146 @@
+"""v_assigned: the desired speed the reward's r_vel compares the ego's speed to.
+
+    v_lim   = min(speed_limit(route point at the ego), v_max)
+    v_turn  = min over route points p ahead within horizon of sqrt(min(limit_p, v_max)^2 + 2 a d_p)
+              (a = comfort_decel_mps2, d_p = arc length from the ego to p): slow down *before*
+              a lower limit (SUMO gives turning internal lanes lower limits)
+    v_h     = v_lim * clip((d_h - d_stop_h) / (d_slow_h - d_stop_h), 0, 1)   for each hazard h
+    v_assigned = min(v_lim, v_turn, min_h v_h)
+
+(the Roach-style linear ramp). Hazards, all taken along the route ahead of the ego, d_h = free
+distance from the ego's front bumper (route arc length s_ego + length/2):
+
+- vehicle: centre ahead of the ego centre along the route and within
+  ``corridor_half_width_m + width/2`` of the route centre line; d = s_agent - length/2 - s_front.
+- pedestrian: same with ``pedestrian_corridor_half_width_m``.
+- light: a route stop line (``route.light_events``) whose current colour is red (or yellow, with
+  ``yellow_is_hazard``), not yet passed by the ego front; d = s_line - s_front.
+- stop sign: a route stop-sign line not yet passed and not yet obeyed; it counts as obeyed when
+  ``distance_since_stop + d <= infractions.stop_approach_m`` (the ego stopped within the approach
+  distance of the line: the same rule the infraction monitor applies), ``distance_since_stop``
+  being :attr:`InfractionMonitor.distance_since_stop`.
+
+Vectorised: agents are pre-filtered by Euclidean distance, then projected on the route window
+ahead in one numpy broadcast.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from gp3_ros.core.state import LIGHT_RED, LIGHT_YELLOW, AgentArray, EgoState
+from gp3_ros.rules.road_index import RoadIndex
+from gp3_ros.rules.route import MissionRoute, RouteProjection
+
+
+def _ramp(d: np.ndarray, d_stop: float, d_slow: float) -> np.ndarray:
+    return np.clip((d - d_stop) / (d_slow - d_stop), 0.0, 1.0)
+
+
+def corridor_gaps(route: MissionRoute, proj: RouteProjection, ego: EgoState, agents: AgentArray,
+                  half_width: float, horizon: float) -> np.ndarray:
+    """Free distances (front bumper to agent rear) of the agents in the route corridor ahead."""
+    return _corridor_gaps_multi(route, proj, ego, [(agents, half_width, horizon)])[0]
+
+
+def _corridor_gaps_multi(route: MissionRoute, proj: RouteProjection, ego: EgoState, groups):
+    """corridor_gaps for several (agents, half_width, horizon) groups in one projection."""
+    empty = [np.zeros(0) for _ in groups]
+    sel, lens, wids, hws, hors = [], [], [], [], []
+    reach_max = 0.0
+    for agents, half_width, horizon in groups:
+        if len(agents) == 0:
+            sel.append(None)
+            continue
+        reach = horizon + ego.length + 10.0
+        dx = agents.xy[:, 0] - ego.x
+        dy = agents.xy[:, 1] - ego.y
+        near = np.flatnonzero(dx * dx + dy * dy < reach * reach)
+        sel.append(near if len(near) else None)
+        if len(near):
+            reach_max = max(reach_max, reach)
+    if all(x is None for x in sel):
+        return empty
+    xy = np.concatenate([g[0].xy[k] for g, k in zip(groups, sel) if k is not None])
+    s, _, _, dist = route.project_many(xy, proj.index, route.index_at(proj.s + reach_max) + 1)
+    s_front = proj.s + ego.length / 2.0
+    out, o = [], 0
+    for (agents, half_width, horizon), k in zip(groups, sel):
+        if k is None:
+            out.append(np.zeros(0))
+            continue
+        n = len(k)
+        sk, dk = s[o:o + n], dist[o:o + n]
+        o += n
+        length = np.maximum(agents.length[k], 0.0)
+        width = np.maximum(agents.width[k], 0.0)
+        ok = (sk > proj.s) & (dk < half_width + width / 2.0)
+        gap = (sk - length / 2.0 - s_front)[ok]
+        out.append(gap[gap < horizon])
+    return out
+
+
+def assigned_speed_detail(index: RoadIndex, route: MissionRoute, projection: RouteProjection,
+                          ego: EgoState, vehicles: AgentArray, pedestrians: AgentArray,
+                          light_states_by_line: np.ndarray, config,
+                          distance_since_stop: float = float("inf")
+                          ) -> tuple[float, str, float]:
+    """``(v_assigned, limiting cause, its distance)``; cause in limit (speed limit or v_max),
+    turn, vehicle, pedestrian, light, stop_sign."""
+    c = config.assigned_speed
+    i = min(projection.index + 1, len(route.speed_limit) - 1)
+    v_lim = float(min(route.speed_limit[i], c.v_max_mps))
+    best, cause, cause_d = v_lim, "limit", 0.0
+    s_front = projection.s + ego.length / 2.0
+
+    # Lower speed limits ahead (turns): comfortable deceleration profile.
+    hi = route.index_at(projection.s + c.horizon_m) + 2
+    seg = slice(projection.index + 1, hi)
+    lim_ahead = np.minimum(route.speed_limit[seg], c.v_max_mps)
+    if len(lim_ahead):
+        d_ahead = np.maximum(route.s[seg] - s_front, 0.0)
+        v_turn = np.sqrt(lim_ahead ** 2 + 2.0 * c.comfort_decel_mps2 * d_ahead)
+        k = int(np.argmin(v_turn))
+        if v_turn[k] < best:
+            best, cause, cause_d = float(v_turn[k]), "turn", float(d_ahead[k])
+
+    def consider(kind: str, d: np.ndarray, d_stop: float, d_slow: float):
+        nonlocal best, cause, cause_d
+        if len(d) == 0:
+            return
+        dmin = float(d.min())
+        v = float(v_lim * _ramp(np.array(dmin), d_stop, d_slow))
+        if v < best:
+            best, cause, cause_d = v, kind, dmin
+
+    gv, gp = _corridor_gaps_multi(route, projection, ego, [
+        (vehicles, c.corridor_half_width_m, c.vehicle_slow_m),
+        (pedestrians, c.pedestrian_corridor_half_width_m, c.pedestrian_slow_m)])
+    consider("vehicle", gv, c.vehicle_stop_m, c.vehicle_slow_m)
+    consider("pedestrian", gp, c.pedestrian_stop_m, c.pedestrian_slow_m)
+
+    if len(route.light_s):
+        d = route.light_s - s_front
+        states = np.asarray(light_states_by_line)[route.light_line] if len(
+            light_states_by_line) else np.zeros(len(d), np.int8)
+        hazard = states == LIGHT_RED
+        if c.yellow_is_hazard:
+            hazard |= states == LIGHT_YELLOW
+        sel = hazard & (d >= 0.0) & (d < c.light_slow_m)
+        consider("light", d[sel], c.light_stop_m, c.light_slow_m)
+
+    if len(route.stop_s):
+        d = route.stop_s - s_front
+        obeyed = distance_since_stop + d <= config.infractions.stop_approach_m
+        sel = (d >= 0.0) & (d < c.stop_sign_slow_m) & ~obeyed
+        consider("stop_sign", d[sel], c.stop_sign_stop_m, c.stop_sign_slow_m)
+    return max(best, 0.0), cause, cause_d
+
+
+def assigned_speed(index: RoadIndex, route: MissionRoute, projection: RouteProjection,
+                   ego: EgoState, vehicles: AgentArray, pedestrians: AgentArray,
+                   light_states_by_line: np.ndarray, config,
+                   distance_since_stop: float = float("inf")) -> float:
+    """v_assigned in m/s (formula in the module doc). ``config`` is a RulesConfig."""
+    return assigned_speed_detail(index, route, projection, ego, vehicles, pedestrians,
+                                 light_states_by_line, config, distance_since_stop)[0]

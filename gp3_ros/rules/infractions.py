@@ -1,0 +1,306 @@
+"""Infractions computed by us from geometry (SUMO's own reports are not trusted).
+
+``InfractionMonitor(index, config)``; ``reset(route)`` at each new mission route;
+``step(StepInput) -> list[Infraction]`` every 0.1 s step. Every infraction terminates the episode
+(the world does that). Each is reported once at its onset: a collision per newly touching agent
+id, the other kinds when their condition becomes true (again) after having been false.
+
+Definitions (constants in ``config/rules.yaml``, section ``infractions``):
+
+- ``collision_vehicle`` / ``collision_pedestrian``: the ego's oriented box overlaps (or touches)
+  an agent's box, separating-axis test over the 4 box axes, vectorised over all agents after a
+  bounding-circle pre-filter. Pedestrian boxes are at least ``pedestrian_min_size_m`` square.
+- ``collision_layout``: one of the ego box's 4 corners, each moved ``layout_corner_inset_m`` into
+  the box, is off the drivable area (vehicle lanes + junctions; sidewalks are not road). With
+  ``layout_check: centre`` only the box centre is tested.
+- ``red_light``: the ego enters a signalised via-lane while its link state is ``r``, ``R`` or ``u``.
+  Yellow (``y``/``Y``) is not a violation (CARLA and most traffic codes allow clearing on amber).
+  Two detectors, deduplicated per via-lane within ``rejudge_time_s``: (a) SUMO's lane of the ego
+  (``ego_lane``) changes from a normal lane to a signalised via-lane; (b) the ego front
+  (route arc length + length/2) crosses a route stop line (``route.light_events``) while the ego
+  is on the route. (b) keeps working when libsumo's lane mapping hops or ``ego_lane`` is ''.
+- ``stop_sign``: the same entering test for via-lanes of ``allway_stop`` (state ``w``) and
+  ``priority_stop`` (state ``s``) links, violated unless the ego had speed < ``stop_speed_mps``
+  within the last ``stop_approach_m`` metres driven (:attr:`distance_since_stop`).
+- ``route_deviation``: distance to the route centre line >= ``route_deviation_m`` (3.5 m).
+- ``wrong_way``: on a normal vehicle lane (``ego_lane``, or the lane containing the ego when
+  ``ego_lane`` is ''), |ego yaw - lane tangent| > ``wrong_way_angle_deg`` for at least
+  ``wrong_way_time_s``. Junction internal lanes are skipped (they overlap and curve).
+- ``blocked``: speed < ``stop_speed_mps`` for ``blocked_time_s`` counted only while
+  ``v_assigned > blocked_assigned_min_mps`` (the world gives no reason to wait: no red light,
+  stop line or obstacle within the v_assigned ramps), or for ``blocked_absolute_time_s`` in any
+  case (gridlock). Both timers restart when the ego moves.
+
+Counters for the metrics (``monitor.counters``, per route): ``lights_met`` (signalised stop lines
+the ego crossed), ``lights_passed`` (crossed without violation), ``stop_signs_met``,
+``stop_signs_passed``, ``vehicle_halts`` (the ego came to a halt with a vehicle in the route
+corridor within ``vehicle_halt_gap_m`` ahead).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from gp3_ros.core.state import AgentArray, EgoState
+from gp3_ros.rules.assigned_speed import corridor_gaps
+from gp3_ros.rules.road_index import RED_STATES, RoadIndex
+from gp3_ros.rules.route import MissionRoute, RouteProjection
+
+INFRACTION_KINDS = ("collision_vehicle", "collision_pedestrian", "collision_layout", "red_light",
+                    "stop_sign", "route_deviation", "wrong_way", "blocked")
+COLLISION_KINDS = ("collision_vehicle", "collision_pedestrian", "collision_layout")
+_MAX_EVENT_STEP_M = 10.0  # larger jumps of the projected arc length are not "crossings"
+
+
+@dataclass
+class Infraction:
+    kind: str  # one of INFRACTION_KINDS
+    time: float  # simulation time, s
+    x: float  # ego box centre at detection, world frame
+    y: float
+    detail: str = ""
+
+    def to_dict(self) -> dict:
+        return {"kind": self.kind, "time": self.time, "x": self.x, "y": self.y,
+                "detail": self.detail}
+
+
+@dataclass
+class StepInput:
+    time: float  # simulation time, s
+    ego: EgoState
+    ego_lane: str  # libsumo vehicle.getLaneID of the ego, '' if none / unknown
+    vehicles: AgentArray
+    pedestrians: AgentArray
+    tls_states: dict  # {tls_id: getRedYellowGreenState string}
+    projection: RouteProjection  # the ego centre on the mission route
+    v_assigned: float
+
+
+def boxes_overlap(c: np.ndarray, yaw: float, length: float, width: float, centres: np.ndarray,
+                  yaws: np.ndarray, lengths: np.ndarray, widths: np.ndarray) -> np.ndarray:
+    """bool (N,): does box (c, yaw, length, width) overlap or touch each of N boxes (SAT)?"""
+    centres = np.asarray(centres, dtype=np.float64).reshape(-1, 2)
+    if len(centres) == 0:
+        return np.zeros(0, bool)
+    d = centres - np.asarray(c, dtype=np.float64).reshape(1, 2)
+    ca, sa = np.cos(yaw), np.sin(yaw)
+    cb, sb = np.cos(yaws), np.sin(yaws)
+    hl1, hw1 = length / 2.0, width / 2.0
+    hl2, hw2 = np.asarray(lengths) / 2.0, np.asarray(widths) / 2.0
+    # Relative rotation: |u1.u2| = |cos(db)|, |u1.v2| = |sin(db)|, etc.
+    ac = np.abs(ca * cb + sa * sb)  # |cos(yaw2 - yaw1)|
+    as_ = np.abs(ca * sb - sa * cb)  # |sin(yaw2 - yaw1)|
+    # Axis u1 (ego forward) and v1 (ego left).
+    du1 = np.abs(d[:, 0] * ca + d[:, 1] * sa)
+    dv1 = np.abs(-d[:, 0] * sa + d[:, 1] * ca)
+    sep = du1 > hl1 + hl2 * ac + hw2 * as_
+    sep |= dv1 > hw1 + hl2 * as_ + hw2 * ac
+    # Axis u2 and v2 (agent's forward / left).
+    du2 = np.abs(d[:, 0] * cb + d[:, 1] * sb)
+    dv2 = np.abs(-d[:, 0] * sb + d[:, 1] * cb)
+    sep |= du2 > hl2 + hl1 * ac + hw1 * as_
+    sep |= dv2 > hw2 + hl1 * as_ + hw1 * ac
+    return ~sep
+
+
+def ego_corners(ego: EgoState, inset: float = 0.0) -> np.ndarray:
+    """(4, 2) corners of the ego box, each moved ``inset`` into the box along both axes."""
+    hl = max(ego.length / 2.0 - inset, 0.0)
+    hw = max(ego.width / 2.0 - inset, 0.0)
+    c, s = math.cos(ego.yaw), math.sin(ego.yaw)
+    fx, fy, lx, ly = hl * c, hl * s, -hw * s, hw * c
+    x, y = ego.x, ego.y
+    return np.array([[x + fx + lx, y + fy + ly], [x + fx - lx, y + fy - ly],
+                     [x - fx - lx, y - fy - ly], [x - fx + lx, y - fy + ly]])
+
+
+def _wrap(a: float) -> float:
+    return float((a + np.pi) % (2 * np.pi) - np.pi)
+
+
+class InfractionMonitor:
+    """Stateful per-episode infraction detector (definitions in the module doc)."""
+
+    def __init__(self, index: RoadIndex, config):
+        self.index = index
+        self.config = config
+        self.cfg = config.infractions
+        self.route: MissionRoute | None = None
+        self.reset(None)
+
+    def reset(self, route: MissionRoute | None) -> None:
+        """Start a new route: clears timers, memories and the per-route counters."""
+        self.route = route
+        self.counters = {"lights_met": 0, "lights_passed": 0, "stop_signs_met": 0,
+                         "stop_signs_passed": 0, "vehicle_halts": 0}
+        self.distance_since_stop = float("inf")
+        self.halt_time = 0.0
+        self.relevant_halt_time = 0.0
+        self.wrong_way_time = 0.0
+        self._prev_time: float | None = None
+        self._prev_xy: np.ndarray | None = None
+        self._prev_lane = ""
+        self._prev_s_front: float | None = None
+        self._halted = True  # standing at the start is not a halt onset
+        self._judged: dict[str, float] = {}
+        self._touching: dict[str, set] = {"collision_vehicle": set(), "collision_pedestrian": set()}
+        self._active: set[str] = set()  # kinds whose condition held at the previous step
+
+    # -------------------------------------------------------------------------- helpers
+    def _onset(self, kind: str, cond: bool, out: list, inp: StepInput, detail: str) -> None:
+        if cond and kind not in self._active:
+            out.append(Infraction(kind, inp.time, inp.ego.x, inp.ego.y, detail))
+        if cond:
+            self._active.add(kind)
+        else:
+            self._active.discard(kind)
+
+    def _collisions(self, kind: str, agents: AgentArray, inp: StepInput, min_size: float,
+                    out: list) -> None:
+        if len(agents) == 0:
+            self._touching[kind] = set()
+            return
+        ego = inp.ego
+        length = np.maximum(agents.length, min_size)
+        width = np.maximum(agents.width, min_size)
+        r_ego = 0.5 * np.hypot(ego.length, ego.width)
+        reach = r_ego + 0.5 * np.hypot(length, width)
+        d = np.hypot(agents.xy[:, 0] - ego.x, agents.xy[:, 1] - ego.y)
+        near = np.flatnonzero(d <= reach)
+        hits: set = set()
+        if len(near):
+            hit = boxes_overlap(ego.xy, ego.yaw, ego.length, ego.width, agents.xy[near],
+                                agents.yaw[near], length[near], width[near])
+            hits = set(int(i) for i in agents.ids[near[hit]])
+        for aid in sorted(hits - self._touching[kind]):
+            out.append(Infraction(kind, inp.time, ego.x, ego.y, f"agent {aid}"))
+        self._touching[kind] = hits
+
+    def _judge(self, via: str, inp: StepInput, how: str) -> Infraction | None:
+        """Judge entering ``via`` (signal or stop sign), once per rejudge window."""
+        last = self._judged.get(via)
+        if last is not None and inp.time - last < self.cfg.rejudge_time_s:
+            return None
+        self._judged[via] = inp.time
+        ego = inp.ego
+        if via in self.index.via_tls:
+            tls, link = self.index.via_tls[via]
+            state = inp.tls_states.get(tls, "")
+            ch = state[link] if link < len(state) else "?"
+            self.counters["lights_met"] += 1
+            if ch in RED_STATES:
+                return Infraction("red_light", inp.time, ego.x, ego.y,
+                                  f"entered {via} (tls {tls} link {link}) on '{ch}' ({how})")
+            self.counters["lights_passed"] += 1
+        if via in self.index.via_stop:
+            self.counters["stop_signs_met"] += 1
+            if self.distance_since_stop > self.cfg.stop_approach_m:
+                dss = self.distance_since_stop
+                return Infraction("stop_sign", inp.time, ego.x, ego.y,
+                                  f"entered {via} without stopping (last stop "
+                                  f"{'never' if not np.isfinite(dss) else f'{dss:.1f} m'} "
+                                  f"before, {how})")
+            self.counters["stop_signs_passed"] += 1
+        return None
+
+    # -------------------------------------------------------------------------- step
+    def step(self, inp: StepInput) -> list[Infraction]:
+        """Check one step; returns the infractions that start at this step."""
+        cfg, ego, index = self.cfg, inp.ego, self.index
+        out: list[Infraction] = []
+        dt = 0.0 if self._prev_time is None else max(inp.time - self._prev_time, 0.0)
+        xy = ego.xy
+        if self._prev_xy is not None and np.isfinite(self.distance_since_stop):
+            self.distance_since_stop += float(np.hypot(*(xy - self._prev_xy)))
+        stopped = abs(ego.speed) < cfg.stop_speed_mps
+        if stopped:
+            self.distance_since_stop = 0.0
+
+        # Collisions.
+        self._collisions("collision_vehicle", inp.vehicles, inp, 0.0, out)
+        self._collisions("collision_pedestrian", inp.pedestrians, inp, cfg.pedestrian_min_size_m,
+                         out)
+
+        # Layout.
+        pts = ego_corners(ego, cfg.layout_corner_inset_m) if cfg.layout_check == "corners" \
+            else xy[None]
+        off = ~index.on_drivable(pts)
+        self._onset("collision_layout", bool(off.any()), out, inp,
+                    f"{int(off.sum())} of {len(pts)} box points off the road")
+
+        # Lights and stop signs, (a) by SUMO lane transition.
+        lane = inp.ego_lane or ""
+        prev = self._prev_lane
+        if lane != prev and lane and prev and index.is_vehicle_lane(prev) and \
+                not index.is_internal(prev) and (lane in index.via_tls or lane in index.via_stop):
+            inf = self._judge(lane, inp, "lane change")
+            if inf is not None:
+                out.append(inf)
+        # (b) by the ego front crossing a route stop line.
+        proj = inp.projection
+        route = self.route
+        s_front = proj.s + ego.length / 2.0
+        if route is not None and self._prev_s_front is not None and \
+                proj.distance < cfg.route_deviation_m and \
+                0.0 < s_front - self._prev_s_front < _MAX_EVENT_STEP_M:
+            for ev in route.light_events + route.stop_events:
+                if self._prev_s_front < ev.s <= s_front:
+                    inf = self._judge(ev.via, inp, "route stop line")
+                    if inf is not None:
+                        out.append(inf)
+        self._prev_s_front = s_front if route is not None else None
+
+        # Route deviation.
+        self._onset("route_deviation", proj.distance >= cfg.route_deviation_m, out, inp,
+                    f"{proj.distance:.2f} m from the route")
+
+        # Wrong way.
+        wl, tangent = "", float("nan")
+        if lane and index.is_vehicle_lane(lane):
+            if not index.is_internal(lane):
+                wl = lane
+                j = min(proj.index + 1, len(route.lane_ids) - 1) if route is not None else -1
+                if j >= 0 and route.lane_ids[j] == lane and proj.distance < 1.0:
+                    tangent = proj.heading  # on the route's own lane: same tangent, no lookup
+                else:
+                    tangent = index.lane_tangent(lane, xy)
+        elif not lane:
+            cand, dist, tan = index.nearest_lane(xy, None)
+            if cand and not index.is_internal(cand) and dist <= index.lanes[cand].width / 2:
+                wl, tangent = cand, tan
+        diff = abs(_wrap(ego.yaw - tangent)) if wl else 0.0
+        if wl and np.degrees(diff) > cfg.wrong_way_angle_deg:
+            self.wrong_way_time += dt
+        else:
+            self.wrong_way_time = 0.0
+        self._onset("wrong_way", bool(wl) and np.degrees(diff) > cfg.wrong_way_angle_deg and
+                    self.wrong_way_time >= cfg.wrong_way_time_s - 1e-9, out, inp,
+                    f"heading {np.degrees(diff):.0f} deg off lane {wl}")
+
+        # Halts, vehicle halts and blocked.
+        if stopped:
+            self.halt_time += dt
+            if inp.v_assigned > cfg.blocked_assigned_min_mps:
+                self.relevant_halt_time += dt
+            if not self._halted and route is not None and len(corridor_gaps(
+                    route, proj, ego, inp.vehicles, self.config.assigned_speed.corridor_half_width_m,
+                    cfg.vehicle_halt_gap_m)):
+                self.counters["vehicle_halts"] += 1
+        else:
+            self.halt_time = 0.0
+            self.relevant_halt_time = 0.0
+        self._halted = stopped
+        blocked = (self.relevant_halt_time >= cfg.blocked_time_s - 1e-9 or
+                   self.halt_time >= cfg.blocked_absolute_time_s - 1e-9)
+        self._onset("blocked", blocked, out, inp,
+                    f"halted {self.halt_time:.1f} s ({self.relevant_halt_time:.1f} s without "
+                    f"a reason to wait)")
+
+        self._prev_time = inp.time
+        self._prev_xy = xy
+        self._prev_lane = lane
+        return out

@@ -1,0 +1,370 @@
+"""Static road geometry of one SUMO network, indexed for the per-step rule checks.
+
+``RoadIndex.from_net(net_path)`` reads a ``.net.xml`` once with sumolib (memoised per resolved path
+and file modification time) and keeps what the infraction monitor, the assigned speed and the
+route planner need every 0.1 s step as numpy arrays:
+
+- ``lanes``: ``LaneInfo`` per lane id (shape, width, speed limit, edge, internal or not, whether it
+  is a vehicle lane = allows vClass ``passenger``). Sidewalks, crossings and walking areas are
+  kept too (``vehicle=False``) so that a lane id reported by SUMO can always be looked up.
+- ``via_tls``: signalised internal via-lane -> ``(tls_id, link_index)``; ``via_stop``: via-lanes of
+  stop-controlled links (state ``w`` into ``allway_stop``, ``s`` into ``priority_stop``) -> state.
+  ``via_from``: via-lane -> incoming normal lane. Only the *first* internal lane of a connection
+  is a via-lane; SUMO may chain further internal lanes behind it (internal junctions).
+- ``light_lines`` (M, 2, 2): one stop-line segment per signalised *link* (several links of one
+  incoming lane share the same segment), at the end of the incoming lane, perpendicular to it, one
+  lane width long; ``light_tls`` (M,) tls ids, ``light_link`` (M,) link indices, ``light_via``
+  and ``light_lane`` (M,) via-lane / incoming-lane ids. The world colours them with
+  ``libsumo.trafficlight.getRedYellowGreenState(light_tls[i])[light_link[i]]``
+  (see :func:`light_states_from_tls`). ``light_line_of_via`` maps a via-lane to its line.
+- ``stop_sign_lines`` (K, 2, 2) with ``stop_via``, ``stop_lane``; ``stop_line_of_via``.
+- ``on_drivable(xy (N, 2)) -> bool (N,)``: the road = every vehicle lane (normal and internal,
+  buffered by half its width, flat caps) plus the junction polygons minus the walking areas.
+  Sidewalks are not road. Exact point-in-polygon with shapely 2 ``contains_xy`` on the prepared
+  union (measured about 10 us for the 4 ego corners on a town-sized union, see the report).
+- ``nearest_lane(xy, yaw)``: the vehicle lane whose centre line is nearest (ties inside several
+  lanes, e.g. overlapping internal lanes, go to the one best aligned with ``yaw``), with the lane
+  tangent at the projected point: used for wrong-way detection.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from gp3_ros.core.errors import InputError
+from gp3_ros.core.state import LIGHT_GREEN, LIGHT_RED, LIGHT_YELLOW
+
+VEHICLE_CLASS = "passenger"
+#: SUMO link-state characters that forbid entering the junction (red, red-yellow, off-blocking).
+RED_STATES = frozenset("rRu")
+YELLOW_STATES = frozenset("yY")
+_GRID_CELL_M = 20.0
+_STATE_LUT = np.full(256, LIGHT_GREEN, np.int8)
+for _c in RED_STATES:
+    _STATE_LUT[ord(_c)] = LIGHT_RED
+for _c in YELLOW_STATES:
+    _STATE_LUT[ord(_c)] = LIGHT_YELLOW
+
+
+@dataclass
+class LaneInfo:
+    """One SUMO lane (vehicle lane or not)."""
+
+    id: str
+    edge: str
+    index: int  # lane index on its edge (0 = rightmost)
+    shape: np.ndarray  # (n, 2) centre line
+    width: float
+    speed: float  # speed limit, m/s
+    length: float
+    internal: bool  # internal junction lane (edge function "internal")
+    vehicle: bool  # allows vClass "passenger"
+    function: str  # sumolib edge function: "", "internal", "crossing", "walkingarea", "connector"
+
+
+def link_state_to_light(ch: str) -> int:
+    """One SUMO link-state character -> LIGHT_GREEN / LIGHT_YELLOW / LIGHT_RED."""
+    if ch in RED_STATES:
+        return LIGHT_RED
+    if ch in YELLOW_STATES:
+        return LIGHT_YELLOW
+    return LIGHT_GREEN
+
+
+def _segment_perpendicular(shape: np.ndarray, width: float) -> np.ndarray:
+    """Stop line across the END of a lane centre line: perpendicular to its last segment."""
+    end = shape[-1]
+    k = len(shape) - 2
+    d = shape[-1] - shape[k]
+    while np.hypot(*d) < 1e-6 and k > 0:
+        k -= 1
+        d = shape[-1] - shape[k]
+    n = np.hypot(*d)
+    t = d / n if n > 1e-9 else np.array([1.0, 0.0])
+    left = np.array([-t[1], t[0]])
+    return np.stack([end + left * width / 2, end - left * width / 2])
+
+
+class _SegmentGrid:
+    """Uniform-grid hash of polyline segments for fast nearest-segment queries."""
+
+    def __init__(self, a: np.ndarray, b: np.ndarray, owner: np.ndarray, cell: float, reach: float):
+        self.a, self.b, self.owner, self.cell, self.reach = a, b, owner, cell, reach
+        lo = np.minimum(a, b) - reach
+        hi = np.maximum(a, b) + reach
+        self.origin = lo.min(axis=0) if len(a) else np.zeros(2)
+        c0 = np.floor((lo - self.origin) / cell).astype(np.int64)
+        c1 = np.floor((hi - self.origin) / cell).astype(np.int64)
+        buckets: dict[tuple[int, int], list[int]] = {}
+        for i in range(len(a)):
+            for cx in range(c0[i, 0], c1[i, 0] + 1):
+                for cy in range(c0[i, 1], c1[i, 1] + 1):
+                    buckets.setdefault((cx, cy), []).append(i)
+        self.buckets = {k: np.asarray(v, np.int64) for k, v in buckets.items()}
+
+    def candidates(self, p: np.ndarray) -> np.ndarray:
+        c = np.floor((p - self.origin) / self.cell).astype(np.int64)
+        return self.buckets.get((int(c[0]), int(c[1])), np.zeros(0, np.int64))
+
+
+def _project_on_segments(p: np.ndarray, a: np.ndarray, b: np.ndarray):
+    """Distance of point p to segments (a, b) and the projection parameter t in [0, 1]."""
+    d = b - a
+    l2 = np.maximum((d * d).sum(axis=1), 1e-12)
+    t = np.clip(((p - a) * d).sum(axis=1) / l2, 0.0, 1.0)
+    q = a + t[:, None] * d
+    return np.hypot(*(p - q).T), t
+
+
+class RoadIndex:
+    """Lanes, signals, stop signs and the drivable area of one network (see module doc)."""
+
+    _cache: dict[tuple[str, float], "RoadIndex"] = {}
+
+    def __init__(self, net, net_path: Path):
+        import shapely
+        from shapely.geometry import LineString, Polygon
+
+        self.net = net
+        self.net_path = net_path
+        self.lanes: dict[str, LaneInfo] = {}
+        for edge in net.getEdges(withInternal=True):
+            fn = edge.getFunction() or ""
+            for lane in edge.getLanes():
+                shape = np.asarray(lane.getShape(), dtype=np.float64).reshape(-1, 2)
+                self.lanes[lane.getID()] = LaneInfo(
+                    id=lane.getID(), edge=edge.getID(), index=lane.getIndex(), shape=shape,
+                    width=float(lane.getWidth()), speed=float(lane.getSpeed()),
+                    length=float(lane.getLength()), internal=fn == "internal",
+                    vehicle=bool(lane.allows(VEHICLE_CLASS)) and fn in ("", "internal"),
+                    function=fn)
+        if not any(li.vehicle and not li.internal for li in self.lanes.values()):
+            raise InputError(f"{net_path}: the network has no lane for vClass '{VEHICLE_CLASS}'")
+
+        # Connections: via-lane mapping for signalised and stop-controlled links.
+        self.via_tls: dict[str, tuple[str, int]] = {}
+        self.via_stop: dict[str, str] = {}
+        self.via_from: dict[str, str] = {}
+        self.via_dir: dict[str, str] = {}
+        light_rows, stop_rows = [], []
+        for lane_id, li in self.lanes.items():
+            if not li.vehicle or li.internal:
+                continue
+            lane = net.getLane(lane_id)
+            for c in lane.getOutgoing():
+                via = c.getViaLaneID()
+                if not via or via not in self.lanes or not self.lanes[via].vehicle:
+                    continue
+                if not c.getToLane().allows(VEHICLE_CLASS):
+                    continue
+                self.via_from[via] = lane_id
+                self.via_dir[via] = c.getDirection()
+                tls = c.getTLSID()
+                seg = _segment_perpendicular(li.shape, li.width)
+                if tls:
+                    self.via_tls[via] = (tls, int(c.getTLLinkIndex()))
+                    light_rows.append((seg, tls, int(c.getTLLinkIndex()), via, lane_id))
+                state = c.getState()
+                if state in ("w", "s"):
+                    self.via_stop[via] = state
+                    stop_rows.append((seg, via, lane_id))
+
+        def seg_array(rows):
+            return np.stack([r[0] for r in rows]) if rows else np.zeros((0, 2, 2))
+
+        self.light_lines = seg_array(light_rows)
+        self.light_tls = np.array([r[1] for r in light_rows], dtype=object)
+        self.light_link = np.array([r[2] for r in light_rows], dtype=np.int64)
+        self.light_via = np.array([r[3] for r in light_rows], dtype=object)
+        self.light_lane = np.array([r[4] for r in light_rows], dtype=object)
+        self.light_line_of_via = {r[3]: i for i, r in enumerate(light_rows)}
+        self.stop_sign_lines = seg_array(stop_rows)
+        self.stop_via = np.array([r[1] for r in stop_rows], dtype=object)
+        self.stop_lane = np.array([r[2] for r in stop_rows], dtype=object)
+        self.stop_line_of_via = {r[1]: i for i, r in enumerate(stop_rows)}
+        self.tls_ids = sorted({r[1] for r in light_rows})
+        self._tls_rows = {t: (np.flatnonzero(self.light_tls == t),
+                              self.light_link[self.light_tls == t]) for t in self.tls_ids}
+        self._joined_len, self._joined_pos = -1, np.zeros(0, np.int64)
+        self._lane_segs: dict[str, tuple] = {}
+
+        # Drivable area: vehicle lanes buffered by half width + junctions minus walking areas.
+        pieces = []
+        for li in self.lanes.values():
+            if not li.vehicle or len(li.shape) < 2:
+                continue
+            pts = li.shape
+            keep = np.concatenate([[True], np.hypot(*np.diff(pts, axis=0).T) > 1e-6])
+            pts = pts[keep]
+            if len(pts) < 2:
+                continue
+            pieces.append(LineString(pts).buffer(li.width / 2.0, cap_style="flat",
+                                                  join_style="round", quad_segs=4))
+        walk = [Polygon(li.shape) for li in self.lanes.values()
+                if li.function == "walkingarea" and len(li.shape) >= 3]
+        walk_union = shapely.union_all([shapely.make_valid(w) for w in walk]) if walk else None
+        for node in net.getNodes():
+            shp = node.getShape()
+            if shp is None or len(shp) < 3:
+                continue
+            poly = shapely.make_valid(Polygon(np.asarray(shp, dtype=np.float64)[:, :2]))
+            if poly.is_empty:
+                continue
+            if walk_union is not None:
+                poly = poly.difference(walk_union)
+            pieces.append(poly)
+        self.drivable = shapely.union_all(pieces)
+        shapely.prepare(self.drivable)
+
+        # Segment grid of the vehicle lanes (normal and internal) for nearest_lane.
+        a, b, owner = [], [], []
+        self._lane_order: list[str] = []
+        for li in self.lanes.values():
+            if not li.vehicle or len(li.shape) < 2:
+                continue
+            k = len(self._lane_order)
+            self._lane_order.append(li.id)
+            a.append(li.shape[:-1])
+            b.append(li.shape[1:])
+            owner.append(np.full(len(li.shape) - 1, k, np.int64))
+        self._seg_a = np.concatenate(a)
+        self._seg_b = np.concatenate(b)
+        self._seg_owner = np.concatenate(owner)
+        self._lane_width = np.array([self.lanes[i].width for i in self._lane_order])
+        self._grid = _SegmentGrid(self._seg_a, self._seg_b, self._seg_owner, _GRID_CELL_M,
+                                  reach=_GRID_CELL_M / 2)
+        xmin, ymin, xmax, ymax = net.getBBoxXY()[0] + net.getBBoxXY()[1]
+        self.bounds = (float(xmin), float(ymin), float(xmax), float(ymax))
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def from_net(cls, net_path: str | Path) -> "RoadIndex":
+        """Read (once per path and modification time) and index a SUMO network."""
+        p = Path(net_path).expanduser().resolve()
+        if not p.is_file():
+            raise InputError(f"net file {p} does not exist")
+        key = (str(p), os.path.getmtime(p))
+        hit = cls._cache.get(key)
+        if hit is not None:
+            return hit
+        import sumolib
+
+        try:
+            net = sumolib.net.readNet(str(p), withInternal=True, withPedestrianConnections=True)
+        except Exception as e:  # sumolib raises SAX/XML errors of various types
+            raise InputError(f"{p}: not a readable SUMO network ({type(e).__name__}: "
+                             f"{str(e).splitlines()[0] if str(e) else 'parse error'})") from None
+        idx = cls(net, p)
+        cls._cache[key] = idx
+        return idx
+
+    # ------------------------------------------------------------------ queries
+    def is_vehicle_lane(self, lane_id: str) -> bool:
+        li = self.lanes.get(lane_id)
+        return li is not None and li.vehicle
+
+    def is_internal(self, lane_id: str) -> bool:
+        li = self.lanes.get(lane_id)
+        return li is not None and li.internal
+
+    def on_drivable(self, xy: np.ndarray) -> np.ndarray:
+        """bool (N,): is each point on the road (vehicle lanes + junctions, not sidewalks)?"""
+        import shapely
+
+        xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+        return shapely.contains_xy(self.drivable, xy[:, 0], xy[:, 1])
+
+    def nearest_lane(self, xy, yaw: float | None = None, max_dist: float = _GRID_CELL_M / 2
+                     ) -> tuple[str, float, float]:
+        """``(lane_id, distance, tangent_yaw)`` of the nearest vehicle lane centre line.
+
+        Among lanes that contain the point (distance <= half width), the one whose tangent is
+        closest to ``yaw`` wins (junction internal lanes overlap). ``('', inf, nan)`` when no lane
+        lies within ``max_dist`` (at most 10 m, the grid reach).
+        """
+        p = np.asarray(xy, dtype=np.float64).reshape(2)
+        cand = self._grid.candidates(p)
+        if len(cand) == 0:
+            return "", float("inf"), float("nan")
+        a, b = self._seg_a[cand], self._seg_b[cand]
+        dist, _ = _project_on_segments(p, a, b)
+        d = b - a
+        tang = np.arctan2(d[:, 1], d[:, 0])
+        owner = self._seg_owner[cand]
+        inside = dist <= self._lane_width[owner] / 2.0
+        if yaw is not None and inside.sum() > 1:
+            diff = np.abs(np.angle(np.exp(1j * (tang - yaw))))
+            score = np.where(inside, diff, np.inf)
+            k = int(np.argmin(score))
+        else:
+            k = int(np.argmin(dist))
+        if dist[k] > max_dist:
+            return "", float("inf"), float("nan")
+        return self._lane_order[owner[k]], float(dist[k]), float(tang[k])
+
+    def lane_tangent(self, lane_id: str, xy) -> float:
+        """Yaw of ``lane_id``'s centre line at the point nearest to ``xy``."""
+        seg = self._lane_segs.get(lane_id)
+        if seg is None:
+            shape = self.lanes[lane_id].shape
+            if len(shape) < 2:
+                return float("nan")
+            a, b = shape[:-1], shape[1:]
+            keep = np.hypot(*(b - a).T) > 1e-6
+            if not keep.any():
+                return float("nan")
+            a, b = a[keep], b[keep]
+            seg = (a, b, np.arctan2(b[:, 1] - a[:, 1], b[:, 0] - a[:, 0]))
+            self._lane_segs[lane_id] = seg
+        a, b, yaw = seg
+        if len(a) == 1:
+            return float(yaw[0])
+        dist, _ = _project_on_segments(np.asarray(xy, dtype=np.float64).reshape(2), a, b)
+        return float(yaw[int(np.argmin(dist))])
+
+    def light_states(self, tls_states: dict[str, str]) -> np.ndarray:
+        """int8 (M,) LIGHT_* colour of every light line from ``{tls_id: state string}``.
+
+        A tls missing from ``tls_states`` (or a link index past its string) counts as green
+        (i.e. unknown, not a hazard).
+        """
+        if not self.tls_ids:
+            return np.zeros(0, np.int8)
+        try:
+            joined = "".join([tls_states[t] for t in self.tls_ids])
+        except KeyError:
+            joined = None
+        if joined is not None and len(joined) == self._joined_len:
+            codes = np.frombuffer(joined.encode("ascii", "replace"), np.uint8)
+            return _STATE_LUT[codes[self._joined_pos]]
+        # First call (learn the string lengths) or missing / resized programs: per tls.
+        out = np.full(len(self.light_lines), LIGHT_GREEN, np.int8)
+        lengths = {}
+        for tls, (rows, links) in self._tls_rows.items():
+            s = tls_states.get(tls)
+            if not s:
+                continue
+            lengths[tls] = len(s)
+            codes = np.frombuffer(s.encode("ascii", "replace"), np.uint8)
+            ok = links < len(codes)
+            out[rows[ok]] = _STATE_LUT[codes[links[ok]]]
+        if len(lengths) == len(self.tls_ids):
+            off, pos = 0, np.zeros(len(self.light_lines), np.int64)
+            for t in self.tls_ids:
+                rows, links = self._tls_rows[t]
+                if (links >= lengths[t]).any():
+                    break
+                pos[rows] = off + links
+                off += lengths[t]
+            else:
+                self._joined_len, self._joined_pos = off, pos
+        return out
+
+
+def light_states_from_tls(index: RoadIndex, tls_states: dict[str, str]) -> np.ndarray:
+    """Module-level alias of :meth:`RoadIndex.light_states` (the world fills StopLines.state)."""
+    return index.light_states(tls_states)

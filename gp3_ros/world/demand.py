@@ -1,0 +1,440 @@
+"""Seeded background demand: vehicles and pedestrians at NoCrash-style densities.
+
+The density counts (``config/towns.yaml``, ``demand``) mean agents *present at once*. They are
+given for the reference (Town01-size) town and scaled to a town by its drivable lane length
+(vehicles) and sidewalk length (pedestrians), with per-km caps.
+
+To hold that population over a long episode the demand has two parts, both drawn by SUMO's
+``randomTrips.py --validate --seed`` and routed by duarouter:
+
+- an initial population of ``N`` trips departing in the first second at random positions on their
+  start edges, so the town is populated at t = 0 instead of filling up over minutes, and
+- a steady flow from t = 0 to ``end_s`` with one departure every ``period`` seconds. By Little's law
+  the flow keeps ``N = mean trip time / period`` agents present once the initial trips have ended.
+
+The period is first guessed from the routes' free-flow travel times and then calibrated: SUMO (the
+binary, in a subprocess, so a libsumo simulation in this process is untouched) runs the demand
+with 1 s steps, the mean number present after a warm-up is measured and the period rescaled, up to
+three times. Vehicles and persons go to separate files. Everything is cached by (net hash, density,
+seed, demand config) under ``cache_dir()/demand/``, built in a temp dir and renamed into place.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Optional
+
+from gp3_ros.core.errors import ConfigError, InputError
+from gp3_ros.core.paths import cache_dir
+from gp3_ros.world.towns import (DemandSection, Town, _sumo_env, file_lock, load_towns_config,
+                                 sumo_home, sumo_version)
+
+# Bump when the generation below changes its output for the same inputs.
+DEMAND_VERSION = 7
+_MAX_CALIBRATION_ROUNDS = 4
+_CALIBRATION_TOLERANCE = 0.12  # relative error on the present count that is accepted
+
+
+@dataclass
+class Demand:
+    """Route files for SUMO plus what they were made for."""
+
+    vehicle_routes: Path  # always a valid SUMO route file (no vehicles for 'empty')
+    person_routes: Optional[Path]  # None where there are no pedestrians
+    n_vehicles: int  # target number of vehicles present at once
+    n_pedestrians: int  # target number of pedestrians present at once
+    density: str
+    seed: int
+    end_s: float = 0.0  # last departure
+    vehicle_period_s: Optional[float] = None  # seconds between flow departures
+    pedestrian_period_s: Optional[float] = None
+    n_vehicle_trips: int = 0
+    n_person_trips: int = 0
+    measured_vehicles: Optional[float] = None  # mean present after warm-up in the calibration run
+    measured_pedestrians: Optional[float] = None
+
+    def route_files(self) -> list[Path]:
+        """The files to pass to SUMO's ``-r`` (persons last)."""
+        return [self.vehicle_routes] + ([self.person_routes] if self.person_routes else [])
+
+    def to_json(self) -> dict[str, Any]:
+        d = dataclasses.asdict(self)
+        d["vehicle_routes"] = self.vehicle_routes.name
+        d["person_routes"] = self.person_routes.name if self.person_routes else None
+        return d
+
+    @classmethod
+    def from_json(cls, d: dict[str, Any], root: Path) -> "Demand":
+        d = dict(d)
+        d["vehicle_routes"] = root / d["vehicle_routes"]
+        d["person_routes"] = root / d["person_routes"] if d["person_routes"] else None
+        return cls(**d)
+
+
+def density_names(cfg: DemandSection | None = None) -> list[str]:
+    cfg = cfg or load_towns_config().demand
+    return list(cfg.densities)
+
+
+def target_counts(town: Town, density: str, cfg: DemandSection | None = None) -> tuple[int, int]:
+    """(vehicles, pedestrians) present at once for ``town`` at ``density`` (the scaling rule)."""
+    cfg = cfg or load_towns_config().demand
+    if density not in cfg.densities:
+        raise InputError(f"unknown density {density!r} (known: {', '.join(cfg.densities)})")
+    level = cfg.densities[density]
+
+    def scaled(base: int, km: float, ref_km: float, cap_per_km: float) -> int:
+        if base <= 0 or km <= 0.0:
+            return 0
+        n = round(base * km / ref_km)
+        return int(max(1, min(n, math.floor(cap_per_km * km))))
+
+    nv = scaled(level.vehicles, town.lane_km, cfg.reference_lane_km, cfg.max_vehicles_per_lane_km)
+    npd = (scaled(level.pedestrians, town.sidewalk_km, cfg.reference_sidewalk_km,
+                  cfg.max_pedestrians_per_sidewalk_km) if town.has_pedestrians else 0)
+    return nv, npd
+
+
+# --------------------------------------------------------------------------------------------
+# randomTrips / sumo helpers
+# --------------------------------------------------------------------------------------------
+
+def _run(args: list[str], cwd: Path, what: str, timeout_s: float = 600.0) -> None:
+    try:
+        res = subprocess.run(args, cwd=cwd, env=_sumo_env(), capture_output=True, text=True,
+                             timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        raise InputError(f"{what}: ran longer than {timeout_s} s") from None
+    if res.returncode != 0:
+        lines = [l.strip() for l in (res.stderr + res.stdout).splitlines() if l.strip()]
+        err = next((l for l in lines if "rror" in l), lines[-1] if lines else "no output")
+        raise InputError(f"{what}: {err}")
+
+
+def _random_trips(net: Path, out: Path, *, seed: int, begin: float, end: float, period: float,
+                  prefix: str, persons: bool, min_distance: float, cfg: DemandSection,
+                  random_departpos: bool, what: str) -> list[ET.Element]:
+    """Routed trips (``<vehicle>``/``<person>`` elements plus ``<vType>``) from randomTrips.py."""
+    trips, routes = out / f"{prefix}.trips.xml", out / f"{prefix}.rou.xml"
+    args = [sys.executable, str(sumo_home() / "tools" / "randomTrips.py"), "-n", str(net),
+            "-o", trips.name, "-r", routes.name, "--validate", "--seed", str(seed),
+            "-b", f"{begin:.3f}", "-e", f"{end:.3f}", "-p", f"{period:.6f}",
+            "--min-distance", f"{min_distance:.1f}", "--prefix", prefix,
+            "--fringe-factor", f"{cfg.fringe_factor}"]
+    if persons:
+        args += ["--pedestrians"]
+    else:
+        args += ["--vehicle-class", cfg.vehicle_class,
+                 "--trip-attributes", 'departLane="best" departSpeed="max"']
+    if random_departpos:
+        args += ["--random-departpos"]
+    _run(args, out, what)
+    if not routes.is_file():
+        return []
+    root = ET.parse(routes).getroot()
+    elements = [el for el in root if el.tag in ("vType", "vehicle", "person")]
+    for p in (trips, routes, out / f"{prefix}.rou.alt.xml"):
+        if p.exists():
+            p.unlink()
+    return elements
+
+
+def _draw(net: Path, out: Path, *, seed: int, begin: float, end: float, period: float,
+          prefix: str, persons: bool, cfg: DemandSection, random_departpos: bool,
+          what: str) -> list[ET.Element]:
+    """Like :func:`_random_trips`, halving the minimum trip distance until trips can be drawn."""
+    dist = cfg.min_trip_m
+    while True:
+        els = _random_trips(net, out, seed=seed, begin=begin, end=end, period=period,
+                            prefix=prefix, persons=persons, min_distance=dist, cfg=cfg,
+                            random_departpos=random_departpos, what=what)
+        agents = [e for e in els if e.tag != "vType"]
+        wanted = int((end - begin) / period)
+        if len(agents) >= 0.5 * wanted or dist < 10.0:
+            return els
+        dist /= 2.0
+
+
+def _write_routes(path: Path, elements: list[ET.Element]) -> int:
+    """Write vTypes first, then agents sorted by departure (SUMO needs sorted route files)."""
+    vtypes: dict[str, ET.Element] = {}
+    agents = []
+    for el in elements:
+        if el.tag == "vType":
+            vtypes.setdefault(el.get("id", ""), el)
+        else:
+            agents.append(el)
+    agents.sort(key=lambda e: float(e.get("depart", "0")))  # stable: keeps id order on ties
+    root = ET.Element("routes")
+    root.extend(vtypes[k] for k in sorted(vtypes))
+    root.extend(agents)
+    ET.indent(root, space="    ")
+    tmp = path.with_suffix(".tmp")
+    ET.ElementTree(root).write(tmp, encoding="UTF-8", xml_declaration=True)
+    os.replace(tmp, path)
+    return len(agents)
+
+
+def _edge_times(net: Path) -> dict[str, tuple[float, float]]:
+    """edge id -> (length m, free-flow time s) for normal edges."""
+    out = {}
+    for _, el in ET.iterparse(str(net)):
+        if el.tag == "edge":
+            if el.get("function", "normal") == "normal":
+                lanes = el.findall("lane")
+                if lanes:
+                    length = float(lanes[0].get("length", "0"))
+                    speed = max(float(l.get("speed", "1")) for l in lanes)
+                    out[el.get("id", "")] = (length, length / max(speed, 0.1))
+            el.clear()
+    return out
+
+
+def _free_flow_time(elements: list[ET.Element], edges: dict[str, tuple[float, float]],
+                    walk_speed: float | None) -> float:
+    times = []
+    for el in elements:
+        route = el.find("route") if el.tag == "vehicle" else el.find("walk")
+        if route is None or not route.get("edges"):
+            continue
+        ids = route.get("edges", "").split()
+        if walk_speed is None:
+            times.append(sum(edges.get(e, (0.0, 0.0))[1] for e in ids))
+        else:
+            times.append(sum(edges.get(e, (0.0, 0.0))[0] for e in ids) / walk_speed)
+    return sum(times) / len(times) if times else 60.0
+
+
+def _start_mid_trip(elements: list[ET.Element], edges: dict[str, tuple[float, float]],
+                    seed: int) -> None:
+    """Start each initial agent at a uniformly drawn point along its route (in place).
+
+    An agent seen at a random instant of a steady flow is uniformly far into its trip; starting the
+    initial population that way makes it fade out while the flow ramps up, so the count present
+    stays near the target from t = 0 instead of overshooting during the first trip time.
+    """
+    import random
+
+    rng = random.Random(seed)
+    for el in elements:
+        route = el.find("route") if el.tag == "vehicle" else el.find("walk")
+        if route is None or not route.get("edges"):
+            continue
+        ids = route.get("edges", "").split()
+        lengths = [edges.get(e, (0.0, 0.0))[0] for e in ids]
+        total = sum(lengths)
+        if total <= 0.0:
+            continue
+        u = rng.random() * total
+        for i, length in enumerate(lengths):
+            if u < length or i == len(lengths) - 1:
+                break
+            u -= length
+        pos = min(max(u, 0.0), max(lengths[i] - 1.0, 0.0))
+        route.set("edges", " ".join(ids[i:]))
+        el.set("departPos", f"{pos:.2f}")
+        el.set("depart", "0.00")  # all present from the first step
+
+
+def _simulate(net: Path, work: Path, route_files: list[Path], seed: int,
+              end_s: float) -> tuple[list[dict[str, float]], list[dict[str, float]]]:
+    """Per-second SUMO summary rows for vehicles and persons (binary ``sumo``, 1 s steps)."""
+    summary, psummary = work / "summary.xml", work / "psummary.xml"
+    args = [str(sumo_home() / "bin" / "sumo"), "-n", str(net),
+            "-r", ",".join(str(p) for p in route_files),
+            "--begin", "0", "--end", f"{end_s:.0f}", "--step-length", "1",
+            "--seed", str(seed), "--no-step-log", "--no-warnings", "--time-to-teleport", "-1",
+            "--collision.action", "warn", "--summary-output", summary.name,
+            "--person-summary-output", psummary.name, "--duration-log.disable"]
+    _run(args, work, "demand calibration (sumo)", timeout_s=900.0)
+
+    def rows(path: Path) -> list[dict[str, float]]:
+        out = []
+        for _, el in ET.iterparse(str(path)):
+            if el.tag == "step":
+                out.append({k: float(v) for k, v in el.attrib.items()
+                            if k in ("time", "running", "waiting", "halting", "meanSpeed",
+                                     "walking")})
+            el.clear()
+        return out
+
+    result = (rows(summary), rows(psummary))
+    for p in (summary, psummary):
+        p.unlink()
+    return result
+
+
+def _mean_after(rows: list[dict[str, float]], key: str, t0: float) -> float:
+    vals = [r.get(key, 0.0) for r in rows if r["time"] >= t0]
+    return sum(vals) / len(vals) if vals else 0.0
+
+
+def _jammed(rows: list[dict[str, float]], n_target: int, t0: float) -> bool:
+    """Gridlock: at the end nearly all vehicles stand, or the insertion backlog keeps growing."""
+    tail = [r for r in rows if r["time"] >= t0]
+    if not tail:
+        return False
+    last = tail[-len(tail) // 5 or -1:]
+    halting = sum(r.get("halting", 0.0) for r in last) / max(
+        sum(r.get("running", 0.0) for r in last), 1.0)
+    backlog = tail[-1].get("waiting", 0.0) - tail[0].get("waiting", 0.0)
+    return halting > 0.8 or backlog > max(0.25 * n_target, 5.0)
+
+
+# --------------------------------------------------------------------------------------------
+# The public entry point
+# --------------------------------------------------------------------------------------------
+
+def _demand_key(town: Town, density: str, seed: int, cfg: DemandSection) -> str:
+    payload = json.dumps({"cfg": dataclasses.asdict(cfg), "v": DEMAND_VERSION,
+                          "sumo": sumo_version()}, sort_keys=True)
+    h = hashlib.sha256(payload.encode()).hexdigest()[:10]
+    return f"{town.name}-{town.net_sha256[:12]}-{density}-s{seed}-{h}"
+
+
+def _generate(town: Town, density: str, seed: int, cfg: DemandSection, out: Path) -> Demand:
+    nv, npd = target_counts(town, density, cfg)
+    net = town.net_path
+    edges = _edge_times(net) if (nv or npd) else {}
+    what = f"demand for {town.name} ({density}, seed {seed})"
+    # Each part has its own seed stream; the same (town, density, seed) always gives the same files.
+    s_veh0, s_veh, s_ped0, s_ped = ((seed * 4 + k) % (2**31 - 1) for k in range(4))
+
+    parts: dict[str, dict[str, Any]] = {}
+    if nv:
+        parts["veh"] = {"n": nv, "persons": False, "seeds": (s_veh0, s_veh), "walk": None,
+                        "guess": cfg.vehicle_delay_factor}
+    if npd:
+        parts["ped"] = {"n": npd, "persons": True, "seeds": (s_ped0, s_ped),
+                        "walk": cfg.pedestrian_speed, "guess": 1.0}
+    for key, p in parts.items():
+        # Initial population: n trips in the first second, each starting part-way along its route.
+        p["initial"] = _draw(net, out, seed=p["seeds"][0], begin=0.0, end=1.0, period=1.0 / p["n"],
+                             prefix=f"{key}0_", persons=p["persons"], cfg=cfg,
+                             random_departpos=True, what=what)
+        vtypes = [e for e in p["initial"] if e.tag == "vType"]
+        p["initial"] = vtypes + [e for e in p["initial"] if e.tag != "vType"][:p["n"]]
+        t_trip = p["guess"] * _free_flow_time(p["initial"], edges, p["walk"])
+        p["period"] = max(t_trip / p["n"], 0.05)
+        _start_mid_trip(p["initial"], edges, p["seeds"][0])
+
+    def build_flows(keys: list[str]) -> None:
+        for key in keys:
+            p = parts[key]
+            p["flow"] = _draw(net, out, seed=p["seeds"][1], begin=0.0, end=cfg.end_s,
+                              period=p["period"], prefix=f"{key}_", persons=p["persons"], cfg=cfg,
+                              random_departpos=False, what=what)
+
+    veh_path, ped_path = out / "vehicles.rou.xml", out / "persons.rou.xml"
+
+    def write_all() -> tuple[int, int]:
+        n_v = _write_routes(veh_path, parts["veh"]["initial"] + parts["veh"]["flow"]
+                            if "veh" in parts else [])
+        n_p = _write_routes(ped_path, parts["ped"]["initial"] + parts["ped"]["flow"]) \
+            if "ped" in parts else 0
+        return n_v, n_p
+
+    measured: dict[str, float] = {}
+    build_flows(list(parts))
+    if cfg.calibrate and parts:
+        # Calibrate the flow alone (no initial population) in its steady state: it ramps up over
+        # about one trip time, so skip `warmup_trip_times` trip times before averaging. Little's
+        # law rescales the period; a flow that gridlocks (SUMO never teleports here) is backed
+        # off, and the best non-jammed round is kept: a town that cannot hold the target keeps
+        # what it can, and `measured_*` says how many that is.
+        tried: dict[str, list[tuple[float, float, bool, list]]] = {k: [] for k in parts}
+        for round_ in range(_MAX_CALIBRATION_ROUNDS):
+            for p in parts.values():
+                p["warmup"] = max(cfg.calibration_warmup_s,
+                                  cfg.warmup_trip_times * p["period"] * p["n"])
+            end = min(max(p["warmup"] for p in parts.values()) + cfg.calibration_window_s,
+                      cfg.end_s)
+            flow_files = []
+            for k, p in parts.items():
+                flow_files.append(out / f"calib_{k}.rou.xml")
+                _write_routes(flow_files[-1], p["flow"])
+            rows_v, rows_p = _simulate(net, out, flow_files, seed, end)
+            for f in flow_files:
+                f.unlink()
+            redo = []
+            for k, p in parts.items():
+                rows = rows_v if k == "veh" else rows_p
+                m = _mean_after(rows, "running" if k == "veh" else "walking", p["warmup"])
+                jam = k == "veh" and _jammed(rows, p["n"], p["warmup"])
+                tried[k].append((p["period"], m, jam, p["flow"]))
+                ratio = m / p["n"]
+                if not jam and abs(ratio - 1.0) <= _CALIBRATION_TOLERANCE:
+                    continue
+                jammed_periods = [t[0] for t in tried[k] if t[2]]
+                if jam:
+                    new = p["period"] * 1.6
+                else:  # Little's law: present = trip time / period, trip time roughly fixed
+                    new = p["period"] * min(max(ratio, 0.2), 5.0)
+                if jammed_periods:
+                    new = max(new, 1.15 * max(jammed_periods))
+                p["period"] = max(new, 0.05)
+                redo.append(k)
+            if not redo or round_ == _MAX_CALIBRATION_ROUNDS - 1:
+                break
+            build_flows(redo)
+        for k, p in parts.items():  # keep the best round that flowed
+            ok = [t for t in tried[k] if not t[2]] or tried[k]
+            best = min(ok, key=lambda t: (abs(t[1] / p["n"] - 1.0), t[0]))
+            p["period"], measured[k], _, p["flow"] = best
+    n_vt, n_pt = write_all()
+    return Demand(
+        vehicle_routes=veh_path, person_routes=ped_path if "ped" in parts else None,
+        n_vehicles=nv, n_pedestrians=npd, density=density, seed=seed, end_s=cfg.end_s,
+        vehicle_period_s=round(parts["veh"]["period"], 4) if "veh" in parts else None,
+        pedestrian_period_s=round(parts["ped"]["period"], 4) if "ped" in parts else None,
+        n_vehicle_trips=n_vt, n_person_trips=n_pt,
+        measured_vehicles=round(measured["veh"], 2) if "veh" in measured and "veh" in parts
+        else None,
+        measured_pedestrians=round(measured["ped"], 2) if "ped" in measured and "ped" in parts
+        else None)
+
+
+def make_demand(town: Town, density: str, seed: int, config: DemandSection | None = None) -> Demand:
+    """Route files holding about the density's agents present at once for the episode horizon.
+
+    Cached by (town net hash, density, seed, demand config); unknown density -> ``InputError``.
+    """
+    cfg = config or load_towns_config().demand
+    if density not in cfg.densities:
+        raise InputError(f"unknown density {density!r} (known: {', '.join(cfg.densities)})")
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise InputError(f"seed = {seed!r} must be a non-negative integer")
+    if not town.net_sha256:
+        raise InputError(f"town {town.name}: no net hash (use get_town or town_from_net)")
+    root = cache_dir() / "demand"
+    root.mkdir(parents=True, exist_ok=True)
+    final = root / _demand_key(town, density, seed, cfg)
+    meta = final / "demand.json"
+    if not meta.is_file():
+        with file_lock(root / f".{final.name}.lock"):
+            if not meta.is_file():
+                tmp = Path(tempfile.mkdtemp(prefix=f".{final.name}-", dir=root))
+                try:
+                    demand = _generate(town, density, seed, cfg, tmp)
+                    (tmp / "demand.json").write_text(
+                        json.dumps(demand.to_json(), indent=1, sort_keys=True) + "\n")
+                    if final.exists():
+                        shutil.rmtree(final)
+                    os.replace(tmp, final)
+                except ConfigError:
+                    raise
+                finally:
+                    if tmp.exists():
+                        shutil.rmtree(tmp, ignore_errors=True)
+    return Demand.from_json(json.loads(meta.read_text()), final)

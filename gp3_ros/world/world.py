@@ -1,0 +1,569 @@
+"""DrivingWorld: SUMO background traffic + our ego + the rules, one 0.1 s step at a time.
+
+The loop of one step (``ego_driver="policy"``)::
+
+    action -> bicycle model (ego_dynamics) -> vehicle.moveToXY(front bumper, keepRoute=2)
+           -> simulationStep -> context-subscription read of agents near the ego
+           -> route projection -> assigned speed -> infraction monitor -> reward
+           -> route bookkeeping (arrival: next route from here; the episode goes on)
+
+With ``ego_driver="sumo"`` (the autopilot) SUMO's own driver moves the ego along the mission route
+and the world recovers the action that our bicycle model would have needed
+(:meth:`BicycleModel.invert`); everything after the move is identical, so the same infractions,
+reward and metrics apply to both.
+
+The planned route is kept here (``self.route``); SUMO's idea of the ego's route is only refreshed
+(``setRoute``) when the ego enters a planned edge, because ``moveToXY(keepRoute=2)`` replaces it
+whenever the ego lands on another edge.
+
+Determinism: one episode seed fixes SUMO's ``--seed``, the demand variant (``seed %
+demand_variants``) and the route RNG; the same seed gives a bit-identical trajectory.
+
+libsumo holds one simulation per process: several DrivingWorld objects in one process share it, and
+only the one reset last may step (checked). Use the vector env for parallel worlds.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from gp3_ros.core.config import load_config, param, section
+from gp3_ros.core.errors import ConfigError, InputError
+from gp3_ros.core.state import LIGHT_RED, EgoState, StopLines, WorldState
+from gp3_ros.world.ego_dynamics import BicycleModel, EgoConfig, EgoControls, split_action
+from gp3_ros.world.sumo_session import (EGO_ID, EGO_TYPE, get_session, sumo_angle_to_yaw,
+                                        sumo_args, yaw_to_sumo_angle)
+
+EGO_DRIVERS = ("policy", "sumo")
+
+
+@dataclass
+class WorldConfig:
+    step_length: float = param(0.1, "simulation step (s); the paper runs at 10 Hz", 0.01, 1.0)
+    warmup_s: float = param(20.0, "background traffic runs this long before the ego appears (s)",
+                            0.0, 600.0)
+    max_episode_steps: int = param(5000, "truncate the episode after this many steps", 1, 10**7)
+    arrival_margin_m: float = param(5.0, "a route is complete when at most this much is left (m)",
+                                    0.0, 50.0)
+    read_radius_m: float = param(60.0, "radius of the per-step read of agents around the ego (m)",
+                                 5.0, 500.0)
+    sensor_range_m: float = param(50.0, "trajectory-log range around the ego (m)", 1.0, 500.0)
+    log_stride: int = param(4, "trajectory-log sample every N steps (0.4 s)", 1, 100)
+    demand_variants: int = param(4, "distinct background-demand seeds cycled by episode seed",
+                                 1, 1000)
+    spawn_clearance_m: float = param(12.0, "free radius around the ego's spawn point (m)", 0.0,
+                                     100.0)
+    spawn_offset_m: float = param(6.0, "ego centre this far along the route from its start (m)",
+                                  2.5, 100.0)
+    spawn_attempts: int = param(30, "routes tried per reset before giving up", 1, 1000)
+    match_threshold_m: float = param(10.0, "moveToXY matchThreshold: max ego distance to a lane "
+                                           "SUMO maps it on (m)", 1.0, 1000.0)
+    lateral_resolution: float = param(0.8, "sublane resolution when SUMO drives the ego (m)",
+                                      0.1, 5.0)
+    autopilot_speed_factor: float = param(1.0, "SUMO autopilot speedFactor (x speed limit)",
+                                          0.1, 2.0)
+    extend_lookahead_m: float = param(60.0, "plan the next route when this much is left (m)",
+                                      5.0, 1000.0)
+    ego: EgoConfig = section(EgoConfig, "the ego's kinematic bicycle model")
+
+    def validate(self) -> None:
+        if self.sensor_range_m > self.read_radius_m:
+            raise ConfigError(f"sensor_range_m = {self.sensor_range_m} exceeds read_radius_m = "
+                              f"{self.read_radius_m} (agents beyond the read radius are unseen)")
+
+
+def load_world_config(path: str | Path | None = None) -> WorldConfig:
+    return load_config(WorldConfig, path, "world.yaml")
+
+
+@dataclass
+class StepResult:
+    state: WorldState
+    reward: float
+    terms: dict[str, float]
+    infractions: list
+    terminated: bool
+    truncated: bool
+    info: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class RouteLog:
+    """Raw per-route bookkeeping; turned into a metrics RouteRecord by :meth:`to_record`."""
+
+    index: int  # route number within the episode
+    episode_seed: int
+    length_m: float
+    start_time: float
+    s_max: float = 0.0
+    completed: bool = False
+    end_time: float = 0.0
+    steps: int = 0
+    distance_m: float = 0.0
+    infractions: list = field(default_factory=list)
+    counters: dict = field(default_factory=dict)  # InfractionMonitor.counters at the route end
+    ended_by: str = ""  # "arrived" | infraction kind | "timeout"
+
+    @property
+    def completion(self) -> float:
+        if self.completed:
+            return 1.0
+        return float(np.clip(self.s_max / max(self.length_m, 1e-9), 0.0, 1.0))
+
+    def to_record(self, town: str = ""):
+        """The metrics module's :class:`gp3_ros.metrics.driving.RouteRecord` of this route."""
+        from gp3_ros.metrics.driving import RouteRecord
+
+        c = self.counters
+        return RouteRecord(route_length_m=self.length_m, distance_driven_m=self.distance_m,
+                           completion=self.completion, infractions=list(self.infractions),
+                           lights_met=int(c.get("lights_met", 0)),
+                           lights_passed=int(c.get("lights_passed", 0)),
+                           vehicle_halts=int(c.get("vehicle_halts", 0)),
+                           duration_s=self.end_time - self.start_time, completed=self.completed,
+                           end_reason=self.ended_by, town=town, seed=self.episode_seed)
+
+
+class DrivingWorld:
+    """See the module docstring. ``town``: a Town (gp3_ros.world.towns) or a town name."""
+
+    def __init__(self, config: WorldConfig | None = None, town: Any = None,
+                 density: str = "regular", seed: int = 0, ego_driver: str = "policy",
+                 rules_config: Any = None) -> None:
+        if ego_driver not in EGO_DRIVERS:
+            raise ConfigError(f"ego_driver = {ego_driver!r} must be one of {list(EGO_DRIVERS)}")
+        from gp3_ros.rules.road_index import RoadIndex
+        from gp3_ros.world import towns
+
+        self.cfg = config or load_world_config()
+        if town is None or isinstance(town, str):
+            town = towns.resolve_town(town, None)
+        self.town = town
+        self.density = density
+        self.ego_driver = ego_driver
+        self._init_driver = ego_driver
+        self.base_seed = int(seed)
+        self.index = RoadIndex.from_net(town.net_path)
+        self.rules = _Rules(self.index, rules_config)
+        self.model = BicycleModel(self.cfg.ego, self.cfg.step_length)
+        self.session = get_session()  # test hook: direct libsumo access via world.session.ts
+        self.episode = -1
+        self.episode_seed = self.base_seed
+        self.route = None
+        self.route_logs: list[RouteLog] = []  # finished routes of the current episode
+        self._state: WorldState | None = None
+        self._stop_signs = StopLines(self.index.stop_sign_lines.copy(),
+                                     np.full(len(self.index.stop_sign_lines), LIGHT_RED, np.int8))
+        self.ego_id = -1
+        self._closed = False
+        self._exit_cache: dict[str, bool] = {}
+
+    # ------------------------------------------------------------------ public API
+    @property
+    def state(self) -> WorldState:
+        if self._state is None:
+            raise RuntimeError("DrivingWorld.state before reset()")
+        return self._state
+
+    @property
+    def routes_completed(self) -> int:
+        return sum(1 for r in self.route_logs if r.completed)
+
+    def reset(self, seed: int | None = None) -> WorldState:
+        """Start a new episode: fresh demand and SUMO run, warm-up, a mission route, the ego."""
+        from gp3_ros.world.demand import make_demand
+
+        self.episode += 1
+        self.ego_driver = self._init_driver  # a hand-over lasts until the episode ends
+        self.episode_seed = int(seed) if seed is not None else self.base_seed + self.episode
+        s = self.episode_seed
+        cfg = self.cfg
+        self.rng = np.random.default_rng(s)
+        demand = make_demand(self.town, self.density, s % cfg.demand_variants)
+        routes = [demand.vehicle_routes, demand.person_routes]
+        args = sumo_args(self.town.net_path, [r for r in routes if r], s, cfg.step_length,
+                         cfg.lateral_resolution if self.ego_driver == "sumo" else None)
+        ses = self.session
+        ses.start(args)
+        ses.owner = self
+        ts = ses.ts
+        for _ in range(int(round(cfg.warmup_s / cfg.step_length))):
+            ses.step()
+        self._define_ego_type()
+        self._spawn()
+        self.ego_id = ses.ids.lookup(EGO_ID)
+        ses.subscribe_context(EGO_ID, cfg.read_radius_m)
+        self.steps = 0
+        self.route_logs = []
+        self._route_no = 0
+        self._next_edges: list[str] | None = None
+        self._ahead = None
+        self._prev_steer = 0.0
+        self._last_road = ts.vehicle.getRoadID(EGO_ID)
+        self._new_route_log()
+        self.rules.reset(self.route)
+        state, _ = self._observe(EgoControls(0.0, 0.0, 0.0))
+        self._proj = self.route.project(state.ego.xy)
+        self._state = state
+        return state
+
+    def step(self, action) -> StepResult:
+        """Advance 0.1 s. ``action`` = [acc, steer] (ignored, except for logging, in sumo mode)."""
+        ses = self.session
+        if getattr(ses, "owner", None) is not self:
+            raise RuntimeError("this process's SUMO was reset by another DrivingWorld; reset() "
+                               "this one again (libsumo runs one simulation per process)")
+        if self._state is None:
+            raise RuntimeError("DrivingWorld.step before reset()")
+        ts = ses.ts
+        cfg = self.cfg
+        prev = self._state.ego
+        if self.ego_driver == "policy":
+            u = self.model.step(action)
+            fx, fy = self.model.front_bumper
+            try:
+                ts.vehicle.moveToXY(EGO_ID, "", -1, fx, fy, yaw_to_sumo_angle(self.model.yaw),
+                                    keepRoute=2, matchThreshold=cfg.match_threshold_m)
+            except ts.TraCIException:
+                pass  # off the map: SUMO keeps its last position; our geometry flags layout
+            ses.step()
+            self._ensure_ego()
+            applied = np.array([u.throttle - u.brake, u.steer])
+        else:
+            ses.step()
+            self._ensure_ego()
+            applied = self._follow_sumo_ego(prev)
+            u = self.model.controls
+        state, lane = self._observe(u)
+        ego = state.ego
+        self.steps += 1
+
+        # Route bookkeeping and rules.
+        route = self.route
+        proj = route.project(ego.xy, self._proj.index)
+        self._proj = proj
+        if self._ahead is not None:  # hazards past the route end lie on the next route
+            self._ahead_proj = self._ahead.project(ego.xy, self._ahead_proj.index)
+            v_assigned = self.rules.assigned_speed(state, self._ahead, self._ahead_proj)
+        else:
+            v_assigned = self.rules.assigned_speed(state, route, proj)
+        infractions = self.rules.infractions(state, lane, self._tls, proj, v_assigned)
+        reward, terms = self.rules.reward(ego, proj, v_assigned, u.steer, self._prev_steer,
+                                          infractions)
+        self._prev_steer = u.steer
+        log = self._log
+        log.steps += 1
+        log.distance_m += float(math.hypot(ego.x - prev.x, ego.y - prev.y))
+        log.s_max = max(log.s_max, proj.s)
+        log.end_time = state.time
+        log.infractions.extend(infractions)
+        log.counters = dict(self.rules.monitor.counters)
+
+        terminated = bool(infractions)
+        truncated = (not terminated) and self.steps >= cfg.max_episode_steps
+        remaining = route.length - proj.s
+        if not terminated and remaining <= cfg.extend_lookahead_m and self._next_edges is None:
+            self._plan_next()
+        new_route = False
+        if not terminated and remaining <= cfg.arrival_margin_m:
+            log.completed = True
+            log.ended_by = "arrived"
+            self.route_logs.append(log)
+            self._start_next_route(ego, lane)
+            new_route = True
+        elif terminated or truncated:
+            log.ended_by = infractions[0].kind if terminated else "timeout"
+            self.route_logs.append(log)
+        self._refresh_sumo_route(ts)
+        state.route_xy = self.route.xy
+        self._state = state
+        info = {"routes_completed": self.routes_completed, "route_index": self._route_no,
+                "route_progress": self.route.progress(self._proj.s), "new_route": new_route,
+                "v_assigned": v_assigned, "action": applied, "lane": lane,
+                "episode_step": self.steps, "episode_seed": self.episode_seed,
+                "lateral": proj.lateral, "route_s": proj.s}
+        if terminated or truncated:
+            info["route_logs"] = list(self.route_logs)
+        return StepResult(state, float(reward), terms, infractions, terminated, truncated, info)
+
+    def set_ego_driver(self, driver: str) -> None:
+        """Hand the ego to SUMO ("sumo": speed mode 31, normal lane changing) or take it back
+        ("policy": speed mode 0, our bicycle model continues from the current pose and speed)."""
+        if driver not in EGO_DRIVERS:
+            raise ConfigError(f"ego_driver = {driver!r} must be one of {list(EGO_DRIVERS)}")
+        if driver == self.ego_driver:
+            return
+        ts = self.session.ts
+        x, y, yaw = self._sumo_ego_pose()
+        v = float(ts.vehicle.getSpeed(EGO_ID))
+        if driver == "sumo":
+            self._last_road = ""
+            self._refresh_sumo_route(ts)
+            ts.vehicle.setSpeedMode(EGO_ID, 31)
+            ts.vehicle.setLaneChangeMode(EGO_ID, 1621)  # SUMO's default
+            ts.vehicle.setSpeedFactor(EGO_ID, self.cfg.autopilot_speed_factor)
+        else:
+            ts.vehicle.setSpeedMode(EGO_ID, 0)
+            ts.vehicle.setLaneChangeMode(EGO_ID, 0)
+            ts.vehicle.setSpeedFactor(EGO_ID, 5.0)
+            self.model.reset(x, y, yaw, v)
+        self.ego_driver = driver
+
+    def close(self) -> None:
+        """Release the process's SUMO (the next reset starts it again)."""
+        if not self._closed and getattr(self.session, "owner", None) is self:
+            self.session.close()
+            self.session.owner = None
+        self._closed = True
+
+    # ------------------------------------------------------------------ ego placement
+    def _define_ego_type(self) -> None:
+        ts, e = self.session.ts, self.cfg.ego
+        ts.vehicletype.copy("DEFAULT_VEHTYPE", EGO_TYPE)
+        ts.vehicletype.setLength(EGO_TYPE, e.length)
+        ts.vehicletype.setWidth(EGO_TYPE, e.width)
+        ts.vehicletype.setMaxSpeed(EGO_TYPE, e.max_speed)
+        ts.vehicletype.setColor(EGO_TYPE, (255, 0, 0, 255))
+        if self.ego_driver == "sumo":
+            ts.vehicletype.setImperfection(EGO_TYPE, 0.0)  # smooth and deterministic
+            ts.vehicletype.setAccel(EGO_TYPE, min(2.6, e.max_accel))
+            ts.vehicletype.setDecel(EGO_TYPE, min(4.5, e.max_decel))
+
+    def _spawn(self) -> None:
+        """Pick a route whose start is free of traffic and insert the ego there."""
+        ses, ts, cfg = self.session, self.session.ts, self.cfg
+        err = "no attempt"
+        for attempt in range(cfg.spawn_attempts):
+            route = self._plan()
+            s0 = min(cfg.spawn_offset_m, 0.5 * route.length)
+            p = route.point_at(s0)
+            if not self._clear(p, cfg.spawn_clearance_m):
+                err = "spawn points occupied"
+                continue
+            lane0 = str(route.lane_ids[0])
+            li = self.index.lanes[lane0]
+            rid = f"gp3_route_{self.episode}_{attempt}"
+            ts.route.add(rid, route.edges)
+            front_pos = min(li.length - 0.1, s0 + 0.5 * cfg.ego.length)
+            ts.vehicle.add(EGO_ID, rid, typeID=EGO_TYPE, departLane=str(li.index),
+                           departPos=f"{front_pos:.3f}", departSpeed="0")
+            ses.step()
+            if EGO_ID not in ts.vehicle.getIDList():
+                ts.vehicle.remove(EGO_ID)
+                ses.step()
+                err = "insertion blocked"
+                continue
+            self.route = route
+            yaw = route.heading_at(s0)
+            if self.ego_driver == "policy":
+                ts.vehicle.setSpeedMode(EGO_ID, 0)
+                ts.vehicle.setLaneChangeMode(EGO_ID, 0)
+                ts.vehicle.setSpeedFactor(EGO_ID, 5.0)
+                self.model.reset(float(p[0]), float(p[1]), yaw, 0.0)
+                fx, fy = self.model.front_bumper
+                ts.vehicle.moveToXY(EGO_ID, "", -1, fx, fy, yaw_to_sumo_angle(yaw), keepRoute=2,
+                                    matchThreshold=cfg.match_threshold_m)
+            else:
+                ts.vehicle.setSpeedFactor(EGO_ID, cfg.autopilot_speed_factor)
+                x, y, yaw = self._sumo_ego_pose()
+                self.model.reset(x, y, yaw, 0.0)
+            return
+        raise InputError(f"{self.town.name}: could not spawn the ego in {cfg.spawn_attempts} "
+                         f"attempts ({err})")
+
+    def _clear(self, p: np.ndarray, radius: float) -> bool:
+        if radius <= 0:
+            return True
+        ts = self.session.ts
+        ids = ts.vehicle.getIDList()
+        if not ids:
+            return True
+        xy = np.array([ts.vehicle.getPosition(v) for v in ids])
+        return bool(np.min(np.hypot(*(xy - p).T)) > radius)
+
+    def _sumo_ego_pose(self) -> tuple[float, float, float]:
+        ts = self.session.ts
+        fx, fy = ts.vehicle.getPosition(EGO_ID)
+        yaw = float(sumo_angle_to_yaw(ts.vehicle.getAngle(EGO_ID)))
+        h = 0.5 * self.cfg.ego.length
+        return fx - h * math.cos(yaw), fy - h * math.sin(yaw), yaw
+
+    def _ensure_ego(self) -> None:
+        """Re-insert the ego if SUMO removed it (arrival at the end of its SUMO route)."""
+        ts = self.session.ts
+        if EGO_ID in ts.simulation.getArrivedIDList():
+            raise RuntimeError("SUMO removed the ego (it reached the end of its SUMO route); "
+                               "the route extension failed")
+
+    def _follow_sumo_ego(self, prev: EgoState) -> np.ndarray:
+        """Read SUMO's ego move and recover the action our model would have needed."""
+        ts = self.session.ts
+        x, y, yaw = self._sumo_ego_pose()
+        v1 = float(ts.vehicle.getSpeed(EGO_ID))
+        dyaw = math.atan2(math.sin(yaw - prev.yaw), math.cos(yaw - prev.yaw))
+        a = self.model.invert(prev.speed, v1, dyaw)
+        m = self.model
+        m.reset(x, y, yaw, v1)
+        m.yaw_rate = dyaw / self.cfg.step_length
+        m.controls = split_action(a)
+        return a
+
+    # ------------------------------------------------------------------ state
+    def _observe(self, u: EgoControls) -> tuple[WorldState, str]:
+        ses, ts, m, e = self.session, self.session.ts, self.model, self.cfg.ego
+        vx, vy = m.body_velocity()
+        cx, cy = m.center
+        ego = EgoState(cx, cy, m.yaw, m.v, vx, vy, u.steer, u.throttle, u.brake, e.length,
+                       e.width)
+        veh, per = ses.nearby()
+        lane = ts.vehicle.getLaneID(EGO_ID)
+        self._tls = ses.tls_states()
+        lights = StopLines(self.index.light_lines, self.index.light_states(self._tls))
+        state = WorldState(time=ses.time, town=self.town.name, ego=ego, vehicles=veh.agents,
+                           pedestrians=per.agents, lights=lights, stop_signs=self._stop_signs,
+                           route_xy=self.route.xy)
+        return state, lane
+
+    # ------------------------------------------------------------------ routes
+    def _new_route_log(self) -> None:
+        self._log = RouteLog(index=self._route_no, episode_seed=self.episode_seed,
+                             length_m=float(self.route.length), start_time=self.session.time,
+                             end_time=self.session.time)
+
+    def _has_exit(self, edge_id: str) -> bool:
+        """Does a vehicle leave ``edge_id`` other than by a U-turn? (else no next route)"""
+        hit = self._exit_cache.get(edge_id)
+        if hit is None:
+            edge = self.index.net.getEdge(edge_id)
+            hit = any(c.getDirection() not in ("t", "T") and c.getToLane().allows("passenger")
+                      for ln in edge.getLanes() if ln.allows("passenger")
+                      for c in ln.getOutgoing())
+            self._exit_cache[edge_id] = hit
+        return hit
+
+    def _plan(self, start_edge: str | None = None):
+        """A mission route (rules.plan_route) that does not end in a dead end, so the next route
+        can follow it without a U-turn; a dead-end destination is redrawn (bounded)."""
+        from gp3_ros.rules.route import plan_route
+
+        route = None
+        for _ in range(20):
+            try:
+                route = plan_route(self.index, self.rng, self.rules.min_route_length_m,
+                                   start_edge=start_edge)
+            except InputError:
+                # e.g. nothing long enough from here: accept any length, U-turns as last resort
+                try:
+                    route = plan_route(self.index, self.rng, 0.0, start_edge=start_edge)
+                except InputError:
+                    route = plan_route(self.index, self.rng, 0.0, start_edge=start_edge,
+                                       allow_turnaround=True)
+            if self._has_exit(route.edges[-1]):
+                return route
+        return route
+
+    def _plan_next(self) -> None:
+        nxt = self._plan(start_edge=self.route.edges[-1])
+        self._next_edges = list(nxt.edges)
+        # The current route continued by the next one: v_assigned looks through the route end
+        # (a red light right behind it must slow the ego down before it arrives).
+        from gp3_ros.rules.route import build_route
+
+        r = self.route
+        try:
+            self._ahead = build_route(self.index, r.edges + self._next_edges[1:],
+                                      start_xy=r.xy[0], start_lane=str(r.lane_ids[0]))
+            self._ahead_proj = self._ahead.project(self._state.ego.xy)
+        except InputError:
+            self._ahead = None
+        ts = self.session.ts
+        cur = list(ts.vehicle.getRoute(EGO_ID))
+        ri = max(0, ts.vehicle.getRouteIndex(EGO_ID))
+        tail = cur[ri:]
+        if tail and tail[-1] == self._next_edges[0]:
+            try:
+                ts.vehicle.setRoute(EGO_ID, tail + self._next_edges[1:])
+            except ts.TraCIException:
+                pass  # the policy ego is off its SUMO route; _refresh_sumo_route re-sets it
+
+    def _start_next_route(self, ego: EgoState, lane: str) -> None:
+        from gp3_ros.rules.route import build_route, plan_route
+
+        if self._next_edges is None:
+            self._plan_next()
+        edges = self._next_edges
+        start_lane = lane if self.index.lanes.get(lane) is not None and \
+            self.index.lanes[lane].edge == edges[0] else None
+        try:
+            route = build_route(self.index, edges, start_xy=ego.xy, start_lane=start_lane)
+        except InputError:
+            route = plan_route(self.index, self.rng, self.rules.min_route_length_m,
+                               start_xy=ego.xy, start_yaw=ego.yaw)
+        self.route = route
+        self._next_edges = None
+        self._ahead = None
+        self._route_no += 1
+        self._proj = route.project(ego.xy)
+        self._new_route_log()
+        self.rules.reset(route)
+        self._last_road = ""
+
+    def _refresh_sumo_route(self, ts) -> None:
+        """When the ego enters a planned edge, make SUMO's route the rest of the plan."""
+        road = ts.vehicle.getRoadID(EGO_ID)
+        if road == self._last_road:
+            return
+        self._last_road = road
+        if not road or road.startswith(":"):
+            return
+        edges = self.route.edges
+        try:
+            j = edges.index(road)
+        except ValueError:
+            return
+        plan = edges[j:] + (self._next_edges[1:] if self._next_edges else [])
+        cur = ts.vehicle.getRoute(EGO_ID)
+        ri = ts.vehicle.getRouteIndex(EGO_ID)
+        if tuple(cur[ri:]) != tuple(plan):
+            try:
+                ts.vehicle.setRoute(EGO_ID, plan)
+            except ts.TraCIException:
+                pass
+
+
+class _Rules:
+    """Thin adapter over gp3_ros.rules, called exactly as its package docstring prescribes."""
+
+    def __init__(self, index, rules_config) -> None:
+        from gp3_ros import rules
+
+        self.index = index
+        self.mod = rules
+        self.cfg = rules_config if rules_config is not None else rules.load_rules_config()
+        self.monitor = rules.InfractionMonitor(index, self.cfg)
+        self.v_max = float(self.cfg.assigned_speed.v_max_mps)
+        self.min_route_length_m = float(self.cfg.route.min_length_m)
+
+    def reset(self, route) -> None:
+        self.monitor.reset(route)
+
+    def assigned_speed(self, state: WorldState, route, proj) -> float:
+        return float(self.mod.assigned_speed(
+            self.index, route, proj, state.ego, state.vehicles, state.pedestrians,
+            state.lights.state, self.cfg,
+            distance_since_stop=getattr(self.monitor, "distance_since_stop", float("inf"))))
+
+    def infractions(self, state: WorldState, lane: str, tls: dict, proj, v_assigned: float
+                    ) -> list:
+        si = self.mod.StepInput(state.time, state.ego, lane, state.vehicles, state.pedestrians,
+                                tls, proj, v_assigned)
+        return list(self.monitor.step(si))
+
+    def reward(self, ego, proj, v_assigned, steer, prev_steer, infractions):
+        return self.mod.compute_reward(self.cfg, ego, proj, v_assigned, self.v_max, steer,
+                                       prev_steer, infractions)

@@ -1,0 +1,338 @@
+"""Infraction detection: SAT unit tests and scripted ego drives on generated networks."""
+
+import dataclasses
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gp3_ros.core.state import AgentArray, EgoState
+from gp3_ros.rules import load_rules_config
+from gp3_ros.rules.infractions import InfractionMonitor, StepInput, boxes_overlap
+from gp3_ros.rules.road_index import RoadIndex
+from gp3_ros.rules.route import RouteProjection, plan_route
+
+CFG = load_rules_config()
+
+
+def netgenerate(path: Path, *args: str) -> Path:
+    import sumo
+
+    exe = Path(sumo.SUMO_HOME) / "bin" / "netgenerate"
+    subprocess.run([str(exe), *args, "-o", str(path)], check=True, capture_output=True)
+    return path
+
+
+@pytest.fixture(scope="module")
+def grid(tmp_path_factory):
+    d = tmp_path_factory.mktemp("nets")
+    return RoadIndex.from_net(netgenerate(
+        d / "grid.net.xml", "--grid", "--grid.number", "3", "--grid.length", "100",
+        "--tls.guess", "true", "--tls.guess.threshold", "40", "--sidewalks.guess",
+        "--crossings.guess", "--walkingareas"))
+
+
+@pytest.fixture(scope="module")
+def allway(tmp_path_factory):
+    d = tmp_path_factory.mktemp("nets")
+    return RoadIndex.from_net(netgenerate(
+        d / "allway.net.xml", "--grid", "--grid.number", "3", "--grid.length", "100",
+        "--default-junction-type", "allway_stop", "--sidewalks.guess"))
+
+
+def agents(xy, yaw, length, width) -> AgentArray:
+    xy = np.asarray(xy, float).reshape(-1, 2)
+    n = len(xy)
+    f = lambda v: np.broadcast_to(np.asarray(v, float), (n,)).copy()
+    return AgentArray(np.arange(n, dtype=np.int64) + 10, xy, f(yaw), np.zeros(n), f(length),
+                      f(width))
+
+
+def ego_at(x, y, yaw, v=0.0, length=4.5, width=1.9) -> EgoState:
+    return EgoState(x, y, yaw, v, v, 0.0, 0.0, 0.0, 0.0, length, width)
+
+
+def route_with(index, kind, min_len=200.0):
+    for seed in range(50):
+        r = plan_route(index, np.random.default_rng(seed), min_len)
+        if getattr(r, kind):
+            return r
+    raise AssertionError(f"no route with {kind}")
+
+
+class Driver:
+    """Scripted ego along a route: pose from arc length, lateral offset and yaw offset."""
+
+    def __init__(self, index, route, cfg=CFG):
+        self.index, self.route = index, route
+        self.mon = InfractionMonitor(index, cfg)
+        self.mon.reset(route)
+        self.t, self.hint, self.found = 0.0, None, []
+
+    def step(self, s, v, lateral=0.0, yaw_off=0.0, tls="G", vehicles=None, pedestrians=None,
+             v_assigned=8.0, ego_lane=None):
+        r = self.route
+        p = r.point_at(s)
+        h = r.heading_at(s)
+        p = p + lateral * np.array([-np.sin(h), np.cos(h)])
+        ego = ego_at(p[0], p[1], h + yaw_off, v)
+        proj = r.project(p, self.hint)
+        self.hint = proj.index
+        if ego_lane is None:  # SUMO reports the lane under the front bumper
+            ego_lane = r.lane_ids[r.index_at(s + ego.length / 2) + 1]
+        states = {t: tls * 64 for t in self.index.tls_ids}
+        inp = StepInput(self.t, ego, ego_lane, vehicles or AgentArray.empty(),
+                        pedestrians or AgentArray.empty(), states, proj, v_assigned)
+        out = self.mon.step(inp)
+        self.found += out
+        self.t += 0.1
+        return out
+
+    def kinds(self):
+        return [i.kind for i in self.found]
+
+
+# ------------------------------------------------------------------------------------ SAT
+
+def test_sat_overlap_touch_separate_rotated():
+    L, W = 4.0, 2.0
+    c = np.zeros(2)
+    # Axis aligned: overlapping, exactly touching, separated by 1 cm.
+    hit = boxes_overlap(c, 0.0, L, W, [[3.0, 0.0], [4.0, 0.0], [4.01, 0.0], [0.0, 2.0],
+                                       [0.0, 2.01]], np.zeros(5), np.full(5, L), np.full(5, W))
+    assert hit.tolist() == [True, True, False, True, False]
+    # A 45-degree box whose bounding box overlaps the ego but the boxes do not.
+    d = 2.0 + np.sqrt(2) * 0.5 + 0.05  # corner of a 1x1 diamond just beyond the ego's front
+    assert not boxes_overlap(c, 0.0, L, W, [[d, 0.0]], [np.pi / 4], [1.0], [1.0])[0]
+    assert boxes_overlap(c, 0.0, L, W, [[d - 0.1, 0.0]], [np.pi / 4], [1.0], [1.0])[0]
+    # Rotated ego: a box beside the rotated ego's side.
+    yaw = np.pi / 2  # ego points north: it is 2 m wide in x
+    assert boxes_overlap(c, yaw, L, W, [[1.9, 0.0]], [yaw], [L], [W])[0]
+    assert not boxes_overlap(c, yaw, L, W, [[2.1, 0.0]], [yaw], [L], [W])[0]
+    assert boxes_overlap(c, yaw, L, W, [[0.0, 3.9]], [yaw], [L], [W])[0]
+    # Crossing at right angles (T-bone).
+    assert boxes_overlap(c, 0.0, L, W, [[0.0, 2.9]], [np.pi / 2], [L], [W])[0]
+    assert not boxes_overlap(c, 0.0, L, W, [[0.0, 3.1]], [np.pi / 2], [L], [W])[0]
+    assert boxes_overlap(c, 0.0, L, W, np.zeros((0, 2)), [], [], []).shape == (0,)
+
+
+def test_collisions_with_vehicles_and_pedestrians(grid):
+    mon = InfractionMonitor(grid, CFG)
+    mon.reset(None)
+    lane = grid.lanes["A0A1_1"]
+    p = lane.shape.mean(axis=0)
+    ego = ego_at(p[0], p[1], np.pi / 2, 5.0)
+    proj = RouteProjection(0.0, 0.0, np.pi / 2, 0, 0.0)
+
+    def step(t, veh, ped):
+        return mon.step(StepInput(t, ego, "A0A1_1", veh, ped, {}, proj, 5.0))
+
+    assert step(0.0, AgentArray.empty(), AgentArray.empty()) == []
+    far = agents([p + [0, 30], p + [50, 0]], np.pi / 2, 4.5, 1.9)
+    assert step(0.1, far, AgentArray.empty()) == []
+    rear = agents([p + [0, 4.0], p + [0, 30]], np.pi / 2, 4.5, 1.9)  # 0.5 m overlap
+    out = step(0.2, rear, AgentArray.empty())
+    assert [i.kind for i in out] == ["collision_vehicle"] and out[0].detail == "agent 10"
+    assert step(0.3, rear, AgentArray.empty()) == []  # same contact: reported once
+    # A pedestrian without size data touching the ego's front corner (min size 0.5 m box).
+    ped = agents([p + [1.1, 2.4]], 0.0, 0.0, 0.0)
+    out = step(0.4, rear, ped)
+    assert [i.kind for i in out] == ["collision_pedestrian"]
+    ped_far = agents([p + [1.5, 2.8]], 0.0, 0.0, 0.0)
+    assert step(0.5, AgentArray.empty(), ped_far) == []
+
+
+# ------------------------------------------------------------------------------ scenarios
+
+def test_red_light_running_detected(grid):
+    r = route_with(grid, "light_events")
+    ev = r.light_events[0]
+    d = Driver(grid, r)
+    s = max(ev.s - 30.0, 0.0)
+    while s < ev.s + 10.0:
+        d.step(s, 8.0, tls="r")
+        s += 0.8
+    assert d.kinds() == ["red_light"]
+    inf = d.found[0]
+    tls, link = grid.via_tls[ev.via]
+    assert ev.via in inf.detail and tls in inf.detail
+    # Detected when the front bumper crosses the stop line.
+    front = np.hypot(inf.x - r.point_at(ev.s)[0], inf.y - r.point_at(ev.s)[1])
+    assert abs(front - 2.25) < 1.0
+    assert d.mon.counters["lights_met"] == 1 and d.mon.counters["lights_passed"] == 0
+
+
+@pytest.mark.parametrize("state", ["G", "g", "y"])
+def test_green_or_yellow_is_no_violation(grid, state):
+    r = route_with(grid, "light_events")
+    d = Driver(grid, r)
+    s = 0.0
+    while s < r.length - 3:
+        d.step(s, 8.0, tls=state)
+        s += 0.8
+    assert d.kinds() == []
+    assert d.mon.counters["lights_met"] == len(r.light_events) == \
+        d.mon.counters["lights_passed"]
+
+
+def test_red_light_by_sumo_lane_only(grid):
+    """Detector (a): SUMO's lane of the ego goes from the incoming lane to the via-lane."""
+    via = next(iter(grid.via_tls))
+    frm = grid.via_from[via]
+    tls, link = grid.via_tls[via]
+    mon = InfractionMonitor(grid, CFG)
+    mon.reset(None)
+    p = grid.lanes[frm].shape[-1]
+    yaw = grid.lane_tangent(frm, p)
+    p = p - 2.5 * np.array([np.cos(yaw), np.sin(yaw)])
+    ego = ego_at(p[0], p[1], yaw, 6.0)
+    proj = RouteProjection(0.0, 0.0, 0.0, 0, 0.0)
+    red = {tls: "".join("r" if k == link else "G" for k in range(64))}
+    assert mon.step(StepInput(0.0, ego, frm, AgentArray.empty(), AgentArray.empty(), red,
+                              proj, 6.0)) == []
+    out = mon.step(StepInput(0.1, ego, via, AgentArray.empty(), AgentArray.empty(), red, proj,
+                             6.0))
+    assert [i.kind for i in out] == ["red_light"]
+    # The same link green, on another monitor: no violation.
+    mon.reset(None)
+    green = {tls: "G" * 64}
+    for t, lane in ((0.0, frm), (0.1, via)):
+        out = mon.step(StepInput(t, ego, lane, AgentArray.empty(), AgentArray.empty(), green,
+                                 proj, 6.0))
+        assert out == []
+
+
+def _drive_with_stops(d, route, v_max=8.0, decel=3.0, wait_s=1.0, stop_gap=1.5):
+    """Drive the route, stopping before each stop-sign line (front bumper stop_gap before it)."""
+    s, v = 0.0, 0.0
+    targets = [ev.s - 2.25 - stop_gap for ev in route.stop_events]
+    waited = 0.0
+    while s < route.length - 3:
+        ahead = [x for x in targets if x >= s - 1e-6]
+        if ahead:
+            dist = ahead[0] - s
+            v = min(v_max, v + 2.0 * 0.1, np.sqrt(2 * decel * max(dist, 0.0)))
+            if dist < 0.05:
+                v = 0.0
+                waited += 0.1
+                if waited >= wait_s:
+                    targets.remove(ahead[0])
+                    waited = 0.0
+        else:
+            v = min(v_max, v + 0.2)
+        d.step(s, v)
+        s += v * 0.1
+
+
+def test_stop_sign_running_and_obeying(allway):
+    r = route_with(allway, "stop_events")
+    d = Driver(allway, r)
+    s = 0.0
+    while s < r.stop_events[0].s + 5:
+        d.step(s, 6.0)
+        s += 0.6
+    assert d.kinds() == ["stop_sign"]
+    d2 = Driver(allway, r)
+    _drive_with_stops(d2, r)
+    assert d2.kinds() == []
+    assert d2.mon.counters["stop_signs_met"] == len(r.stop_events) == \
+        d2.mon.counters["stop_signs_passed"]
+
+
+def test_stop_too_far_before_the_line_is_running(allway):
+    r = route_with(allway, "stop_events")
+    d = Driver(allway, r)
+    _drive_with_stops(d, r, stop_gap=CFG.infractions.stop_approach_m + 3.0)
+    assert "stop_sign" in d.kinds()
+
+
+def test_route_deviation(grid):
+    r = route_with(grid, "light_events")
+    d = Driver(grid, r)
+    assert d.step(50.0, 5.0, lateral=3.0) == []
+    out = d.step(50.5, 5.0, lateral=4.0)
+    assert [i.kind for i in out] == ["route_deviation"]
+
+
+def test_wrong_way_needs_duration(grid):
+    r = route_with(grid, "light_events")
+    # Stay on the first lane of the route (12 steps of 0.5 m backwards from s = 40 m).
+    assert not grid.is_internal(r.lane_ids[r.index_at(40.0) + 1])
+    assert r.lane_ids[r.index_at(30.0) + 1] == r.lane_ids[r.index_at(45.0) + 1]
+    d = Driver(grid, r)
+    for k in range(5):  # 0.5 s reversed: not yet
+        d.step(40.0 - 0.5 * k, 5.0, yaw_off=np.pi)
+    assert d.kinds() == []
+    for k in range(5, 12):
+        d.step(40.0 - 0.5 * k, 5.0, yaw_off=np.pi)
+    assert d.kinds() == ["wrong_way"]
+    assert d.found[0].time == pytest.approx(1.0)
+    # Same with no lane from SUMO (ROS pipeline): the index finds the lane itself.
+    d2 = Driver(grid, r)
+    for k in range(12):
+        d2.step(40.0 - 0.5 * k, 5.0, yaw_off=np.pi, ego_lane="")
+    assert d2.kinds() == ["wrong_way"]
+
+
+def test_blocked_only_without_a_reason_to_wait(grid):
+    cfg = dataclasses.replace(CFG, infractions=dataclasses.replace(
+        CFG.infractions, blocked_time_s=5.0, blocked_absolute_time_s=20.0))
+    r = route_with(grid, "light_events")
+    d = Driver(grid, r, cfg)
+    for _ in range(49):
+        d.step(30.0, 0.0, v_assigned=6.0)
+    assert d.kinds() == []
+    d.step(30.0, 0.0, v_assigned=6.0)
+    d.step(30.0, 0.0, v_assigned=6.0)
+    assert d.kinds() == ["blocked"]
+    # Waiting with v_assigned = 0 (red light ahead) only hits the absolute limit.
+    d = Driver(grid, r, cfg)
+    for k in range(150):
+        d.step(30.0, 0.0, v_assigned=0.0)
+    assert d.kinds() == []
+    for k in range(60):
+        d.step(30.0, 0.0, v_assigned=0.0)
+    assert d.kinds() == ["blocked"]
+    # Moving resets the timers.
+    d = Driver(grid, r, cfg)
+    for k in range(300):
+        d.step(30.0 + (k % 40 == 0) * 0.1, 1.0 if k % 40 == 0 else 0.0, v_assigned=6.0)
+    assert d.kinds() == []
+
+
+def test_layout_collision_on_the_sidewalk(grid):
+    mon = InfractionMonitor(grid, CFG)
+    mon.reset(None)
+    proj = RouteProjection(0.0, 0.0, 0.0, 0, 0.0)
+    on_road = grid.lanes["A0A1_1"].shape.mean(axis=0)
+    sidewalk = grid.lanes["A0A1_0"].shape.mean(axis=0)
+    for t, p in ((0.0, on_road), (0.1, sidewalk)):
+        out = mon.step(StepInput(t, ego_at(p[0], p[1], np.pi / 2, 3.0), "A0A1_1",
+                                 AgentArray.empty(), AgentArray.empty(), {}, proj, 3.0))
+        assert [i.kind for i in out] == ([] if t == 0.0 else ["collision_layout"])
+
+
+def test_vehicle_halt_counter(grid):
+    r = route_with(grid, "light_events")
+    d = Driver(grid, r)
+    p = r.point_at(44.0)  # stops at s = 33.9: 5.6 m free gap to this car
+    lead = agents([p], r.heading_at(44.0), 4.5, 1.9)
+    s, v = 30.0, 6.0
+    while v > 0:
+        d.step(s, v, vehicles=lead)
+        s += v * 0.1
+        v = max(v - 0.5, 0.0)
+    d.step(s, 0.0, vehicles=lead)
+    assert d.mon.counters["vehicle_halts"] == 1
+    assert d.kinds() == []
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_compliant_drive_reports_nothing(grid, allway, seed):
+    for index in (grid, allway):
+        r = plan_route(index, np.random.default_rng(seed), 250.0)
+        d = Driver(index, r)
+        _drive_with_stops(d, r)
+        assert d.kinds() == [], [i.detail for i in d.found]
+        assert d.mon.counters["lights_met"] == len(r.light_events)

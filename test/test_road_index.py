@@ -1,0 +1,126 @@
+"""RoadIndex on networks generated here with netgenerate (lights, stop signs, sidewalks)."""
+
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gp3_ros.core.errors import InputError
+from gp3_ros.core.state import LIGHT_GREEN, LIGHT_RED, LIGHT_YELLOW
+from gp3_ros.rules.road_index import RoadIndex
+
+
+def netgenerate(path: Path, *args: str) -> Path:
+    import sumo
+
+    exe = Path(sumo.SUMO_HOME) / "bin" / "netgenerate"
+    subprocess.run([str(exe), *args, "-o", str(path)], check=True, capture_output=True)
+    return path
+
+
+GRID = ["--grid", "--grid.number", "3", "--grid.length", "100", "--tls.guess", "true",
+        "--tls.guess.threshold", "40", "--sidewalks.guess", "--crossings.guess", "--walkingareas"]
+
+
+@pytest.fixture(scope="module")
+def nets(tmp_path_factory):
+    d = tmp_path_factory.mktemp("nets")
+    return {
+        "grid": netgenerate(d / "grid.net.xml", *GRID),
+        "allway": netgenerate(d / "allway.net.xml", "--grid", "--grid.number", "3",
+                              "--grid.length", "100", "--default-junction-type", "allway_stop",
+                              "--sidewalks.guess"),
+        "pstop": netgenerate(d / "pstop.net.xml", "--grid", "--grid.number", "3",
+                             "--grid.length", "100", "--default-junction-type", "priority_stop"),
+    }
+
+
+def test_signalised_links_and_light_lines(nets):
+    idx = RoadIndex.from_net(nets["grid"])
+    assert len(idx.tls_ids) > 0
+    assert len(idx.light_lines) == len(idx.via_tls) > 0
+    for i, via in enumerate(idx.light_via):
+        tls, link = idx.via_tls[via]
+        assert (idx.light_tls[i], idx.light_link[i]) == (tls, link)
+        lane = idx.lanes[idx.light_lane[i]]
+        assert lane.vehicle and not lane.internal and idx.lanes[via].internal
+        seg = idx.light_lines[i]
+        # Centred on the lane end, one lane width long, perpendicular to the last segment.
+        np.testing.assert_allclose(seg.mean(axis=0), lane.shape[-1], atol=1e-9)
+        assert np.hypot(*(seg[1] - seg[0])) == pytest.approx(lane.width)
+        t = lane.shape[-1] - lane.shape[-2]
+        assert abs(np.dot(t, seg[1] - seg[0])) < 1e-6
+        assert idx.light_line_of_via[via] == i
+    # The via-lane starts where the incoming lane ends.
+    for via, frm in idx.via_from.items():
+        np.testing.assert_allclose(idx.lanes[via].shape[0], idx.lanes[frm].shape[-1], atol=0.5)
+
+
+def test_light_states_from_state_strings(nets):
+    idx = RoadIndex.from_net(nets["grid"])
+    tls = idx.tls_ids[0]
+    rows = np.flatnonzero(idx.light_tls == tls)
+    n = int(idx.light_link[rows].max()) + 1
+    state = "".join("rGy"[k % 3] for k in range(n))
+    states = {t: "G" * 40 for t in idx.tls_ids}
+    states[tls] = state
+    for _ in range(2):  # the first call learns the layout, the second uses the fast path
+        out = idx.light_states(states)
+        for r in rows:
+            want = {"r": LIGHT_RED, "G": LIGHT_GREEN, "y": LIGHT_YELLOW}[state[idx.light_link[r]]]
+            assert out[r] == want
+        others = np.setdiff1d(np.arange(len(out)), rows)
+        assert (out[others] == LIGHT_GREEN).all()
+    # A missing tls counts as green (unknown is no hazard).
+    del states[tls]
+    assert (idx.light_states(states)[rows] == LIGHT_GREEN).all()
+
+
+def test_drivable_area_excludes_sidewalks(nets):
+    idx = RoadIndex.from_net(nets["grid"])
+    lane = idx.lanes["A0A1_1"]  # vehicle lane next to the sidewalk A0A1_0
+    side = idx.lanes["A0A1_0"]
+    assert lane.vehicle and not side.vehicle
+    mid_lane = lane.shape.mean(axis=0)
+    mid_side = side.shape.mean(axis=0)
+    junction = np.array(idx.net.getNode("B1").getCoord())
+    pts = np.array([mid_lane, mid_side, junction, [1e4, 1e4]])
+    assert idx.on_drivable(pts).tolist() == [True, False, True, False]
+    assert idx.on_drivable(np.zeros((0, 2))).shape == (0,)
+
+
+def test_nearest_lane_prefers_heading_and_gives_tangent(nets):
+    idx = RoadIndex.from_net(nets["grid"])
+    lane = idx.lanes["A0A1_1"]
+    p = lane.shape.mean(axis=0)
+    t = lane.shape[-1] - lane.shape[0]
+    yaw = float(np.arctan2(t[1], t[0]))
+    lid, dist, tan = idx.nearest_lane(p, yaw)
+    assert lid == "A0A1_1" and dist < 1e-6 and tan == pytest.approx(yaw)
+    assert idx.lane_tangent("A0A1_1", p) == pytest.approx(yaw)
+    # Driving the wrong way on it still reports that lane, with its own tangent.
+    lid, _, tan = idx.nearest_lane(p, yaw + np.pi)
+    assert lid == "A0A1_1" and tan == pytest.approx(yaw)
+    assert idx.nearest_lane([1e5, 1e5], 0.0)[0] == ""
+
+
+@pytest.mark.parametrize("name,state", [("allway", "w"), ("pstop", "s")])
+def test_stop_controlled_links(nets, name, state):
+    idx = RoadIndex.from_net(nets[name])
+    assert len(idx.stop_sign_lines) == len(idx.via_stop) > 0
+    assert set(idx.via_stop.values()) == {state}
+    assert len(idx.light_lines) == 0
+    for i, via in enumerate(idx.stop_via):
+        lane = idx.lanes[idx.stop_lane[i]]
+        np.testing.assert_allclose(idx.stop_sign_lines[i].mean(axis=0), lane.shape[-1])
+
+
+def test_memoised_and_bad_input(nets, tmp_path):
+    assert RoadIndex.from_net(nets["grid"]) is RoadIndex.from_net(str(nets["grid"]))
+    with pytest.raises(InputError, match="does not exist"):
+        RoadIndex.from_net(tmp_path / "missing.net.xml")
+    bad = tmp_path / "bad.net.xml"
+    bad.write_text("<net><edge id='a'")
+    with pytest.raises(InputError, match="not a readable SUMO network"):
+        RoadIndex.from_net(bad)

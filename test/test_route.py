@@ -1,0 +1,141 @@
+"""Mission route planning and route geometry on generated networks."""
+
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gp3_ros.core.errors import InputError
+from gp3_ros.rules.road_index import RoadIndex
+from gp3_ros.rules.route import MAX_SPACING_M, build_route, plan_route
+
+
+def netgenerate(path: Path, *args: str) -> Path:
+    import sumo
+
+    exe = Path(sumo.SUMO_HOME) / "bin" / "netgenerate"
+    subprocess.run([str(exe), *args, "-o", str(path)], check=True, capture_output=True)
+    return path
+
+
+@pytest.fixture(scope="module")
+def grid(tmp_path_factory):
+    d = tmp_path_factory.mktemp("nets")
+    return RoadIndex.from_net(netgenerate(
+        d / "grid.net.xml", "--grid", "--grid.number", "3", "--grid.length", "100",
+        "--tls.guess", "true", "--tls.guess.threshold", "40", "--sidewalks.guess",
+        "--crossings.guess", "--walkingareas"))
+
+
+@pytest.fixture(scope="module")
+def multilane(tmp_path_factory):
+    d = tmp_path_factory.mktemp("nets")
+    return RoadIndex.from_net(netgenerate(
+        d / "ml.net.xml", "--grid", "--grid.number", "4", "--grid.length", "120", "-L", "2",
+        "--tls.guess", "true", "--tls.guess.threshold", "40"))
+
+
+def _check_route(idx, route, min_len):
+    assert route.length >= min_len
+    # Consecutive edges are connected for passenger cars; every lane is a vehicle lane.
+    for a, b in zip(route.edges[:-1], route.edges[1:]):
+        assert idx.net.getEdge(b) in idx.net.getEdge(a).getOutgoing()
+    assert all(idx.lanes[ln].vehicle for ln in route.lanes)
+    # Each lane leads to the next one through an existing connection or a lane change.
+    for a, b in zip(route.lanes[:-1], route.lanes[1:]):
+        la, lb = idx.lanes[a], idx.lanes[b]
+        follows = any(c.getViaLaneID() == b or c.getToLane().getID() == b
+                      for c in idx.net.getLane(a).getOutgoing())
+        lane_change = la.edge == lb.edge and not la.internal
+        assert follows or lane_change, (a, b)
+    # Geometry: <= 1 m spacing, monotone arc length, per-point attributes.
+    step = np.hypot(*np.diff(route.xy, axis=0).T)
+    assert step.max() <= MAX_SPACING_M + 1e-9 and step.min() > 0
+    np.testing.assert_allclose(np.diff(route.s), step)
+    assert route.s[0] == 0 and route.length == pytest.approx(route.s[-1])
+    assert len(route.lane_ids) == len(route.speed_limit) == len(route.xy)
+    assert set(route.lane_ids) == set(route.lanes)
+    assert (route.speed_limit > 0).all()
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_plan_route_connected_and_long_enough(grid, seed):
+    route = plan_route(grid, np.random.default_rng(seed), 250.0)
+    _check_route(grid, route, 250.0)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_multilane_routes_are_driveable(multilane, seed):
+    route = plan_route(multilane, np.random.default_rng(seed), 400.0)
+    _check_route(multilane, route, 400.0)
+
+
+def test_deterministic_by_seed(grid):
+    a = plan_route(grid, np.random.default_rng(7), 200.0)
+    b = plan_route(grid, np.random.default_rng(7), 200.0)
+    assert a.edges == b.edges and np.array_equal(a.xy, b.xy)
+    others = {tuple(plan_route(grid, np.random.default_rng(s), 200.0).edges) for s in range(8)}
+    assert len(others) > 1
+
+
+def test_projection_of_route_points(grid):
+    route = plan_route(grid, np.random.default_rng(3), 250.0)
+    hint = None
+    prev_s = -1.0
+    for i in range(0, len(route.xy) - 1, 3):
+        p = route.project(route.xy[i], hint)
+        hint = p.index
+        assert abs(p.lateral) < 1e-6 and p.distance < 1e-6
+        assert p.s == pytest.approx(route.s[i], abs=1e-6)
+        assert p.s > prev_s
+        prev_s = p.s
+    # Offsets to the left / right of the route direction give signed lateral.
+    i = len(route.xy) // 3
+    t = route.xy[i + 1] - route.xy[i]
+    left = np.array([-t[1], t[0]]) / np.hypot(*t)
+    mid = 0.5 * (route.xy[i] + route.xy[i + 1])
+    pl = route.project(mid + 2.0 * left, i)
+    pr = route.project(mid - 1.5 * left, i)
+    assert pl.lateral == pytest.approx(2.0, abs=1e-6) and pl.distance == pytest.approx(2.0)
+    assert pr.lateral == pytest.approx(-1.5, abs=1e-6)
+    assert pl.heading == pytest.approx(np.arctan2(t[1], t[0]))
+    # Vectorised form agrees with the scalar one.
+    s, lat, idx, dist = route.project_many(np.stack([mid + 2.0 * left, mid - 1.5 * left]))
+    np.testing.assert_allclose(lat, [pl.lateral, pr.lateral], atol=1e-9)
+    assert route.progress(0.0) == 0.0 and route.progress(route.length * 2) == 1.0
+    assert route.progress(route.length / 2) == pytest.approx(0.5)
+
+
+def test_light_events_sit_on_stop_lines(grid):
+    n = 0
+    for seed in range(6):
+        route = plan_route(grid, np.random.default_rng(seed), 250.0)
+        for ev in route.light_events:
+            seg = grid.light_lines[ev.line]
+            assert grid.light_via[ev.line] == ev.via
+            assert np.hypot(*(route.point_at(ev.s) - seg.mean(axis=0))) < 0.5
+            n += 1
+    assert n > 0
+
+
+def test_start_xy_starts_the_route_at_the_ego(grid):
+    lane = grid.lanes["A0A1_1"]
+    p = lane.shape[0] + 0.4 * (lane.shape[-1] - lane.shape[0])
+    t = lane.shape[-1] - lane.shape[0]
+    route = plan_route(grid, np.random.default_rng(1), 150.0, start_xy=p,
+                       start_yaw=float(np.arctan2(t[1], t[0])))
+    assert route.edges[0] == "A0A1"
+    assert np.hypot(*(route.xy[0] - p)) < 1e-6
+    assert route.lane_ids[0] == "A0A1_1"
+
+
+def test_errors(grid):
+    with pytest.raises(InputError, match="no route of length"):
+        plan_route(grid, np.random.default_rng(0), 1e5, max_tries=5)
+    with pytest.raises(InputError, match="start_edge"):
+        plan_route(grid, np.random.default_rng(0), 10.0, start_edge="nope")
+    with pytest.raises(InputError, match="min_length_m"):
+        plan_route(grid, np.random.default_rng(0), float("nan"))
+    with pytest.raises(InputError):
+        build_route(grid, ["A0A1", "C2B2"])  # not consecutive
