@@ -17,7 +17,7 @@ bev:
   ego_from_bottom_m: 8.0  # distance of the ego box centre above the bottom edge (m)
 # static map rasterisation
 static_map:
-  lane_marking_width_m: 0.3  # drawn width of a lane marking (m; >= 1 px)
+  lane_marking_width_m: 0.6  # drawn width of a lane marking (m; 3 px at 5 px/m stays connected when the crop rotates)
   dash_length_m: 3.0  # length of one dash of a broken lane boundary (m)
   dash_gap_m: 3.0  # gap between dashes of a broken lane boundary (m)
   tile_px: 512  # side of one raster tile (px); empty tiles are not stored

@@ -34,7 +34,7 @@ vehicle:
     acc_scale: 5.0  # input accelerations are divided by this (m/s^2)
     log_sigma_min: -4.0  # clamp of the GMM log std of velocity (log m/s)
     log_sigma_max: 3.0  # clamp of the GMM log std of velocity (log m/s)
-    point_estimate: "mode"  # most likely trajectory: 'mode' = most likely z and per step the heaviest component; 'mean' = mixture mean given that z
+    point_estimate: "mean"  # most likely trajectory, always from the most likely z: 'mean' = that z's GMM mean; 'mode' = per step its heaviest component (Trajectron; measured less accurate)
     inference_modes: 5  # modes (most likely z values) decoded in inference
   # training
   train:
@@ -50,6 +50,7 @@ vehicle:
     kl_anneal_width: 200.0  # width (steps) of the KL-annealing sigmoid
     kl_free_nats: 0.07  # KL below this (nats) is not penalised
     log_prob_max: 6.0  # per-step log-likelihood clamp against variance collapse
+    l2_weight: 1.0  # weight of an auxiliary L2 loss (m, summed over the horizon) on the mixture mean of the decoded z; 0 = the pure ELBO
     gumbel_temperature: 0.5  # Gumbel-softmax temperature of the q(z|x,y) sample
     augment_rotation: true  # rotate each training batch by a random angle
     val_every: 500  # validate (and keep the best) every this many steps
@@ -83,7 +84,7 @@ pedestrian:
     acc_scale: 1.5  # input accelerations are divided by this (m/s^2)
     log_sigma_min: -4.0  # clamp of the GMM log std of velocity (log m/s)
     log_sigma_max: 3.0  # clamp of the GMM log std of velocity (log m/s)
-    point_estimate: "mode"  # most likely trajectory: 'mode' = most likely z and per step the heaviest component; 'mean' = mixture mean given that z
+    point_estimate: "mean"  # most likely trajectory, always from the most likely z: 'mean' = that z's GMM mean; 'mode' = per step its heaviest component (Trajectron; measured less accurate)
     inference_modes: 5  # modes (most likely z values) decoded in inference
   # training
   train:
@@ -99,6 +100,7 @@ pedestrian:
     kl_anneal_width: 200.0  # width (steps) of the KL-annealing sigmoid
     kl_free_nats: 0.07  # KL below this (nats) is not penalised
     log_prob_max: 6.0  # per-step log-likelihood clamp against variance collapse
+    l2_weight: 1.0  # weight of an auxiliary L2 loss (m, summed over the horizon) on the mixture mean of the decoded z; 0 = the pure ELBO
     gumbel_temperature: 0.5  # Gumbel-softmax temperature of the q(z|x,y) sample
     augment_rotation: true  # rotate each training batch by a random angle
     val_every: 500  # validate (and keep the best) every this many steps

@@ -16,7 +16,7 @@ infractions:
   # points of the ego box that must stay on the road: 'corners' (4 inset corners) or 'centre' {corners, centre}
   layout_check: corners
   # corners are moved this far into the box before the drivable test (tolerates kerb brushing), m [0.0, 1.0]
-  layout_corner_inset_m: 0.3
+  layout_corner_inset_m: 0.5
   # pedestrian box side used when length/width are missing or smaller, m [0.0, 2.0]
   pedestrian_min_size_m: 0.5
   # distance to the route centre line that ends the episode (paper: 3.5 m) [0.5, 50.0]

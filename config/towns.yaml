@@ -18,19 +18,20 @@ build:
 
 demand:
   # NoCrash-style agents present at once on the reference town (CARLA Town01: regular 20/50,
-  # dense 100/250). A town gets   vehicles    = round(N_veh * lane_km / reference_lane_km)
+  # dense 100/250). A town gets   vehicles    = round(N_veh * traffic_lane_km / reference_lane_km)
   #                               pedestrians = round(N_ped * sidewalk_km / reference_sidewalk_km)
   # capped by the per-km maxima below (at least 1 where the reference count is > 0 and the town
-  # has the road / sidewalk).
+  # has the road / sidewalk). traffic_lane_km = sum of drivable lane lengths x min(1, 13.89 m/s /
+  # lane speed): at the same time headway a lane twice as fast as 50 km/h holds half the vehicles.
   densities:
     empty: {vehicles: 0, pedestrians: 0}
     regular: {vehicles: 20, pedestrians: 50}
     dense: {vehicles: 100, pedestrians: 250}
-  # drivable lane length (km) of the reference town: our town01 (Town01-size)
+  # traffic lane length (km) of the reference town: our town01 (Town01-size, all lanes 50 km/h)
   reference_lane_km: 4.916
   # sidewalk length (km) of the reference town: our town01
   reference_sidewalk_km: 4.916
-  # cap on vehicles per drivable lane km (keeps dense traffic out of gridlock)
+  # cap on vehicles per traffic lane km (keeps dense traffic out of gridlock)
   max_vehicles_per_lane_km: 40.0
   # cap on pedestrians per sidewalk km
   max_pedestrians_per_sidewalk_km: 120.0
@@ -50,9 +51,9 @@ demand:
   # calibration: mean trip times skipped before averaging (the flow's ramp-up)
   warmup_trip_times: 2.0
   # calibration: simulated time averaged over, in s
-  calibration_window_s: 600.0
+  calibration_window_s: 900.0
   # initial guess: real trip time / free-flow trip time for vehicles
-  vehicle_delay_factor: 1.4
+  vehicle_delay_factor: 2.5
   # initial guess: mean walking speed in m/s
   pedestrian_speed: 1.2
 

@@ -18,11 +18,13 @@ match_threshold_m: 10.0     # moveToXY matchThreshold: how far from a lane the e
 extend_lookahead_m: 60.0    # plan the next route when this much of the current one is left (m)
 lateral_resolution: 0.8     # sublane resolution when SUMO drives the ego (m): smooth lane changes
 autopilot_speed_factor: 1.0 # SUMO autopilot's speedFactor (1 = the speed limit)
+route_timeout_base_s: 60.0  # a route times out (episode truncated) after base + per_m * length seconds
+route_timeout_s_per_m: 0.5  # seconds per metre of route (an average of 2 m/s)
 ego:
   wheelbase: 2.8            # front to rear axle (m)
   rear_to_center: 1.4       # rear axle to box centre (m)
   length: 4.5               # box length (m)
-  width: 1.9                # box width (m)
+  width: 1.8                # box width (m); SUMO's passenger width, which its junction geometry fits
   max_steer_deg: 35.0       # wheel angle at |steer| = 1 (deg)
   max_accel: 3.5            # m/s^2 at throttle 1 from standstill
   max_decel: 8.0            # m/s^2 at brake 1

@@ -336,3 +336,73 @@ def test_compliant_drive_reports_nothing(grid, allway, seed):
         _drive_with_stops(d, r)
         assert d.kinds() == [], [i.detail for i in d.found]
         assert d.mon.counters["lights_met"] == len(r.light_events)
+
+
+# ------------------------------------------------------------- with SUMO driving (libsumo)
+
+def _sumo_drive(index, route, *, all_red=False, use_route=True, max_steps=3000):
+    """SUMO drives a vehicle along ``route``; our monitor watches it. Returns (monitor, kinds,
+    max progress)."""
+    import math
+
+    import libsumo as ls
+    import sumo
+
+    if ls.simulation.isLoaded():
+        pytest.skip("another libsumo simulation is running in this process")
+    ls.start([str(Path(sumo.SUMO_HOME) / "bin" / "sumo"), "-n", str(index.net_path),
+              "--step-length", "0.1", "--no-step-log", "--no-warnings", "--seed", "1",
+              "--collision.action", "warn", "--time-to-teleport", "-1"])
+    try:
+        ls.route.add("mission", route.edges)
+        lane_idx = route.lane_ids[0].rsplit("_", 1)[1]
+        ls.vehicle.add("ego", "mission", departPos="5", departSpeed="0", departLane=lane_idx)
+        if all_red:
+            ls.vehicle.setSpeedMode("ego", 0)  # ignore lights and right of way
+        mon = InfractionMonitor(index, CFG)
+        mon.reset(route if use_route else None)
+        kinds, hint, s_max, seen = [], None, 0.0, False
+        for _ in range(max_steps):
+            if all_red:
+                for t in index.tls_ids:
+                    n = len(ls.trafficlight.getRedYellowGreenState(t))
+                    ls.trafficlight.setRedYellowGreenState(t, "r" * n)
+            ls.simulationStep()
+            if "ego" not in ls.vehicle.getIDList():
+                if seen:
+                    break
+                continue
+            seen = True
+            fx, fy = ls.vehicle.getPosition("ego")
+            yaw = math.radians(90.0 - ls.vehicle.getAngle("ego"))
+            length = ls.vehicle.getLength("ego")
+            x, y = fx - 0.5 * length * math.cos(yaw), fy - 0.5 * length * math.sin(yaw)
+            v = ls.vehicle.getSpeed("ego")
+            ego = ego_at(x, y, yaw, v, length, ls.vehicle.getWidth("ego"))
+            proj = route.project([x, y], hint)
+            hint = proj.index
+            s_max = max(s_max, proj.s)
+            tls = {t: ls.trafficlight.getRedYellowGreenState(t) for t in index.tls_ids}
+            out = mon.step(StepInput(ls.simulation.getTime(), ego, ls.vehicle.getLaneID("ego"),
+                                     AgentArray.empty(), AgentArray.empty(), tls, proj, v))
+            kinds += [i.kind for i in out]
+        return mon, kinds, route.progress(s_max)
+    finally:
+        ls.close()
+
+
+def test_sumo_driver_is_compliant(grid):
+    r = route_with(grid, "light_events", 250.0)
+    mon, kinds, progress = _sumo_drive(grid, r)
+    assert kinds == []
+    assert progress >= 0.99
+    assert mon.counters["lights_met"] == len(r.light_events) == mon.counters["lights_passed"]
+
+
+def test_sumo_red_light_runner_by_real_lane_mapping(grid):
+    r = route_with(grid, "light_events", 250.0)
+    # Without the route only detector (a) works: SUMO's lane id entering the via-lane.
+    _, kinds, _ = _sumo_drive(grid, r, all_red=True, use_route=False, max_steps=600)
+    assert "red_light" in kinds
+    _, kinds, _ = _sumo_drive(grid, r, all_red=True, use_route=True, max_steps=600)
+    assert kinds[0] == "red_light"

@@ -124,3 +124,44 @@ def test_memoised_and_bad_input(nets, tmp_path):
     bad.write_text("<net><edge id='a'")
     with pytest.raises(InputError, match="not a readable SUMO network"):
         RoadIndex.from_net(bad)
+
+
+def test_grade_crossing_is_not_a_collision(tmp_path):
+    """Two roads crossing without a junction (a bridge in a flat net): crossing traffic there
+    is on another level; parallel traffic or traffic away from the bridge still collides."""
+    import sumo
+
+    from gp3_ros.core.state import AgentArray, EgoState
+    from gp3_ros.rules import load_rules_config
+    from gp3_ros.rules.infractions import InfractionMonitor, StepInput
+    from gp3_ros.rules.route import RouteProjection
+
+    (tmp_path / "n.nod.xml").write_text(
+        '<nodes><node id="a" x="0" y="0"/><node id="b" x="200" y="0"/>'
+        '<node id="c" x="100" y="-100"/><node id="d" x="100" y="100"/></nodes>')
+    (tmp_path / "n.edg.xml").write_text(
+        '<edges><edge id="ab" from="a" to="b" numLanes="1" speed="13.9"/>'
+        '<edge id="cd" from="c" to="d" numLanes="1" speed="13.9"/></edges>')
+    net = tmp_path / "bridge.net.xml"
+    exe = Path(sumo.SUMO_HOME) / "bin" / "netconvert"
+    subprocess.run([str(exe), "-n", str(tmp_path / "n.nod.xml"), "-e", str(tmp_path / "n.edg.xml"),
+                    "-o", str(net)], check=True, capture_output=True)
+    idx = RoadIndex.from_net(net)
+    ab, cd = idx.lanes["ab_0"].shape, idx.lanes["cd_0"].shape  # netconvert shifts the origin
+    x0, y0 = float(cd[0, 0]), float(ab[0, 1])
+    assert len(idx.grade_crossings) >= 1
+    assert np.hypot(*(idx.grade_crossings - [x0, y0]).T).min() < 1.0
+    mon = InfractionMonitor(idx, load_rules_config())
+    mon.reset(None)
+    proj = RouteProjection(0.0, 0.0, 0.0, 0, 0.0)
+
+    def kinds(t, ego_x, agent_xy, agent_yaw):
+        ego = EgoState(ego_x, y0, 0.0, 10.0, 10.0, 0, 0, 0, 0)
+        a = AgentArray(np.array([t * 10], np.int64), np.array([agent_xy], float) + [0.0, y0],
+                       np.array([agent_yaw]), np.array([10.0]), np.array([4.5]), np.array([1.9]))
+        return [i.kind for i in mon.step(StepInput(t, ego, "ab_0", a, AgentArray.empty(), {},
+                                                   proj, 10.0))]
+
+    assert kinds(0, x0, [x0 + 0.5, 0.0], np.pi / 2) == []  # on the bridge above / below
+    assert kinds(1, x0, [x0 + 2.0, 0.0], 0.0) == ["collision_vehicle"]  # same level
+    assert kinds(2, 40.0, [40.0, 0.0], np.pi / 2) == ["collision_vehicle"]  # away from it

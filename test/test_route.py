@@ -139,3 +139,27 @@ def test_errors(grid):
         plan_route(grid, np.random.default_rng(0), float("nan"))
     with pytest.raises(InputError):
         build_route(grid, ["A0A1", "C2B2"])  # not consecutive
+
+
+def test_deviation_band_allows_same_direction_lanes(multilane, grid):
+    route = None
+    for seed in range(30):
+        r = plan_route(multilane, np.random.default_rng(seed), 300.0)
+        if (r.band[:, 0] > 3.0).any() or (r.band[:, 1] > 3.0).any():
+            route = r
+            break
+    assert route is not None
+    i = int(np.flatnonzero((route.band[:, 0] > 3.0) | (route.band[:, 1] > 3.0))[5])
+    side = 1.0 if route.band[i, 0] > 3.0 else -1.0
+    width = route.band[i, 0] if side > 0 else route.band[i, 1]
+    t = route.xy[i] - route.xy[i - 1]
+    left = np.array([-t[1], t[0]]) / np.hypot(*t)
+    p = route.project(route.xy[i] + side * width * left, i)
+    assert p.distance == pytest.approx(width, abs=1e-6) and p.deviation < 1e-6
+    p = route.project(route.xy[i] + side * (width + 2.0) * left, i)
+    assert p.deviation == pytest.approx(2.0, abs=1e-6)
+    # One lane per direction: the deviation is the plain distance.
+    g = plan_route(grid, np.random.default_rng(0), 200.0)
+    assert (g.band == 0).all()
+    q = g.project(g.xy[40] + np.array([0.0, 0.0]) + 4.0 * np.array([1.0, 0.0]), 40)
+    assert q.deviation == pytest.approx(q.distance)

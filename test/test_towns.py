@@ -3,6 +3,7 @@ seeded, cached and keeps about the target population; bad input gives one-line e
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import multiprocessing as mp
 import os
@@ -238,9 +239,12 @@ def test_target_counts_follow_the_scaling_rule(built):
     assert target_counts(t1, "dense") == (100, 250)
     assert target_counts(t1, "empty") == (0, 0)
     nv, npd = target_counts(built["town03"], "regular")
-    assert nv == round(20 * built["town03"].lane_km / cfg.reference_lane_km)
+    assert nv == round(20 * built["town03"].traffic_lane_km / cfg.reference_lane_km)
     assert npd == round(50 * built["town03"].sidewalk_km / cfg.reference_sidewalk_km)
     assert target_counts(built["town06"], "regular")[1] == 0  # no sidewalks on the highway
+    # Highway lanes count for less (same time headway at a higher speed).
+    assert built["town01"].traffic_lane_km == built["town01"].lane_km
+    assert built["town06"].traffic_lane_km < 0.6 * built["town06"].lane_km
     with pytest.raises(InputError, match=r"unknown density 'rush' \(known: empty, regular"):
         target_counts(t1, "rush")
 
@@ -315,7 +319,7 @@ def test_empty_and_highway_and_user_net_demand(built, tmp_path):
     user = T.town_from_net(tmp_path / "plain.net.xml")
     assert not user.has_pedestrians
     cfg = T.load_towns_config().demand
-    fast = type(cfg)(**{**cfg.__dict__, "calibrate": False, "end_s": 600.0})
+    fast = dataclasses.replace(cfg, calibrate=False, end_s=600.0)
     d = make_demand(user, "regular", 1, fast)
     assert d.person_routes is None and d.n_pedestrians == 0 and d.n_vehicles > 0
     assert _count(d.vehicle_routes, "vehicle") == d.n_vehicle_trips > 0

@@ -28,7 +28,7 @@ def register(sub) -> None:
     p.add_argument("--config", type=Path, default=None,
                    help="world.yaml overrides (default: the shipped config/world.yaml)")
     p.add_argument("--max-steps", type=int, default=None,
-                   help="episode step limit (default: world.yaml max_episode_steps)")
+                   help="episode step limit (default: none; each route has its own time limit)")
     p.add_argument("--trajectories", type=Path, default=None,
                    help="also record the trajectory log (agents in sensor range, 0.4 s) here")
     add_json_flag(p)
@@ -49,10 +49,11 @@ def run(args) -> int:
     if args.routes < 1:
         raise InputError(f"--routes {args.routes} must be >= 1")
     cfg = load_world_config(args.config)
-    if args.max_steps is not None:
-        if args.max_steps < 1:
-            raise InputError(f"--max-steps {args.max_steps} must be >= 1")
-        cfg = dataclasses.replace(cfg, max_episode_steps=args.max_steps)
+    if args.max_steps is not None and args.max_steps < 1:
+        raise InputError(f"--max-steps {args.max_steps} must be >= 1")
+    # Routes are judged one by one (each has its own time limit, route_timeout_*); the episode
+    # length limit is a training device and does not cut routes here unless asked to.
+    cfg = dataclasses.replace(cfg, max_episode_steps=args.max_steps or 10**9)
     town = resolve_town(args.town, args.net)
     if args.density not in density_names():
         raise InputError(f"--density {args.density!r} is not known "

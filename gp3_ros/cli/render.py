@@ -25,6 +25,9 @@ def register(sub) -> None:
                    "picture (default 80)")
     p.add_argument("--agent", default="autopilot", choices=["autopilot", "random"],
                    help="who drives the ego (default autopilot)")
+    p.add_argument("--busiest", action="store_true",
+                   help="picture the step with the most agents/lights/future mass in view "
+                        "instead of the last one")
     p.add_argument("--config", type=Path, default=None,
                    help="observation config YAML (default config/observation.yaml)")
     p.add_argument("--out", type=Path, default=Path("observation.png"),
@@ -34,6 +37,8 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
+    import numpy as np
+
     from gp3_ros.core.errors import InputError
 
     if args.steps < 0:
@@ -60,6 +65,9 @@ def run(args) -> int:
         builder.update(state)
         info: dict = {}
         resets = 0
+        dyn = [i for i, n in enumerate(builder.channels)
+               if n.endswith("_t0") or n.startswith("future")]
+        best = (-1.0, None, state)
         for _ in progress(range(args.steps), "driving"):
             r = world.step(agent.act(state, info))
             state, info = r.state, r.info
@@ -70,7 +78,14 @@ def run(args) -> int:
                 builder.reset()
                 info = {}
             builder.update(state)
+            if args.busiest:
+                o = builder.build()
+                score = float(np.count_nonzero(o.bev[dyn]))
+                if score > best[0]:
+                    best = (score, o, state)
         obs = builder.build()
+        if args.busiest and best[1] is not None:
+            _, obs, state = best
     finally:
         world.close()
     title = (f"{town.name}, {args.density}, seed {args.seed}, t = {state.time:.1f} s, "

@@ -30,6 +30,12 @@ from gymnasium import spaces
 from gp3_ros.world.world import DrivingWorld, WorldConfig, load_world_config
 
 
+#: [throttle, brake, steer, vx, vy]: controls in their ranges, body velocities within +-100 m/s.
+MEASUREMENTS_SPACE = spaces.Box(np.array([0.0, 0.0, -1.0, -100.0, -100.0], np.float32),
+                                np.array([1.0, 1.0, 1.0, 100.0, 100.0], np.float32), (5,),
+                                np.float32)
+
+
 def measurements(state) -> np.ndarray:
     """O_m = [throttle, brake, steer, vx, vy] of the ego (float32)."""
     e = state.ego
@@ -62,8 +68,7 @@ class DrivingEnv(gym.Env):
         if self.builder is not None:
             self.observation_space = self.builder.observation_space()
         else:
-            self.observation_space = spaces.Dict(
-                {"measurements": spaces.Box(-np.inf, np.inf, (5,), np.float32)})
+            self.observation_space = spaces.Dict({"measurements": MEASUREMENTS_SPACE})
 
     # ------------------------------------------------------------------ gymnasium API
     def reset(self, *, seed: int | None = None, options: dict | None = None):

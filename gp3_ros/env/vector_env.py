@@ -6,7 +6,8 @@ libsumo runs one simulation per process, so parallel worlds need processes; ``sp
 ``NEXT_STEP`` mode of gymnasium 1.x, i.e. the step after a terminal step resets that worker and
 returns its first observation) with workers built by :func:`_make_worker_env`, which imports
 libsumo in the child only, pins torch to one thread and starts a watchdog that ends the worker
-when its parent process dies (the pipe EOF alone is not seen while a worker sits in SUMO).
+when its parent process dies (besides gymnasium's own exit on a closed pipe, which a worker only
+sees when it next waits for a command).
 
 Towns are dealt round-robin to the workers (``towns=["town01", "town02"]`` with 4 workers gives
 01, 02, 01, 02), as the paper trains on several towns at once. Worker ``i`` starts from seed

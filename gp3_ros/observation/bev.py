@@ -83,6 +83,12 @@ class BevGeometry:
         return xy @ m[:, :2].T + m[:, 2]
 
 
+def cv2_thickness(width_px: float) -> int:
+    """cv2 ``thickness`` that draws a line about ``width_px`` wide (cv2 draws t + 1 px for even t,
+    t + 2 for odd t >= 3: measured), at least 1 px."""
+    return max(1, int(round(width_px)) - 1)
+
+
 def invert_similarity(m: np.ndarray) -> np.ndarray:
     """Inverse of a 2x3 affine whose linear part is a scaled orthonormal matrix (A A^T = p^2 I)."""
     a = m[:, :2]
@@ -204,21 +210,46 @@ def draw_stop_lines(img: np.ndarray, lines: StopLines, m: np.ndarray, thickness_
             cv2.polylines(img, seg[sel], False, int(values[st]), thickness_px, cv2.LINE_8, SHIFT)
 
 
-def draw_route(img: np.ndarray, route_xy: np.ndarray, m: np.ndarray, thickness_px: int,
+class RouteCache:
+    """The route as square-capped quads of the drawn width, prepared once per route (the route
+    changes rarely); each step culls them and fills the survivors with ONE cv2.fillPoly."""
+
+    def __init__(self, width_m: float = 3.0) -> None:
+        self.half_w = 0.5 * float(width_m)
+        self._key: tuple | None = None
+        self._prep: tuple[np.ndarray, ...] = ()
+
+    def get(self, route_xy: np.ndarray) -> tuple[np.ndarray, ...]:
+        # Keyed by content (a hash of the bytes), not identity: an in-place edit is noticed.
+        key = (route_xy.shape, hash(route_xy.tobytes()))
+        if key != self._key:
+            a, b = route_xy[:-1], route_xy[1:]
+            ab = b - a
+            length = np.linalg.norm(ab, axis=1)
+            ok = length > 1e-6
+            a, b, ab, length = a[ok], b[ok], ab[ok], length[ok]
+            u = ab / length[:, None] * self.half_w  # along, half width long
+            n = np.stack([-u[:, 1], u[:, 0]], axis=1)  # left normal, half width long
+            # Square caps (extended by half a width) close the joins of turning segments.
+            quads = np.stack([a - u + n, b + u + n, b + u - n, a - u - n], axis=1)
+            self._prep = (quads, 0.5 * (a + b), 0.5 * length + self.half_w * 1.5)
+            self._key = key
+        return self._prep
+
+
+def draw_route(img: np.ndarray, route_xy: np.ndarray, m: np.ndarray, cache: RouteCache,
                cull_center: np.ndarray, cull_radius_m: float, value: int = 255) -> None:
-    """The mission route as a thick polyline: only the segments that pass near the crop."""
+    """The mission route as a thick band: the segment quads whose bounding circle reaches the
+    crop's circle, filled with one cv2 call (cv2 clips what lies outside)."""
     if route_xy.shape[0] < 2:
         return
     import cv2
 
-    a, b = route_xy[:-1], route_xy[1:]
-    ab = b - a
-    t = np.clip(np.sum((cull_center - a) * ab, axis=1) / np.maximum(np.sum(ab * ab, axis=1), 1e-12),
-                0.0, 1.0)
-    closest = a + t[:, None] * ab
-    d2 = np.sum((closest - cull_center) ** 2, axis=1)
-    keep = d2 <= cull_radius_m ** 2
-    if keep.any():
-        seg = np.stack([a[keep], b[keep]], axis=1)
-        px = np.clip(seg @ m[:, :2].T + m[:, 2], -1e5, 1e5)  # long segments: keep int32 safe
-        cv2.polylines(img, _fixed(px), False, int(value), thickness_px, cv2.LINE_8, SHIFT)
+    quads, mid, reach = cache.get(route_xy)
+    d = mid - cull_center
+    keep = d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] <= (cull_radius_m + reach) ** 2
+    if not keep.any():
+        return
+    px = quads[keep] @ m[:, :2].T + m[:, 2]
+    np.clip(px, -1e5, 1e5, out=px)  # a km-long segment stays int32-safe in cv2's fixed point
+    cv2.fillPoly(img, _fixed(px), int(value), cv2.LINE_8, SHIFT)

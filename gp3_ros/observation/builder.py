@@ -29,7 +29,8 @@ from gp3_ros.core.errors import ConfigError, InputError
 from gp3_ros.core.state import (LIGHT_GREEN, LIGHT_RED, LIGHT_YELLOW, PEDESTRIAN, VEHICLE,
                                 AgentArray, StopLines, WorldState)
 from gp3_ros.observation.bev import (BevConfig, BevGeometry, agent_corners_px, crop_static,
-                                     draw_route, fill_fixed, fixed_px, polylines_by_state)
+                                     RouteCache, cv2_thickness, draw_route, fill_fixed, fixed_px,
+                                     polylines_by_state)
 from gp3_ros.observation.future_masks import FutureConfig, FutureMaskGenerator
 from gp3_ros.observation.static_map import LAYER_BITS, StaticMap, StaticMapConfig
 from gp3_ros.prediction.baselines import ConstantVelocityPredictor, KinematicBaselineConfig
@@ -131,11 +132,28 @@ class _Frame:
 
 
 def _world_corners(a: AgentArray, min_size: float) -> np.ndarray:
-    if len(a) == 0:
+    """(N, 4, 2) world-frame box corners (front-left, front-right, rear-right, rear-left)."""
+    n = len(a)
+    if n == 0:
         return np.zeros((0, 4, 2))
-    # identity "matrix": corners in world frame; no culling (radius inf)
-    eye = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
-    return agent_corners_px(a, eye, min_size, min_size, np.zeros(2), np.inf)
+    hl = np.maximum(a.length, min_size) * 0.5
+    hw = np.maximum(a.width, min_size) * 0.5
+    c, s = np.cos(a.yaw), np.sin(a.yaw)
+    f = np.stack([c * hl, s * hl], axis=1)[:, None, :]  # (N, 1, 2) half length along yaw
+    left = np.stack([-s * hw, c * hw], axis=1)[:, None, :]  # half width to the left
+    return a.xy[:, None, :] + _SIGN_F * f + _SIGN_L * left
+
+
+_SIGN_F = np.array([1.0, 1.0, -1.0, -1.0])[None, :, None]
+_SIGN_L = np.array([1.0, -1.0, -1.0, 1.0])[None, :, None]
+
+
+def _same_lines(new: StopLines, old: StopLines | None) -> StopLines | None:
+    """``old`` if it holds the same segments (shared so that build() can draw them once)."""
+    if old is not None and old.segments.shape == new.segments.shape and \
+            np.array_equal(old.segments, new.segments):
+        return old
+    return None
 
 
 class ObservationBuilder:
@@ -153,16 +171,16 @@ class ObservationBuilder:
                               f"{static_map.px_per_m}")
         self.static_map = static_map
         self.geom = BevGeometry(c.bev)
-        self.future = FutureMaskGenerator(c.future, c.bev)
+        self.future = FutureMaskGenerator(c.future, c.bev, c.prediction.stride_steps * 0.1)
         self._predictors = self._resolve_predictors(predictor)
         self._frames: deque[_Frame] = deque(maxlen=(c.past.frames - 1) * c.past.stride_steps + 1)
         hist = c.prediction
         self._tracks = {VEHICLE: TrackHistory(hist.history_length, hist.stride_steps),
                         PEDESTRIAN: TrackHistory(hist.history_length, hist.stride_steps)}
         self._state: WorldState | None = None
+        self._route_cache = RouteCache(c.context.route_width_m)
         ppm = c.bev.px_per_m
-        self._route_px = max(1, int(round(c.context.route_width_m * ppm)))
-        self._line_px = max(1, int(round(c.past.stop_line_width_m * ppm)))
+        self._line_px = cv2_thickness(c.past.stop_line_width_m * ppm)
         self._light_values = {LIGHT_GREEN: c.past.green_value, LIGHT_YELLOW: c.past.yellow_value,
                               LIGHT_RED: c.past.red_value}
         self._lut_road = self._lut(lambda v: 255 if v >> LAYER_BITS["road"] & 1 else 0)
@@ -257,12 +275,20 @@ class ObservationBuilder:
         """Record one 0.1 s step (copies what it keeps: the caller may reuse its arrays)."""
         p = self.config.past
         v, ped = state.vehicles, state.pedestrians
+        prev = self._frames[-1] if self._frames else None
+        # Stop lines are static in practice: share the previous frame's arrays when the geometry
+        # (and the colours) did not change, so that build() can draw each distinct set once.
+        lights = _same_lines(state.lights, prev.lights if prev else None)
+        if lights is None or not np.array_equal(lights.state, state.lights.state):
+            seg = lights.segments if lights is not None else state.lights.segments.copy()
+            lights = StopLines(seg, state.lights.state.astype(np.int8, copy=True))
+        stops = _same_lines(state.stop_signs, prev.stop_signs if prev else None)
+        if stops is None:
+            stops = StopLines(state.stop_signs.segments.copy(),
+                              np.full(len(state.stop_signs), LIGHT_RED, np.int8))
         self._frames.append(_Frame(
             v.xy.copy(), _world_corners(v, p.vehicle_min_size_m),
-            ped.xy.copy(), _world_corners(ped, p.pedestrian_min_size_m),
-            StopLines(state.lights.segments.copy(), state.lights.state.copy()),
-            StopLines(state.stop_signs.segments.copy(),
-                      np.full(len(state.stop_signs), LIGHT_RED, np.int8))))
+            ped.xy.copy(), _world_corners(ped, p.pedestrian_min_size_m), lights, stops))
         self._tracks[VEHICLE].push(v, VEHICLE)
         self._tracks[PEDESTRIAN].push(ped, PEDESTRIAN)
         self._state = state
@@ -280,15 +306,26 @@ class ObservationBuilder:
         horizon = c.prediction.baseline.horizon
         parts = []
         ego = np.array([st.ego.x, st.ego.y])
+        now = {VEHICLE: st.vehicles, PEDESTRIAN: st.pedestrians}
+        r2 = c.prediction.range_m ** 2
         for cls in c.future.class_ids:
+            a = now[cls]
+            if len(a) == 0:
+                continue
+            d = a.xy - ego
+            if not ((d[:, 0] ** 2 + d[:, 1] ** 2) <= r2).any():
+                continue  # nobody of this class in range now: skip the history lookup
             h = self._tracks[cls].histories()
             if len(h) == 0:
                 continue
             d = h.xy[:, -1] - ego
-            near = (d[:, 0] ** 2 + d[:, 1] ** 2) <= c.prediction.range_m ** 2
+            near = (d[:, 0] ** 2 + d[:, 1] ** 2) <= r2
             if not near.any():
                 continue
-            pred = self._predictors[cls].predict(h.select(near)).check()
+            predictor = self._predictors[cls]
+            pred = predictor.predict(h.select(near))
+            if not isinstance(predictor, ConstantVelocityPredictor):
+                pred.check()  # a foreign predictor's output is validated, ours is trusted
             parts.append(pred)
         if not parts:
             return PredictedTrajectories.empty(horizon, self._tracks[VEHICLE].dt)
@@ -326,8 +363,8 @@ class ObservationBuilder:
             cv2.LUT(packed, self._lut_side, dst=bev[3])
             ch = 4
         t0 = self._tick("context_crop", t0)
-        draw_route(bev[1], np.asarray(st.route_xy, float).reshape(-1, 2), m, self._route_px,
-                   center, radius + c.context.route_width_m)
+        draw_route(bev[1], np.asarray(st.route_xy, float).reshape(-1, 2), m, self._route_cache,
+                   center, radius)
 
         # O_p ---------------------------------------------------------------------------
         # Every box of every past frame and both classes in one transform, one fillPoly per
@@ -369,35 +406,33 @@ class ObservationBuilder:
 
     def _draw_lines(self, bev: np.ndarray, ch: int, frames: list[_Frame], m: np.ndarray,
                     center: np.ndarray, cull_radius: float) -> None:
-        """Light and stop-sign lines of every frame: one transform, one cv2 call per colour."""
+        """Light and stop-sign lines of every frame. Frames that share the same line set (the
+        usual case: lights only change colour now and then) are drawn once and copied."""
         c = self.config
         k = len(frames)
-        segs = [f.lights.segments for f in frames] + [f.stop_signs.segments for f in frames]
-        counts = np.array([s.shape[0] for s in segs])
-        if not counts.sum():
-            return
-        allseg = np.concatenate(segs)
-        d = allseg[:, 0] - center
-        near = (d[:, 0] ** 2 + d[:, 1] ** 2) <= cull_radius ** 2
-        if not near.any():
-            return
-        px = fixed_px(allseg @ m[:, :2].T + m[:, 2])
-        states = np.concatenate([f.lights.state for f in frames] + [f.stop_signs.state
-                                                                     for f in frames])
-        ends = np.cumsum(counts)
-        for g in np.flatnonzero(counts):
-            sl = slice(ends[g] - counts[g], ends[g])
-            nr = near[sl]
-            if not nr.any():
+        done: dict[tuple[int, int], int] = {}  # (id lights, id stops) -> channel drawn
+        for j, f in enumerate(frames):
+            light_ch = ch + 2 * k + j
+            stop_ch = ch + 3 * k + j if c.past.stop_signs_channel else light_ch
+            key = (id(f.lights), id(f.stop_signs))
+            if key in done and not c.past.stop_signs_channel:
+                np.copyto(bev[light_ch], bev[done[key]])
                 continue
-            j = g % k
-            if g < k:
-                polylines_by_state(bev[ch + 2 * k + j], px[sl][nr], states[sl][nr],
-                                   self._line_px, self._light_values)
-            else:
-                target = bev[ch + 3 * k + j] if c.past.stop_signs_channel else bev[ch + 2 * k + j]
-                polylines_by_state(target, px[sl][nr], states[sl][nr], self._line_px,
-                                   {LIGHT_RED: c.past.stop_sign_value})
+            done[key] = light_ch
+            self._draw_line_set(bev[light_ch], f.lights, self._light_values, m, center,
+                                cull_radius)
+            self._draw_line_set(bev[stop_ch], f.stop_signs, {LIGHT_RED: c.past.stop_sign_value},
+                                m, center, cull_radius)
+
+    def _draw_line_set(self, img: np.ndarray, lines: StopLines, values: dict[int, int],
+                       m: np.ndarray, center: np.ndarray, cull_radius: float) -> None:
+        if len(lines) == 0:
+            return
+        d = lines.segments[:, 0] - center
+        near = (d[:, 0] ** 2 + d[:, 1] ** 2) <= cull_radius ** 2
+        if near.any():
+            px = fixed_px(lines.segments[near] @ m[:, :2].T + m[:, 2])
+            polylines_by_state(img, px, lines.state[near], self._line_px, values)
 
     def build_from_state(self, state: WorldState) -> Observation:
         """One-shot observation of a single state (resets the builder: no past, CV from one frame)."""

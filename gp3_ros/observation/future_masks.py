@@ -73,10 +73,13 @@ class _Points:
 class FutureMaskGenerator:
     """Predicted trajectories -> (T', H, W) uint8 masks in the ego crop frame."""
 
-    def __init__(self, config: FutureConfig | None = None, bev: BevConfig | None = None):
+    def __init__(self, config: FutureConfig | None = None, bev: BevConfig | None = None,
+                 dt: float = 0.4):
         self.config = config or FutureConfig()
+        self.dt = float(dt)  # seconds between predicted steps (channel labels only)
         self.bev = bev or BevConfig()
         self.geom = BevGeometry(self.bev)
+        self._class_ids = self.config.class_ids
         self.timings: dict[str, float] | None = None
 
     @property
@@ -89,9 +92,9 @@ class FutureMaskGenerator:
         names = []
         if c.separate_classes:
             for cls in c.classes:
-                names += [f"future_{cls}s_t+{0.4 * k:.1f}s" for k in range(1, c.steps + 1)]
+                names += [f"future_{cls}s_t+{self.dt * k:.1f}s" for k in range(1, c.steps + 1)]
         else:
-            names = [f"future_t+{0.4 * k:.1f}s" for k in range(1, c.steps + 1)]
+            names = [f"future_t+{self.dt * k:.1f}s" for k in range(1, c.steps + 1)]
         return names
 
     def sigma_px(self, sigma_m: np.ndarray) -> np.ndarray:
@@ -105,8 +108,12 @@ class FutureMaskGenerator:
         steps = c.steps
         if pred.horizon < steps:
             raise ConfigError(f"future.steps = {steps} exceeds the predictor horizon {pred.horizon}")
-        cls_ids = c.class_ids
-        keep = np.isin(pred.agent_class, cls_ids)
+        cls_ids = self._class_ids
+        keep = pred.agent_class == cls_ids[0]
+        for k in cls_ids[1:]:
+            keep |= pred.agent_class == k
+        if keep.all():
+            keep = slice(None)  # the usual case: no copy
         if c.modes == "weighted" and pred.mode_xy is not None and pred.mode_prob is not None:
             xy = pred.mode_xy[keep][:, :, :steps]  # (N, M, T, 2)
             sig = (pred.mode_sigma[keep][:, :, :steps] if pred.mode_sigma is not None
@@ -115,15 +122,16 @@ class FutureMaskGenerator:
             amp = prob / np.maximum(prob.max(axis=1, keepdims=True), 1e-12)  # (N, M)
             n, nm = xy.shape[:2]
             amp = np.broadcast_to(amp[:, :, None], (n, nm, steps))
-            agent_cls = np.broadcast_to(pred.agent_class[keep][:, None, None], (n, nm, steps))
+            agent_cls = np.broadcast_to(np.asarray(pred.agent_class[keep])[:, None, None],
+                                        (n, nm, steps))
             step = np.broadcast_to(np.arange(steps)[None, None, :], (n, nm, steps))
         else:
-            xy = pred.xy[keep][:, :steps]  # (N, T, 2)
-            sig = pred.sigma[keep][:, :steps]
+            xy = pred.xy[keep, :steps]  # (N, T, 2)
+            sig = pred.sigma[keep, :steps]
             n = xy.shape[0]
-            amp = np.ones((n, steps))
-            agent_cls = np.broadcast_to(pred.agent_class[keep][:, None], (n, steps))
-            step = np.broadcast_to(np.arange(steps)[None, :], (n, steps))
+            amp = np.ones(n * steps)
+            agent_cls = np.repeat(pred.agent_class[keep], steps)
+            step = np.tile(np.arange(steps), n)
         px = xy.reshape(-1, 2) @ m[:, :2].T + m[:, 2]
         sigma = self.sigma_px(sig.reshape(-1))
         if c.separate_classes:
@@ -132,7 +140,7 @@ class FutureMaskGenerator:
             channel = lut[agent_cls.reshape(-1)] * steps + step.reshape(-1)
         else:
             channel = step.reshape(-1)
-        return _Points(px[:, 0], px[:, 1], sigma, amp.reshape(-1).astype(float), channel)
+        return _Points(px[:, 0], px[:, 1], sigma, np.asarray(amp, float).reshape(-1), channel)
 
     def render(self, pred: PredictedTrajectories, ego_pose) -> np.ndarray:
         """(T', H, W) uint8 masks for an ego at ``ego_pose`` = (x, y, yaw) or an EgoState."""
@@ -164,12 +172,20 @@ class FutureMaskGenerator:
                & (p.amp > 0))
         if not vis.any():
             return
-        col, row, sig, amp, ch = p.col[vis], p.row[vis], p.sigma[vis], p.amp[vis], p.channel[vis]
-        ic, ir, radius = ic[vis], ir[vis], radius[vis].astype(np.int64)
+        # Visible points grouped by channel (stable sort: deterministic order).
+        order = np.flatnonzero(vis)
+        order = order[np.argsort(p.channel[order], kind="stable")]
+        col, row, sig, amp, ch = (p.col[order], p.row[order], p.sigma[order], p.amp[order],
+                                  p.channel[order])
+        ic, ir, radius = ic[order], ir[order], radius[order].astype(np.int64)
+        counts = np.bincount(ch, minlength=out.shape[0])
+        starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+        present = np.flatnonzero(counts)
+        r_ch = np.maximum.reduceat(radius, starts[present])  # one stamp size per channel
         # 1-D Gaussians of every point on the largest stamp, in one expression. Truncation at
         # truncate_sigmas per axis (support: the 3-sigma square; outside the 3-sigma circle the
         # values are < exp(-4.5) = 1.1 % of the peak).
-        rm = int(radius.max())
+        rm = int(r_ch.max())
         off = np.arange(-rm, rm + 1, dtype=np.float32)
         inv = (-0.5 / (sig * sig)).astype(np.float32)[:, None]
         lim = (c.truncate_sigmas * sig).astype(np.float32)[:, None]
@@ -181,17 +197,15 @@ class FutureMaskGenerator:
         pad = 2 * rm  # centres lie within rm of the crop, stamps reach rm further
         hp, wp = h + 2 * pad, w + 2 * pad
         base = ((ch * hp + ir.astype(np.int64) + pad) * wp + ic.astype(np.int64) + pad)
-        base = base.astype(np.int32) if out.size * 4 < 2 ** 31 else base
+        base = base.astype(np.int32) if out.shape[0] * hp * wp < 2 ** 31 else base
         canvas = np.zeros(out.shape[0] * hp * wp, np.uint8)
-        # One stamp size per channel (the channel's largest radius): a loop over the T' future
-        # steps, none over agents.
-        for k in np.flatnonzero(np.bincount(ch, minlength=out.shape[0])):
-            sel = np.flatnonzero(ch == k)
-            r = int(radius[sel].max())
+        # A loop over the T' future channels (contiguous slices), none over agents.
+        for k, r in zip(present.tolist(), r_ch.tolist()):
+            a, b = starts[k], starts[k] + counts[k]
             sl = slice(rm - r, rm + r + 1)
-            vals = (gy[sel, sl][:, :, None] * gx[sel, sl][:, None, :]).astype(np.uint8)
-            idx = base[sel][:, None, None] + self._template(r, wp, base.dtype)[None]
-            np.maximum.at(canvas, idx.ravel(), vals.ravel())
+            vals = gy[a:b, sl][:, :, None] * gx[a:b, sl][:, None, :]  # (P, S, S) separable
+            idx = base[a:b, None, None] + self._template(r, wp, base.dtype)
+            np.maximum.at(canvas, idx.ravel(), vals.astype(np.uint8).ravel())
         np.maximum(out, canvas.reshape(out.shape[0], hp, wp)[:, pad:pad + h, pad:pad + w], out=out)
 
     def _template(self, r: int, wp: int, dtype) -> np.ndarray:

@@ -41,14 +41,15 @@ LAYER_BITS = {
     "sidewalk": 3,  # sidewalks and walking areas (pedestrian-only surfaces)
     "crossing": 4,  # pedestrian crossings (they lie on the road)
 }
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
 _VEHICLE_CLASSES = ("passenger", "bus", "truck", "delivery", "taxi", "emergency", "trailer")
 _SHIFT = 3  # fixed-point bits for cv2 drawing (1/8 px accuracy)
 
 
 @dataclass
 class StaticMapConfig:
-    lane_marking_width_m: float = param(0.3, "drawn width of a lane marking (m; >= 1 px)",
+    lane_marking_width_m: float = param(0.6, "drawn width of a lane marking (m; 3 px at 5 px/m "
+                                        "stays connected when the crop rotates)",
                                         lo=0.01, hi=2.0)
     dash_length_m: float = param(3.0, "length of one dash of a broken lane boundary (m)",
                                  lo=0.1, hi=50.0)
@@ -175,10 +176,13 @@ def read_geometry(net_path: Path, config: StaticMapConfig) -> _Geometry:
                 g.broken.extend(_dashes(left, config.dash_length_m, config.dash_gap_m))
             else:  # a non-vehicle lane in between (e.g. a bike lane): solid
                 g.solid.append(left)
-    (x0, y0), (x1, y1) = net.getBBoxXY()
-    g.bbox = (float(x0), float(y0), float(x1), float(y1))
     if not (g.vehicle_lanes or g.junctions):
         raise InputError(f"net {net_path}: has no vehicle lanes to rasterise")
+    # The drawn geometry's own extent (the net's convBoundary omits lane widths and sidewalks).
+    pts = np.concatenate(g.junctions + g.walkingareas + g.vehicle_lanes + g.sidewalks
+                         + g.crossings)
+    g.bbox = (float(pts[:, 0].min()), float(pts[:, 1].min()), float(pts[:, 0].max()),
+              float(pts[:, 1].max()))
     return g
 
 
@@ -268,7 +272,9 @@ class StaticMap:
         groups = {k: to_px(getattr(geom, k)) for k in
                   ("junctions", "walkingareas", "vehicle_lanes", "sidewalks", "crossings",
                    "solid", "broken")}
-        line_px = max(1, int(round(config.lane_marking_width_m * ppm)))
+        from gp3_ros.observation.bev import cv2_thickness
+
+        line_px = cv2_thickness(config.lane_marking_width_m * ppm)
         pad = line_px + 2
 
         def select(kind: str, r0: int, c0: int) -> list[np.ndarray]:
@@ -301,6 +307,8 @@ class StaticMap:
                     cv2.polylines(layers["lane_solid"], ls, False, 1, line_px, cv2.LINE_8, _SHIFT)
                 if (lb := select("broken", r0, c0)):
                     cv2.polylines(layers["lane_broken"], lb, False, 1, line_px, cv2.LINE_8, _SHIFT)
+                # Close 1-px slivers where junction and lane polygons meet (pure rounding).
+                cv2.morphologyEx(road, cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8), dst=road)
                 packed = np.zeros((tp, tp), np.uint8)
                 for k, bit in LAYER_BITS.items():
                     packed |= layers[k] << bit

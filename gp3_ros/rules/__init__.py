@@ -40,7 +40,7 @@ class InfractionConfig:
     layout_check: str = param("corners", "points of the ego box that must stay on the road: "
                               "'corners' (4 inset corners) or 'centre'",
                               choices=["corners", "centre"])
-    layout_corner_inset_m: float = param(0.3, "corners are moved this far into the box before the "
+    layout_corner_inset_m: float = param(0.5, "corners are moved this far into the box before the "
                                          "drivable test (tolerates kerb brushing), m", 0.0, 1.0)
     pedestrian_min_size_m: float = param(0.5, "pedestrian box side used when length/width are "
                                          "missing or smaller, m", 0.0, 2.0)

@@ -20,6 +20,9 @@ distance from the ego's front bumper (route arc length s_ego + length/2):
   distance of the line: the same rule the infraction monitor applies), ``distance_since_stop``
   being :attr:`InfractionMonitor.distance_since_stop`.
 
+Agents on the other level of a grade crossing (``RoadIndex.grade_separated``: near a bridge
+point, crossing the route heading at more than 30 deg) are no hazard.
+
 Vectorised: agents are pre-filtered by Euclidean distance, then projected on the route window
 ahead in one numpy broadcast.
 """
@@ -38,16 +41,21 @@ def _ramp(d: np.ndarray, d_stop: float, d_slow: float) -> np.ndarray:
 
 
 def corridor_gaps(route: MissionRoute, proj: RouteProjection, ego: EgoState, agents: AgentArray,
-                  half_width: float, horizon: float) -> np.ndarray:
-    """Free distances (front bumper to agent rear) of the agents in the route corridor ahead."""
-    return _corridor_gaps_multi(route, proj, ego, [(agents, half_width, horizon)])[0]
+                  half_width: float, horizon: float, index: RoadIndex | None = None
+                  ) -> np.ndarray:
+    """Free distances (front bumper to agent rear) of the agents in the route corridor ahead.
+
+    With ``index``, agents on the other level of a grade crossing are left out."""
+    return _corridor_gaps_multi(route, proj, ego, [(agents, half_width, horizon)], index)[0]
 
 
-def _corridor_gaps_multi(route: MissionRoute, proj: RouteProjection, ego: EgoState, groups):
+def _corridor_gaps_multi(route: MissionRoute, proj: RouteProjection, ego: EgoState, groups,
+                         index: RoadIndex | None = None):
     """corridor_gaps for several (agents, half_width, horizon) groups in one projection."""
     empty = [np.zeros(0) for _ in groups]
     sel, lens, wids, hws, hors = [], [], [], [], []
     reach_max = 0.0
+    hx, hy = np.cos(proj.heading), np.sin(proj.heading)
     for agents, half_width, horizon in groups:
         if len(agents) == 0:
             sel.append(None)
@@ -55,14 +63,21 @@ def _corridor_gaps_multi(route: MissionRoute, proj: RouteProjection, ego: EgoSta
         reach = horizon + ego.length + 10.0
         dx = agents.xy[:, 0] - ego.x
         dy = agents.xy[:, 1] - ego.y
-        near = np.flatnonzero(dx * dx + dy * dy < reach * reach)
+        # Near, and not behind the ego along the route direction (cheap cull before projecting).
+        ahead = dx * hx + dy * hy > -ego.length
+        near = np.flatnonzero((dx * dx + dy * dy < reach * reach) & ahead)
         sel.append(near if len(near) else None)
         if len(near):
             reach_max = max(reach_max, reach)
     if all(x is None for x in sel):
         return empty
     xy = np.concatenate([g[0].xy[k] for g, k in zip(groups, sel) if k is not None])
-    s, _, _, dist = route.project_many(xy, proj.index, route.index_at(proj.s + reach_max) + 1)
+    s, _, seg, dist = route.project_many(xy, proj.index, route.index_at(proj.s + reach_max) + 1)
+    if index is not None and len(index.grade_crossings):
+        yaw = np.concatenate([g[0].yaw[k] for g, k in zip(groups, sel) if k is not None])
+        other_level = index.grade_separated(xy, yaw, route._seg_yaw[seg])
+    else:
+        other_level = np.zeros(len(xy), bool)
     s_front = proj.s + ego.length / 2.0
     out, o = [], 0
     for (agents, half_width, horizon), k in zip(groups, sel):
@@ -70,11 +85,11 @@ def _corridor_gaps_multi(route: MissionRoute, proj: RouteProjection, ego: EgoSta
             out.append(np.zeros(0))
             continue
         n = len(k)
-        sk, dk = s[o:o + n], dist[o:o + n]
+        sk, dk, lk = s[o:o + n], dist[o:o + n], other_level[o:o + n]
         o += n
         length = np.maximum(agents.length[k], 0.0)
         width = np.maximum(agents.width[k], 0.0)
-        ok = (sk > proj.s) & (dk < half_width + width / 2.0)
+        ok = (sk > proj.s) & (dk < half_width + width / 2.0) & ~lk
         gap = (sk - length / 2.0 - s_front)[ok]
         out.append(gap[gap < horizon])
     return out
@@ -115,7 +130,7 @@ def assigned_speed_detail(index: RoadIndex, route: MissionRoute, projection: Rou
 
     gv, gp = _corridor_gaps_multi(route, projection, ego, [
         (vehicles, c.corridor_half_width_m, c.vehicle_slow_m),
-        (pedestrians, c.pedestrian_corridor_half_width_m, c.pedestrian_slow_m)])
+        (pedestrians, c.pedestrian_corridor_half_width_m, c.pedestrian_slow_m)], index)
     consider("vehicle", gv, c.vehicle_stop_m, c.vehicle_slow_m)
     consider("pedestrian", gp, c.pedestrian_stop_m, c.pedestrian_slow_m)
 

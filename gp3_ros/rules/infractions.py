@@ -9,7 +9,8 @@ Definitions (constants in ``config/rules.yaml``, section ``infractions``):
 
 - ``collision_vehicle`` / ``collision_pedestrian``: the ego's oriented box overlaps (or touches)
   an agent's box, separating-axis test over the 4 box axes, vectorised over all agents after a
-  bounding-circle pre-filter. Pedestrian boxes are at least ``pedestrian_min_size_m`` square.
+  bounding-circle pre-filter. Agents near a grade crossing (bridge) that cross the ego's heading
+  at more than 30 deg are on the other level and ignored (``RoadIndex.grade_separated``). Pedestrian boxes are at least ``pedestrian_min_size_m`` square.
 - ``collision_layout``: one of the ego box's 4 corners, each moved ``layout_corner_inset_m`` into
   the box, is off the drivable area (vehicle lanes + junctions; sidewalks are not road). With
   ``layout_check: centre`` only the box centre is tested.
@@ -22,7 +23,9 @@ Definitions (constants in ``config/rules.yaml``, section ``infractions``):
 - ``stop_sign``: the same entering test for via-lanes of ``allway_stop`` (state ``w``) and
   ``priority_stop`` (state ``s``) links, violated unless the ego had speed < ``stop_speed_mps``
   within the last ``stop_approach_m`` metres driven (:attr:`distance_since_stop`).
-- ``route_deviation``: distance to the route centre line >= ``route_deviation_m`` (3.5 m).
+- ``route_deviation``: ``projection.deviation`` >= ``route_deviation_m`` (3.5 m): the distance
+  to the route centre line, measured outside the band of same-direction lanes of the route's
+  edge (on one-lane roads exactly the distance to the centre line; see route.py).
 - ``wrong_way``: on a normal vehicle lane (``ego_lane``, or the lane containing the ego when
   ``ego_lane`` is ''), |ego yaw - lane tangent| > ``wrong_way_angle_deg`` for at least
   ``wrong_way_time_s``. Junction internal lanes are skipped (they overlap and curve).
@@ -171,6 +174,8 @@ class InfractionMonitor:
         reach = r_ego + 0.5 * np.hypot(length, width)
         d = np.hypot(agents.xy[:, 0] - ego.x, agents.xy[:, 1] - ego.y)
         near = np.flatnonzero(d <= reach)
+        if len(near) and len(self.index.grade_crossings):
+            near = near[~self.index.grade_separated(agents.xy[near], agents.yaw[near], ego.yaw)]
         hits: set = set()
         if len(near):
             hit = boxes_overlap(ego.xy, ego.yaw, ego.length, ego.width, agents.xy[near],
@@ -245,7 +250,7 @@ class InfractionMonitor:
         route = self.route
         s_front = proj.s + ego.length / 2.0
         if route is not None and self._prev_s_front is not None and \
-                proj.distance < cfg.route_deviation_m and \
+                proj.deviation < cfg.route_deviation_m and \
                 0.0 < s_front - self._prev_s_front < _MAX_EVENT_STEP_M:
             for ev in route.light_events + route.stop_events:
                 if self._prev_s_front < ev.s <= s_front:
@@ -255,8 +260,8 @@ class InfractionMonitor:
         self._prev_s_front = s_front if route is not None else None
 
         # Route deviation.
-        self._onset("route_deviation", proj.distance >= cfg.route_deviation_m, out, inp,
-                    f"{proj.distance:.2f} m from the route")
+        self._onset("route_deviation", proj.deviation >= cfg.route_deviation_m, out, inp,
+                    f"{proj.deviation:.2f} m outside the route lanes")
 
         # Wrong way.
         wl, tangent = "", float("nan")
@@ -288,7 +293,7 @@ class InfractionMonitor:
                 self.relevant_halt_time += dt
             if not self._halted and route is not None and len(corridor_gaps(
                     route, proj, ego, inp.vehicles, self.config.assigned_speed.corridor_half_width_m,
-                    cfg.vehicle_halt_gap_m)):
+                    cfg.vehicle_halt_gap_m, index)):
                 self.counters["vehicle_halts"] += 1
         else:
             self.halt_time = 0.0

@@ -2,8 +2,10 @@
 
 With the constants of ``config/rules.yaml`` section ``reward`` (paper values by default):
 
-- r_route = route_penalty (-1) if the distance to the route centre line >= route_deviation_m
-  (3.5 m), else 0.
+- r_route = route_penalty (-1) if the route deviation delta >= route_deviation_m (3.5 m), else 0;
+  delta = ``projection.deviation``: the distance to the route centre line outside the band of
+  same-direction lanes of the route's road (= the distance on one-lane roads; lane changes on
+  multi-lane roads are not deviations, as in CARLA).
 - r_halt  = halt_penalty (-1) if v <= halt_speed_mps (0.1 m/s), else 0. Deviation (on by default,
   ``halt_requires_assigned``): only while v_assigned > halt_assigned_min_mps (0.5 m/s). The paper's
   plain rule punishes every wait at a red light, a stop line or behind a queue with -1 per step
@@ -42,7 +44,7 @@ def compute_reward(config, ego: EgoState, projection: RouteProjection, v_assigne
     """
     c = config.reward
     v = float(ego.speed)
-    r_route = c.route_penalty if projection.distance >= c.route_deviation_m else 0.0
+    r_route = c.route_penalty if projection.deviation >= c.route_deviation_m else 0.0
     halted = v <= c.halt_speed_mps
     if c.halt_requires_assigned:
         halted = halted and v_assigned > c.halt_assigned_min_mps

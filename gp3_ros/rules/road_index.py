@@ -19,9 +19,14 @@ route planner need every 0.1 s step as numpy arrays:
   (see :func:`light_states_from_tls`). ``light_line_of_via`` maps a via-lane to its line.
 - ``stop_sign_lines`` (K, 2, 2) with ``stop_via``, ``stop_lane``; ``stop_line_of_via``.
 - ``on_drivable(xy (N, 2)) -> bool (N,)``: the road = every vehicle lane (normal and internal,
-  buffered by half its width, flat caps) plus the junction polygons minus the walking areas.
+  buffered by half its width, flat caps; normal lanes extended 1 m into their junctions to close
+  seams) plus the junction polygons minus the walking areas.
   Sidewalks are not road. Exact point-in-polygon with shapely 2 ``contains_xy`` on the prepared
   union (measured about 10 us for the 4 ego corners on a town-sized union, see the report).
+- ``grade_crossings`` (G, 2): points where vehicle lanes cross without a shared junction (bridges
+  of a flat network, e.g. a highway interchange); ``grade_separated(xy, yaw, ref_yaw)`` tells
+  which agents near one of them cross the reference heading, i.e. are on the other level. The
+  collision test and the v_assigned corridor ignore those.
 - ``nearest_lane(xy, yaw)``: the vehicle lane whose centre line is nearest (ties inside several
   lanes, e.g. overlapping internal lanes, go to the one best aligned with ``yaw``), with the lane
   tangent at the projected point: used for wrong-way detection.
@@ -43,6 +48,9 @@ VEHICLE_CLASS = "passenger"
 RED_STATES = frozenset("rRu")
 YELLOW_STATES = frozenset("yY")
 _GRID_CELL_M = 20.0
+#: Radius around a grade crossing (bridge) inside which crossing traffic is on another level.
+GRADE_ZONE_M = 10.0
+_SEAM_M = 1.0  # normal lanes are extended this far into their junctions for the drivable area
 _STATE_LUT = np.full(256, LIGHT_GREEN, np.int8)
 for _c in RED_STATES:
     _STATE_LUT[ord(_c)] = LIGHT_RED
@@ -202,6 +210,12 @@ class RoadIndex:
             pts = pts[keep]
             if len(pts) < 2:
                 continue
+            if not li.internal:
+                # Extend normal lanes into their junctions: closes the thin seams between a
+                # lane's flat end and a junction polygon that meets it at an angle.
+                t0 = (pts[0] - pts[1]) / np.hypot(*(pts[0] - pts[1]))
+                t1 = (pts[-1] - pts[-2]) / np.hypot(*(pts[-1] - pts[-2]))
+                pts = np.vstack([pts[0] + _SEAM_M * t0, pts, pts[-1] + _SEAM_M * t1])
             pieces.append(LineString(pts).buffer(li.width / 2.0, cap_style="flat",
                                                   join_style="round", quad_segs=4))
         walk = [Polygon(li.shape) for li in self.lanes.values()
@@ -237,8 +251,53 @@ class RoadIndex:
         self._lane_width = np.array([self.lanes[i].width for i in self._lane_order])
         self._grid = _SegmentGrid(self._seg_a, self._seg_b, self._seg_owner, _GRID_CELL_M,
                                   reach=_GRID_CELL_M / 2)
+        self.grade_crossings = self._find_grade_crossings(net)
         xmin, ymin, xmax, ymax = net.getBBoxXY()[0] + net.getBBoxXY()[1]
         self.bounds = (float(xmin), float(ymin), float(xmax), float(ymax))
+
+    def _find_grade_crossings(self, net) -> np.ndarray:
+        """(G, 2) points where two vehicle lanes cross without sharing a junction: bridges /
+        underpasses of a flat (2-D) network."""
+        import shapely
+        from shapely.geometry import LineString
+
+        lines, nodes = [], []
+        for li in self.lanes.values():
+            if not li.vehicle or len(li.shape) < 2:
+                continue
+            edge = net.getEdge(li.edge)
+            ends = {n.getID() for n in (edge.getFromNode(), edge.getToNode()) if n is not None}
+            lines.append(LineString(li.shape))
+            nodes.append(ends)
+        if not lines:
+            return np.zeros((0, 2))
+        tree = shapely.STRtree(lines)
+        a, b = tree.query(lines, predicate="crosses")
+        pts = []
+        for i, j in zip(a, b):
+            if i >= j or nodes[i] & nodes[j]:
+                continue
+            inter = lines[i].intersection(lines[j])
+            for g in getattr(inter, "geoms", [inter]):
+                if g.geom_type == "Point":
+                    pts.append((g.x, g.y))
+        if not pts:
+            return np.zeros((0, 2))
+        # Merge the many lane-pair crossings of one bridge into points >= 2 m apart.
+        pts_a = np.unique(np.round(np.asarray(pts), 0), axis=0)
+        return pts_a
+
+    def grade_separated(self, xy, yaw, ref_yaw, radius: float = GRADE_ZONE_M) -> np.ndarray:
+        """bool (N,): agents at ``xy`` with heading ``yaw`` that are within ``radius`` of a
+        grade crossing and cross the reference heading at more than 30 deg (so they are on the
+        other level: their boxes may overlap ours in 2-D without touching)."""
+        xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+        if len(self.grade_crossings) == 0 or len(xy) == 0:
+            return np.zeros(len(xy), bool)
+        g = self.grade_crossings
+        d2 = ((xy[:, None, :] - g[None, :, :]) ** 2).sum(-1).min(axis=1)
+        crossing = np.abs(np.sin(np.asarray(yaw, dtype=np.float64) - ref_yaw)) > 0.5
+        return (d2 < radius * radius) & crossing
 
     # ------------------------------------------------------------------ construction
     @classmethod

@@ -17,10 +17,16 @@ route enters each signalised / stop-controlled via-lane (i.e. crosses its stop l
 index of that line in ``RoadIndex.light_lines`` / ``stop_sign_lines``.
 
 ``route.project(xy, hint_index=None) -> RouteProjection(s, lateral (signed, + = left of the
-route), heading (route tangent yaw), index (segment), distance (>= 0, to the polyline))``:
+route), heading (route tangent yaw), index (segment), distance (>= 0, to the polyline),
+deviation)``; ``deviation`` is the distance outside the route's *lane band*: on a multi-lane edge
+any vehicle lane of the same edge (same direction) counts as on route, as CARLA's
+outside-route-lanes test allows lane changes (``band`` (P, 2) holds the lateral distance from the
+route centre line to the outermost same-direction lane centre, left and right; junction points
+take the narrower band of the edges before and after). On one-lane roads deviation = distance.
 searches segments ``[hint - 20, hint + 80]`` when a hint is given (the previous step's index),
 the whole polyline otherwise or when the local result is more than 20 m away.
-``project_many(xy (N, 2), lo, hi)`` is the vectorised form over N points and a segment window.
+``project_many(xy (N, 2), lo, hi)`` is the vectorised form over N points and a segment window
+(without the band).
 """
 
 from __future__ import annotations
@@ -45,6 +51,11 @@ class RouteProjection:
     heading: float  # route tangent yaw at s, rad
     index: int  # segment index (xy[index] -> xy[index + 1]); pass back as hint
     distance: float  # unsigned distance to the polyline, m (= |lateral| except past the ends)
+    deviation: float | None = None  # distance outside the route's lane band, m (None: distance)
+
+    def __post_init__(self):
+        if self.deviation is None:
+            self.deviation = self.distance
 
 
 @dataclass
@@ -66,8 +77,11 @@ class MissionRoute:
     lane_ids: np.ndarray  # (P,) object: lane id of each point
     light_events: list[RouteEvent] = field(default_factory=list)
     stop_events: list[RouteEvent] = field(default_factory=list)
+    band: np.ndarray | None = None  # (P, 2) same-direction lane band (left, right) per point, m
 
     def __post_init__(self):
+        if self.band is None:
+            self.band = np.zeros((len(self.xy), 2))
         d = np.diff(self.xy, axis=0)
         self._seg_len = np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-9)
         self._seg_dir = d / self._seg_len[:, None]
@@ -127,8 +141,12 @@ class MissionRoute:
         else:
             s, lat, idx, dist = self.project_many(p)
         i = int(idx[0])
-        return RouteProjection(s=float(s[0]), lateral=float(lat[0]),
-                               heading=float(self._seg_yaw[i]), index=i, distance=float(dist[0]))
+        lat0, d0 = float(lat[0]), float(dist[0])
+        left, right = self.band[i + 1]
+        off = max(lat0 - left, 0.0) if lat0 >= 0 else max(-lat0 - right, 0.0)
+        along = max(d0 * d0 - lat0 * lat0, 0.0)  # beyond the route ends
+        return RouteProjection(s=float(s[0]), lateral=lat0, heading=float(self._seg_yaw[i]),
+                               index=i, distance=d0, deviation=float(np.sqrt(off * off + along)))
 
     def point_at(self, s: float) -> np.ndarray:
         """Centre-line point at arc length ``s`` (clamped to the route)."""
@@ -201,6 +219,27 @@ def _choose_lanes(index: RoadIndex, edges: list):
     return best, choice, conns
 
 
+def _lane_band(index: RoadIndex, lane_id: str) -> tuple[float, float]:
+    """(left, right): lateral distance from ``lane_id``'s centre to the centre of the outermost
+    adjacent vehicle lane of the same edge on each side (0 when there is none)."""
+    li = index.lanes[lane_id]
+    if li.internal:
+        return 0.0, 0.0
+    lanes = sorted((x for x in index.lanes.values() if x.edge == li.edge and x.vehicle),
+                   key=lambda x: x.index)
+    pos = [x.index for x in lanes].index(li.index)
+    left = right = 0.0
+    for a, b in zip(lanes[pos:-1], lanes[pos + 1:]):
+        if b.index != a.index + 1:
+            break
+        left += 0.5 * (a.width + b.width)
+    for a, b in zip(lanes[pos:0:-1], lanes[pos - 1::-1]):
+        if b.index != a.index - 1:
+            break
+        right += 0.5 * (a.width + b.width)
+    return left, right
+
+
 def _densify(pts: np.ndarray, max_spacing: float):
     """Insert points so that no segment is longer than ``max_spacing``; returns (xy, src_seg)."""
     out, src = [pts[0]], [0]
@@ -222,13 +261,14 @@ def _resample(shape: np.ndarray, n: int) -> np.ndarray:
     return np.stack([np.interp(t, s, shape[:, 0]), np.interp(t, s, shape[:, 1])], axis=1)
 
 
-def build_route(index: RoadIndex, edge_ids: list[str], start_xy=None, start_lane: str | None = None
-                ) -> MissionRoute:
+def build_route(index: RoadIndex, edge_ids: list[str], start_xy=None, start_lane: str | None = None,
+                end_offset_m: float = 0.0) -> MissionRoute:
     """The MissionRoute driving ``edge_ids`` (normal edges, consecutive and connected).
 
     ``start_xy``: trim the first edge so that the route starts at the projection of that point.
     ``start_lane``: the entry lane on the first edge (default: the one needing fewest lane changes,
-    ties to the rightmost).
+    ties to the rightmost). ``end_offset_m``: end that far before the end of the last edge (at
+    most half of its last lane; :func:`plan_route` uses 5 m).
     """
     net = index.net
     try:
@@ -277,17 +317,26 @@ def build_route(index: RoadIndex, edge_ids: list[str], start_xy=None, start_lane
                 lanes_seq.append(via)
             entry = to_lane
 
+    # Same-direction lane band of each piece (internal pieces: the narrower neighbour's band).
+    bands = [_lane_band(index, lane_id) for _, lane_id, _ in pieces]
+    for k, (_, lane_id, _) in enumerate(pieces):
+        if index.lanes[lane_id].internal:
+            prv = next((bands[j] for j in range(k - 1, -1, -1)
+                        if not index.lanes[pieces[j][1]].internal), (0.0, 0.0))
+            nxt = next((bands[j] for j in range(k + 1, len(pieces))
+                        if not index.lanes[pieces[j][1]].internal), (0.0, 0.0))
+            bands[k] = (min(prv[0], nxt[0]), min(prv[1], nxt[1]))
+
     # Concatenate, dropping duplicate joints, then densify.
-    pts, ids, spd, piece_start = [], [], [], []
-    for shape, lane_id, speed in pieces:
-        piece_start.append(len(pts))
+    pts, ids, spd, band = [], [], [], []
+    for (shape, lane_id, speed), bd in zip(pieces, bands):
         for q in shape:
             if pts and np.hypot(*(q - pts[-1])) < 1e-3:
                 continue
             pts.append(q)
             ids.append(lane_id)
             spd.append(speed)
-    piece_start.append(len(pts))
+            band.append(bd)
     pts_a = np.asarray(pts, dtype=np.float64)
     if len(pts_a) < 2:
         raise InputError(f"route {edge_ids} has a degenerate geometry")
@@ -301,6 +350,10 @@ def build_route(index: RoadIndex, edge_ids: list[str], start_xy=None, start_lane
     speed = np.empty(len(xy))
     speed[0] = spd_a[0]
     speed[1:] = spd_a[np.minimum(src[1:] + 1, len(spd_a) - 1)]
+    band_a = np.asarray(band, dtype=np.float64)
+    band_pts = np.empty((len(xy), 2))
+    band_pts[0] = band_a[0]
+    band_pts[1:] = band_a[np.minimum(src[1:] + 1, len(band_a) - 1)]
     s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))])
 
     # Event arc lengths: the first point that belongs to the via-lane.
@@ -318,9 +371,14 @@ def build_route(index: RoadIndex, edge_ids: list[str], start_xy=None, start_lane
             stop_events.append(RouteEvent(float(s[j]), index.stop_line_of_via[via], via))
 
     route = MissionRoute(edges=list(edge_ids), lanes=lanes_seq, xy=xy, s=s, speed_limit=speed,
-                         lane_ids=lane_ids, light_events=light_events, stop_events=stop_events)
+                         lane_ids=lane_ids, light_events=light_events, stop_events=stop_events,
+                         band=band_pts)
     if start_xy is not None:
         route = _trim_start(route, np.asarray(start_xy, dtype=np.float64).reshape(2))
+    if end_offset_m > 0:
+        cut = min(end_offset_m, 0.5 * index.lanes[route.lanes[-1]].length)
+        if route.length > 2 * cut:
+            route = _trim_end(route, route.length - cut)
     return route
 
 
@@ -345,7 +403,25 @@ def _trim_start(route: MissionRoute, p: np.ndarray) -> MissionRoute:
                                                     route.speed_limit[keep]])[good],
                         lane_ids=np.concatenate([[route.lane_ids[j]], route.lane_ids[keep]])[good],
                         light_events=shift(route.light_events),
-                        stop_events=shift(route.stop_events))
+                        stop_events=shift(route.stop_events),
+                        band=np.vstack([route.band[j][None], route.band[keep]])[good])
+
+
+def _trim_end(route: MissionRoute, s_end: float) -> MissionRoute:
+    """Cut the route at arc length ``s_end``."""
+    keep = np.flatnonzero(route.s < s_end - 1e-6)
+    i = int(keep[-1])
+    j = min(i + 1, len(route.xy) - 1)
+    end = route.point_at(s_end)
+    return MissionRoute(edges=route.edges, lanes=route.lanes,
+                        xy=np.vstack([route.xy[keep], end[None]]),
+                        s=np.concatenate([route.s[keep], [s_end]]),
+                        speed_limit=np.concatenate([route.speed_limit[keep],
+                                                    [route.speed_limit[j]]]),
+                        lane_ids=np.concatenate([route.lane_ids[keep], [route.lane_ids[j]]]),
+                        light_events=[e for e in route.light_events if e.s <= s_end],
+                        stop_events=[e for e in route.stop_events if e.s <= s_end],
+                        band=np.vstack([route.band[keep], route.band[j][None]]))
 
 
 def vehicle_edges(index: RoadIndex) -> list[str]:
@@ -365,7 +441,7 @@ def _has_turnaround(index: RoadIndex, path) -> bool:
 def plan_route(index: RoadIndex, rng: np.random.Generator, min_length_m: float,
                start_edge: str | None = None, start_xy=None, start_yaw: float | None = None,
                max_tries: int = 200, allow_turnaround: bool = False,
-               start_offset_m: float = 5.0) -> MissionRoute:
+               start_offset_m: float = 5.0, end_offset_m: float = 5.0) -> MissionRoute:
     """A random shortest-path mission route at least ``min_length_m`` long (see module doc).
 
     ``start_xy`` (with optional ``start_yaw``) starts the route where the ego is: on the vehicle
@@ -373,7 +449,10 @@ def plan_route(index: RoadIndex, rng: np.random.Generator, min_length_m: float,
     assigns the next route on arrival. Without ``start_xy`` the route starts
     ``start_offset_m`` into its first edge, so that an ego spawned with its centre at ``xy[0]``
     and heading ``heading_at(0)`` has its whole box on the lane (not poking back into the
-    junction or off a dead end). Deterministic for a given ``rng`` state.
+    junction or off a dead end). The route ends ``end_offset_m`` before the end of its last
+    edge, so that an ego (or SUMO's driver, which leaves the network when its front bumper
+    reaches the edge end) reaches 100 % progress with its centre still on the lane.
+    Deterministic for a given ``rng`` state.
     """
     if not np.isfinite(min_length_m) or min_length_m < 0:
         raise InputError(f"min_length_m = {min_length_m!r} must be a finite number >= 0")
@@ -418,7 +497,7 @@ def plan_route(index: RoadIndex, rng: np.random.Generator, min_length_m: float,
             continue
         try:
             route = build_route(index, [e.getID() for e in path], start_xy=start_xy,
-                                start_lane=start_lane)
+                                start_lane=start_lane, end_offset_m=end_offset_m)
         except InputError as e:
             last_err = str(e)
             continue

@@ -35,14 +35,14 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Optional
 
-from gp3_ros.core.errors import ConfigError, InputError
+from gp3_ros.core.errors import InputError
 from gp3_ros.core.paths import cache_dir
 from gp3_ros.world.towns import (DemandSection, Town, _sumo_env, file_lock, load_towns_config,
                                  sumo_home, sumo_version)
 
 # Bump when the generation below changes its output for the same inputs.
-DEMAND_VERSION = 7
-_MAX_CALIBRATION_ROUNDS = 4
+DEMAND_VERSION = 9
+_MAX_CALIBRATION_ROUNDS = 5
 _CALIBRATION_TOLERANCE = 0.12  # relative error on the present count that is accepted
 
 
@@ -100,7 +100,8 @@ def target_counts(town: Town, density: str, cfg: DemandSection | None = None) ->
         n = round(base * km / ref_km)
         return int(max(1, min(n, math.floor(cap_per_km * km))))
 
-    nv = scaled(level.vehicles, town.lane_km, cfg.reference_lane_km, cfg.max_vehicles_per_lane_km)
+    lane_km = town.traffic_lane_km or town.lane_km
+    nv = scaled(level.vehicles, lane_km, cfg.reference_lane_km, cfg.max_vehicles_per_lane_km)
     npd = (scaled(level.pedestrians, town.sidewalk_km, cfg.reference_sidewalk_km,
                   cfg.max_pedestrians_per_sidewalk_km) if town.has_pedestrians else 0)
     return nv, npd
@@ -281,15 +282,25 @@ def _mean_after(rows: list[dict[str, float]], key: str, t0: float) -> float:
 
 
 def _jammed(rows: list[dict[str, float]], n_target: int, t0: float) -> bool:
-    """Gridlock: at the end nearly all vehicles stand, or the insertion backlog keeps growing."""
+    """Gridlock (or its onset) in the averaging window after ``t0``.
+
+    Without teleporting a gridlock never dissolves: the vehicles present keep growing while
+    nearly all of them stand, and the insertion backlog grows. Any of these signs counts.
+    """
     tail = [r for r in rows if r["time"] >= t0]
-    if not tail:
+    if len(tail) < 6:
         return False
-    last = tail[-len(tail) // 5 or -1:]
-    halting = sum(r.get("halting", 0.0) for r in last) / max(
-        sum(r.get("running", 0.0) for r in last), 1.0)
+    third = len(tail) // 3
+    first, last = tail[:third], tail[-third:]
+
+    def mean(rs: list[dict[str, float]], key: str) -> float:
+        return sum(r.get(key, 0.0) for r in rs) / len(rs)
+
+    halting = mean(last, "halting") / max(mean(last, "running"), 1.0)
+    growth = mean(last, "running") / max(mean(first, "running"), 1.0)
     backlog = tail[-1].get("waiting", 0.0) - tail[0].get("waiting", 0.0)
-    return halting > 0.8 or backlog > max(0.25 * n_target, 5.0)
+    return (halting > 0.8 or (growth > 1.25 and halting > 0.5)
+            or backlog > max(0.25 * n_target, 5.0))
 
 
 # --------------------------------------------------------------------------------------------
@@ -300,7 +311,8 @@ def _demand_key(town: Town, density: str, seed: int, cfg: DemandSection) -> str:
     payload = json.dumps({"cfg": dataclasses.asdict(cfg), "v": DEMAND_VERSION,
                           "sumo": sumo_version()}, sort_keys=True)
     h = hashlib.sha256(payload.encode()).hexdigest()[:10]
-    return f"{town.name}-{town.net_sha256[:12]}-{density}-s{seed}-{h}"
+    nv, npd = target_counts(town, density, cfg)
+    return f"{town.name}-{town.net_sha256[:12]}-{density}-v{nv}-p{npd}-s{seed}-{h}"
 
 
 def _generate(town: Town, density: str, seed: int, cfg: DemandSection, out: Path) -> Demand:
@@ -323,6 +335,9 @@ def _generate(town: Town, density: str, seed: int, cfg: DemandSection, out: Path
         p["initial"] = _draw(net, out, seed=p["seeds"][0], begin=0.0, end=1.0, period=1.0 / p["n"],
                              prefix=f"{key}0_", persons=p["persons"], cfg=cfg,
                              random_departpos=True, what=what)
+        if not any(e.tag != "vType" for e in p["initial"]):
+            raise InputError(f"{what}: randomTrips found no routable "
+                             f"{'walks' if p['persons'] else 'trips'} on {net}")
         vtypes = [e for e in p["initial"] if e.tag == "vType"]
         p["initial"] = vtypes + [e for e in p["initial"] if e.tag != "vType"][:p["n"]]
         t_trip = p["guess"] * _free_flow_time(p["initial"], edges, p["walk"])
@@ -348,10 +363,11 @@ def _generate(town: Town, density: str, seed: int, cfg: DemandSection, out: Path
     measured: dict[str, float] = {}
     build_flows(list(parts))
     if cfg.calibrate and parts:
-        # Calibrate the flow alone (no initial population) in its steady state: it ramps up over
-        # about one trip time, so skip `warmup_trip_times` trip times before averaging. Little's
-        # law rescales the period; a flow that gridlocks (SUMO never teleports here) is backed
-        # off, and the best non-jammed round is kept: a town that cannot hold the target keeps
+        # Calibrate the whole demand (the initial load can tip a town into gridlock) in the flow's
+        # steady state: skip `warmup_trip_times` trip times before averaging. Little's
+        # law rescales the period until the period is bracketed (too many or gridlock below, too
+        # few above), then bisection; SUMO never teleports here, so a gridlocked flow counts as
+        # too many. The best non-jammed round is kept: a town that cannot hold the target keeps
         # what it can, and `measured_*` says how many that is.
         tried: dict[str, list[tuple[float, float, bool, list]]] = {k: [] for k in parts}
         for round_ in range(_MAX_CALIBRATION_ROUNDS):
@@ -363,7 +379,7 @@ def _generate(town: Town, density: str, seed: int, cfg: DemandSection, out: Path
             flow_files = []
             for k, p in parts.items():
                 flow_files.append(out / f"calib_{k}.rou.xml")
-                _write_routes(flow_files[-1], p["flow"])
+                _write_routes(flow_files[-1], p["initial"] + p["flow"])
             rows_v, rows_p = _simulate(net, out, flow_files, seed, end)
             for f in flow_files:
                 f.unlink()
@@ -376,21 +392,26 @@ def _generate(town: Town, density: str, seed: int, cfg: DemandSection, out: Path
                 ratio = m / p["n"]
                 if not jam and abs(ratio - 1.0) <= _CALIBRATION_TOLERANCE:
                     continue
-                jammed_periods = [t[0] for t in tried[k] if t[2]]
-                if jam:
-                    new = p["period"] * 1.6
+                # Bracket the period: too short (too many present, or gridlock) / too long.
+                if jam or ratio > 1.0:
+                    p["lo"] = max(p.get("lo", 0.0), p["period"])
+                else:
+                    p["hi"] = min(p.get("hi", math.inf), p["period"])
+                if "lo" in p and "hi" in p:
+                    new = math.sqrt(p["lo"] * p["hi"])
+                elif jam:
+                    new = p["period"] * 2.0
                 else:  # Little's law: present = trip time / period, trip time roughly fixed
                     new = p["period"] * min(max(ratio, 0.2), 5.0)
-                if jammed_periods:
-                    new = max(new, 1.15 * max(jammed_periods))
                 p["period"] = max(new, 0.05)
                 redo.append(k)
             if not redo or round_ == _MAX_CALIBRATION_ROUNDS - 1:
                 break
             build_flows(redo)
         for k, p in parts.items():  # keep the best round that flowed
-            ok = [t for t in tried[k] if not t[2]] or tried[k]
-            best = min(ok, key=lambda t: (abs(t[1] / p["n"] - 1.0), t[0]))
+            ok = [t for t in tried[k] if not t[2]]
+            best = (min(ok, key=lambda t: (abs(t[1] / p["n"] - 1.0), -t[0])) if ok
+                    else max(tried[k], key=lambda t: t[0]))  # all jammed: the lightest flow
             p["period"], measured[k], _, p["flow"] = best
     n_vt, n_pt = write_all()
     return Demand(
@@ -432,8 +453,6 @@ def make_demand(town: Town, density: str, seed: int, config: DemandSection | Non
                     if final.exists():
                         shutil.rmtree(final)
                     os.replace(tmp, final)
-                except ConfigError:
-                    raise
                 finally:
                     if tmp.exists():
                         shutil.rmtree(tmp, ignore_errors=True)

@@ -34,7 +34,8 @@ class EgoConfig:
     wheelbase: float = param(2.8, "distance front to rear axle (m)", 0.5, 10.0)
     rear_to_center: float = param(1.4, "rear axle to box centre along the heading (m)", 0.0, 5.0)
     length: float = param(4.5, "ego box length (m)", 1.0, 20.0)
-    width: float = param(1.9, "ego box width (m)", 0.5, 4.0)
+    width: float = param(1.8, "ego box width (m); SUMO's passenger default, which its junction "
+                                   "geometry is laid out for", 0.5, 4.0)
     max_steer_deg: float = param(35.0, "front-wheel angle at |steer| = 1 (degrees)", 1.0, 80.0)
     max_accel: float = param(3.5, "acceleration at throttle = 1 from standstill (m/s^2)", 0.1, 15.0)
     max_decel: float = param(8.0, "deceleration at brake = 1 (m/s^2)", 0.1, 15.0)
@@ -66,11 +67,18 @@ def split_action(action) -> EgoControls:
 
     Non-finite actions are rejected rather than silently integrated into NaN positions.
     """
-    a = np.asarray(action, dtype=np.float64).reshape(-1)
-    if a.shape[0] != 2 or not np.all(np.isfinite(a)):
+    try:
+        if isinstance(action, np.ndarray):
+            action = action.reshape(-1)
+        if len(action) != 2:
+            raise ValueError
+        acc, steer = float(action[0]), float(action[1])
+    except (TypeError, ValueError):
+        raise ValueError(f"action must be 2 finite numbers [acc, steer], got {action!r}") from None
+    if not (math.isfinite(acc) and math.isfinite(steer)):
         raise ValueError(f"action must be 2 finite numbers [acc, steer], got {action!r}")
-    acc = float(min(1.0, max(-1.0, a[0])))
-    steer = float(min(1.0, max(-1.0, a[1])))
+    acc = min(1.0, max(-1.0, acc))
+    steer = min(1.0, max(-1.0, steer))
     return EgoControls(max(acc, 0.0), max(-acc, 0.0), steer)
 
 

@@ -174,42 +174,50 @@ class SumoSession:
             self._dims[sumo_id] = d
         return d
 
-    def _convert(self, results: dict, sids: list[str], domain, front_bumper: bool) -> RawAgents:
-        n = len(sids)
-        if n == 0:
-            return RawAgents([], AgentArray.empty())
-        pos_k, ang_k, spd_k = self._vars
-        buf = np.array([(*results[k][pos_k], results[k][ang_k], results[k][spd_k]) for k in sids],
-                       dtype=np.float64).reshape(n, 4)
-        dims = np.array([self._dim(domain, k) for k in sids], dtype=np.float64).reshape(n, 2)
-        yaw = sumo_angle_to_yaw(buf[:, 2])
-        xy = buf[:, :2].copy()
-        if front_bumper:
-            half = 0.5 * dims[:, 0]
-            xy[:, 0] -= half * np.cos(yaw)
-            xy[:, 1] -= half * np.sin(yaw)
-        return RawAgents(sids, AgentArray(self.ids.get(sids), xy, yaw, buf[:, 3].copy(),
-                                          dims[:, 0].copy(), dims[:, 1].copy()))
-
     def nearby(self) -> tuple[RawAgents, RawAgents]:
         """(vehicles, persons) within the context radius of the subscribed vehicle, ego excluded.
 
         Both domains come back in one dict; persons are told apart by the set of departed person
         ids kept by :meth:`step` (cheaper than a second subscription object). Entries without a
-        position (the default pedestrian type's fake key) are dropped.
+        position (the default pedestrian type's fake key) are dropped. One numpy conversion for
+        all agents: SUMO's front bumper -> box centre for vehicles, angle -> yaw for everyone.
         """
         if self._context is None:
             return RawAgents([], AgentArray.empty()), RawAgents([], AgentArray.empty())
         res = self.ts.vehicle.getContextSubscriptionResults(self._context)
-        pos_k = self._vars[0]
+        pos_k, ang_k, spd_k = self._vars
         persons, excl = self._persons, self.exclude
-        veh, per = [], []
+        veh, per, rows = [], [], []
         for k, r in res.items():
             if k in excl or pos_k not in r:
                 continue
             (per if k in persons else veh).append(k)
-        return (self._convert(res, veh, self.ts.vehicle, True),
-                self._convert(res, per, self.ts.person, False))
+        nv, n = len(veh), len(veh) + len(per)
+        if n == 0:
+            return RawAgents([], AgentArray.empty()), RawAgents([], AgentArray.empty())
+        sids = veh + per
+        for k in sids:
+            r = res[k]
+            x, y = r[pos_k]
+            rows.append((x, y, r[ang_k], r[spd_k]))
+        buf = np.array(rows, dtype=np.float64)
+        dims = np.array([self._dim(self.ts.vehicle, k) for k in veh]
+                        + [self._dim(self.ts.person, k) for k in per], dtype=np.float64)
+        yaw = np.radians(90.0 - buf[:, 2])
+        yaw = (yaw + np.pi) % (2.0 * np.pi) - np.pi
+        xy = buf[:, :2]
+        if nv:
+            half = 0.5 * dims[:nv, 0]
+            xy[:nv, 0] -= half * np.cos(yaw[:nv])
+            xy[:nv, 1] -= half * np.sin(yaw[:nv])
+        ids = self.ids.get(sids)
+        speed = buf[:, 3]
+
+        def part(sl: slice, names: list[str]) -> RawAgents:
+            return RawAgents(names, AgentArray(ids[sl], xy[sl], yaw[sl], speed[sl],
+                                               dims[sl, 0], dims[sl, 1]))
+
+        return part(slice(0, nv), veh), part(slice(nv, n), per)
 
     def tls_states(self) -> dict[str, str]:
         """Current signal state string per traffic light (one char per link index)."""

@@ -34,12 +34,14 @@ from gp3_ros.core.errors import ConfigError, InputError
 from gp3_ros.core.paths import cache_dir
 
 # Bump when the build pipeline below changes the output for the same recipe.
-BUILD_VERSION = 4
+BUILD_VERSION = 5
 
 JUNCTION_TYPES = ("traffic_light", "allway_stop", "priority_stop", "priority",
                   "right_before_left")
 KINDS = ("urban", "highway", "mixed")
 STOP_TYPES = ("allway_stop", "priority_stop")
+# Lanes faster than this hold proportionally fewer vehicles at the same time headway (density rule).
+URBAN_SPEED = 13.89
 
 
 # --------------------------------------------------------------------------------------------
@@ -175,13 +177,13 @@ class DemandSection:
          "dense": DensityLevel(100, 250)},
         "NoCrash-style agents present at once on the reference town, per density name")
     reference_lane_km: float = param(
-        5.0, "drivable lane length (km) of the reference town (Town01-size); vehicle counts scale "
-             "by lane_km / reference_lane_km", lo=0.1, hi=1000.0)
+        4.916, "traffic lane length (km) of the reference town (our town01, Town01-size); vehicle "
+               "counts scale by Town.traffic_lane_km / reference_lane_km", lo=0.1, hi=1000.0)
     reference_sidewalk_km: float = param(
-        5.0, "sidewalk length (km) of the reference town; pedestrian counts scale by "
+        4.916, "sidewalk length (km) of the reference town; pedestrian counts scale by "
              "sidewalk_km / reference_sidewalk_km", lo=0.1, hi=1000.0)
     max_vehicles_per_lane_km: float = param(
-        40.0, "cap on vehicles per drivable lane km (keeps dense traffic out of gridlock)",
+        40.0, "cap on vehicles per traffic lane km (keeps dense traffic out of gridlock)",
         lo=1.0, hi=150.0)
     max_pedestrians_per_sidewalk_km: float = param(
         120.0, "cap on pedestrians per sidewalk km", lo=1.0, hi=1000.0)
@@ -202,10 +204,10 @@ class DemandSection:
     warmup_trip_times: float = param(
         2.0, "calibration: mean trip times skipped before averaging (the flow's ramp-up)",
         lo=0.0, hi=20.0)
-    calibration_window_s: float = param(600.0, "calibration: simulated time averaged over, in s",
+    calibration_window_s: float = param(900.0, "calibration: simulated time averaged over, in s",
                                         lo=60.0, hi=7200.0)
     vehicle_delay_factor: float = param(
-        1.4, "initial guess: real trip time / free-flow trip time for vehicles", lo=1.0, hi=10.0)
+        2.5, "initial guess: real trip time / free-flow trip time for vehicles", lo=1.0, hi=10.0)
     pedestrian_speed: float = param(1.2, "initial guess: mean walking speed in m/s", lo=0.3, hi=3.0)
 
     def validate(self) -> None:
@@ -274,6 +276,7 @@ class Town:
     n_edges: int = 0  # drivable normal edges
     road_km: float = 0.0  # length of drivable normal edges
     lane_km: float = 0.0  # length of drivable lanes
+    traffic_lane_km: float = 0.0  # lane length x min(1, URBAN_SPEED / lane speed): demand scaling
     sidewalk_km: float = 0.0  # length of pedestrian-only lanes
     n_crossings: int = 0
     n_walkingareas: int = 0
@@ -332,7 +335,7 @@ def net_stats(net_path: Path, highway_min_speed: float = 21.9) -> dict[str, Any]
     junction_types: dict[str, str] = {}
     edges: dict[str, dict[str, Any]] = {}
     n_cross = n_walk = 0
-    lane_len = side_len = 0.0
+    lane_len = side_len = traffic_len = 0.0
     try:
         for event, el in ET.iterparse(str(net_path), events=("start", "end")):
             if event == "start":
@@ -370,6 +373,8 @@ def net_stats(net_path: Path, highway_min_speed: float = 21.9) -> dict[str, Any]
                             side_len += length
                     if drive:
                         lane_len += sum(l for l, _ in drive)
+                        traffic_len += sum(l * min(1.0, URBAN_SPEED / max(v, 0.1))
+                                           for l, v in drive)
                         edges[el.get("id", "")] = {
                             "from": el.get("from"), "to": el.get("to"), "lanes": len(drive),
                             "length": max(l for l, _ in drive),
@@ -416,6 +421,7 @@ def net_stats(net_path: Path, highway_min_speed: float = 21.9) -> dict[str, Any]
         "n_edges": len(edges),
         "road_km": round(sum(e["length"] for e in edges.values()) / 1000.0, 3),
         "lane_km": round(lane_len / 1000.0, 3),
+        "traffic_lane_km": round(traffic_len / 1000.0, 3),
         "sidewalk_km": round(side_len / 1000.0, 3),
         "has_pedestrians": side_len > 0.0,
         "n_crossings": n_cross,

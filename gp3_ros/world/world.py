@@ -26,6 +26,7 @@ only the one reset last may step (checked). Use the vector env for parallel worl
 from __future__ import annotations
 
 import math
+from time import perf_counter
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -40,6 +41,7 @@ from gp3_ros.world.sumo_session import (EGO_ID, EGO_TYPE, get_session, sumo_angl
                                         sumo_args, yaw_to_sumo_angle)
 
 EGO_DRIVERS = ("policy", "sumo")
+TIMER_KEYS = ("ego", "sumo_step", "read", "rules", "bookkeeping")
 
 
 @dataclass
@@ -69,6 +71,10 @@ class WorldConfig:
                                           0.1, 2.0)
     extend_lookahead_m: float = param(60.0, "plan the next route when this much is left (m)",
                                       5.0, 1000.0)
+    route_timeout_base_s: float = param(60.0, "a route times out after base + per_m x length "
+                                              "seconds (CARLA-style route time limit)", 1.0, 1e6)
+    route_timeout_s_per_m: float = param(0.5, "seconds allowed per metre of route (0.5: an "
+                                              "average of 2 m/s)", 0.0, 100.0)
     ego: EgoConfig = section(EgoConfig, "the ego's kinematic bicycle model")
 
     def validate(self) -> None:
@@ -162,6 +168,8 @@ class DrivingWorld:
         self.ego_id = -1
         self._closed = False
         self._exit_cache: dict[str, bool] = {}
+        #: seconds spent per part of step() since construction (gp3 bench env reads them)
+        self.timers: dict[str, float] = {k: 0.0 for k in TIMER_KEYS}
 
     # ------------------------------------------------------------------ public API
     @property
@@ -223,6 +231,8 @@ class DrivingWorld:
         ts = ses.ts
         cfg = self.cfg
         prev = self._state.ego
+        tm = self.timers
+        t0 = perf_counter()
         if self.ego_driver == "policy":
             u = self.model.step(action)
             fx, fy = self.model.front_bumper
@@ -231,17 +241,25 @@ class DrivingWorld:
                                     keepRoute=2, matchThreshold=cfg.match_threshold_m)
             except ts.TraCIException:
                 pass  # off the map: SUMO keeps its last position; our geometry flags layout
+            t1 = perf_counter()
             ses.step()
             self._ensure_ego()
+            t2 = perf_counter()
             applied = np.array([u.throttle - u.brake, u.steer])
         else:
+            t1 = perf_counter()
             ses.step()
             self._ensure_ego()
+            t2 = perf_counter()
             applied = self._follow_sumo_ego(prev)
             u = self.model.controls
         state, lane = self._observe(u)
         ego = state.ego
         self.steps += 1
+        t3 = perf_counter()
+        tm["ego"] += t1 - t0
+        tm["sumo_step"] += t2 - t1
+        tm["read"] += t3 - t2
 
         # Route bookkeeping and rules.
         route = self.route
@@ -255,6 +273,8 @@ class DrivingWorld:
         infractions = self.rules.infractions(state, lane, self._tls, proj, v_assigned)
         reward, terms = self.rules.reward(ego, proj, v_assigned, u.steer, self._prev_steer,
                                           infractions)
+        t4 = perf_counter()
+        tm["rules"] += t4 - t3
         self._prev_steer = u.steer
         log = self._log
         log.steps += 1
@@ -265,12 +285,15 @@ class DrivingWorld:
         log.counters = dict(self.rules.monitor.counters)
 
         terminated = bool(infractions)
-        truncated = (not terminated) and self.steps >= cfg.max_episode_steps
+        timed_out = state.time - log.start_time > (cfg.route_timeout_base_s
+                                                   + cfg.route_timeout_s_per_m * log.length_m)
+        truncated = (not terminated) and (self.steps >= cfg.max_episode_steps or timed_out)
         remaining = route.length - proj.s
         if not terminated and remaining <= cfg.extend_lookahead_m and self._next_edges is None:
             self._plan_next()
         new_route = False
         if not terminated and remaining <= cfg.arrival_margin_m:
+            truncated = self.steps >= cfg.max_episode_steps  # arrival beats a route time-out
             log.completed = True
             log.ended_by = "arrived"
             self.route_logs.append(log)
@@ -283,13 +306,25 @@ class DrivingWorld:
         state.route_xy = self.route.xy
         self._state = state
         info = {"routes_completed": self.routes_completed, "route_index": self._route_no,
-                "route_progress": self.route.progress(self._proj.s), "new_route": new_route,
+                "route_progress": min(1.0, max(0.0, self._proj.s / self.route.length)),
+                "new_route": new_route,
                 "v_assigned": v_assigned, "action": applied, "lane": lane,
                 "episode_step": self.steps, "episode_seed": self.episode_seed,
                 "lateral": proj.lateral, "route_s": proj.s}
         if terminated or truncated:
             info["route_logs"] = list(self.route_logs)
+        tm["bookkeeping"] += perf_counter() - t4
         return StepResult(state, float(reward), terms, infractions, terminated, truncated, info)
+
+    def place_ego(self, x: float, y: float, yaw: float, speed: float = 0.0) -> None:
+        """Test/scenario hook: put the ego's box centre at (x, y, yaw) with ``speed`` (policy
+        mode). SUMO sees it there after the next step; the rules judge it from then on."""
+        if self.ego_driver != "policy":
+            raise RuntimeError("place_ego needs ego_driver='policy'")
+        self.model.reset(x, y, yaw, speed)
+        fx, fy = self.model.front_bumper
+        self.session.ts.vehicle.moveToXY(EGO_ID, "", -1, fx, fy, yaw_to_sumo_angle(yaw),
+                                         keepRoute=2, matchThreshold=self.cfg.match_threshold_m)
 
     def set_ego_driver(self, driver: str) -> None:
         """Hand the ego to SUMO ("sumo": speed mode 31, normal lane changing) or take it back

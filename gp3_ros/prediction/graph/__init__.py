@@ -59,8 +59,9 @@ class ModelConfig:
                                  lo=-20.0, hi=5.0)
     log_sigma_max: float = param(3.0, "clamp of the GMM log std of velocity (log m/s)",
                                  lo=-5.0, hi=20.0)
-    point_estimate: str = param("mode", "most likely trajectory: 'mode' = most likely z and per "
-                                "step the heaviest component; 'mean' = mixture mean given that z",
+    point_estimate: str = param("mean", "most likely trajectory, always from the most likely z: "
+                                "'mean' = that z's GMM mean; 'mode' = per step its heaviest "
+                                "component (Trajectron; measured less accurate)",
                                 choices=["mode", "mean"])
     inference_modes: int = param(5, "modes (most likely z values) decoded in inference",
                                  lo=1, hi=256)
@@ -98,6 +99,9 @@ class TrainConfig:
     kl_free_nats: float = param(0.07, "KL below this (nats) is not penalised", lo=0.0, hi=10.0)
     log_prob_max: float = param(6.0, "per-step log-likelihood clamp against variance collapse",
                                 lo=-10.0, hi=100.0)
+    l2_weight: float = param(1.0, "weight of an auxiliary L2 loss (m, summed over the horizon) "
+                             "on the mixture mean of the decoded z; 0 = the pure ELBO", lo=0.0,
+                             hi=100.0)
     gumbel_temperature: float = param(0.5, "Gumbel-softmax temperature of the q(z|x,y) sample",
                                       lo=0.01, hi=10.0)
     augment_rotation: bool = param(True, "rotate each training batch by a random angle")

@@ -312,7 +312,8 @@ class GraphTrajectron(nn.Module):
 
     # ------------------------------------------------------------------------ training loss
     def loss(self, inp: GraphInputs, fut_xy: torch.Tensor, kl_weight: float, kl_free: float,
-             log_prob_max: float, temperature: float) -> tuple[torch.Tensor, dict[str, float]]:
+             log_prob_max: float, temperature: float,
+             l2_weight: float = 0.0) -> tuple[torch.Tensor, dict[str, float]]:
         """Negative ELBO: -E_q[log p(y|x,z)] + beta * max(KL(q||p), free nats).
 
         ``z`` is one straight-through Gumbel-softmax sample of q(z|x,y) per target, so that q
@@ -326,7 +327,8 @@ class GraphTrajectron(nn.Module):
         logits_p = self.p_z(x)
         z = torch.nn.functional.gumbel_softmax(logits_q, tau=temperature, hard=True)
         g = self.decode(x, z[:, None], inp.v_now)
-        lp = self.log_prob(self.integrate(g), y)[:, 0]  # (B, T)
+        pg = self.integrate(g)
+        lp = self.log_prob(pg, y)[:, 0]  # (B, T)
         lp = lp.clamp(max=log_prob_max)
         recon = lp.sum(-1).mean()
         log_q = torch.log_softmax(logits_q, -1)
@@ -334,4 +336,10 @@ class GraphTrajectron(nn.Module):
         kl = (log_q.exp() * (log_q - log_p)).sum(-1).mean()
         kl_term = torch.clamp(kl, min=kl_free)
         loss = -recon + kl_weight * kl_term
-        return loss, {"loss": loss.item(), "nll": -recon.item(), "kl": kl.item()}
+        l2 = torch.zeros(())
+        if l2_weight > 0:
+            mean = (pg.log_pi.exp()[..., None] * pg.mu).sum(3)[:, 0]  # (B, T, 2)
+            l2 = (mean - y).norm(dim=-1).sum(-1).mean()
+            loss = loss + l2_weight * l2
+        return loss, {"loss": loss.item(), "nll": -recon.item(), "kl": kl.item(),
+                      "l2": l2.item()}

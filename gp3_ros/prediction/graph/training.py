@@ -159,7 +159,7 @@ def train(agent_class: str, mc: ModelConfig, tc: TrainConfig, train_ws: WindowSe
             inp = model.prepare(b["node_xy"], b["node_valid"], b["nb_xy"], b["nb_valid"],
                                 b["nb_class"])
             loss, stats = model.loss(inp, b["fut_xy"], beta, tc.kl_free_nats, tc.log_prob_max,
-                                     tc.gumbel_temperature)
+                                     tc.gumbel_temperature, tc.l2_weight)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             if tc.grad_clip > 0:

@@ -1,0 +1,167 @@
+"""``GraphPredictor``: the learned predictor behind the prediction interface.
+
+``predict(AgentHistories) -> PredictedTrajectories``. Each class is routed to its model
+(vehicles -> the vehicle model, pedestrians -> the pedestrian model); all agents of a class are
+predicted in one batched pass: every agent is a target and every agent of the model's neighbour
+classes is a candidate neighbour (the scene graph keeps those within the edge radius at each
+step), so there is no per-agent Python loop. Agents of a class without a model, or with fewer
+than ``min_history`` observed points, get constant velocity (the documented fallback).
+
+Outputs: the most likely trajectory (most likely z, its GMM point estimate, see
+``point_estimate``) with the isotropic sigma per step (sqrt of the mean eigenvalue of the
+integrated covariance), and ``inference_modes`` modes = the most likely z values with their
+p(z|x) renormalised over the modes kept (mode 0 is the most likely trajectory).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from gp3_ros.core.paths import share_dir
+from gp3_ros.core.state import PEDESTRIAN, VEHICLE
+from gp3_ros.prediction.baselines import ConstantVelocityPredictor
+from gp3_ros.prediction.checkpoint import load_checkpoint
+from gp3_ros.prediction.graph import CLASS_BY_NAME, PredictorConfig
+from gp3_ros.prediction.interface import AgentHistories, PredictedTrajectories
+
+
+def _resolve(path: str | Path) -> Path:
+    p = Path(path)
+    return p if p.is_absolute() or p.exists() else share_dir() / p
+
+
+class ModelRunner:
+    """One loaded model: batched inference on (targets, candidate neighbours)."""
+
+    def __init__(self, model, agent_class: str):
+        self.model = model.eval()
+        self.cfg = model.cfg
+        self.agent_class = agent_class
+
+    @classmethod
+    def from_file(cls, path: str | Path) -> "ModelRunner":
+        model, _, agent_class, _ = load_checkpoint(_resolve(path))
+        return cls(model, agent_class)
+
+    @torch.inference_mode()
+    def run(self, node_xy: np.ndarray, node_valid: np.ndarray, nb_xy: np.ndarray,
+            nb_valid: np.ndarray, nb_class: np.ndarray, self_index: np.ndarray,
+            modes: int) -> tuple[np.ndarray, ...]:
+        """Targets (N, H, 2)/(N, H), candidates (C, H, 2)/(C, H)/(C,) shared by all targets;
+        ``self_index[i]`` = the candidate that is target ``i`` (or -1).
+
+        Returns world-frame ``mode_xy`` (N, M, T, 2), ``mode_sigma`` (N, M, T), ``mode_prob``
+        (N, M) with mode 0 the most likely z.
+        """
+        m = self.model
+        n, c = node_xy.shape[0], nb_xy.shape[0]
+        nx = torch.from_numpy(node_xy).float()
+        nv = torch.from_numpy(node_valid)
+        if c == 0:  # one invalid dummy neighbour keeps the shapes non-empty
+            nb_xy = np.zeros((1,) + nb_xy.shape[1:])
+            nb_valid = np.zeros((1,) + nb_valid.shape[1:], bool)
+            nb_class = np.zeros(1, np.int64)
+            c = 1
+        bx = torch.from_numpy(nb_xy).float()[None].expand(n, -1, -1, -1)
+        bvalid = torch.from_numpy(nb_valid)[None].expand(n, -1, -1).clone()
+        rows = np.flatnonzero(self_index >= 0)
+        bvalid[torch.from_numpy(rows), torch.from_numpy(self_index[rows])] = False
+        bcls = torch.from_numpy(nb_class.astype(np.int64))[None].expand(n, -1)
+        inp = m.prepare(nx, nv, bx, bvalid, bcls)
+        x = m.encode(inp)
+        log_pz = torch.log_softmax(m.p_z(x), -1)
+        k = min(modes, m.cfg.latent_values)
+        top = log_pz.topk(k, -1)
+        pg = m.integrate(m.decode(x, m.latent_onehot(top.indices), inp.v_now))
+        mu, sig = m.point_estimate(pg)
+        xy = m.to_world(inp, mu)
+        prob = torch.softmax(top.values, -1)
+        return xy.double().numpy(), sig.double().numpy(), prob.double().numpy()
+
+
+class GraphPredictor:
+    """The learned predictor: a model per class, constant velocity where there is none."""
+
+    name = "graph"
+
+    def __init__(self, vehicle: ModelRunner | str | Path | None = "default",
+                 pedestrian: ModelRunner | str | Path | None = "default",
+                 config: PredictorConfig | None = None):
+        self.config = config or PredictorConfig()
+        inf = self.config.inference
+        self.runners: dict[int, ModelRunner] = {}
+        for cls_id, spec, default in ((VEHICLE, vehicle, inf.vehicle_weights),
+                                      (PEDESTRIAN, pedestrian, inf.pedestrian_weights)):
+            if spec is None:
+                continue
+            runner = spec if isinstance(spec, ModelRunner) else ModelRunner.from_file(
+                default if str(spec) == "default" else spec)
+            self.runners[cls_id] = runner
+        horizons = {r.cfg.horizon for r in self.runners.values()}
+        if len(horizons) > 1:
+            from gp3_ros.core.errors import InputError
+
+            raise InputError(f"vehicle and pedestrian models predict different horizons "
+                             f"{sorted(horizons)}")
+        self.horizon = horizons.pop() if horizons else self.config.baseline.horizon
+        self.modes = max([r.cfg.inference_modes for r in self.runners.values()] or [1])
+        from dataclasses import replace
+
+        self.fallback = ConstantVelocityPredictor(replace(self.config.baseline,
+                                                          horizon=self.horizon))
+
+    @staticmethod
+    def _fit_history(xy: np.ndarray, valid: np.ndarray, h: int) -> tuple[np.ndarray, np.ndarray]:
+        """Take the last ``h`` steps, or pad older steps as unobserved."""
+        have = xy.shape[1]
+        if have >= h:
+            return xy[:, have - h:], valid[:, have - h:]
+        pad = h - have
+        return (np.concatenate([np.zeros((xy.shape[0], pad, 2)), xy], 1),
+                np.concatenate([np.zeros((xy.shape[0], pad), bool), valid], 1))
+
+    def predict(self, histories: AgentHistories) -> PredictedTrajectories:
+        h = histories.check()
+        n, t_len, m_modes = len(h), self.horizon, self.modes
+        if n == 0:
+            return PredictedTrajectories.empty(t_len, h.dt)
+        fb = self.fallback.predict(h)
+        xy, sigma = fb.xy.copy(), fb.sigma.copy()
+        mode_xy = np.repeat(xy[:, None], m_modes, 1)
+        mode_sigma = np.repeat(sigma[:, None], m_modes, 1)
+        mode_prob = np.zeros((n, m_modes))
+        mode_prob[:, 0] = 1.0
+        # Contiguous recent part only (an agent that vanished and came back has a gap).
+        valid = np.cumprod(h.valid[:, ::-1], axis=1)[:, ::-1].astype(bool)
+        n_valid = valid.sum(1)
+        for cls_id, runner in self.runners.items():
+            cfg = runner.cfg
+            if abs(cfg.dt - h.dt) > 1e-6:
+                from gp3_ros.core.errors import InputError
+
+                raise InputError(f"AgentHistories.dt = {h.dt} but the {runner.agent_class} "
+                                 f"model expects {cfg.dt}")
+            tgt = np.flatnonzero((h.agent_class == cls_id) &
+                                 (n_valid >= self.config.inference.min_history))
+            if tgt.size == 0:
+                continue
+            nb_ids = [CLASS_BY_NAME[c] for c in cfg.neighbour_classes]
+            cand = np.flatnonzero(np.isin(h.agent_class, nb_ids))
+            hx, hv = self._fit_history(h.xy, valid, cfg.history)
+            pos = np.full(n, -1, np.int64)
+            pos[cand] = np.arange(cand.size)
+            mxy, msig, mprob = runner.run(hx[tgt], hv[tgt], hx[cand], hv[cand],
+                                          h.agent_class[cand], pos[tgt], m_modes)
+            k = mxy.shape[1]
+            xy[tgt], sigma[tgt] = mxy[:, 0], msig[:, 0]
+            mode_xy[tgt, :k], mode_sigma[tgt, :k] = mxy, msig
+            mode_prob[tgt] = 0.0
+            mode_prob[tgt, :k] = mprob
+            if k < m_modes:  # a model with fewer modes: repeat its last one at probability 0
+                mode_xy[tgt, k:] = mxy[:, -1:]
+                mode_sigma[tgt, k:] = msig[:, -1:]
+        return PredictedTrajectories(h.ids.copy(), h.agent_class.copy(), xy, sigma, h.dt,
+                                     mode_xy, mode_sigma, mode_prob)
