@@ -34,7 +34,8 @@ vehicle:
     acc_scale: 5.0  # input accelerations are divided by this (m/s^2)
     log_sigma_min: -4.0  # clamp of the GMM log std of velocity (log m/s)
     log_sigma_max: 3.0  # clamp of the GMM log std of velocity (log m/s)
-    point_estimate: "mean"  # most likely trajectory, always from the most likely z: 'mean' = that z's GMM mean; 'mode' = per step its heaviest component (Trajectron; measured less accurate)
+    component_estimate: "mode"  # trajectory of one z: 'mode' = per step the heaviest GMM component (Trajectron); 'mean' = the GMM mean
+    latent_estimate: "expected"  # most likely trajectory: 'most_likely' = that of the most likely z; 'expected' = p(z|x)-weighted average over the inference_modes most likely z (measured more accurate)
     inference_modes: 5  # modes (most likely z values) decoded in inference
   # training
   train:
@@ -52,6 +53,7 @@ vehicle:
     log_prob_max: 6.0  # per-step log-likelihood clamp against variance collapse
     l2_weight: 1.0  # weight of an auxiliary L2 loss (m, summed over the horizon) on the mixture mean of the decoded z; 0 = the pure ELBO
     gumbel_temperature: 0.5  # Gumbel-softmax temperature of the q(z|x,y) sample
+    ema_decay: 0.999  # exponential moving average of the weights (validated and saved); 0 = off
     augment_rotation: true  # rotate each training batch by a random angle
     val_every: 500  # validate (and keep the best) every this many steps
     checkpoint_every: 500  # write the resumable checkpoint every this many steps
@@ -84,7 +86,8 @@ pedestrian:
     acc_scale: 1.5  # input accelerations are divided by this (m/s^2)
     log_sigma_min: -4.0  # clamp of the GMM log std of velocity (log m/s)
     log_sigma_max: 3.0  # clamp of the GMM log std of velocity (log m/s)
-    point_estimate: "mean"  # most likely trajectory, always from the most likely z: 'mean' = that z's GMM mean; 'mode' = per step its heaviest component (Trajectron; measured less accurate)
+    component_estimate: "mode"  # trajectory of one z: 'mode' = per step the heaviest GMM component (Trajectron); 'mean' = the GMM mean
+    latent_estimate: "expected"  # most likely trajectory: 'most_likely' = that of the most likely z; 'expected' = p(z|x)-weighted average over the inference_modes most likely z (measured more accurate)
     inference_modes: 5  # modes (most likely z values) decoded in inference
   # training
   train:
@@ -102,6 +105,7 @@ pedestrian:
     log_prob_max: 6.0  # per-step log-likelihood clamp against variance collapse
     l2_weight: 1.0  # weight of an auxiliary L2 loss (m, summed over the horizon) on the mixture mean of the decoded z; 0 = the pure ELBO
     gumbel_temperature: 0.5  # Gumbel-softmax temperature of the q(z|x,y) sample
+    ema_decay: 0.999  # exponential moving average of the weights (validated and saved); 0 = off
     augment_rotation: true  # rotate each training batch by a random angle
     val_every: 500  # validate (and keep the best) every this many steps
     checkpoint_every: 500  # write the resumable checkpoint every this many steps

@@ -6,10 +6,6 @@
 route:
   # minimum mission route length (shortest-path length), m [0.0, 100000.0]
   min_length_m: 300.0
-  # random source/destination draws before giving up [1, 100000]
-  max_tries: 200
-  # route progress counted as completed (CARLA: 0.99) [0.5, 1.0]
-  completed_fraction: 0.99
 
 # infraction detection
 infractions:

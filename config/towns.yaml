@@ -43,9 +43,12 @@ demand:
   fringe_factor: 1.0
   # SUMO vClass of the background vehicles
   vehicle_class: passenger
-  # run SUMO once (binary, 1 s steps) to measure how many agents the demand keeps present and
-  # rescale the flow to the target
+  # simulate the demand (SUMO binary) to measure how many agents it keeps present and rescale the
+  # flow to the target
   calibrate: true
+  # calibration: SUMO step length in s (the world uses 0.1; 0.2 gives the same counts within a few %
+  # at half the cost, 1.0 overcounts dense highways by 25 %)
+  calibration_step_s: 0.2
   # calibration: the least simulated time skipped before averaging, in s
   calibration_warmup_s: 300.0
   # calibration: mean trip times skipped before averaging (the flow's ramp-up)

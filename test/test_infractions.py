@@ -71,7 +71,7 @@ class Driver:
         self.t, self.hint, self.found = 0.0, None, []
 
     def step(self, s, v, lateral=0.0, yaw_off=0.0, tls="G", vehicles=None, pedestrians=None,
-             v_assigned=8.0, ego_lane=None):
+             v_assigned=8.0, ego_lane=None, states=None):
         r = self.route
         p = r.point_at(s)
         h = r.heading_at(s)
@@ -81,7 +81,8 @@ class Driver:
         self.hint = proj.index
         if ego_lane is None:  # SUMO reports the lane under the front bumper
             ego_lane = r.lane_ids[r.index_at(s + ego.length / 2) + 1]
-        states = {t: tls * 64 for t in self.index.tls_ids}
+        if states is None:
+            states = {t: tls * 64 for t in self.index.tls_ids}
         inp = StepInput(self.t, ego, ego_lane, vehicles or AgentArray.empty(),
                         pedestrians or AgentArray.empty(), states, proj, v_assigned)
         out = self.mon.step(inp)
@@ -178,29 +179,59 @@ def test_green_or_yellow_is_no_violation(grid, state):
 
 def test_red_light_by_sumo_lane_only(grid):
     """Detector (a): SUMO's lane of the ego goes from the incoming lane to the via-lane."""
-    via = next(iter(grid.via_tls))
+    via = next(v for v in grid.via_tls if len(grid.vias_of_lane[grid.via_from[v]]) > 1)
     frm = grid.via_from[via]
     tls, link = grid.via_tls[via]
-    mon = InfractionMonitor(grid, CFG)
-    mon.reset(None)
     p = grid.lanes[frm].shape[-1]
     yaw = grid.lane_tangent(frm, p)
     p = p - 2.5 * np.array([np.cos(yaw), np.sin(yaw)])
     ego = ego_at(p[0], p[1], yaw, 6.0)
     proj = RouteProjection(0.0, 0.0, 0.0, 0, 0.0)
-    red = {tls: "".join("r" if k == link else "G" for k in range(64))}
-    assert mon.step(StepInput(0.0, ego, frm, AgentArray.empty(), AgentArray.empty(), red,
-                              proj, 6.0)) == []
-    out = mon.step(StepInput(0.1, ego, via, AgentArray.empty(), AgentArray.empty(), red, proj,
-                             6.0))
-    assert [i.kind for i in out] == ["red_light"]
-    # The same link green, on another monitor: no violation.
-    mon.reset(None)
-    green = {tls: "G" * 64}
-    for t, lane in ((0.0, frm), (0.1, via)):
-        out = mon.step(StepInput(t, ego, lane, AgentArray.empty(), AgentArray.empty(), green,
-                                 proj, 6.0))
-        assert out == []
+    other = [grid.via_tls[v][1] for v in grid.vias_of_lane[frm] if v != via]
+
+    def kinds(states):
+        mon = InfractionMonitor(grid, CFG)
+        mon.reset(None)
+        out = []
+        for t, lane in ((0.0, frm), (0.1, via)):
+            out += mon.step(StepInput(t, ego, lane, AgentArray.empty(), AgentArray.empty(),
+                                      states, proj, 6.0))
+        return [i.kind for i in out], mon.counters
+
+    k, c = kinds({tls: "r" * 64})
+    assert k == ["red_light"] and c["lights_met"] == 1 and c["lights_passed"] == 0
+    k, c = kinds({tls: "G" * 64})
+    assert k == [] and c["lights_met"] == c["lights_passed"] == 1
+    # Only the reported link red, another link of the same approach green: SUMO's mapping of a
+    # moved ego cannot tell which link it takes, so this is not judged a violation.
+    mixed = ["r" if k == link else ("G" if k in other else "r") for k in range(64)]
+    k, _ = kinds({tls: "".join(mixed)})
+    assert k == []
+
+
+def test_on_route_the_route_link_is_judged(grid):
+    """SUMO maps the ego to another via-lane of the same approach (red) while the route's link is
+    green: no violation, the route detector judges the link actually driven."""
+    for seed in range(50):
+        r = plan_route(grid, np.random.default_rng(seed), 200.0)
+        evs = [e for e in r.light_events if len(grid.vias_of_lane[grid.via_from[e.via]]) > 1]
+        if evs:
+            break
+    ev = evs[0]
+    frm = grid.via_from[ev.via]
+    wrong = next(v for v in grid.vias_of_lane[frm] if v != ev.via)
+    tls, link = grid.via_tls[ev.via]
+    states = {t: "G" * 64 for t in grid.tls_ids}
+    states[tls] = "".join("G" if k == link else "r" for k in range(64))
+    d = Driver(grid, r)
+    s = ev.s - 20.0
+    while s < ev.s + 8.0:
+        front = s + 2.25
+        lane = frm if front < ev.s else wrong
+        d.step(s, 8.0, ego_lane=lane, states=states)
+        s += 0.8
+    assert d.kinds() == []
+    assert d.mon.counters["lights_met"] == 1 == d.mon.counters["lights_passed"]
 
 
 def _drive_with_stops(d, route, v_max=8.0, decel=3.0, wait_s=1.0, stop_gap=1.5):

@@ -1,4 +1,4 @@
-"""ObservationBuilder: channel layout, past frames, predictions, determinism, the env call pattern."""
+"""ObservationBuilder: channel layout, past frames, predictions, determinism, the env hook."""
 
 from __future__ import annotations
 
@@ -237,3 +237,34 @@ def test_channel_doc_lists_the_default_table(smap):
     text = (share_dir() / "msg_docs" / "observation_channels.md").read_text()
     for i, (name, group, source, values) in enumerate(make(smap).channel_table()):
         assert f"| {i} | `{name}` | {group} | {source} | {values} |" in text, name
+
+
+def test_driving_env_hook_end_to_end_is_deterministic(tmp_path, monkeypatch):
+    """DrivingEnv(observation_builder=...) on a small user net: valid samples, and the same seed
+    gives the same observations bit for bit (world + builder)."""
+    pytest.importorskip("libsumo")
+    from test_observation_geometry import _netgenerate
+
+    from gp3_ros.env.driving_env import DrivingEnv
+    from gp3_ros.world.towns import town_from_net
+
+    monkeypatch.setenv("GP3_CACHE", str(tmp_path / "cache"))
+    town = town_from_net(_netgenerate(tmp_path))
+    builder = make_observation_builder(town.net_path)
+    env = DrivingEnv(town, "regular", seed=5, ego_driver="sumo", observation_builder=builder)
+    try:
+        runs = []
+        for _ in range(2):
+            obs, _ = env.reset(seed=5)
+            seq = [obs["bev"].tobytes() + obs["measurements"].tobytes()]
+            for _ in range(25):
+                obs, _, term, trunc, _ = env.step(np.zeros(2))
+                assert env.observation_space.contains(obs)
+                seq.append(obs["bev"].tobytes() + obs["measurements"].tobytes())
+                if term or trunc:
+                    break
+            runs.append(seq)
+        assert runs[0] == runs[1]
+        assert obs["bev"][0].any()  # the road under and around the ego
+    finally:
+        env.close()

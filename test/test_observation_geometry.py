@@ -14,7 +14,8 @@ from gp3_ros.core.state import (LIGHT_GREEN, LIGHT_RED, LIGHT_YELLOW, AgentArray
                                 StopLines, WorldState)
 from gp3_ros.observation.bev import BevConfig, BevGeometry
 from gp3_ros.observation.builder import ObservationBuilder, ObservationConfig
-from gp3_ros.observation.static_map import StaticMap, StaticMapConfig, _Geometry, _lane_polygon
+from gp3_ros.observation.static_map import (StaticMap, StaticMapConfig, _Geometry, _lane_polygon,
+                                            split_polyline)
 
 
 def _rot(theta: float) -> np.ndarray:
@@ -27,9 +28,9 @@ def straight_road_geometry(theta: float = 0.0, length: float = 200.0) -> _Geomet
     r = _rot(theta)
     centre = np.array([[0.0, -1.6], [length, -1.6]])
     left = np.array([[0.0, 1.6], [length, 1.6]])
-    lanes = [_lane_polygon(centre, 3.2) @ r.T, _lane_polygon(left, 3.2) @ r.T]
-    solid = [np.array([[0.0, -3.2], [length, -3.2]]) @ r.T,
-             np.array([[0.0, 3.2], [length, 3.2]]) @ r.T]
+    lanes = [_lane_polygon(p, 3.2) @ r.T for c in (centre, left) for p in split_polyline(c)]
+    solid = [p @ r.T for y in (-3.2, 3.2)
+             for p in split_polyline(np.array([[0.0, y], [length, y]]))]
     broken = [np.array([[x, 0.0], [x + 3.0, 0.0]]) @ r.T for x in np.arange(0, length, 6.0)]
     pts = np.concatenate(lanes)
     bbox = (pts[:, 0].min(), pts[:, 1].min(), pts[:, 0].max(), pts[:, 1].max())
@@ -313,3 +314,17 @@ def test_geometry_configurable():
     np.testing.assert_allclose(g.apply(m, np.array([7.0, 20.0])), [44.0, 50.0])  # 3 m left
     inv = g.crop_to_world(10.0, 20.0, np.pi / 2)
     np.testing.assert_allclose(g.apply(inv, np.array([44.0, 50.0])), [7.0, 20.0], atol=1e-12)
+
+
+def test_overlapping_boxes_leave_no_holes(smap):
+    """A group of pedestrians / a queue of cars: the union is filled (no even-odd holes)."""
+    peds = agents([[55.0, -6.0], [55.3, -6.2], [55.1, -5.7]], [0.0, 0.7, 1.9], 1.0, 1.0)
+    cars = agents([[66.0, -1.6], [68.0, -1.6]], [0.0, 0.3])
+    obs = builder(smap).build_from_state(state(vehicles=cars, pedestrians=peds))
+    import cv2
+
+    for name in ("pedestrians_t0", "vehicles_t0"):
+        mask = (obs.bev[obs.channels.index(name)] > 0).astype(np.uint8)
+        contours, hierarchy = cv2.findContours(mask, cv2.RETR_CCOMP, cv2.CHAIN_APPROX_SIMPLE)
+        assert len(contours) == 1, name  # one blob
+        assert hierarchy is None or not (hierarchy[0][:, 3] >= 0).any(), name  # no holes

@@ -211,3 +211,22 @@ def test_stop_sign_until_stopped(nets):
     v, cause, _ = assigned_speed_detail(allway, r, p, e, AgentArray.empty(), AgentArray.empty(),
                                         np.zeros(0, np.int8), CFG, distance_since_stop=0.0)
     assert cause != "stop_sign" and v > 0
+
+
+def test_shipped_rules_yaml_matches_the_documented_defaults():
+    import yaml
+
+    from gp3_ros.core.config import flatten
+    from gp3_ros.core.paths import config_dir
+    from gp3_ros.rules import RulesConfig
+
+    assert load_rules_config() == RulesConfig()
+    text = (config_dir() / "rules.yaml").read_text()
+    data = yaml.safe_load(text)
+    lines = text.splitlines()
+    for key, (_, doc) in flatten(RulesConfig()).items():
+        section, name = key.split(".")
+        assert name in data[section], key
+        assert doc
+        i = next(k for k, ln in enumerate(lines) if ln.strip().startswith(f"{name}:"))
+        assert lines[i - 1].strip().startswith("#"), f"{key} has no comment line"

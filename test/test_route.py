@@ -163,3 +163,17 @@ def test_deviation_band_allows_same_direction_lanes(multilane, grid):
     assert (g.band == 0).all()
     q = g.project(g.xy[40] + np.array([0.0, 0.0]) + 4.0 * np.array([1.0, 0.0]), 40)
     assert q.deviation == pytest.approx(q.distance)
+
+
+def test_start_inside_a_junction(grid):
+    """The ego is on an internal lane: the route starts at the ego, through that connection."""
+    via = next(v for v, d in grid.via_dir.items() if d == "s")
+    shape = grid.lanes[via].shape
+    p = shape[0] + 0.5 * (shape[-1] - shape[0])
+    t = shape[-1] - shape[0]
+    route = plan_route(grid, np.random.default_rng(2), 100.0, start_xy=p,
+                       start_yaw=float(np.arctan2(t[1], t[0])))
+    frm, to = grid.internal_link[via]
+    assert route.edges[:2] == [grid.lanes[frm].edge, grid.lanes[to].edge]
+    assert np.hypot(*(route.xy[0] - p)) < 0.5
+    assert route.project(p).deviation < 0.5

@@ -3,7 +3,9 @@
 World step (SUMO + our rules) plus the full 21-channel observation with constant-velocity
 predictions, at ``regular`` density in the default town, the static map rasterised once before
 the clock starts (its one-off cost is reported as ``static_map_ms``). Episode resets are not timed
-(they are SUMO restarts, not steps). Per-part means in ms per step: ``world_ms``, ``update_ms``
+(they are SUMO restarts, not steps). ``steps_per_s`` / ``ms_per_step`` are wall clock;
+``cpu_ms_per_step`` is this process's CPU time (SUMO runs in-process via libsumo), which a busy
+shared machine inflates less. Per-part means in ms per step: ``world_ms``, ``update_ms``
 (ring buffer + track histories), ``context_crop_ms`` (one warpAffine + LUT unpacking),
 ``dynamic_layers_ms`` (route, past boxes, stop lines), ``prediction_ms``, ``future_masks_ms``.
 """
@@ -79,6 +81,7 @@ def run(args) -> int:
                 builder.timings = {}
                 world_s = update_s = 0.0
                 t_start = time.perf_counter()
+                c_start = time.process_time()
             a = agent.act(state, info)
             t1 = time.perf_counter()
             r = world.step(a)
@@ -93,7 +96,7 @@ def run(args) -> int:
                 n_veh += len(state.vehicles)
                 n_ped += len(state.pedestrians)
             if r.terminated or r.truncated:  # a reset is a SUMO restart: not a step, not timed
-                t_r = time.perf_counter()
+                t_r, c_r = time.perf_counter(), time.process_time()
                 resets += 1
                 state = world.reset(args.seed + resets)
                 agent.reset(state)
@@ -102,7 +105,9 @@ def run(args) -> int:
                 info = {}
                 if i >= args.warmup:
                     t_start += time.perf_counter() - t_r
+                    c_start += time.process_time() - c_r
         elapsed = time.perf_counter() - t_start
+        cpu = time.process_time() - c_start
     finally:
         world.close()
     n = args.steps
@@ -111,6 +116,7 @@ def run(args) -> int:
         "town": town.name, "density": args.density, "agent": args.agent, "steps": n,
         "channels": len(obs.channels), "bev_shape": list(obs.bev.shape),
         "steps_per_s": n / elapsed, "ms_per_step": elapsed / n * 1e3,
+        "cpu_ms_per_step": cpu / n * 1e3,  # process CPU time: less sensitive to a busy machine
         "world_ms": world_s / n * 1e3, "update_ms": update_s / n * 1e3, **ms,
         "observation_ms": update_s / n * 1e3 + sum(ms.values()),
         "static_map_ms": static_ms, "static_map_tiles": smap.n_tiles,

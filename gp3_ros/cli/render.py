@@ -88,8 +88,8 @@ def run(args) -> int:
             _, obs, state = best
     finally:
         world.close()
-    title = (f"{town.name}, {args.density}, seed {args.seed}, t = {state.time:.1f} s, "
-             f"{len(state.vehicles)} vehicles, {len(state.pedestrians)} pedestrians in range")
+    title = (f"{town.name}, {args.density}, seed {args.seed}, t = {state.time:.1f} s\n"
+             f"{len(state.vehicles)} vehicles, {len(state.pedestrians)} pedestrians near the ego")
     out = save_observation(builder, obs, args.out, title)
     log(f"wrote {out} ({len(obs.channels)} channels)")
     if args.json:

@@ -1,4 +1,4 @@
-"""Benchmark metrics: CARLA Leaderboard / NoCrash driving metrics (:mod:`gp3_ros.metrics.driving`)."""
+"""Benchmark metrics: CARLA Leaderboard / NoCrash driving metrics (gp3_ros.metrics.driving)."""
 
 from gp3_ros.metrics.driving import (PENALTIES, RouteRecord, aggregate, format_table,
                                      penalty_factor, route_metrics)

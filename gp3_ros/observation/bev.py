@@ -7,8 +7,10 @@ Crop frame: heading up, ``width_px x height_px`` at ``px_per_m``, the ego box ce
 
 Static layers: one ``cv2.warpAffine(INTER_NEAREST, WARP_INVERSE_MAP)`` of the packed raster window
 crops every layer at once; ``cv2.LUT`` unpacks a layer into a 0/255 mask. Dynamic layers: every
-agent's four corners are computed in one batched numpy expression in crop pixels and drawn with
-one ``cv2.fillPoly`` call per class and frame; stop lines and the route with ``cv2.polylines``.
+agent's four corners (all classes and past frames) are computed in one batched numpy expression in
+crop pixels and converted to fixed point at once; each box is then one ``cv2.fillConvexPoly`` call
+(one ``fillPoly`` for all would fill with the even-odd rule: overlapping boxes would cut holes into
+each other); stop lines and the route with one ``cv2.polylines`` call per colour.
 
 There is no ego channel (as in Roach): the ego is always at the same pixel with nearly the same
 size, so a constant mask carries no information for the CNN.
@@ -22,7 +24,7 @@ import numpy as np
 
 from gp3_ros.core.config import param
 from gp3_ros.core.errors import ConfigError
-from gp3_ros.core.state import LIGHT_GREEN, LIGHT_RED, LIGHT_YELLOW, AgentArray, StopLines
+from gp3_ros.core.state import LIGHT_GREEN, LIGHT_RED, LIGHT_YELLOW
 
 SHIFT = 3  # fixed-point bits for cv2 drawing: 1/8 px accuracy
 _SCALE = float(1 << SHIFT)
@@ -33,8 +35,8 @@ class BevConfig:
     width_px: int = param(192, "crop width (px)", lo=8, hi=2048)
     height_px: int = param(192, "crop height (px)", lo=8, hi=2048)
     px_per_m: float = param(5.0, "resolution (px per metre)", lo=0.1, hi=100.0)
-    ego_from_bottom_m: float = param(8.0, "distance of the ego box centre above the bottom edge (m)",
-                                     lo=0.0, hi=1000.0)
+    ego_from_bottom_m: float = param(8.0, "distance of the ego box centre above the bottom edge "
+                                     "(m)", lo=0.0, hi=1000.0)
 
     def validate(self) -> None:
         if not self.px_per_m > 0:
@@ -111,7 +113,7 @@ def crop_static(static_map, geom: BevGeometry, m_world_to_crop: np.ndarray) -> n
         return cv2.warpAffine(full, m, (geom.width, geom.height),
                               flags=cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP,
                               borderMode=cv2.BORDER_CONSTANT, borderValue=0)
-    # Large map: assemble the raster window covering the crop's four corners (+1 px for nearest rounding).
+    # Large map: assemble the raster window covering the crop's four corners (+1 px margin).
     corners = np.array([[-0.5, -0.5], [geom.width - 0.5, -0.5], [-0.5, geom.height - 0.5],
                         [geom.width - 0.5, geom.height - 0.5]])
     rc = corners @ m[:, :2].T + m[:, 2]
@@ -130,38 +132,21 @@ def _fixed(px: np.ndarray) -> np.ndarray:
     return np.rint(px * _SCALE).astype(np.int32)
 
 
-def agent_corners_px(agents: AgentArray, m: np.ndarray, min_length_m: float, min_width_m: float,
-                     cull_center: np.ndarray, cull_radius_m: float) -> np.ndarray:
-    """(N', 4, 2) float crop-pixel corners of the agents that can touch the crop (batched)."""
-    if len(agents) == 0:
-        return np.zeros((0, 4, 2))
-    half_l = np.maximum(agents.length, min_length_m) * 0.5
-    half_w = np.maximum(agents.width, min_width_m) * 0.5
-    d = agents.xy - cull_center
-    keep = (d[:, 0] ** 2 + d[:, 1] ** 2) <= (cull_radius_m + np.hypot(half_l, half_w)) ** 2
-    if not keep.all():
-        agents_xy, yaw, half_l, half_w = agents.xy[keep], agents.yaw[keep], half_l[keep], half_w[keep]
-    else:
-        agents_xy, yaw = agents.xy, agents.yaw
-    c, s = np.cos(yaw), np.sin(yaw)
-    fwd = np.stack([c * half_l, s * half_l], axis=1)  # (N, 2)
-    left = np.stack([-s * half_w, c * half_w], axis=1)
-    sign_f = np.array([1.0, 1.0, -1.0, -1.0])[None, :, None]
-    sign_l = np.array([1.0, -1.0, -1.0, 1.0])[None, :, None]
-    corners = agents_xy[:, None, :] + sign_f * fwd[:, None, :] + sign_l * left[:, None, :]
-    return corners @ m[:, :2].T + m[:, 2]
-
-
 def fixed_px(px: np.ndarray) -> np.ndarray:
     """Public alias of the fixed-point conversion (callers cull to near the crop first)."""
     return _fixed(px)
 
 
 def fill_fixed(img: np.ndarray, polys_fixed: np.ndarray, value: int = 255) -> None:
-    """Fill polygons already in fixed point (N, V, 2) int32 with one cv2 call."""
+    """Fill convex polygons already in fixed point (N, V, 2) int32: one cv2 call per box.
+
+    Not one ``cv2.fillPoly`` for all: it fills with the even-odd rule, so two overlapping boxes
+    (a group of pedestrians, a queue of cars) would cut a hole into each other."""
     import cv2
 
-    cv2.fillPoly(img, polys_fixed, int(value), cv2.LINE_8, SHIFT)
+    v = int(value)
+    for poly in polys_fixed:
+        cv2.fillConvexPoly(img, poly, v, cv2.LINE_8, SHIFT)
 
 
 def polylines_by_state(img: np.ndarray, seg_fixed: np.ndarray, state: np.ndarray,
@@ -178,41 +163,8 @@ def polylines_by_state(img: np.ndarray, seg_fixed: np.ndarray, state: np.ndarray
                           SHIFT)
 
 
-def draw_boxes(img: np.ndarray, corners_px: np.ndarray, value: int = 255) -> None:
-    """Fill the boxes (N, 4, 2 crop px) into ``img`` with one cv2 call."""
-    if corners_px.shape[0]:
-        import cv2
-
-        cv2.fillPoly(img, _fixed(corners_px), int(value), cv2.LINE_8, SHIFT)
-
-
-def draw_stop_lines(img: np.ndarray, lines: StopLines, m: np.ndarray, thickness_px: int,
-                    values: dict[int, int], cull_center: np.ndarray | None = None,
-                    cull_radius_m: float = np.inf) -> None:
-    """Stop lines as thick segments, one cv2 call per state; red is drawn last (on top)."""
-    if len(lines) == 0:
-        return
-    import cv2
-
-    segments, state = lines.segments, lines.state
-    if cull_center is not None:
-        d = segments[:, 0] - cull_center
-        near = (d[:, 0] ** 2 + d[:, 1] ** 2) <= cull_radius_m ** 2
-        if not near.any():
-            return
-        segments, state = segments[near], state[near]
-    seg = _fixed(segments @ m[:, :2].T + m[:, 2])
-    for st in (LIGHT_GREEN, LIGHT_YELLOW, LIGHT_RED):
-        if st not in values:
-            continue
-        sel = state == st
-        if sel.any():
-            cv2.polylines(img, seg[sel], False, int(values[st]), thickness_px, cv2.LINE_8, SHIFT)
-
-
 class RouteCache:
-    """The route as square-capped quads of the drawn width, prepared once per route (the route
-    changes rarely); each step culls them and fills the survivors with ONE cv2.fillPoly."""
+    """The route's segment midpoints and reach, prepared once per route (it changes rarely)."""
 
     def __init__(self, width_m: float = 3.0) -> None:
         self.half_w = 0.5 * float(width_m)
@@ -223,33 +175,37 @@ class RouteCache:
         # Keyed by content (a hash of the bytes), not identity: an in-place edit is noticed.
         key = (route_xy.shape, hash(route_xy.tobytes()))
         if key != self._key:
-            a, b = route_xy[:-1], route_xy[1:]
-            ab = b - a
-            length = np.linalg.norm(ab, axis=1)
-            ok = length > 1e-6
-            a, b, ab, length = a[ok], b[ok], ab[ok], length[ok]
-            u = ab / length[:, None] * self.half_w  # along, half width long
-            n = np.stack([-u[:, 1], u[:, 0]], axis=1)  # left normal, half width long
-            # Square caps (extended by half a width) close the joins of turning segments.
-            quads = np.stack([a - u + n, b + u + n, b + u - n, a - u - n], axis=1)
-            self._prep = (quads, 0.5 * (a + b), 0.5 * length + self.half_w * 1.5)
+            pts = np.array(route_xy, float)
+            a, b = pts[:-1], pts[1:]
+            reach = 0.5 * np.linalg.norm(b - a, axis=1) + self.half_w
+            self._prep = (pts, 0.5 * (a + b), reach)
             self._key = key
         return self._prep
 
 
 def draw_route(img: np.ndarray, route_xy: np.ndarray, m: np.ndarray, cache: RouteCache,
-               cull_center: np.ndarray, cull_radius_m: float, value: int = 255) -> None:
-    """The mission route as a thick band: the segment quads whose bounding circle reaches the
-    crop's circle, filled with one cv2 call (cv2 clips what lies outside)."""
+               thickness_px: int, cull_center: np.ndarray, cull_radius_m: float,
+               value: int = 255) -> None:
+    """The mission route as a thick polyline: the runs of consecutive segments whose bounding
+    circle reaches the crop's circle, in one cv2.polylines call (cv2 clips the rest)."""
     if route_xy.shape[0] < 2:
         return
     import cv2
 
-    quads, mid, reach = cache.get(route_xy)
+    pts, mid, reach = cache.get(route_xy)
     d = mid - cull_center
-    keep = d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] <= (cull_radius_m + reach) ** 2
-    if not keep.any():
+    seg = np.flatnonzero(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] <= (cull_radius_m + reach) ** 2)
+    if seg.shape[0] == 0:
         return
-    px = quads[keep] @ m[:, :2].T + m[:, 2]
+    lo, hi = int(seg[0]), int(seg[-1]) + 2  # vertices lo .. hi - 1 cover every kept segment
+    px = pts[lo:hi] @ m[:, :2].T + m[:, 2]
     np.clip(px, -1e5, 1e5, out=px)  # a km-long segment stays int32-safe in cv2's fixed point
-    cv2.fillPoly(img, _fixed(px), int(value), cv2.LINE_8, SHIFT)
+    fx = _fixed(px)
+    cut = np.flatnonzero(np.diff(seg) > 1)  # the route may leave the crop and come back
+    if cut.shape[0] == 0:
+        runs = [fx]
+    else:
+        starts = np.concatenate([[seg[0]], seg[cut + 1]]) - lo
+        stops = np.concatenate([seg[cut], [seg[-1]]]) + 2 - lo
+        runs = [fx[s0:s1] for s0, s1 in zip(starts.tolist(), stops.tolist())]
+    cv2.polylines(img, runs, False, int(value), thickness_px, cv2.LINE_8, SHIFT)

@@ -5,11 +5,11 @@ Call pattern (the gymnasium env and the ROS observation node do exactly this)::
     builder = make_observation_builder("town01")          # or ObservationBuilder(cfg, smap, pred)
     builder.reset()
     builder.update(state)                                  # every 0.1 s step
-    obs = builder.build()                                  # Observation(bev, measurements, channels)
+    obs = builder.build()                                  # Observation(bev, measurements, ...)
 
-``update`` keeps a ring buffer of the past frames O_p needs (k frames, ``stride_steps`` apart; before
-k frames exist the oldest frame is repeated, as Roach does) and one ``TrackHistory`` per class for
-the predictor. ``build`` draws everything in the CURRENT ego frame (past agents included), so the
+``update`` keeps a ring buffer of the past frames O_p needs (k frames, ``stride_steps`` apart;
+before k frames exist the oldest frame is repeated, as Roach does) and one ``TrackHistory`` per
+class for the predictor. ``build`` draws everything in the CURRENT ego frame (past agents included), so the
 CNN sees motion relative to where the ego is now. Pure numpy + OpenCV: the same state sequence
 gives the same observation bit for bit.
 """
@@ -28,7 +28,7 @@ from gp3_ros.core.config import load_config, param, section
 from gp3_ros.core.errors import ConfigError, InputError
 from gp3_ros.core.state import (LIGHT_GREEN, LIGHT_RED, LIGHT_YELLOW, PEDESTRIAN, VEHICLE,
                                 AgentArray, StopLines, WorldState)
-from gp3_ros.observation.bev import (BevConfig, BevGeometry, agent_corners_px, crop_static,
+from gp3_ros.observation.bev import (BevConfig, BevGeometry, crop_static,
                                      RouteCache, cv2_thickness, draw_route, fill_fixed, fixed_px,
                                      polylines_by_state)
 from gp3_ros.observation.future_masks import FutureConfig, FutureMaskGenerator
@@ -181,6 +181,7 @@ class ObservationBuilder:
         self._route_cache = RouteCache(c.context.route_width_m)
         ppm = c.bev.px_per_m
         self._line_px = cv2_thickness(c.past.stop_line_width_m * ppm)
+        self._route_px = cv2_thickness(c.context.route_width_m * ppm)
         self._light_values = {LIGHT_GREEN: c.past.green_value, LIGHT_YELLOW: c.past.yellow_value,
                               LIGHT_RED: c.past.red_value}
         self._lut_road = self._lut(lambda v: 255 if v >> LAYER_BITS["road"] & 1 else 0)
@@ -221,7 +222,8 @@ class ObservationBuilder:
                  "{0, 255}"),
                 ("lane_boundaries", "O_c", "static map: solid (road edge, centre line) / broken "
                  "(between same-direction lanes)",
-                 f"{{0, {c.context.lane_broken_value} broken, {c.context.lane_solid_value} solid}}")]
+                 f"{{0, {c.context.lane_broken_value} broken, "
+                 f"{c.context.lane_solid_value} solid}}")]
         if c.context.sidewalks:
             rows.append(("sidewalks", "O_c", "static map: sidewalks, walking areas, crossings",
                          "{0, 255}"))
@@ -229,7 +231,8 @@ class ObservationBuilder:
         lab = [f"t{t:+.1f}s" if t else "t0" for t in times]
         p = c.past
         lights_range = (f"{{0, {p.green_value} green, {p.yellow_value} yellow, {p.red_value} red"
-                        + ("" if p.stop_signs_channel else f", {p.stop_sign_value} stop sign") + "}")
+                        + ("" if p.stop_signs_channel else f", {p.stop_sign_value} stop sign")
+                        + "}")
         rows += [(f"vehicles_{t}", "O_p", "WorldState.vehicles boxes", "{0, 255}") for t in lab]
         rows += [(f"pedestrians_{t}", "O_p", f"WorldState.pedestrians boxes (>= "
                   f"{p.pedestrian_min_size_m:g} m)", "{0, 255}") for t in lab]
@@ -364,12 +367,12 @@ class ObservationBuilder:
             ch = 4
         t0 = self._tick("context_crop", t0)
         draw_route(bev[1], np.asarray(st.route_xy, float).reshape(-1, 2), m, self._route_cache,
-                   center, radius)
+                   self._route_px, center, radius)
 
         # O_p ---------------------------------------------------------------------------
-        # Every box of every past frame and both classes in one transform, one fillPoly per
-        # (class, frame); every stop line of every frame in one transform, one polylines call per
-        # (frame, state).
+        # Every box of every past frame and both classes in one transform and one fixed-point
+        # conversion, then one fillConvexPoly per box; stop lines: one polylines call per colour
+        # and distinct frame.
         k, stride = c.past.frames, c.past.stride_steps
         n = len(self._frames)
         frames = [self._frames[max(0, n - 1 - (k - 1 - j) * stride)] for j in range(k)]
@@ -435,7 +438,7 @@ class ObservationBuilder:
             polylines_by_state(img, px, lines.state[near], self._line_px, values)
 
     def build_from_state(self, state: WorldState) -> Observation:
-        """One-shot observation of a single state (resets the builder: no past, CV from one frame)."""
+        """One-shot observation of one state (resets the builder: no past, CV from one frame)."""
         self.reset()
         self.update(state)
         return self.build()
@@ -443,11 +446,13 @@ class ObservationBuilder:
 
 def make_observation_builder(town_or_net_path: str | Path, config: ObservationConfig | str | Path |
                              None = None, predictor: Any = None) -> ObservationBuilder:
-    """A builder for a town name (``gp3_ros.world.towns``) or a ``.net.xml`` path."""
+    """A builder for a town name (``gp3_ros.world.towns``), a ``Town`` or a ``.net.xml`` path."""
     if config is None or isinstance(config, (str, Path)):
         config = load_observation_config(config)
+    if hasattr(town_or_net_path, "net_path"):  # a gp3_ros.world.towns.Town
+        town_or_net_path = town_or_net_path.net_path
     p = Path(town_or_net_path)
-    if p.suffix == ".xml" or str(p).endswith(".net.xml") or p.is_file():
+    if p.suffix == ".xml" or p.is_file():
         net = p
     else:
         from gp3_ros.world.towns import get_town

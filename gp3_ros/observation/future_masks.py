@@ -107,7 +107,8 @@ class FutureMaskGenerator:
         c = self.config
         steps = c.steps
         if pred.horizon < steps:
-            raise ConfigError(f"future.steps = {steps} exceeds the predictor horizon {pred.horizon}")
+            raise ConfigError(f"future.steps = {steps} exceeds the predictor horizon "
+                              f"{pred.horizon}")
         cls_ids = self._class_ids
         keep = pred.agent_class == cls_ids[0]
         for k in cls_ids[1:]:

@@ -118,6 +118,9 @@ def save_figure(bev: np.ndarray, channels: list[str], groups: list[str], geom: B
     os.close(fd)
     try:
         fig.savefig(tmp, format="png", bbox_inches="tight")
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; a figure is for everyone to read
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)

@@ -35,13 +35,13 @@ from gp3_ros.core.errors import ConfigError, InputError
 
 # One bit per layer in the packed raster.
 LAYER_BITS = {
-    "road": 0,  # drivable: vehicle lanes (normal + internal) and junction areas, minus walking areas
+    "road": 0,  # drivable: vehicle lanes (normal + internal), junction areas minus walking areas
     "lane_solid": 1,  # solid lane boundaries: road edges and the centre line between directions
     "lane_broken": 2,  # broken (dashed) boundaries between adjacent same-direction vehicle lanes
     "sidewalk": 3,  # sidewalks and walking areas (pedestrian-only surfaces)
     "crossing": 4,  # pedestrian crossings (they lie on the road)
 }
-FORMAT_VERSION = 2
+FORMAT_VERSION = 3
 _VEHICLE_CLASSES = ("passenger", "bus", "truck", "delivery", "taxi", "emergency", "trailer")
 _SHIFT = 3  # fixed-point bits for cv2 drawing (1/8 px accuracy)
 
@@ -84,6 +84,24 @@ def _offset_polyline(pts: np.ndarray, d: float) -> np.ndarray:
         cos = np.sum(m * normal[1:], axis=1, keepdims=True)
         vn[1:-1] = m / np.maximum(cos, 0.5)  # miter, length capped at 2x
     return pts + d * vn
+
+
+def split_polyline(pts: np.ndarray, max_len: float = 50.0) -> list[np.ndarray]:
+    """Cut a polyline into pieces of at most ``max_len`` metres (sharing their end points), so
+    that each piece's bounding box is small: a tile then only draws the pieces that touch it."""
+    seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    if s[-1] <= max_len:
+        return [pts]
+    cuts = np.arange(0.0, s[-1], max_len)[1:]
+    out = []
+    start = 0.0
+    for end in list(cuts) + [s[-1]]:
+        inner = (s > start) & (s < end)
+        xs = np.concatenate([[start], s[inner], [end]])
+        out.append(np.stack([np.interp(xs, s, pts[:, 0]), np.interp(xs, s, pts[:, 1])], axis=1))
+        start = end
+    return out
 
 
 def _dashes(pts: np.ndarray, on: float, off: float) -> list[np.ndarray]:
@@ -152,13 +170,13 @@ def read_geometry(net_path: Path, config: StaticMapConfig) -> _Geometry:
                 if len(shape) >= 3:
                     g.walkingareas.append(shape)
                 continue
-            poly = _lane_polygon(shape, lane.getWidth())
+            polys = [_lane_polygon(piece, lane.getWidth()) for piece in split_polyline(shape)]
             if fn == "crossing":
-                g.crossings.append(poly)
+                g.crossings.extend(polys)
             elif is_vehicle(lane):
-                g.vehicle_lanes.append(poly)
+                g.vehicle_lanes.extend(polys)
             elif lane.allows("pedestrian"):
-                g.sidewalks.append(poly)
+                g.sidewalks.extend(polys)
         if fn in ("internal", "crossing", "walkingarea"):
             continue
         veh = [ln for ln in sorted(lanes, key=lambda ln: ln.getIndex()) if is_vehicle(ln)]
@@ -168,14 +186,14 @@ def read_geometry(net_path: Path, config: StaticMapConfig) -> _Geometry:
                 continue
             w = lane.getWidth()
             if i == 0:  # rightmost vehicle lane: road edge (or kerb towards the sidewalk)
-                g.solid.append(_offset_polyline(shape, -w / 2))
+                g.solid.extend(split_polyline(_offset_polyline(shape, -w / 2)))
             left = _offset_polyline(shape, w / 2)
             if i == len(veh) - 1:  # leftmost: edge / centre line between directions
-                g.solid.append(left)
+                g.solid.extend(split_polyline(left))
             elif veh[i + 1].getIndex() == lane.getIndex() + 1:
                 g.broken.extend(_dashes(left, config.dash_length_m, config.dash_gap_m))
             else:  # a non-vehicle lane in between (e.g. a bike lane): solid
-                g.solid.append(left)
+                g.solid.extend(split_polyline(left))
     if not (g.vehicle_lanes or g.junctions):
         raise InputError(f"net {net_path}: has no vehicle lanes to rasterise")
     # The drawn geometry's own extent (the net's convBoundary omits lane widths and sidewalks).
@@ -189,7 +207,7 @@ def read_geometry(net_path: Path, config: StaticMapConfig) -> _Geometry:
 class StaticMap:
     """Bit-packed, tiled raster of one town's static layers (see module docstring)."""
 
-    _memo: dict[tuple[str, str], "StaticMap"] = {}
+    _memo: dict[tuple[str, str, float], "StaticMap"] = {}
     _memo_lock = threading.Lock()
 
     def __init__(self, px_per_m: float, x_min: float, y_max: float, shape: tuple[int, int],
@@ -213,7 +231,7 @@ class StaticMap:
     @classmethod
     def from_net(cls, net_path: str | Path, config: StaticMapConfig | None = None,
                  px_per_m: float = 5.0, use_cache: bool = True) -> "StaticMap":
-        """The raster of ``net_path`` at ``px_per_m``: memoised, else from disk cache, else drawn."""
+        """The raster of ``net_path`` at ``px_per_m``: memoised, else disk cache, else drawn."""
         config = config or StaticMapConfig()
         if not px_per_m > 0:
             raise ConfigError(f"bev.px_per_m = {px_per_m!r} must be > 0")
@@ -224,7 +242,7 @@ class StaticMap:
         cfg.pop("max_decoded_mb")  # memory budget does not change the raster
         key = _file_hash(path) + "_" + hashlib.sha256(
             json.dumps(cfg, sort_keys=True).encode()).hexdigest()[:12]
-        memo_key = (str(path.resolve()), key)
+        memo_key = (str(path.resolve()), key, config.max_decoded_mb)
         with cls._memo_lock:
             if memo_key in cls._memo:
                 return cls._memo[memo_key]
@@ -286,27 +304,33 @@ class StaticMap:
             off = np.array([c0, r0], float)
             return [np.rint((px[i] - off) * scale).astype(np.int32) for i in np.flatnonzero(hit)]
 
+        def fill(img: np.ndarray, polys: list[np.ndarray], value: int) -> None:
+            for poly in polys:
+                cv2.fillPoly(img, [poly], value, cv2.LINE_8, _SHIFT)
+
         tile_rc, tile_png = [], []
         for tr in range(0, (rows + tp - 1) // tp):
             for tc in range(0, (cols + tp - 1) // tp):
                 r0, c0 = tr * tp, tc * tp
+                sel = {k: select(k, r0, c0) for k in groups}
+                if not any(sel.values()):
+                    continue  # nothing near this tile: not stored (most of a long highway's box)
                 layers = {k: np.zeros((tp, tp), np.uint8) for k in LAYER_BITS}
                 road = layers["road"]
-                if (j := select("junctions", r0, c0)):
-                    cv2.fillPoly(road, j, 1, cv2.LINE_8, _SHIFT)
-                if (w := select("walkingareas", r0, c0)):
-                    cv2.fillPoly(road, w, 0, cv2.LINE_8, _SHIFT)
-                    cv2.fillPoly(layers["sidewalk"], w, 1, cv2.LINE_8, _SHIFT)
-                if (v := select("vehicle_lanes", r0, c0)):
-                    cv2.fillPoly(road, v, 1, cv2.LINE_8, _SHIFT)
-                if (s := select("sidewalks", r0, c0)):
-                    cv2.fillPoly(layers["sidewalk"], s, 1, cv2.LINE_8, _SHIFT)
-                if (c := select("crossings", r0, c0)):
-                    cv2.fillPoly(layers["crossing"], c, 1, cv2.LINE_8, _SHIFT)
-                if (ls := select("solid", r0, c0)):
-                    cv2.polylines(layers["lane_solid"], ls, False, 1, line_px, cv2.LINE_8, _SHIFT)
-                if (lb := select("broken", r0, c0)):
-                    cv2.polylines(layers["lane_broken"], lb, False, 1, line_px, cv2.LINE_8, _SHIFT)
+                # One fillPoly per polygon: a single call for many fills with the even-odd rule
+                # and overlapping polygons (internal lanes in a junction) would cut holes.
+                fill(road, sel["junctions"], 1)
+                fill(road, sel["walkingareas"], 0)
+                fill(layers["sidewalk"], sel["walkingareas"], 1)
+                fill(road, sel["vehicle_lanes"], 1)
+                fill(layers["sidewalk"], sel["sidewalks"], 1)
+                fill(layers["crossing"], sel["crossings"], 1)
+                if sel["solid"]:
+                    cv2.polylines(layers["lane_solid"], sel["solid"], False, 1, line_px,
+                                  cv2.LINE_8, _SHIFT)
+                if sel["broken"]:
+                    cv2.polylines(layers["lane_broken"], sel["broken"], False, 1, line_px,
+                                  cv2.LINE_8, _SHIFT)
                 # Close 1-px slivers where junction and lane polygons meet (pure rounding).
                 cv2.morphologyEx(road, cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8), dst=road)
                 packed = np.zeros((tp, tp), np.uint8)

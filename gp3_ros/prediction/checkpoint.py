@@ -63,8 +63,10 @@ def read_checkpoint(path: str | Path) -> dict[str, Any]:
         raise InputError(f"predictor checkpoint {path} does not exist")
     try:
         obj = torch.load(path, map_location="cpu", weights_only=True)
-    except (pickle.UnpicklingError, RuntimeError, EOFError, ValueError, OSError,
-            AttributeError, TypeError) as e:
+    except Exception as e:  # noqa: BLE001 - any unpickler failure means "not a checkpoint"
+        if isinstance(e, pickle.UnpicklingError) and "weights_only" in str(e):
+            raise InputError(f"predictor checkpoint {path}: holds objects other than tensors "
+                             "and plain data; refused (weights_only)") from None
         msg = str(e).splitlines()[0] if str(e) else type(e).__name__
         raise InputError(f"predictor checkpoint {path}: not a valid checkpoint ({msg[:160]})"
                          ) from None

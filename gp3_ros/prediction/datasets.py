@@ -132,15 +132,17 @@ def grid_from_rows(frame: np.ndarray, agent_id: np.ndarray, xy: np.ndarray,
     f0 = int(np.round(frame.min()))
     fi = np.round((frame - f0) / frame_step).astype(np.int64)
     # Agents are keyed by (class, id) so that a vehicle and a pedestrian may share a number.
-    key = np.asarray(agent_class, np.int64) * (1 << 40) + np.asarray(agent_id, np.int64)
+    # (ids within +-2**40; the ego's -1 included).
+    key = np.asarray(agent_class, np.int64) * (1 << 41) + (np.asarray(agent_id, np.int64)
+                                                           + (1 << 40))
     uniq, ai = np.unique(key, return_inverse=True)
     n_f, n_a = int(fi.max()) + 1, uniq.shape[0]
     grid = np.zeros((n_f, n_a, 2))
     present = np.zeros((n_f, n_a), bool)
     grid[fi, ai] = xy
     present[fi, ai] = True
-    cls = (uniq >> 40).astype(np.uint8)
-    ids = uniq - cls.astype(np.int64) * (1 << 40)
+    cls = (uniq >> 41).astype(np.uint8)
+    ids = (uniq & ((1 << 41) - 1)) - (1 << 40)
     return SceneGrid(grid, present, cls, ids, f0)
 
 

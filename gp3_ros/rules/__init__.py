@@ -30,9 +30,6 @@ from gp3_ros.core.errors import ConfigError
 class RouteConfig:
     min_length_m: float = param(300.0, "minimum mission route length (shortest-path length), m",
                                 0.0, 100000.0)
-    max_tries: int = param(200, "random source/destination draws before giving up", 1, 100000)
-    completed_fraction: float = param(0.99, "route progress counted as completed (CARLA: 0.99)",
-                                      0.5, 1.0)
 
 
 @dataclass

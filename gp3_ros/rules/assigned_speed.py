@@ -36,6 +36,33 @@ from gp3_ros.rules.road_index import RoadIndex
 from gp3_ros.rules.route import MissionRoute, RouteProjection
 
 
+def _turn_envelope(route: MissionRoute, horizon: float, decel: float, v_max: float):
+    """Per route point i: min over points j ahead within ``horizon`` of
+    sqrt(min(limit_j, v_max)^2 + 2 decel (s_j - s_i)) and that distance; cached on the route."""
+    key = (horizon, decel, v_max)
+    cache = route.__dict__.setdefault("_turn_env_cache", {})
+    hit = cache.get(key)
+    if hit is not None:
+        return hit
+    s, lim = route.s, np.minimum(route.speed_limit, v_max)
+    n = len(s)
+    env = lim.copy()
+    env_d = np.zeros(n)
+    k = 1
+    while k < n:
+        d = s[k:] - s[:-k]
+        ok = d <= horizon
+        if not ok.any():
+            break
+        v = np.where(ok, np.sqrt(lim[k:] ** 2 + 2.0 * decel * d), np.inf)
+        better = v < env[:-k]
+        env[:-k][better] = v[better]
+        env_d[:-k][better] = d[better]
+        k += 1
+    cache[key] = (env, env_d)
+    return env, env_d
+
+
 def _ramp(d: np.ndarray, d_stop: float, d_slow: float) -> np.ndarray:
     return np.clip((d - d_stop) / (d_slow - d_stop), 0.0, 1.0)
 
@@ -108,16 +135,15 @@ def assigned_speed_detail(index: RoadIndex, route: MissionRoute, projection: Rou
     best, cause, cause_d = v_lim, "limit", 0.0
     s_front = projection.s + ego.length / 2.0
 
-    # Lower speed limits ahead (turns): comfortable deceleration profile.
-    hi = route.index_at(projection.s + c.horizon_m) + 2
-    seg = slice(projection.index + 1, hi)
-    lim_ahead = np.minimum(route.speed_limit[seg], c.v_max_mps)
-    if len(lim_ahead):
-        d_ahead = np.maximum(route.s[seg] - s_front, 0.0)
-        v_turn = np.sqrt(lim_ahead ** 2 + 2.0 * c.comfort_decel_mps2 * d_ahead)
-        k = int(np.argmin(v_turn))
-        if v_turn[k] < best:
-            best, cause, cause_d = float(v_turn[k]), "turn", float(d_ahead[k])
+    # Lower speed limits ahead (turns): comfortable deceleration profile, from the per-route
+    # envelope (first point at or past the front bumper, plus the part of a metre before it).
+    env, env_d = _turn_envelope(route, c.horizon_m, c.comfort_decel_mps2, c.v_max_mps)
+    i = int(np.searchsorted(route.s, s_front))
+    if i < len(env):
+        gap = float(route.s[i]) - s_front
+        v_turn = float(np.sqrt(env[i] ** 2 + 2.0 * c.comfort_decel_mps2 * gap))
+        if v_turn < best:
+            best, cause, cause_d = v_turn, "turn", float(env_d[i]) + gap
 
     def consider(kind: str, d: np.ndarray, d_stop: float, d_slow: float):
         nonlocal best, cause, cause_d

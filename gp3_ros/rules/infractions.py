@@ -10,16 +10,19 @@ Definitions (constants in ``config/rules.yaml``, section ``infractions``):
 - ``collision_vehicle`` / ``collision_pedestrian``: the ego's oriented box overlaps (or touches)
   an agent's box, separating-axis test over the 4 box axes, vectorised over all agents after a
   bounding-circle pre-filter. Agents near a grade crossing (bridge) that cross the ego's heading
-  at more than 30 deg are on the other level and ignored (``RoadIndex.grade_separated``). Pedestrian boxes are at least ``pedestrian_min_size_m`` square.
+  at more than 30 deg are on the other level and ignored (``RoadIndex.grade_separated``).
+  Pedestrian boxes are at least ``pedestrian_min_size_m`` square.
 - ``collision_layout``: one of the ego box's 4 corners, each moved ``layout_corner_inset_m`` into
   the box, is off the drivable area (vehicle lanes + junctions; sidewalks are not road). With
   ``layout_check: centre`` only the box centre is tested.
 - ``red_light``: the ego enters a signalised via-lane while its link state is ``r``, ``R`` or ``u``.
   Yellow (``y``/``Y``) is not a violation (CARLA and most traffic codes allow clearing on amber).
-  Two detectors, deduplicated per via-lane within ``rejudge_time_s``: (a) SUMO's lane of the ego
-  (``ego_lane``) changes from a normal lane to a signalised via-lane; (b) the ego front
+  Two detectors, deduplicated per approach lane within ``rejudge_time_s``: (b) the ego front
   (route arc length + length/2) crosses a route stop line (``route.light_events``) while the ego
-  is on the route. (b) keeps working when libsumo's lane mapping hops or ``ego_lane`` is ''.
+  is on the route: the route's link is judged (works when libsumo's lane mapping hops or
+  ``ego_lane`` is ''); (a) otherwise, SUMO's lane of the ego (``ego_lane``) changes from a normal
+  lane to a signalised via-lane: since SUMO may map a moved ego to any via-lane leaving that lane,
+  it is a violation only if every signalised link from that approach lane is red.
 - ``stop_sign``: the same entering test for via-lanes of ``allway_stop`` (state ``w``) and
   ``priority_stop`` (state ``s``) links, violated unless the ego had speed < ``stop_speed_mps``
   within the last ``stop_approach_m`` metres driven (:attr:`distance_since_stop`).
@@ -149,7 +152,9 @@ class InfractionMonitor:
         self._prev_lane = ""
         self._prev_s_front: float | None = None
         self._halted = True  # standing at the start is not a halt onset
-        self._judged: dict[str, float] = {}
+        self._judged: dict[str, float] = {}  # approach lane -> time judged
+        self._route_approaches = set() if route is None else {
+            self.index.via_from.get(e.via, "") for e in route.light_events + route.stop_events}
         self._touching: dict[str, set] = {"collision_vehicle": set(), "collision_pedestrian": set()}
         self._active: set[str] = set()  # kinds whose condition held at the previous step
 
@@ -185,19 +190,29 @@ class InfractionMonitor:
             out.append(Infraction(kind, inp.time, ego.x, ego.y, f"agent {aid}"))
         self._touching[kind] = hits
 
-    def _judge(self, via: str, inp: StepInput, how: str) -> Infraction | None:
-        """Judge entering ``via`` (signal or stop sign), once per rejudge window."""
-        last = self._judged.get(via)
+    def _judge(self, via: str, inp: StepInput, how: str, any_link: bool = False
+               ) -> Infraction | None:
+        """Judge the ego entering the junction through ``via`` (signal or stop sign), once per
+        approach lane within the rejudge window. ``any_link``: the ego's link is not known for
+        sure (SUMO's lane mapping of a moved ego may pick any via-lane leaving the approach
+        lane), so a red light counts only if every signalised link from that lane is red."""
+        approach = self.index.via_from.get(via, via)
+        last = self._judged.get(approach)
         if last is not None and inp.time - last < self.cfg.rejudge_time_s:
             return None
-        self._judged[via] = inp.time
+        self._judged[approach] = inp.time
         ego = inp.ego
         if via in self.index.via_tls:
+            links = self.index.vias_of_lane.get(approach, [via]) if any_link else [via]
+            chars = []
+            for v in links:
+                tls, link = self.index.via_tls[v]
+                state = inp.tls_states.get(tls, "")
+                chars.append(state[link] if link < len(state) else "?")
             tls, link = self.index.via_tls[via]
-            state = inp.tls_states.get(tls, "")
-            ch = state[link] if link < len(state) else "?"
+            ch = chars[links.index(via)] if via in links else chars[0]
             self.counters["lights_met"] += 1
-            if ch in RED_STATES:
+            if all(c in RED_STATES for c in chars):
                 return Infraction("red_light", inp.time, ego.x, ego.y,
                                   f"entered {via} (tls {tls} link {link}) on '{ch}' ({how})")
             self.counters["lights_passed"] += 1
@@ -237,17 +252,20 @@ class InfractionMonitor:
         self._onset("collision_layout", bool(off.any()), out, inp,
                     f"{int(off.sum())} of {len(pts)} box points off the road")
 
-        # Lights and stop signs, (a) by SUMO lane transition.
+        # Lights and stop signs, (a) by SUMO lane transition; approaches on the route are left
+        # to (b) while the ego is on route (it knows the link the ego takes).
         lane = inp.ego_lane or ""
         prev = self._prev_lane
-        if lane != prev and lane and prev and index.is_vehicle_lane(prev) and \
-                not index.is_internal(prev) and (lane in index.via_tls or lane in index.via_stop):
-            inf = self._judge(lane, inp, "lane change")
-            if inf is not None:
-                out.append(inf)
-        # (b) by the ego front crossing a route stop line.
         proj = inp.projection
         route = self.route
+        if lane != prev and lane and prev and index.is_vehicle_lane(prev) and \
+                not index.is_internal(prev) and (lane in index.via_tls or lane in index.via_stop):
+            on_route = route is not None and proj.deviation < cfg.route_deviation_m
+            if not (on_route and prev in self._route_approaches):
+                inf = self._judge(lane, inp, "lane change", any_link=True)
+                if inf is not None:
+                    out.append(inf)
+        # (b) by the ego front crossing a route stop line.
         s_front = proj.s + ego.length / 2.0
         if route is not None and self._prev_s_front is not None and \
                 proj.deviation < cfg.route_deviation_m and \
@@ -291,9 +309,9 @@ class InfractionMonitor:
             self.halt_time += dt
             if inp.v_assigned > cfg.blocked_assigned_min_mps:
                 self.relevant_halt_time += dt
+            half = self.config.assigned_speed.corridor_half_width_m
             if not self._halted and route is not None and len(corridor_gaps(
-                    route, proj, ego, inp.vehicles, self.config.assigned_speed.corridor_half_width_m,
-                    cfg.vehicle_halt_gap_m, index)):
+                    route, proj, ego, inp.vehicles, half, cfg.vehicle_halt_gap_m, index)):
                 self.counters["vehicle_halts"] += 1
         else:
             self.halt_time = 0.0

@@ -11,6 +11,8 @@ route planner need every 0.1 s step as numpy arrays:
   stop-controlled links (state ``w`` into ``allway_stop``, ``s`` into ``priority_stop``) -> state.
   ``via_from``: via-lane -> incoming normal lane. Only the *first* internal lane of a connection
   is a via-lane; SUMO may chain further internal lanes behind it (internal junctions).
+  ``vias_of_lane``: approach lane -> its signalised via-lanes; ``internal_link``: every internal
+  lane of a vehicle connection -> (incoming lane, outgoing lane).
 - ``light_lines`` (M, 2, 2): one stop-line segment per signalised *link* (several links of one
   incoming lane share the same segment), at the end of the incoming lane, perpendicular to it, one
   lane width long; ``light_tls`` (M,) tls ids, ``light_link`` (M,) link indices, ``light_via``
@@ -150,6 +152,10 @@ class RoadIndex:
                     length=float(lane.getLength()), internal=fn == "internal",
                     vehicle=bool(lane.allows(VEHICLE_CLASS)) and fn in ("", "internal"),
                     function=fn)
+        self.edge_lanes: dict[str, list[str]] = {}  # edge -> its vehicle lanes, by index
+        for li in sorted(self.lanes.values(), key=lambda x: x.index):
+            if li.vehicle:
+                self.edge_lanes.setdefault(li.edge, []).append(li.id)
         if not any(li.vehicle and not li.internal for li in self.lanes.values()):
             raise InputError(f"{net_path}: the network has no lane for vClass '{VEHICLE_CLASS}'")
 
@@ -158,6 +164,7 @@ class RoadIndex:
         self.via_stop: dict[str, str] = {}
         self.via_from: dict[str, str] = {}
         self.via_dir: dict[str, str] = {}
+        self.internal_link: dict[str, tuple[str, str]] = {}  # internal lane -> (from, to) lanes
         light_rows, stop_rows = [], []
         for lane_id, li in self.lanes.items():
             if not li.vehicle or li.internal:
@@ -171,6 +178,13 @@ class RoadIndex:
                     continue
                 self.via_from[via] = lane_id
                 self.via_dir[via] = c.getDirection()
+                chain, v = [], via
+                while v and v in self.lanes and self.lanes[v].internal and v not in chain:
+                    chain.append(v)
+                    outs = net.getLane(v).getOutgoing()
+                    v = outs[0].getViaLaneID() if outs else ""
+                for v in chain:
+                    self.internal_link[v] = (lane_id, c.getToLane().getID())
                 tls = c.getTLSID()
                 seg = _segment_perpendicular(li.shape, li.width)
                 if tls:
@@ -190,6 +204,9 @@ class RoadIndex:
         self.light_via = np.array([r[3] for r in light_rows], dtype=object)
         self.light_lane = np.array([r[4] for r in light_rows], dtype=object)
         self.light_line_of_via = {r[3]: i for i, r in enumerate(light_rows)}
+        self.vias_of_lane: dict[str, list[str]] = {}  # approach lane -> its signalised vias
+        for r in light_rows:
+            self.vias_of_lane.setdefault(r[4], []).append(r[3])
         self.stop_sign_lines = seg_array(stop_rows)
         self.stop_via = np.array([r[1] for r in stop_rows], dtype=object)
         self.stop_lane = np.array([r[2] for r in stop_rows], dtype=object)

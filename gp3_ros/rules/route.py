@@ -21,8 +21,9 @@ route), heading (route tangent yaw), index (segment), distance (>= 0, to the pol
 deviation)``; ``deviation`` is the distance outside the route's *lane band*: on a multi-lane edge
 any vehicle lane of the same edge (same direction) counts as on route, as CARLA's
 outside-route-lanes test allows lane changes (``band`` (P, 2) holds the lateral distance from the
-route centre line to the outermost same-direction lane centre, left and right; junction points
-take the narrower band of the edges before and after). On one-lane roads deviation = distance.
+route centre line to the outermost same-direction lane centre, left and right; on junction
+internal lanes the parallel lanes of the same internal edge). On one-lane roads
+deviation = distance.
 searches segments ``[hint - 20, hint + 80]`` when a hint is given (the previous step's index),
 the whole polyline otherwise or when the local result is more than 20 m away.
 ``project_many(xy (N, 2), lo, hi)`` is the vectorised form over N points and a segment window
@@ -221,12 +222,11 @@ def _choose_lanes(index: RoadIndex, edges: list):
 
 def _lane_band(index: RoadIndex, lane_id: str) -> tuple[float, float]:
     """(left, right): lateral distance from ``lane_id``'s centre to the centre of the outermost
-    adjacent vehicle lane of the same edge on each side (0 when there is none)."""
+    adjacent vehicle lane of the same edge on each side (0 when there is none). For an internal
+    lane the siblings are the other lanes of its internal edge: parallel connections between
+    the same two edges."""
     li = index.lanes[lane_id]
-    if li.internal:
-        return 0.0, 0.0
-    lanes = sorted((x for x in index.lanes.values() if x.edge == li.edge and x.vehicle),
-                   key=lambda x: x.index)
+    lanes = [index.lanes[x] for x in index.edge_lanes.get(li.edge, [lane_id])]
     pos = [x.index for x in lanes].index(li.index)
     left = right = 0.0
     for a, b in zip(lanes[pos:-1], lanes[pos + 1:]):
@@ -317,15 +317,8 @@ def build_route(index: RoadIndex, edge_ids: list[str], start_xy=None, start_lane
                 lanes_seq.append(via)
             entry = to_lane
 
-    # Same-direction lane band of each piece (internal pieces: the narrower neighbour's band).
+    # Same-direction lane band of each piece (internal lanes: their parallel sibling lanes).
     bands = [_lane_band(index, lane_id) for _, lane_id, _ in pieces]
-    for k, (_, lane_id, _) in enumerate(pieces):
-        if index.lanes[lane_id].internal:
-            prv = next((bands[j] for j in range(k - 1, -1, -1)
-                        if not index.lanes[pieces[j][1]].internal), (0.0, 0.0))
-            nxt = next((bands[j] for j in range(k + 1, len(pieces))
-                        if not index.lanes[pieces[j][1]].internal), (0.0, 0.0))
-            bands[k] = (min(prv[0], nxt[0]), min(prv[1], nxt[1]))
 
     # Concatenate, dropping duplicate joints, then densify.
     pts, ids, spd, band = [], [], [], []
@@ -374,7 +367,7 @@ def build_route(index: RoadIndex, edge_ids: list[str], start_xy=None, start_lane
                          lane_ids=lane_ids, light_events=light_events, stop_events=stop_events,
                          band=band_pts)
     if start_xy is not None:
-        route = _trim_start(route, np.asarray(start_xy, dtype=np.float64).reshape(2))
+        route = _trim_start(route, np.asarray(start_xy, dtype=np.float64).reshape(2), index)
     if end_offset_m > 0:
         cut = min(end_offset_m, 0.5 * index.lanes[route.lanes[-1]].length)
         if route.length > 2 * cut:
@@ -382,11 +375,17 @@ def build_route(index: RoadIndex, edge_ids: list[str], start_xy=None, start_lane
     return route
 
 
-def _trim_start(route: MissionRoute, p: np.ndarray) -> MissionRoute:
-    """Cut the route so that it starts at the projection of ``p`` on its first lane."""
+def _trim_start(route: MissionRoute, p: np.ndarray, index: RoadIndex | None = None
+                ) -> MissionRoute:
+    """Cut the route so that it starts at the projection of ``p`` on its first lane (and, with
+    ``index``, the internal lanes right after it: the ego may already be in the junction)."""
     first = route.lane_ids[0]
-    n_first = int(np.flatnonzero(route.lane_ids != first)[0]) if (route.lane_ids != first).any() \
-        else len(route.xy)
+    if index is not None:
+        later = np.array([lid != first and not index.lanes[lid].internal
+                          for lid in route.lane_ids])
+    else:
+        later = route.lane_ids != first
+    n_first = int(np.flatnonzero(later)[0]) if later.any() else len(route.xy)
     hi = max(1, min(n_first, route.n_segments))
     s0, _, idx, _ = route.project_many(p[None], 0, hi)
     s0 = float(s0[0])
@@ -445,8 +444,9 @@ def plan_route(index: RoadIndex, rng: np.random.Generator, min_length_m: float,
     """A random shortest-path mission route at least ``min_length_m`` long (see module doc).
 
     ``start_xy`` (with optional ``start_yaw``) starts the route where the ego is: on the vehicle
-    lane nearest to it (heading-aligned), trimmed to the projected point; this is how the world
-    assigns the next route on arrival. Without ``start_xy`` the route starts
+    lane nearest to it (heading-aligned), trimmed to the projected point (inside a junction: on
+    the lane before it, through that connection); this is how the world assigns the next route
+    on arrival. Without ``start_xy`` the route starts
     ``start_offset_m`` into its first edge, so that an ego spawned with its centre at ``xy[0]``
     and heading ``heading_at(0)`` has its whole box on the lane (not poking back into the
     junction or off a dead end). The route ends ``end_offset_m`` before the end of its last
@@ -458,6 +458,7 @@ def plan_route(index: RoadIndex, rng: np.random.Generator, min_length_m: float,
         raise InputError(f"min_length_m = {min_length_m!r} must be a finite number >= 0")
     net = index.net
     cands = vehicle_edges(index)
+    prefix: list[str] = []
     if not cands:
         raise InputError(f"{index.net_path}: no vehicle edges to route on")
     start_lane = None
@@ -468,17 +469,17 @@ def plan_route(index: RoadIndex, rng: np.random.Generator, min_length_m: float,
                              f"vehicle lane of {index.net_path}")
         li = index.lanes[lane_id]
         if li.internal:
-            # In a junction: start on the lane the internal lane leads to.
-            nxt = net.getLane(lane_id).getOutgoing()
-            while nxt and index.lanes[nxt[0].getToLane().getID()].internal:
-                nxt = nxt[0].getToLane().getOutgoing()
-            if not nxt:
-                raise InputError(f"start_xy lies on internal lane {lane_id} that leads nowhere")
-            lane_id = nxt[0].getToLane().getID()
-            li = index.lanes[lane_id]
-            start_xy = None  # the ego is before this lane: start at its beginning
-        start_edge = li.edge
-        start_lane = lane_id
+            # In a junction: the route starts on the lane before it, through this connection,
+            # trimmed at the ego; the search runs from the edge the connection leads to.
+            if lane_id not in index.internal_link:
+                raise InputError(f"start_xy lies on internal lane {lane_id} of no vehicle link")
+            from_lane, to_lane = index.internal_link[lane_id]
+            prefix = [index.lanes[from_lane].edge]
+            start_lane = from_lane
+            start_edge = index.lanes[to_lane].edge
+        else:
+            start_edge = li.edge
+            start_lane = lane_id
     if start_edge is not None and start_edge not in set(cands):
         raise InputError(f"start_edge = {start_edge!r} is not a vehicle edge of {index.net_path}")
     last_err = "no candidate long enough"
@@ -496,14 +497,14 @@ def plan_route(index: RoadIndex, rng: np.random.Generator, min_length_m: float,
             last_err = "only paths with a U-turn"
             continue
         try:
-            route = build_route(index, [e.getID() for e in path], start_xy=start_xy,
+            route = build_route(index, prefix + [e.getID() for e in path], start_xy=start_xy,
                                 start_lane=start_lane, end_offset_m=end_offset_m)
         except InputError as e:
             last_err = str(e)
             continue
         if start_xy is None and start_offset_m > 0 and route.length > 2 * start_offset_m:
-            route = _trim_start(route, route.point_at(min(start_offset_m,
-                                                          0.5 * index.lanes[route.lanes[0]].length)))
+            first = index.lanes[route.lanes[0]].length
+            route = _trim_start(route, route.point_at(min(start_offset_m, 0.5 * first)))
         if route.length >= min_length_m:
             return route
         last_err = f"longest draw shorter than {min_length_m} m"

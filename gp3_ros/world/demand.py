@@ -41,7 +41,7 @@ from gp3_ros.world.towns import (DemandSection, Town, _sumo_env, file_lock, load
                                  sumo_home, sumo_version)
 
 # Bump when the generation below changes its output for the same inputs.
-DEMAND_VERSION = 9
+DEMAND_VERSION = 10
 _MAX_CALIBRATION_ROUNDS = 5
 _CALIBRATION_TOLERANCE = 0.12  # relative error on the present count that is accepted
 
@@ -248,13 +248,14 @@ def _start_mid_trip(elements: list[ET.Element], edges: dict[str, tuple[float, fl
         el.set("depart", "0.00")  # all present from the first step
 
 
-def _simulate(net: Path, work: Path, route_files: list[Path], seed: int,
-              end_s: float) -> tuple[list[dict[str, float]], list[dict[str, float]]]:
-    """Per-second SUMO summary rows for vehicles and persons (binary ``sumo``, 1 s steps)."""
+def _simulate(net: Path, work: Path, route_files: list[Path], seed: int, end_s: float,
+              step_s: float) -> tuple[list[dict[str, float]], list[dict[str, float]]]:
+    """SUMO summary rows (vehicles once a second; persons every step), binary ``sumo``."""
     summary, psummary = work / "summary.xml", work / "psummary.xml"
     args = [str(sumo_home() / "bin" / "sumo"), "-n", str(net),
             "-r", ",".join(str(p) for p in route_files),
-            "--begin", "0", "--end", f"{end_s:.0f}", "--step-length", "1",
+            "--begin", "0", "--end", f"{end_s:.0f}", "--step-length", f"{step_s}",
+            "--summary-output.period", "1",
             "--seed", str(seed), "--no-step-log", "--no-warnings", "--time-to-teleport", "-1",
             "--collision.action", "warn", "--summary-output", summary.name,
             "--person-summary-output", psummary.name, "--duration-log.disable"]
@@ -340,8 +341,8 @@ def _generate(town: Town, density: str, seed: int, cfg: DemandSection, out: Path
                              f"{'walks' if p['persons'] else 'trips'} on {net}")
         vtypes = [e for e in p["initial"] if e.tag == "vType"]
         p["initial"] = vtypes + [e for e in p["initial"] if e.tag != "vType"][:p["n"]]
-        t_trip = p["guess"] * _free_flow_time(p["initial"], edges, p["walk"])
-        p["period"] = max(t_trip / p["n"], 0.05)
+        p["trip_s"] = p["guess"] * _free_flow_time(p["initial"], edges, p["walk"])
+        p["period"] = max(p["trip_s"] / p["n"], 0.05)
         _start_mid_trip(p["initial"], edges, p["seeds"][0])
 
     def build_flows(keys: list[str]) -> None:
@@ -372,15 +373,16 @@ def _generate(town: Town, density: str, seed: int, cfg: DemandSection, out: Path
         tried: dict[str, list[tuple[float, float, bool, list]]] = {k: [] for k in parts}
         for round_ in range(_MAX_CALIBRATION_ROUNDS):
             for p in parts.values():
-                p["warmup"] = max(cfg.calibration_warmup_s,
-                                  cfg.warmup_trip_times * p["period"] * p["n"])
+                p["warmup"] = min(max(cfg.calibration_warmup_s,
+                                      cfg.warmup_trip_times * p["trip_s"]),
+                                  max(cfg.end_s - cfg.calibration_window_s, 0.0), 1800.0)
             end = min(max(p["warmup"] for p in parts.values()) + cfg.calibration_window_s,
                       cfg.end_s)
             flow_files = []
             for k, p in parts.items():
                 flow_files.append(out / f"calib_{k}.rou.xml")
                 _write_routes(flow_files[-1], p["initial"] + p["flow"])
-            rows_v, rows_p = _simulate(net, out, flow_files, seed, end)
+            rows_v, rows_p = _simulate(net, out, flow_files, seed, end, cfg.calibration_step_s)
             for f in flow_files:
                 f.unlink()
             redo = []
@@ -390,6 +392,8 @@ def _generate(town: Town, density: str, seed: int, cfg: DemandSection, out: Path
                 jam = k == "veh" and _jammed(rows, p["n"], p["warmup"])
                 tried[k].append((p["period"], m, jam, p["flow"]))
                 ratio = m / p["n"]
+                if not jam and m > 0.0:
+                    p["trip_s"] = m * p["period"]  # Little's law, measured
                 if not jam and abs(ratio - 1.0) <= _CALIBRATION_TOLERANCE:
                     continue
                 # Bracket the period: too short (too many present, or gridlock) / too long.

@@ -196,8 +196,12 @@ class DemandSection:
                                       "of the net)", lo=0.0, hi=1000.0)
     vehicle_class: str = param("passenger", "SUMO vClass of the background vehicles",
                                choices=["passenger", "taxi", "delivery", "private"])
-    calibrate: bool = param(True, "run SUMO once (binary, 1 s steps) to measure how many agents the "
-                                  "demand keeps present and rescale the flow to the target")
+    calibrate: bool = param(True, "simulate the demand (SUMO binary) to measure how many agents it "
+                                  "keeps present and rescale the flow to the target")
+    calibration_step_s: float = param(
+        0.2, "calibration: SUMO step length in s (the world uses 0.1; 0.2 gives the same counts "
+             "within a few % at half the cost, 1.0 overcounts dense highways by 25 %)",
+        lo=0.05, hi=1.0)
     calibration_warmup_s: float = param(
         300.0, "calibration: the least simulated time skipped before averaging, in s",
         lo=0.0, hi=7200.0)

@@ -163,6 +163,7 @@ class DrivingWorld:
         self.route = None
         self.route_logs: list[RouteLog] = []  # finished routes of the current episode
         self._state: WorldState | None = None
+        self._state_lost = False
         self._stop_signs = StopLines(self.index.stop_sign_lines.copy(),
                                      np.full(len(self.index.stop_sign_lines), LIGHT_RED, np.int8))
         self.ego_id = -1
@@ -187,6 +188,7 @@ class DrivingWorld:
         from gp3_ros.world.demand import make_demand
 
         self.episode += 1
+        self._state_lost = False
         self.ego_driver = self._init_driver  # a hand-over lasts until the episode ends
         self.episode_seed = int(seed) if seed is not None else self.base_seed + self.episode
         s = self.episode_seed
@@ -228,6 +230,9 @@ class DrivingWorld:
                                "this one again (libsumo runs one simulation per process)")
         if self._state is None:
             raise RuntimeError("DrivingWorld.step before reset()")
+        if self._state_lost:
+            raise RuntimeError("the ego left the simulation and the episode was truncated; "
+                               "call reset()")
         ts = ses.ts
         cfg = self.cfg
         prev = self._state.ego
@@ -243,13 +248,15 @@ class DrivingWorld:
                 pass  # off the map: SUMO keeps its last position; our geometry flags layout
             t1 = perf_counter()
             ses.step()
-            self._ensure_ego()
+            if self._ego_lost():
+                return self._lost_result()
             t2 = perf_counter()
             applied = np.array([u.throttle - u.brake, u.steer])
         else:
             t1 = perf_counter()
             ses.step()
-            self._ensure_ego()
+            if self._ego_lost():
+                return self._lost_result()
             t2 = perf_counter()
             applied = self._follow_sumo_ego(prev)
             u = self.model.controls
@@ -428,12 +435,25 @@ class DrivingWorld:
         h = 0.5 * self.cfg.ego.length
         return fx - h * math.cos(yaw), fy - h * math.sin(yaw), yaw
 
-    def _ensure_ego(self) -> None:
-        """Re-insert the ego if SUMO removed it (arrival at the end of its SUMO route)."""
-        ts = self.session.ts
-        if EGO_ID in ts.simulation.getArrivedIDList():
-            raise RuntimeError("SUMO removed the ego (it reached the end of its SUMO route); "
-                               "the route extension failed")
+    def _ego_lost(self) -> bool:
+        """Did SUMO remove the ego (it passed the end of its SUMO route)? The route extension
+        should prevent it; if it happens anyway the episode ends (truncated), it never crashes."""
+        return EGO_ID in self.session.ts.simulation.getArrivedIDList()
+
+    def _lost_result(self) -> StepResult:
+        log = self._log
+        log.ended_by = "ego_lost"
+        log.end_time = self.session.time
+        self.route_logs.append(log)
+        self._state.time = self.session.time
+        info = {"routes_completed": self.routes_completed, "route_index": self._route_no,
+                "route_progress": min(1.0, max(0.0, self._proj.s / self.route.length)),
+                "new_route": False, "v_assigned": 0.0, "action": np.zeros(2), "lane": "",
+                "episode_step": self.steps, "episode_seed": self.episode_seed,
+                "lateral": self._proj.lateral, "route_s": self._proj.s, "ego_lost": True,
+                "route_logs": list(self.route_logs)}
+        self._state_lost = True
+        return StepResult(self._state, 0.0, {}, [], False, True, info)
 
     def _follow_sumo_ego(self, prev: EgoState) -> np.ndarray:
         """Read SUMO's ego move and recover the action our model would have needed."""

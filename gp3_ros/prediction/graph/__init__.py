@@ -59,10 +59,13 @@ class ModelConfig:
                                  lo=-20.0, hi=5.0)
     log_sigma_max: float = param(3.0, "clamp of the GMM log std of velocity (log m/s)",
                                  lo=-5.0, hi=20.0)
-    point_estimate: str = param("mean", "most likely trajectory, always from the most likely z: "
-                                "'mean' = that z's GMM mean; 'mode' = per step its heaviest "
-                                "component (Trajectron; measured less accurate)",
-                                choices=["mode", "mean"])
+    component_estimate: str = param("mode", "trajectory of one z: 'mode' = per step the heaviest "
+                                    "GMM component (Trajectron); 'mean' = the GMM mean",
+                                    choices=["mode", "mean"])
+    latent_estimate: str = param("expected", "most likely trajectory: 'most_likely' = that of "
+                                 "the most likely z; 'expected' = p(z|x)-weighted average over "
+                                 "the inference_modes most likely z (measured more accurate)",
+                                 choices=["expected", "most_likely"])
     inference_modes: int = param(5, "modes (most likely z values) decoded in inference",
                                  lo=1, hi=256)
 
@@ -104,6 +107,8 @@ class TrainConfig:
                              hi=100.0)
     gumbel_temperature: float = param(0.5, "Gumbel-softmax temperature of the q(z|x,y) sample",
                                       lo=0.01, hi=10.0)
+    ema_decay: float = param(0.999, "exponential moving average of the weights (validated and "
+                             "saved); 0 = off", lo=0.0, hi=0.999999)
     augment_rotation: bool = param(True, "rotate each training batch by a random angle")
     val_every: int = param(500, "validate (and keep the best) every this many steps", lo=1,
                            hi=10**7)

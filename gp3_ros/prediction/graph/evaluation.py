@@ -51,10 +51,9 @@ def model_outputs(model, ws: WindowSet, n_samples: int, generator: torch.Generat
     x = model.encode(inp)
     log_pz = torch.log_softmax(model.p_z(x), -1)
     b = x.shape[0]
-    z_ml = model.latent_onehot(log_pz.argmax(-1))[:, None]
-    ml, ml_sig = model.point_estimate(model.integrate(model.decode(x, z_ml, inp.v_now)))
-    out = {"xy": model.to_world(inp, ml[:, 0]).double().numpy(),
-           "sigma": ml_sig[:, 0].double().numpy()}
+    mu, sig, lp_modes = model.top_modes(x, log_pz, inp.v_now, model.cfg.inference_modes)
+    ml, ml_sig = model.combine_modes(mu, sig, lp_modes)
+    out = {"xy": model.to_world(inp, ml).double().numpy(), "sigma": ml_sig.double().numpy()}
     if with_nll:
         y = model.local_future(inp, t["fut_xy"])
         pg = model.integrate(model.decode(x, model.all_latents(b), inp.v_now))

@@ -277,7 +277,7 @@ class GraphTrajectron(nn.Module):
         ``mean``: the mixture mean and the mixture's total covariance.
         The isotropic std is sqrt of the mean eigenvalue of the covariance (trace / 2).
         """
-        if self.cfg.point_estimate == "mode":
+        if self.cfg.component_estimate == "mode":
             k = pg.log_pi.argmax(-1, keepdim=True)  # (B, S, T, 1)
             mu = torch.gather(pg.mu, 3, k[..., None].expand(*k.shape, 2))[..., 0, :]
             cov = torch.gather(pg.cov, 3, k[..., None].expand(*k.shape, 3))[..., 0, :]
@@ -288,6 +288,31 @@ class GraphTrajectron(nn.Module):
             spread = ((pg.mu - mu[..., None, :]) ** 2).sum(-1)
             tr = (pi[..., 0] * (pg.cov[..., 0] + pg.cov[..., 1] + spread)).sum(3)
         return mu, torch.sqrt((tr / 2).clamp(min=0))
+
+    def combine_modes(self, mu: torch.Tensor, sig: torch.Tensor,
+                      log_p: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Most likely trajectory (B, T, 2) and sigma (B, T) from the modes of the top z values.
+
+        ``mu`` (B, M, T, 2), ``sig`` (B, M, T), ``log_p`` (B, M) sorted best first.
+        ``most_likely``: mode 0. ``expected``: the renormalised p(z|x)-weighted average, with the
+        mixture's total variance (per-mode variance plus the spread of the modes).
+        """
+        if self.cfg.latent_estimate == "most_likely" or mu.shape[1] == 1:
+            return mu[:, 0], sig[:, 0]
+        w = torch.softmax(log_p, -1)[..., None]  # (B, M, 1)
+        mean = (w[..., None] * mu).sum(1)
+        spread = ((mu - mean[:, None]) ** 2).sum(-1) / 2  # per-axis mean of the spread
+        var = (w * (sig ** 2 + spread)).sum(1)
+        return mean, torch.sqrt(var)
+
+    def top_modes(self, x: torch.Tensor, log_pz: torch.Tensor, v_now: torch.Tensor,
+                  modes: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Decode the ``modes`` most likely z: local mu (B, M, T, 2), sigma (B, M, T), log p."""
+        k = min(modes, self.cfg.latent_values)
+        top = log_pz.topk(k, -1)
+        pg = self.integrate(self.decode(x, self.latent_onehot(top.indices), v_now))
+        mu, sig = self.point_estimate(pg)
+        return mu, sig, top.values
 
     def sample(self, g: VelocityGMM, generator: torch.Generator | None = None) -> torch.Tensor:
         """Sample velocities per step (component, then Gaussian) and integrate: (B, S, T, 2)."""

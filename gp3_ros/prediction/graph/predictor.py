@@ -7,10 +7,11 @@ classes is a candidate neighbour (the scene graph keeps those within the edge ra
 step), so there is no per-agent Python loop. Agents of a class without a model, or with fewer
 than ``min_history`` observed points, get constant velocity (the documented fallback).
 
-Outputs: the most likely trajectory (most likely z, its GMM point estimate, see
-``point_estimate``) with the isotropic sigma per step (sqrt of the mean eigenvalue of the
-integrated covariance), and ``inference_modes`` modes = the most likely z values with their
-p(z|x) renormalised over the modes kept (mode 0 is the most likely trajectory).
+Outputs: ``inference_modes`` modes = the most likely z values, each with its GMM point estimate
+(``component_estimate``) and isotropic sigma per step (sqrt of the mean eigenvalue of the
+integrated covariance), with p(z|x) renormalised over the modes kept (mode 0 = the most likely
+z); and the most likely trajectory (``latent_estimate``: mode 0, or the p(z|x)-weighted average
+of the modes with the mixture's total spread as sigma).
 """
 
 from __future__ import annotations
@@ -53,8 +54,9 @@ class ModelRunner:
         """Targets (N, H, 2)/(N, H), candidates (C, H, 2)/(C, H)/(C,) shared by all targets;
         ``self_index[i]`` = the candidate that is target ``i`` (or -1).
 
-        Returns world-frame ``mode_xy`` (N, M, T, 2), ``mode_sigma`` (N, M, T), ``mode_prob``
-        (N, M) with mode 0 the most likely z.
+        Returns world-frame ``xy`` (N, T, 2) and ``sigma`` (N, T) of the most likely trajectory,
+        ``mode_xy`` (N, M, T, 2), ``mode_sigma`` (N, M, T), ``mode_prob`` (N, M) with mode 0 the
+        most likely z.
         """
         m = self.model
         n, c = node_xy.shape[0], nb_xy.shape[0]
@@ -73,13 +75,12 @@ class ModelRunner:
         inp = m.prepare(nx, nv, bx, bvalid, bcls)
         x = m.encode(inp)
         log_pz = torch.log_softmax(m.p_z(x), -1)
-        k = min(modes, m.cfg.latent_values)
-        top = log_pz.topk(k, -1)
-        pg = m.integrate(m.decode(x, m.latent_onehot(top.indices), inp.v_now))
-        mu, sig = m.point_estimate(pg)
-        xy = m.to_world(inp, mu)
-        prob = torch.softmax(top.values, -1)
-        return xy.double().numpy(), sig.double().numpy(), prob.double().numpy()
+        mu, sig, lp = m.top_modes(x, log_pz, inp.v_now, modes)
+        ml, ml_sig = m.combine_modes(mu, sig, lp)
+        prob = torch.softmax(lp, -1)
+        return (m.to_world(inp, ml).double().numpy(), ml_sig.double().numpy(),
+                m.to_world(inp, mu).double().numpy(), sig.double().numpy(),
+                prob.double().numpy())
 
 
 class GraphPredictor:
@@ -153,10 +154,10 @@ class GraphPredictor:
             hx, hv = self._fit_history(h.xy, valid, cfg.history)
             pos = np.full(n, -1, np.int64)
             pos[cand] = np.arange(cand.size)
-            mxy, msig, mprob = runner.run(hx[tgt], hv[tgt], hx[cand], hv[cand],
-                                          h.agent_class[cand], pos[tgt], m_modes)
+            mlxy, mlsig, mxy, msig, mprob = runner.run(hx[tgt], hv[tgt], hx[cand], hv[cand],
+                                                       h.agent_class[cand], pos[tgt], m_modes)
             k = mxy.shape[1]
-            xy[tgt], sigma[tgt] = mxy[:, 0], msig[:, 0]
+            xy[tgt], sigma[tgt] = mlxy, mlsig
             mode_xy[tgt, :k], mode_sigma[tgt, :k] = mxy, msig
             mode_prob[tgt] = 0.0
             mode_prob[tgt, :k] = mprob

@@ -81,8 +81,12 @@ def train(agent_class: str, mc: ModelConfig, tc: TrainConfig, train_ws: WindowSe
         raise InputError(f"windows are {train_ws.history}->{train_ws.horizon} steps, the model "
                          f"expects {mc.history}->{mc.horizon}")
     torch.manual_seed(seed)
-    model = GraphTrajectron(mc)
-    opt = torch.optim.Adam(model.parameters(), lr=tc.lr)
+    net = GraphTrajectron(mc)  # the optimised weights
+    model = GraphTrajectron(mc)  # what is validated and saved: the EMA of ``net`` (or a copy)
+    model.load_state_dict(net.state_dict())
+    opt = torch.optim.Adam(net.parameters(), lr=tc.lr)
+    ema_p = list(model.parameters())
+    net_p = list(net.parameters())
     start, best, best_step = 0, math.inf, -1
     history: list[dict] = []
     state_path = train_state_path(out)
@@ -93,6 +97,7 @@ def train(agent_class: str, mc: ModelConfig, tc: TrainConfig, train_ws: WindowSe
         if st["config"] != to_dict(mc):
             raise InputError(f"--resume: {state_path} was trained with a different model config")
         model.load_state_dict(st["state_dict"])
+        net.load_state_dict(st["net_state_dict"])
         opt.load_state_dict(st["optimizer"])
         ts = st["train_state"]
         start, best, best_step = int(ts["step"]), float(ts["best"]), int(ts["best_step"])
@@ -116,7 +121,9 @@ def train(agent_class: str, mc: ModelConfig, tc: TrainConfig, train_ws: WindowSe
         ts = {"step": step, "best": best, "best_step": best_step, "history": history,
               "seed": seed, "steps": steps}
         save_checkpoint(state_path, agent_class, mc, model, {**base_meta, "step": step},
-                        extra={"optimizer": opt.state_dict(), "train_state": ts})
+                        extra={"optimizer": opt.state_dict(), "train_state": ts,
+                               "net_state_dict": {k: v.detach().clone()
+                                                  for k, v in net.state_dict().items()}})
 
     def validate(step: int) -> None:
         nonlocal best, best_step
@@ -124,7 +131,6 @@ def train(agent_class: str, mc: ModelConfig, tc: TrainConfig, train_ws: WindowSe
         model.eval()
         r = evaluate(model, val, samples=20, seed=seed, baselines=False,
                      with_nll=(metric == "nll"), with_samples=(metric == "min_ade_20"))["model"]
-        model.train()
         score = r[metric]
         history.append({"step": step, **{k: r[k] for k in r if k != "per_step"}})
         if writer:
@@ -138,7 +144,7 @@ def train(agent_class: str, mc: ModelConfig, tc: TrainConfig, train_ws: WindowSe
                              "val": {k: r[k] for k in r if k != "per_step"}})
         log(f"step {step}: val {metric} {score:.4f} (best {best:.4f} at {best_step})")
 
-    model.train()
+    net.train()
     t0 = time.time()
     bar = progress(range(start, steps), desc=f"train {agent_class}", total=steps - start,
                    disable=not show_progress)
@@ -156,15 +162,20 @@ def train(agent_class: str, mc: ModelConfig, tc: TrainConfig, train_ws: WindowSe
             for g in opt.param_groups:
                 g["lr"] = lr
             beta = kl_weight(tc, step)
-            inp = model.prepare(b["node_xy"], b["node_valid"], b["nb_xy"], b["nb_valid"],
-                                b["nb_class"])
-            loss, stats = model.loss(inp, b["fut_xy"], beta, tc.kl_free_nats, tc.log_prob_max,
+            inp = net.prepare(b["node_xy"], b["node_valid"], b["nb_xy"], b["nb_valid"],
+                              b["nb_class"])
+            loss, stats = net.loss(inp, b["fut_xy"], beta, tc.kl_free_nats, tc.log_prob_max,
                                      tc.gumbel_temperature, tc.l2_weight)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             if tc.grad_clip > 0:
-                torch.nn.utils.clip_grad_norm_(model.parameters(), tc.grad_clip)
+                torch.nn.utils.clip_grad_norm_(net.parameters(), tc.grad_clip)
             opt.step()
+            with torch.no_grad():
+                d = tc.ema_decay if tc.ema_decay > 0 else 0.0
+                d = min(d, (1.0 + step) / (10.0 + step))  # warm-up: early EMA follows closely
+                torch._foreach_mul_(ema_p, d)
+                torch._foreach_add_(ema_p, net_p, alpha=1.0 - d)
             if writer and step % 20 == 0:
                 for k, v in stats.items():
                     writer.add_scalar(f"train/{k}", v, step)

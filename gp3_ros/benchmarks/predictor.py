@@ -1,0 +1,109 @@
+"""``gp3 bench predictor``: graph-predictor inference for one scene on one core.
+
+The scene: 50 vehicles and 30 pedestrians with full 8-step histories (vehicles on a few parallel
+lanes and crossing streets, pedestrians walking near each other, so that edges exist), predicted
+with :class:`GraphPredictor` (the shipped weights, or freshly initialised models of the shipped
+config when the weights are missing: same cost). ``torch.set_num_threads(1)`` and inference
+mode. Reports the median ``ms_per_scene`` over repeats, its 90th percentile, and constant
+velocity on the same scene for reference. Target: under 5 ms.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+
+def register(sub) -> None:
+    from gp3_ros.benchmarks.report import add_report_args
+
+    p = sub.add_parser("predictor", help="graph predictor inference, one scene, one core",
+                       description=__doc__.split("\n\n")[0])
+    p.add_argument("--vehicles", type=int, default=50, help="vehicles in the scene (default 50)")
+    p.add_argument("--pedestrians", type=int, default=30,
+                   help="pedestrians in the scene (default 30)")
+    p.add_argument("--repeats", type=int, default=200, help="timed predictions (default 200)")
+    p.add_argument("--seed", type=int, default=0, help="scene seed (default 0)")
+    add_report_args(p)
+    p.set_defaults(func=run)
+
+
+def make_scene(n_veh: int, n_ped: int, seed: int = 0, h: int = 8, dt: float = 0.4):
+    """A synthetic but plausible scene as AgentHistories (vehicles first)."""
+    from gp3_ros.core.state import PEDESTRIAN, VEHICLE
+    from gp3_ros.prediction.interface import AgentHistories
+
+    rng = np.random.default_rng(seed)
+    t = np.arange(h - 1, -1, -1)[None, :, None] * dt  # seconds before now
+    lane = rng.integers(0, 4, n_veh)
+    heading = np.where(lane < 2, 0.0, np.pi / 2)[:, None]
+    speed = rng.uniform(3, 14, (n_veh, 1))
+    d = np.concatenate([np.cos(heading), np.sin(heading)], 1) * speed
+    now = np.where(lane[:, None] < 2, np.stack([rng.uniform(-60, 60, n_veh), 3.5 * lane], 1),
+                   np.stack([3.5 * (lane - 2), rng.uniform(-60, 60, n_veh)], 1))
+    veh = now[:, None] - d[:, None] * t
+    p_now = rng.uniform(-15, 15, (n_ped, 2)) + np.array([10.0, 10.0])
+    p_dir = rng.uniform(-np.pi, np.pi, n_ped)
+    p_v = rng.uniform(0.5, 1.8, (n_ped, 1)) * np.stack([np.cos(p_dir), np.sin(p_dir)], 1)
+    ped = p_now[:, None] - p_v[:, None] * t
+    xy = np.concatenate([veh, ped]) + rng.normal(0, 0.02, (n_veh + n_ped, h, 2))
+    cls = np.concatenate([np.full(n_veh, VEHICLE), np.full(n_ped, PEDESTRIAN)]).astype(np.uint8)
+    return AgentHistories(np.arange(n_veh + n_ped, dtype=np.int64), cls, xy,
+                          np.ones((n_veh + n_ped, h), bool), dt)
+
+
+def build_predictor():
+    """GraphPredictor with the shipped weights; fresh models of the config where missing."""
+    from gp3_ros.core.errors import InputError
+    from gp3_ros.prediction.graph import load_predictor_config
+    from gp3_ros.prediction.graph.model import GraphTrajectron
+    from gp3_ros.prediction.graph.predictor import GraphPredictor, ModelRunner
+
+    cfg = load_predictor_config()
+    runners, source = {}, {}
+    for name in ("vehicle", "pedestrian"):
+        try:
+            runners[name] = ModelRunner.from_file(getattr(cfg.inference, f"{name}_weights"))
+            source[name] = "shipped"
+        except InputError:
+            runners[name] = ModelRunner(GraphTrajectron(cfg.for_class(name).model), name)
+            source[name] = "untrained (weights missing)"
+    return GraphPredictor(runners["vehicle"], runners["pedestrian"], cfg), source
+
+
+def run(args) -> int:
+    import torch
+
+    from gp3_ros.benchmarks.report import finish
+    from gp3_ros.core.errors import InputError
+    from gp3_ros.prediction.baselines import ConstantVelocityPredictor
+
+    if args.repeats < 1 or args.vehicles < 0 or args.pedestrians < 0:
+        raise InputError("--repeats must be >= 1 and the agent counts >= 0")
+    torch.set_num_threads(1)
+    gp, source = build_predictor()
+    scene = make_scene(args.vehicles, args.pedestrians, args.seed)
+    cv = ConstantVelocityPredictor()
+    with torch.inference_mode():
+        for _ in range(10):
+            gp.predict(scene)
+        times = []
+        for _ in range(args.repeats):
+            t0 = time.perf_counter()
+            gp.predict(scene)
+            times.append(time.perf_counter() - t0)
+    cv_t = []
+    for _ in range(args.repeats):
+        t0 = time.perf_counter()
+        cv.predict(scene)
+        cv_t.append(time.perf_counter() - t0)
+    ms = np.asarray(times) * 1e3
+    figures = {"ms_per_scene": float(np.median(ms)), "ms_p90": float(np.percentile(ms, 90)),
+               "agents": len(scene), "vehicles": args.vehicles, "pedestrians": args.pedestrians,
+               "modes": gp.modes, "constant_velocity_ms": float(np.median(cv_t) * 1e3),
+               "weights": source, "threads": torch.get_num_threads(), "target_ms": 5.0}
+    lines = [f"graph predictor: {figures['ms_per_scene']:.2f} ms per scene of {len(scene)} "
+             f"agents (p90 {figures['ms_p90']:.2f} ms; constant velocity "
+             f"{figures['constant_velocity_ms']:.3f} ms); weights {source}"]
+    return finish(args, "predictor", figures, lines)

@@ -1,0 +1,282 @@
+"""The graph predictor's network, scene graph, batched predictor and checkpoint validation."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+
+from gp3_ros.core.errors import InputError
+from gp3_ros.core.state import PEDESTRIAN, VEHICLE
+from gp3_ros.prediction.checkpoint import load_checkpoint, save_checkpoint
+from gp3_ros.prediction.graph import ModelConfig, PredictorConfig, TrainConfig
+from gp3_ros.prediction.graph.model import GraphTrajectron, VelocityGMM, backward_states
+from gp3_ros.prediction.graph.predictor import GraphPredictor, ModelRunner
+from gp3_ros.prediction.graph.scene_graph import (edges_within_radius, modulating_filter,
+                                                  neighbour_sums)
+from gp3_ros.prediction.interface import AgentHistories
+
+torch.set_num_threads(1)
+
+
+def small_config(**kw) -> ModelConfig:
+    base = dict(node_hidden=8, edge_hidden=4, future_hidden=8, decoder_hidden=16,
+                gmm_components=3, latent_values=4, pz_hidden=8, attention_hidden=4,
+                neighbour_classes=["vehicle", "pedestrian"], edge_radius=5.0)
+    base.update(kw)
+    return ModelConfig(**base)
+
+
+def histories(n: int, seed: int = 0, h: int = 8) -> AgentHistories:
+    rng = np.random.default_rng(seed)
+    start = rng.uniform(-20, 20, (n, 1, 2))
+    vel = rng.normal(0, 2, (n, 1, 2))
+    xy = start + vel * np.arange(h)[None, :, None] * 0.4
+    valid = np.ones((n, h), bool)
+    if n > 2:
+        valid[1, :6] = False  # a new agent with two points
+        valid[2, :7] = False  # a new agent with one point
+    cls = np.where(np.arange(n) % 3 == 0, PEDESTRIAN, VEHICLE).astype(np.uint8)
+    return AgentHistories(np.arange(n, dtype=np.int64) + 100, cls, xy, valid, 0.4)
+
+
+# ----------------------------------------------------------------------------- scene graph
+def test_edges_appear_and_vanish_with_distance_and_filter_ramps():
+    h = 10
+    node = torch.zeros(1, h, 2)
+    # neighbour approaches from 10 m to 0 then leaves again: within 3 m at steps 4..6
+    d = torch.tensor([10.0, 8, 6, 4, 2.5, 1, 2.5, 4, 6, 8])
+    nb = torch.stack([d, torch.zeros(h)], -1)[None, None]
+    valid = torch.ones(1, 1, h, dtype=torch.bool)
+    edge = edges_within_radius(node, torch.ones(1, h, dtype=torch.bool), nb, valid, 3.0)
+    assert edge[0, 0].tolist() == [False] * 4 + [True] * 3 + [False] * 3
+    w = modulating_filter(edge, [0.25, 0.5, 0.75, 1.0], [1.0, 0.0])[0, 0]
+    # ramps in over the first steps, lingers one step after leaving, then is gone
+    assert w.tolist() == pytest.approx([0, 0, 0, 0, 0.25, 0.5, 0.75, 0.75, 0, 0])
+    # an unobserved neighbour has no edge even when close
+    valid[..., 5] = False
+    edge2 = edges_within_radius(node, torch.ones(1, h, dtype=torch.bool), nb, valid, 3.0)
+    assert not edge2[0, 0, 5]
+
+
+def test_filter_edge_present_from_the_start_is_established():
+    e = torch.ones(1, 4, dtype=torch.bool)
+    assert modulating_filter(e, [0.25, 0.5, 1.0], [1.0, 0.0])[0].tolist() == [1.0] * 4
+
+
+def test_neighbour_sums_per_type_weighted():
+    states = torch.arange(2 * 3 * 1 * 2, dtype=torch.float32).reshape(1, 3, 1, 4)[..., :4]
+    states = states.reshape(1, 3, 1, 4)
+    w = torch.tensor([[[1.0], [0.5], [1.0]]])
+    types = torch.tensor([[0, 0, 1]])
+    s = neighbour_sums(states, w, types, 2)
+    assert torch.allclose(s[0, 0, 0], states[0, 0, 0] + 0.5 * states[0, 1, 0])
+    assert torch.allclose(s[0, 1, 0], states[0, 2, 0])
+    # a neighbour of no type (index == n_types) is ignored
+    s2 = neighbour_sums(states, w, torch.tensor([[0, 2, 2]]), 2)
+    assert torch.allclose(s2[0, 0, 0], states[0, 0, 0]) and torch.all(s2[0, 1] == 0)
+
+
+# ----------------------------------------------------------------------------- dynamics
+def test_backward_differences_do_not_use_the_future():
+    xy = torch.tensor([[[0.0, 0], [1, 0], [3, 0], [6, 0]]])
+    st = backward_states(xy, torch.ones(1, 4, dtype=torch.bool), 1.0)
+    assert st[0, :, 2].tolist() == [0, 1, 2, 3]  # v_t = p_t - p_{t-1}
+    assert st[0, :, 4].tolist() == [0, 0, 1, 1]  # a_t = v_t - v_{t-1}
+    # changing the last point changes only the last velocity / acceleration
+    xy2 = xy.clone()
+    xy2[0, -1, 0] = 10
+    st2 = backward_states(xy2, torch.ones(1, 4, dtype=torch.bool), 1.0)
+    assert torch.equal(st[0, :-1], st2[0, :-1])
+
+
+def test_integration_of_known_velocities_and_covariance_growth():
+    cfg = small_config(gmm_components=1, latent_values=1, dt=0.5)
+    m = GraphTrajectron(cfg)
+    t = cfg.horizon
+    v = torch.tensor([1.0, 2.0]).expand(1, 1, t, 1, 2).clone()
+    v[..., 3:, :, 0] = -1.0  # turns back after three steps
+    g = VelocityGMM(torch.zeros(1, 1, t, 1), v, torch.full((1, 1, t, 1, 2), np.log(0.2)),
+                    torch.zeros(1, 1, t, 1))
+    pg = m.integrate(g)
+    x = np.cumsum([1, 1, 1, -1, -1, -1, -1][:t]) * 0.5
+    y = np.arange(1, t + 1) * 2.0 * 0.5
+    assert np.allclose(pg.mu[0, 0, :, 0, 0].numpy(), x)
+    assert np.allclose(pg.mu[0, 0, :, 0, 1].numpy(), y)
+    var = pg.cov[0, 0, :, 0, 0].numpy()
+    assert np.allclose(var, np.arange(1, t + 1) * 0.25 * 0.04)  # Sigma_t = t dt^2 sigma_v^2
+    assert np.all(np.diff(var) > 0)
+
+
+# ----------------------------------------------------------------------------- batching
+@pytest.mark.parametrize("n", [0, 1, 2, 7, 40])
+def test_predictor_shapes_and_masking(n):
+    torch.manual_seed(0)
+    cfg = small_config(inference_modes=3)
+    runner = ModelRunner(GraphTrajectron(cfg), "vehicle")
+    ped = ModelRunner(GraphTrajectron(small_config(inference_modes=2)), "pedestrian")
+    gp = GraphPredictor(vehicle=runner, pedestrian=ped)
+    h = histories(n)
+    p = gp.predict(h).check()
+    assert p.xy.shape == (n, cfg.horizon, 2) and p.sigma.shape == (n, cfg.horizon)
+    assert np.all(np.isfinite(p.xy)) and np.all(p.sigma >= 0)
+    assert np.array_equal(p.ids, h.ids)
+    if n:
+        assert p.mode_xy.shape == (n, 3, cfg.horizon, 2)
+        assert np.allclose(p.mode_prob.sum(1), 1.0)
+    if n > 2:  # the agent with a single point falls back to constant velocity = standing
+        assert np.allclose(p.xy[2], h.xy[2, -1])
+
+
+def test_far_agents_do_not_influence_and_near_agents_do():
+    torch.manual_seed(0)
+    cfg = small_config(neighbour_classes=["vehicle"], edge_radius=10.0)
+    m = GraphTrajectron(cfg)
+    with torch.no_grad():  # make the edge path matter
+        for p in m.parameters():
+            p.add_(torch.randn_like(p) * 0.3)
+    gp = GraphPredictor(vehicle=ModelRunner(m, "vehicle"), pedestrian=None)
+    base = np.zeros((1, 8, 2))
+    base[0, :, 0] = np.arange(8) * 0.4 * 5
+    far = base + np.array([0.0, 500.0])
+    near = base + np.array([0.0, 4.0])
+
+    def pred(other):
+        xy = np.concatenate([base, other])
+        h = AgentHistories(np.array([1, 2]), np.array([VEHICLE, VEHICLE], np.uint8), xy,
+                           np.ones((2, 8), bool))
+        return gp.predict(h).xy[0]
+
+    alone = gp.predict(AgentHistories(np.array([1]), np.array([VEHICLE], np.uint8), base,
+                                      np.ones((1, 8), bool))).xy[0]
+    assert np.allclose(pred(far), alone, atol=1e-5)
+    assert not np.allclose(pred(near), alone, atol=1e-4)
+
+
+def test_batched_equals_one_by_one_without_neighbours():
+    torch.manual_seed(1)
+    cfg = small_config(neighbour_classes=["vehicle"], edge_radius=1.0)
+    gp = GraphPredictor(vehicle=ModelRunner(GraphTrajectron(cfg), "vehicle"), pedestrian=None)
+    h = histories(6, seed=3)
+    h.agent_class[:] = VEHICLE
+    h.valid[:] = True
+    all_at_once = gp.predict(h).xy
+    for i in range(6):
+        one = gp.predict(h.select(np.arange(6) == i)).xy[0]
+        assert np.allclose(one, all_at_once[i], atol=1e-4)
+
+
+# ----------------------------------------------------------------------------- training
+def test_short_training_run_lowers_the_loss(tmp_path):
+    from gp3_ros.prediction.datasets import grid_from_rows, extract_windows
+    from gp3_ros.prediction.graph.training import train
+
+    rng = np.random.default_rng(0)
+    rows = []
+    for a in range(12):  # agents on straight lines with a gentle curve
+        v = rng.uniform(0.8, 1.6)
+        th = rng.uniform(-np.pi, np.pi)
+        w = rng.uniform(-0.2, 0.2)
+        t = np.arange(40)
+        ang = th + w * t * 0.4
+        xy = np.cumsum(np.stack([np.cos(ang), np.sin(ang)], 1) * v * 0.4, 0) + rng.uniform(-5, 5, 2)
+        rows.append((t, np.full(40, a), xy))
+    f = np.concatenate([r[0] for r in rows])
+    ids = np.concatenate([r[1] for r in rows])
+    xy = np.concatenate([r[2] for r in rows])
+    g = grid_from_rows(f, ids, xy, np.full(f.shape, PEDESTRIAN, np.uint8))
+    ws = extract_windows(g, 8, 7, 3.0, 8, PEDESTRIAN, [PEDESTRIAN])
+    assert len(ws) > 100
+    mc = small_config(neighbour_classes=["pedestrian"], edge_radius=3.0, pos_scale=2.0,
+                      vel_scale=1.5, acc_scale=1.5)
+    tc = TrainConfig(batch_size=32, val_every=10**6, checkpoint_every=10**6, kl_anneal_center=50,
+                     kl_anneal_width=10.0)
+    out = tmp_path / "m.pt"
+
+    def val_loss(model):
+        from gp3_ros.prediction.graph.evaluation import window_tensors
+
+        torch.manual_seed(0)
+        t = window_tensors(ws)
+        inp = model.prepare(t["node_xy"], t["node_valid"], t["nb_xy"], t["nb_valid"],
+                            t["nb_class"])
+        with torch.no_grad():
+            return model.loss(inp, t["fut_xy"], 1.0, 0.0, 100.0, 0.5)[0].item()
+
+    torch.manual_seed(0)
+    before = val_loss(GraphTrajectron(mc))
+    train("pedestrian", mc, tc, ws, None, out, steps=150, seed=0, show_progress=False,
+          tensorboard=False, log=lambda *a: None)
+    model, cfg, cls, obj = load_checkpoint(out)
+    assert cls == "pedestrian" and obj["meta"]["step"] == 150
+    assert val_loss(model) < before - 1.0
+    # resumable state written next to it
+    assert (tmp_path / "m.pt.train.pt").is_file()
+
+
+# ----------------------------------------------------------------------------- checkpoints
+class Evil:  # an arbitrary object: must never be unpickled
+    pass
+
+
+def test_checkpoint_roundtrip_and_validation(tmp_path):
+    cfg = small_config()
+    m = GraphTrajectron(cfg)
+    p = tmp_path / "ok.pt"
+    save_checkpoint(p, "vehicle", cfg, m, {"note": "x"})
+    m2, cfg2, cls, obj = load_checkpoint(p)
+    assert cls == "vehicle" and cfg2 == cfg
+    for k, v in m.state_dict().items():
+        assert torch.equal(v, m2.state_dict()[k])
+
+    raw = torch.load(p, weights_only=True)
+    bad = dict(raw, format_version=99)
+    torch.save(bad, tmp_path / "ver.pt")
+    with pytest.raises(InputError, match="format_version"):
+        load_checkpoint(tmp_path / "ver.pt")
+
+    sd = dict(raw["state_dict"])
+    k = next(iter(sd))
+    sd[k] = torch.zeros(3, 3, 3)
+    torch.save(dict(raw, state_dict=sd), tmp_path / "shape.pt")
+    with pytest.raises(InputError, match="shape"):
+        load_checkpoint(tmp_path / "shape.pt")
+
+    torch.save(dict(raw, config={**raw["config"], "bogus": 1}), tmp_path / "cfg.pt")
+    with pytest.raises(InputError, match="bogus"):
+        load_checkpoint(tmp_path / "cfg.pt")
+
+    (tmp_path / "junk.pt").write_bytes(b"this is not a checkpoint")
+    with pytest.raises(InputError, match="not a valid checkpoint"):
+        load_checkpoint(tmp_path / "junk.pt")
+
+    torch.save({"kind": "gp3_ros.predictor", "obj": Evil()}, tmp_path / "evil.pt")
+    with pytest.raises(InputError):
+        load_checkpoint(tmp_path / "evil.pt")
+
+    with pytest.raises(InputError, match="does not exist"):
+        load_checkpoint(tmp_path / "missing.pt")
+
+
+def test_config_pedestrian_defaults_and_bad_values(tmp_path):
+    from gp3_ros.core.errors import ConfigError
+    from gp3_ros.prediction.graph import load_predictor_config
+
+    c = load_predictor_config()
+    assert c.vehicle.model.edge_radius == 45.0
+    assert c.pedestrian.model.edge_radius == 3.0
+    assert c.vehicle.model.node_hidden == 32 and c.vehicle.model.edge_hidden == 8
+    assert c.vehicle.model.decoder_hidden == 128 and c.vehicle.model.gmm_components == 16
+    assert c.vehicle.train.lr == 1e-3 and c.vehicle.train.lr_min == 1e-5
+    p = tmp_path / "p.yaml"
+    p.write_text("pedestrian:\n  model:\n    gmm_components: 4\n")
+    c2 = load_predictor_config(p)
+    assert c2.pedestrian.model.gmm_components == 4 and c2.pedestrian.model.edge_radius == 3.0
+    p.write_text("vehicle:\n  model:\n    edge_radius: -1\n")
+    with pytest.raises(ConfigError, match="edge_radius"):
+        load_predictor_config(p)
+    p.write_text("vehicle:\n  model:\n    neighbour_classes: [cyclist]\n")
+    with pytest.raises(ConfigError, match="cyclist"):
+        load_predictor_config(p)
