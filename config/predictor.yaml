@@ -36,7 +36,7 @@ vehicle:
     log_sigma_max: 3.0  # clamp of the GMM log std of velocity (log m/s)
     component_estimate: "mode"  # trajectory of one z: 'mode' = per step the heaviest GMM component (Trajectron); 'mean' = the GMM mean
     latent_estimate: "expected"  # most likely trajectory: 'most_likely' = that of the most likely z; 'expected' = p(z|x)-weighted average over the inference_modes most likely z (measured more accurate)
-    inference_modes: 5  # modes (most likely z values) decoded in inference
+    inference_modes: 3  # modes (most likely z values) decoded in inference
   # training
   train:
     batch_size: 64  # target agents per step (paper text: 64; its table says 16)

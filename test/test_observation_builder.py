@@ -158,7 +158,11 @@ def test_future_masks_follow_the_predictor(smap):
     f0 = obs.bev[obs.channels.index("future_t+0.4s")]
     r, c = np.unravel_index(np.argmax(f0), f0.shape)
     assert (r, c) == (152 - 50, 96) and f0.max() == 255
-    assert fixed.calls == 2  # one call per class
+    assert fixed.calls == 1  # one predictor for both classes: one batched call
+    pv, pp = Fixed(), Fixed()
+    two = make(smap, predictor={"vehicle": pv, "pedestrian": pp})
+    assert np.array_equal(two.build_from_state(s).bev, obs.bev)
+    assert (pv.calls, pp.calls) == (1, 1)  # one call per distinct predictor
     with pytest.raises(ConfigError, match="horizon"):
         short = Fixed()
         short.horizon = 3
@@ -239,6 +243,7 @@ def test_channel_doc_lists_the_default_table(smap):
         assert f"| {i} | `{name}` | {group} | {source} | {values} |" in text, name
 
 
+@pytest.mark.slow
 def test_driving_env_hook_end_to_end_is_deterministic(tmp_path, monkeypatch):
     """DrivingEnv(observation_builder=...) on a small user net: valid samples, and the same seed
     gives the same observations bit for bit (world + builder)."""
@@ -268,3 +273,38 @@ def test_driving_env_hook_end_to_end_is_deterministic(tmp_path, monkeypatch):
         assert obs["bev"][0].any()  # the road under and around the ego
     finally:
         env.close()
+
+
+def test_predictions_of_two_predictors_keep_their_modes():
+    from gp3_ros.observation.builder import _concat_predictions
+
+    def part(n, m, t, cls):
+        return PredictedTrajectories(np.arange(n), np.full(n, cls, np.uint8), np.zeros((n, t, 2)),
+                                     np.ones((n, t)), 0.4, np.zeros((n, m, t, 2)),
+                                     np.ones((n, m, t)), np.full((n, m), 1.0 / m))
+
+    both = _concat_predictions([part(2, 3, 7, 0), part(1, 3, 6, 1)])
+    assert both.xy.shape == (3, 6, 2) and both.mode_xy.shape == (3, 3, 6, 2)
+    assert both.mode_prob.shape == (3, 3) and both.check() is both
+    mixed = _concat_predictions([part(2, 3, 7, 0), part(1, 2, 7, 1)])
+    assert mixed.mode_xy is None and mixed.xy.shape == (3, 7, 2)  # unequal mode counts: dropped
+
+
+def test_route_changes_are_noticed_even_in_place(smap):
+    b = make(smap)
+    s = scene_states(1)[0]
+    s.route_xy = np.array([[0.0, -1.6], [200.0, -1.6]])
+    first = b.build_from_state(s).bev[1].copy()
+    s.route_xy[:, 1] = 1.6  # same array object, edited in place: the left lane now
+    second = b.build_from_state(s).bev[1]
+    assert first.any() and second.any() and not np.array_equal(first, second)
+
+
+def test_predictor_names():
+    from gp3_ros.observation.builder import resolve_predictor
+
+    assert resolve_predictor("constant_velocity") is None
+    obj = object()
+    assert resolve_predictor(obj) is obj
+    with pytest.raises(InputError, match="not known"):
+        resolve_predictor("oracle")

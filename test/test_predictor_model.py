@@ -71,11 +71,12 @@ def test_neighbour_sums_per_type_weighted():
     states = states.reshape(1, 3, 1, 4)
     w = torch.tensor([[[1.0], [0.5], [1.0]]])
     types = torch.tensor([[0, 0, 1]])
-    s = neighbour_sums(states, w, types, 2)
+    s, tot = neighbour_sums(states, w, types, 2)
+    assert torch.allclose(tot[0, :, 0], torch.tensor([1.5, 1.0]))
     assert torch.allclose(s[0, 0, 0], states[0, 0, 0] + 0.5 * states[0, 1, 0])
     assert torch.allclose(s[0, 1, 0], states[0, 2, 0])
     # a neighbour of no type (index == n_types) is ignored
-    s2 = neighbour_sums(states, w, torch.tensor([[0, 2, 2]]), 2)
+    s2, _ = neighbour_sums(states, w, torch.tensor([[0, 2, 2]]), 2)
     assert torch.allclose(s2[0, 0, 0], states[0, 0, 0]) and torch.all(s2[0, 1] == 0)
 
 

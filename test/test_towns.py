@@ -271,11 +271,15 @@ def test_demand_is_seeded_cached_and_populated(built, tmp_path, monkeypatch):
     assert d2.vehicle_routes != d.vehicle_routes
     assert d2.vehicle_routes.read_bytes() == d.vehicle_routes.read_bytes()
     assert d2.person_routes.read_bytes() == d.person_routes.read_bytes()
-    d3 = make_demand(town, "regular", 4)
+    assert d2.measured_vehicles == d.measured_vehicles
+    # Another seed: different trips (uncalibrated here only to keep the test short).
+    quick = dataclasses.replace(T.load_towns_config().demand, calibrate=False)
+    d3 = make_demand(town, "regular", 4, quick)
     assert d3.vehicle_routes.read_bytes() != d.vehicle_routes.read_bytes()
+    assert d3.measured_vehicles is None
     # Cached: a second call returns the same files without regenerating.
     mtime = d3.vehicle_routes.stat().st_mtime_ns
-    assert make_demand(town, "regular", 4).vehicle_routes.stat().st_mtime_ns == mtime
+    assert make_demand(town, "regular", 4, quick).vehicle_routes.stat().st_mtime_ns == mtime
 
 
 def _present(net: Path, files: list[Path], end: int, t0: int) -> tuple[float, float]:
@@ -344,6 +348,11 @@ def test_cli_towns_json(built, town_cache):
     assert by["town03"]["stop_junctions"] > 0 and by["town06"]["on_ramps"] > 0
     assert by["town01"]["demand"]["regular"] == {"vehicles": 20, "pedestrians": 50}
     assert by["town01"]["road_km"] > 0 and by["town01"]["lanes"] > 0
+    res = _gp3("--json", "--town", "town02", "--demand", "empty", "--seeds", "2", cache=town_cache)
+    assert res.returncode == 0, res.stderr
+    (row,) = json.loads(res.stdout)["towns"]
+    assert [(g["seed"], g["vehicles"], g["person_routes"]) for g in row["generated"]] == [
+        (0, 0, None), (1, 0, None)]
     res = _gp3(cache=town_cache)  # human table on stderr, nothing on stdout
     assert res.returncode == 0 and res.stdout == "" and "town06" in res.stderr
 
@@ -360,3 +369,7 @@ def test_cli_towns_bad_input_exit_2(tmp_path, town_cache):
     assert res.returncode == 2 and "malformed XML" in res.stderr and res.stdout == ""
     res = _gp3("--net", str(bad), "--town", "town01", cache=town_cache)
     assert res.returncode == 2
+    res = _gp3("--demand", "rush", cache=town_cache)
+    assert res.returncode == 2 and "unknown density 'rush'" in res.stderr
+    res = _gp3("--demand", "regular", "--seeds", "0", cache=town_cache)
+    assert res.returncode == 2 and "--seeds = 0" in res.stderr

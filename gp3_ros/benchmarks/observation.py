@@ -126,7 +126,8 @@ def run(args) -> int:
     }
     lines = [f"{town.name} {args.density}: {figures['steps_per_s']:.0f} env steps/s "
              f"({figures['ms_per_step']:.3f} ms/step; world {figures['world_ms']:.3f} ms, "
-             f"observation {figures['observation_ms']:.3f} ms)"]
+             f"observation {figures['observation_ms']:.3f} ms)",
+             f"  cpu_ms_per_step: {figures['cpu_ms_per_step']:.3f} (process CPU time)"]
     lines += [f"  {k}: {v:.3f}" for k, v in figures.items() if k.endswith("_ms")]
     log(f"static map: {smap.n_tiles} tiles, {figures['static_map_kib']:.0f} KiB compressed")
     return finish(args, "observation", figures, lines)

@@ -1,7 +1,7 @@
 """``gp3 drive``: drive N mission routes with the SUMO autopilot or random actions; print metrics.
 
 Episodes run back to back (episode k uses seed ``--seed + k``); each route that ends (arrived,
-an infraction, or the episode's time-out) is one record of the CARLA Leaderboard / NoCrash metrics
+an infraction, or its time limit) is one record of the CARLA Leaderboard / NoCrash metrics
 (``gp3_ros.metrics.driving``). The human table goes to stderr; ``--json`` prints one object
 ``{"town", "agent", "density", "seed", "routes": [...], "aggregate": {...}}`` on stdout.
 """

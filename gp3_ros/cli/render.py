@@ -25,6 +25,10 @@ def register(sub) -> None:
                    "picture (default 80)")
     p.add_argument("--agent", default="autopilot", choices=["autopilot", "random"],
                    help="who drives the ego (default autopilot)")
+    p.add_argument("--predictor", default="constant_velocity",
+                   choices=["constant_velocity", "graph"],
+                   help="who predicts the future masks (default constant_velocity; graph = the "
+                        "learned model with its shipped weights)")
     p.add_argument("--busiest", action="store_true",
                    help="picture the step with the most agents/lights/future mass in view "
                         "instead of the last one")
@@ -46,7 +50,8 @@ def run(args) -> int:
     if args.out.suffix.lower() != ".png":
         raise InputError(f"--out {str(args.out)!r} must end in .png")
     from gp3_ros.agents.autopilot import make_agent
-    from gp3_ros.observation.builder import (ObservationBuilder, load_observation_config)
+    from gp3_ros.observation.builder import (ObservationBuilder, load_observation_config,
+                                             resolve_predictor)
     from gp3_ros.observation.render import save_observation
     from gp3_ros.observation.static_map import StaticMap
     from gp3_ros.world.towns import resolve_town
@@ -56,7 +61,7 @@ def run(args) -> int:
     town = resolve_town(args.town, args.net)
     agent = make_agent(args.agent, args.seed)
     smap = StaticMap.from_net(town.net_path, cfg.static_map, px_per_m=cfg.bev.px_per_m)
-    builder = ObservationBuilder(cfg, smap)
+    builder = ObservationBuilder(cfg, smap, resolve_predictor(args.predictor))
     world = DrivingWorld(None, town, args.density, args.seed, ego_driver=agent.ego_driver)
     try:
         state = world.reset(args.seed)

@@ -24,6 +24,12 @@ def register(sub) -> None:
                         help="only this town (one of config/towns.yaml)")
     parser.add_argument("--net", metavar="PATH", default=None,
                         help="describe a user's SUMO .net.xml instead of the shipped towns")
+    parser.add_argument("--demand", metavar="DENSITY", default=None,
+                        help="also generate (and cache) the background demand at this density "
+                             "(empty, regular, dense) for seeds 0..--seeds-1 and report the "
+                             "measured counts; implies --build")
+    parser.add_argument("--seeds", type=int, default=1, metavar="N",
+                        help="demand seeds to generate with --demand (default 1)")
     parser.add_argument("--config", metavar="PATH", default=None,
                         help="town recipes to use instead of the shipped config/towns.yaml")
     add_json_flag(parser)
@@ -57,7 +63,7 @@ def _table(rows: list[dict]) -> str:
     cols = [("name", "town"), ("kind", "kind"), ("size", "size m"), ("lights", "lights"),
             ("stop_junctions", "stops"), ("lanes", "lanes"), ("road_km", "road km"),
             ("sidewalk_km", "walk km"), ("ramps", "ramps"), ("regular", "regular v/p"),
-            ("description", "description")]
+            ("measured", "measured v/p"), ("description", "description")]
     lines = []
     for r in rows:
         if not r["built"]:
@@ -65,11 +71,17 @@ def _table(rows: list[dict]) -> str:
                           "description": "(not built: gp3 towns --build)"})
             continue
         reg = r["demand"].get("regular", {})
+        gen = r.get("generated", [])
+        mv = [g["measured_vehicles"] for g in gen if g["measured_vehicles"] is not None]
+        mp = [g["measured_pedestrians"] for g in gen if g["measured_pedestrians"] is not None]
+        measured = (f"{gen[0]['density']}: {sum(mv) / len(mv) if mv else 0:.0f}/"
+                    f"{sum(mp) / len(mp) if mp else 0:.0f}") if gen else ""
         lines.append({**r, "size": f"{r['size_m'][0]:.0f}x{r['size_m'][1]:.0f}",
                       "ramps": f"{r['on_ramps']}/{r['off_ramps']}",
-                      "regular": f"{reg.get('vehicles', 0)}/{reg.get('pedestrians', 0)}"})
+                      "regular": f"{reg.get('vehicles', 0)}/{reg.get('pedestrians', 0)}",
+                      "measured": measured})
     widths = {k: max(len(h), *(len(str(l.get(k, ""))) for l in lines)) for k, h in cols}
-    out = ["  ".join(h.ljust(widths[k]) for k, h in cols)]
+    out = ["  ".join(h.ljust(widths[k]) for k, h in cols).rstrip()]
     for l in lines:
         out.append("  ".join(str(l.get(k, "")).ljust(widths[k]) for k, _ in cols).rstrip())
     return "\n".join(out)
@@ -80,11 +92,18 @@ def run(args: argparse.Namespace) -> int:
     from gp3_ros.world import towns as T
 
     cfg = T.load_towns_config(args.config)
+    if args.demand is not None and args.demand not in cfg.demand.densities:
+        raise InputError(f"--demand: unknown density {args.demand!r} "
+                         f"(known: {', '.join(cfg.demand.densities)})")
+    if args.seeds < 1:
+        raise InputError(f"--seeds = {args.seeds} must be at least 1")
+    build = args.build or args.demand is not None
     if args.net is not None:
         if args.town is not None or args.build:
             raise InputError("--net describes one user network; it excludes --town and --build")
         town = T.town_from_net(args.net)
         rows = [_row(town, cfg.demand)]
+        towns = [town]
     else:
         names = list(cfg.towns)
         if args.town is not None:
@@ -92,8 +111,9 @@ def run(args: argparse.Namespace) -> int:
                 raise InputError(f"--town: unknown town {args.town!r} (known: {', '.join(names)})")
             names = [args.town]
         rows = []
-        for name in progress(names, desc="building towns", disable=not args.build):
-            if args.build:
+        towns = []
+        for name in progress(names, desc="building towns", disable=not build):
+            if build:
                 town = T.get_town(name, cfg)
             else:
                 town = T.cached_town(name, cfg)
@@ -102,6 +122,21 @@ def run(args: argparse.Namespace) -> int:
                              "description": cfg.towns[name].description})
             else:
                 rows.append(_row(town, cfg.demand))
+                towns.append(town)
+    if args.demand is not None:
+        from gp3_ros.world.demand import make_demand
+
+        jobs = [(i, t, s) for i, t in enumerate(towns) for s in range(args.seeds)]
+        by_name = {r["name"]: r for r in rows}
+        for _, town, seed in progress(jobs, desc=f"demand ({args.demand})"):
+            d = make_demand(town, args.demand, seed, cfg.demand)
+            by_name[town.name].setdefault("generated", []).append({
+                "density": d.density, "seed": d.seed, "vehicles": d.n_vehicles,
+                "pedestrians": d.n_pedestrians, "measured_vehicles": d.measured_vehicles,
+                "measured_pedestrians": d.measured_pedestrians,
+                "vehicle_trips": d.n_vehicle_trips, "person_trips": d.n_person_trips,
+                "vehicle_routes": str(d.vehicle_routes),
+                "person_routes": str(d.person_routes) if d.person_routes else None})
     if args.json:
         emit_json({"towns": rows})
     else:

@@ -18,6 +18,7 @@ size, so a constant mask carries no information for the CNN.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -69,11 +70,12 @@ class BevGeometry:
 
     def world_to_crop(self, x: float, y: float, yaw: float) -> np.ndarray:
         """2x3 matrix mapping world (x, y, 1) to crop (col, row) for an ego at (x, y, yaw)."""
-        p, c, s = self.ppm, np.cos(yaw), np.sin(yaw)
+        # Plain floats (a 2x3 matrix is cheaper without numpy dispatch).
+        p, c, s = self.ppm, math.cos(yaw), math.sin(yaw)
         # forward f = dx c + dy s goes up (-row); left l = -dx s + dy c goes left (-col)
-        a = np.array([[p * s, -p * c], [-p * c, -p * s]])
-        b = np.array([self.ego_col, self.ego_row]) - a @ np.array([x, y])
-        return np.concatenate([a, b[:, None]], axis=1)
+        a11, a12, a21, a22 = p * s, -p * c, -p * c, -p * s
+        return np.array([[a11, a12, self.ego_col - (a11 * x + a12 * y)],
+                         [a21, a22, self.ego_row - (a21 * x + a22 * y)]])
 
     def crop_to_world(self, x: float, y: float, yaw: float) -> np.ndarray:
         """Inverse of :meth:`world_to_crop` (2x3); the linear part is p * orthonormal."""
@@ -93,21 +95,25 @@ def cv2_thickness(width_px: float) -> int:
 
 def invert_similarity(m: np.ndarray) -> np.ndarray:
     """Inverse of a 2x3 affine whose linear part is a scaled orthonormal matrix (A A^T = p^2 I)."""
-    a = m[:, :2]
-    a_inv = a.T / (a[0, 0] ** 2 + a[0, 1] ** 2)
-    return np.concatenate([a_inv, (-a_inv @ m[:, 2])[:, None]], axis=1)
+    (a11, a12, b1), (a21, a22, b2) = m.tolist()
+    k = 1.0 / (a11 * a11 + a12 * a12)
+    i11, i12, i21, i22 = a11 * k, a21 * k, a12 * k, a22 * k  # A^-1 = A^T / p^2
+    return np.array([[i11, i12, -(i11 * b1 + i12 * b2)], [i21, i22, -(i21 * b1 + i22 * b2)]])
+
+
+def compose(m1: np.ndarray, m2: np.ndarray) -> np.ndarray:
+    """The 2x3 affine ``m1 o m2`` (apply m2 first)."""
+    (a, b, c), (d, e, f) = m1.tolist()
+    (g, h, i), (j, k, l_) = m2.tolist()
+    return np.array([[a * g + b * j, a * h + b * k, a * i + b * l_ + c],
+                     [d * g + e * j, d * h + e * k, d * i + e * l_ + f]])
 
 
 def crop_static(static_map, geom: BevGeometry, m_world_to_crop: np.ndarray) -> np.ndarray:
     """The packed static raster cropped to the BEV frame (H, W) uint8, one warpAffine."""
     import cv2
 
-    m_crop_to_world = invert_similarity(m_world_to_crop)
-    w2r = static_map.world_to_raster()
-    # crop -> raster: compose (affine o affine)
-    m = np.empty((2, 3))
-    m[:, :2] = w2r[:, :2] @ m_crop_to_world[:, :2]
-    m[:, 2] = w2r[:, :2] @ m_crop_to_world[:, 2] + w2r[:, 2]
+    m = compose(static_map.world_to_raster(), invert_similarity(m_world_to_crop))  # crop->raster
     full = static_map.dense()
     if full is not None:  # small map: warp the whole raster (cost depends on the crop only)
         return cv2.warpAffine(full, m, (geom.width, geom.height),
@@ -168,18 +174,16 @@ class RouteCache:
 
     def __init__(self, width_m: float = 3.0) -> None:
         self.half_w = 0.5 * float(width_m)
-        self._key: tuple | None = None
         self._prep: tuple[np.ndarray, ...] = ()
 
     def get(self, route_xy: np.ndarray) -> tuple[np.ndarray, ...]:
-        # Keyed by content (a hash of the bytes), not identity: an in-place edit is noticed.
-        key = (route_xy.shape, hash(route_xy.tobytes()))
-        if key != self._key:
+        # Compared by content, not identity: an in-place edit of the caller's array is noticed.
+        if not self._prep or self._prep[0].shape != route_xy.shape or \
+                not np.array_equal(self._prep[0], route_xy):
             pts = np.array(route_xy, float)
             a, b = pts[:-1], pts[1:]
             reach = 0.5 * np.linalg.norm(b - a, axis=1) + self.half_w
             self._prep = (pts, 0.5 * (a + b), reach)
-            self._key = key
         return self._prep
 
 

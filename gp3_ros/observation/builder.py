@@ -16,6 +16,7 @@ gives the same observation bit for bit.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections import deque
 from dataclasses import dataclass
@@ -35,7 +36,7 @@ from gp3_ros.observation.future_masks import FutureConfig, FutureMaskGenerator
 from gp3_ros.observation.static_map import LAYER_BITS, StaticMap, StaticMapConfig
 from gp3_ros.prediction.baselines import ConstantVelocityPredictor, KinematicBaselineConfig
 from gp3_ros.prediction.history import TrackHistory
-from gp3_ros.prediction.interface import PredictedTrajectories
+from gp3_ros.prediction.interface import AgentHistories, PredictedTrajectories
 
 MEASUREMENT_NAMES = ["throttle", "brake", "steer", "vx", "vy"]
 
@@ -294,7 +295,9 @@ class ObservationBuilder:
             ped.xy.copy(), _world_corners(ped, p.pedestrian_min_size_m), lights, stops))
         self._tracks[VEHICLE].push(v, VEHICLE)
         self._tracks[PEDESTRIAN].push(ped, PEDESTRIAN)
-        self._state = state
+        # The ego is a small dataclass: keep a copy. The route is compared by content when drawn.
+        self._state = WorldState(state.time, state.town, dataclasses.replace(state.ego),
+                                 v, ped, state.lights, state.stop_signs, state.route_xy)
 
     def _tick(self, part: str, t0: float) -> float:
         t1 = time.perf_counter()
@@ -303,42 +306,43 @@ class ObservationBuilder:
         return t1
 
     def predict(self) -> PredictedTrajectories:
-        """Predictions for the agents within ``prediction.range_m`` of the ego (all classes)."""
+        """Predictions for the agents within ``prediction.range_m`` of the ego (all classes).
+
+        One ``predict`` call per distinct predictor: with the default (one constant-velocity
+        predictor for both classes) vehicles and pedestrians go in one batch."""
         st = self._state
         c = self.config
-        horizon = c.prediction.baseline.horizon
-        parts = []
         ego = np.array([st.ego.x, st.ego.y])
-        now = {VEHICLE: st.vehicles, PEDESTRIAN: st.pedestrians}
+        f = self._frames[-1]  # this step's positions, as copied by update()
+        now = {VEHICLE: f.veh_xy, PEDESTRIAN: f.ped_xy}
         r2 = c.prediction.range_m ** 2
+        batches: dict[int, tuple[Any, list[AgentHistories]]] = {}
         for cls in c.future.class_ids:
-            a = now[cls]
-            if len(a) == 0:
+            xy = now[cls]
+            if xy.shape[0] == 0:
                 continue
-            d = a.xy - ego
+            d = xy - ego
             if not ((d[:, 0] ** 2 + d[:, 1] ** 2) <= r2).any():
                 continue  # nobody of this class in range now: skip the history lookup
             h = self._tracks[cls].histories()
-            if len(h) == 0:
-                continue
             d = h.xy[:, -1] - ego
             near = (d[:, 0] ** 2 + d[:, 1] ** 2) <= r2
-            if not near.any():
-                continue
-            predictor = self._predictors[cls]
-            pred = predictor.predict(h.select(near))
+            if near.any():
+                predictor = self._predictors[cls]
+                batches.setdefault(id(predictor), (predictor, []))[1].append(h.select(near))
+        parts = []
+        for predictor, hs in batches.values():
+            h = hs[0] if len(hs) == 1 else AgentHistories(
+                np.concatenate([x.ids for x in hs]), np.concatenate([x.agent_class for x in hs]),
+                np.concatenate([x.xy for x in hs]), np.concatenate([x.valid for x in hs]), hs[0].dt)
+            pred = predictor.predict(h)
             if not isinstance(predictor, ConstantVelocityPredictor):
                 pred.check()  # a foreign predictor's output is validated, ours is trusted
             parts.append(pred)
         if not parts:
-            return PredictedTrajectories.empty(horizon, self._tracks[VEHICLE].dt)
-        if len(parts) == 1:
-            return parts[0]
-        t = min(p.horizon for p in parts)
-        return PredictedTrajectories(np.concatenate([p.ids for p in parts]),
-                                     np.concatenate([p.agent_class for p in parts]),
-                                     np.concatenate([p.xy[:, :t] for p in parts]),
-                                     np.concatenate([p.sigma[:, :t] for p in parts]), parts[0].dt)
+            return PredictedTrajectories.empty(c.prediction.baseline.horizon,
+                                               self._tracks[VEHICLE].dt)
+        return parts[0] if len(parts) == 1 else _concat_predictions(parts)
 
     def build(self) -> Observation:
         """The observation for the last ``update``d state."""
@@ -401,7 +405,7 @@ class ObservationBuilder:
             pred = self.predict()
             t0 = self._tick("prediction", t0)
             if len(pred):
-                self.future.stamp(bev[self.n_channels - nf:], self.future._points(pred, m))
+                self.future.stamp(bev[self.n_channels - nf:], self.future.points(pred, m))
             t0 = self._tick("future_masks", t0)
 
         meas = np.array([ego.throttle, ego.brake, ego.steer, ego.vx, ego.vy], np.float32)
@@ -444,11 +448,51 @@ class ObservationBuilder:
         return self.build()
 
 
+def _concat_predictions(parts: list[PredictedTrajectories]) -> PredictedTrajectories:
+    """One PredictedTrajectories of several (modes kept when every part has the same count)."""
+    t = min(p.horizon for p in parts)
+    cat = np.concatenate
+    modes = [p.mode_xy is not None and p.mode_prob is not None for p in parts]
+    same_m = all(modes) and len({p.mode_xy.shape[1] for p in parts}) == 1
+    mode_xy = mode_sigma = mode_prob = None
+    if same_m:
+        mode_xy = cat([p.mode_xy[:, :, :t] for p in parts])
+        mode_prob = cat([p.mode_prob for p in parts])
+        if all(p.mode_sigma is not None for p in parts):
+            mode_sigma = cat([p.mode_sigma[:, :, :t] for p in parts])
+    return PredictedTrajectories(cat([p.ids for p in parts]), cat([p.agent_class for p in parts]),
+                                 cat([p.xy[:, :t] for p in parts]),
+                                 cat([p.sigma[:, :t] for p in parts]), parts[0].dt,
+                                 mode_xy, mode_sigma, mode_prob)
+
+
+PREDICTOR_NAMES = ("constant_velocity", "graph")
+
+
+def resolve_predictor(predictor: Any) -> Any:
+    """A predictor name becomes the object; anything else is passed through."""
+    if not isinstance(predictor, str):
+        return predictor
+    if predictor == "constant_velocity":
+        return None  # the builder's default
+    if predictor == "graph":
+        from gp3_ros.prediction.graph.predictor import GraphPredictor  # imports torch
+
+        return GraphPredictor()
+    raise InputError(f"predictor = {predictor!r} is not known (known: "
+                     f"{', '.join(PREDICTOR_NAMES)})")
+
+
 def make_observation_builder(town_or_net_path: str | Path, config: ObservationConfig | str | Path |
                              None = None, predictor: Any = None) -> ObservationBuilder:
-    """A builder for a town name (``gp3_ros.world.towns``), a ``Town`` or a ``.net.xml`` path."""
+    """A builder for a town name (``gp3_ros.world.towns``), a ``Town`` or a ``.net.xml`` path.
+
+    ``predictor``: None (constant velocity), a predictor object, a per-class dict, or a name:
+    ``"constant_velocity"`` or ``"graph"`` (the learned GraphPredictor with its shipped weights).
+    """
     if config is None or isinstance(config, (str, Path)):
         config = load_observation_config(config)
+    predictor = resolve_predictor(predictor)
     if hasattr(town_or_net_path, "net_path"):  # a gp3_ros.world.towns.Town
         town_or_net_path = town_or_net_path.net_path
     p = Path(town_or_net_path)

@@ -10,9 +10,10 @@ Sigma in pixels from the predicted position std (metres):
 prediction visible as roughly a car-sized blob; ``sigma_scale`` trades calibration for sharpness.
 Patches of all agents in one future step are combined by MAX (overlap never saturates or sums).
 
-Vectorised: all visible (agent, step) points of one future step are evaluated at once as the outer
-product of two 1-D Gaussians on a stamp of the step's largest radius, and written with one
-``np.maximum.at`` into a padded canvas (a Python loop over the T' steps, none over agents).
+Vectorised: all visible (agent, step) points are evaluated at once as the outer product of two 1-D
+Gaussians (stamp of each step's largest radius) and written with one ``np.maximum.at`` per future
+step straight into the output (a Python loop over the T' steps, none over agents). Stamp pixels
+outside the crop get weight 0 and a clamped index, so no padded canvas is needed.
 """
 
 from __future__ import annotations
@@ -80,7 +81,6 @@ class FutureMaskGenerator:
         self.bev = bev or BevConfig()
         self.geom = BevGeometry(self.bev)
         self._class_ids = self.config.class_ids
-        self.timings: dict[str, float] | None = None
 
     @property
     def n_channels(self) -> int:
@@ -103,7 +103,8 @@ class FutureMaskGenerator:
         return np.maximum(c.sigma_floor_px, np.asarray(sigma_m, float) * self.bev.px_per_m
                           * c.sigma_scale)
 
-    def _points(self, pred: PredictedTrajectories, m: np.ndarray) -> _Points:
+    def points(self, pred: PredictedTrajectories, m: np.ndarray) -> _Points:
+        """The Gaussian centres (crop px), sigmas (px), peaks and channels of ``pred``."""
         c = self.config
         steps = c.steps
         if pred.horizon < steps:
@@ -156,7 +157,7 @@ class FutureMaskGenerator:
         out = np.zeros((self.n_channels, h, w), np.uint8)
         if self.n_channels == 0 or len(pred) == 0:
             return out
-        p = self._points(pred, m)
+        p = self.points(pred, m)
         self.stamp(out, p)
         return out
 
@@ -195,26 +196,26 @@ class FutureMaskGenerator:
         gx = np.where(np.abs(dx) <= lim, np.exp(dx * dx * inv), np.float32(0.0))
         gy = np.where(np.abs(dy) <= lim, np.exp(dy * dy * inv), np.float32(0.0))
         gy *= (255.999 * amp).astype(np.float32)[:, None]  # floor -> 255 exactly at the peak
-        pad = 2 * rm  # centres lie within rm of the crop, stamps reach rm further
-        hp, wp = h + 2 * pad, w + 2 * pad
-        base = ((ch * hp + ir.astype(np.int64) + pad) * wp + ic.astype(np.int64) + pad)
-        base = base.astype(np.int32) if out.shape[0] * hp * wp < 2 ** 31 else base
-        canvas = np.zeros(out.shape[0] * hp * wp, np.uint8)
+        # Rows / columns of every stamp; those outside the crop get a zero weight and are clamped
+        # to the border, where max(., 0) changes nothing: no padded canvas, no bounds branch.
+        it = np.int32 if out.size < 2 ** 31 else np.int64
+        offi = np.arange(-rm, rm + 1, dtype=it)
+        rows = ir.astype(it)[:, None] + offi
+        cols = ic.astype(it)[:, None] + offi
+        gy *= (rows >= 0) & (rows < h)
+        gx *= (cols >= 0) & (cols < w)
+        np.clip(rows, 0, h - 1, out=rows)
+        np.clip(cols, 0, w - 1, out=cols)
+        rows += (ch * h).astype(it)[:, None]  # channel offset
+        rows *= w
+        target = out if out.flags.c_contiguous else np.zeros_like(out)
+        flat = target.reshape(-1)  # a view: writes land in ``target``
         # A loop over the T' future channels (contiguous slices), none over agents.
         for k, r in zip(present.tolist(), r_ch.tolist()):
             a, b = starts[k], starts[k] + counts[k]
             sl = slice(rm - r, rm + r + 1)
             vals = gy[a:b, sl][:, :, None] * gx[a:b, sl][:, None, :]  # (P, S, S) separable
-            idx = base[a:b, None, None] + self._template(r, wp, base.dtype)
-            np.maximum.at(canvas, idx.ravel(), vals.astype(np.uint8).ravel())
-        np.maximum(out, canvas.reshape(out.shape[0], hp, wp)[:, pad:pad + h, pad:pad + w], out=out)
-
-    def _template(self, r: int, wp: int, dtype) -> np.ndarray:
-        """Flat-index offsets of a (2r+1)^2 stamp in a canvas of row width ``wp`` (memoised)."""
-        cache = self.__dict__.setdefault("_tmpl", {})
-        key = (r, wp, np.dtype(dtype).str)
-        t = cache.get(key)
-        if t is None:
-            a = np.arange(-r, r + 1, dtype=dtype)
-            t = cache[key] = a[:, None] * wp + a[None, :]
-        return t
+            idx = rows[a:b, sl][:, :, None] + cols[a:b, sl][:, None, :]
+            np.maximum.at(flat, idx.ravel(), vals.astype(np.uint8).ravel())
+        if target is not out:
+            np.maximum(out, target, out=out)

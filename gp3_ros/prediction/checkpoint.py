@@ -46,6 +46,7 @@ def save_checkpoint(path: str | Path, agent_class: str, config: ModelConfig, mod
     os.close(fd)
     try:
         torch.save(obj, tmp)
+        os.chmod(tmp, 0o644)  # mkstemp makes 0600; a shipped model must be readable by all
         os.replace(tmp, path)
     finally:
         if os.path.exists(tmp):

@@ -2,8 +2,9 @@
 
     v_lim   = min(speed_limit(route point at the ego), v_max)
     v_turn  = min over route points p ahead within horizon of sqrt(min(limit_p, v_max)^2 + 2 a d_p)
-              (a = comfort_decel_mps2, d_p = arc length from the ego to p): slow down *before*
-              a lower limit (SUMO gives turning internal lanes lower limits)
+              (a = comfort_decel_mps2, d_p = arc length from the ego front to p): slow down
+              *before* a lower limit (SUMO gives turning internal lanes lower limits); computed
+              once per route as an envelope over its points, looked up per step
     v_h     = v_lim * clip((d_h - d_stop_h) / (d_slow_h - d_stop_h), 0, 1)   for each hazard h
     v_assigned = min(v_lim, v_turn, min_h v_h)
 
@@ -78,47 +79,52 @@ def corridor_gaps(route: MissionRoute, proj: RouteProjection, ego: EgoState, age
 
 def _corridor_gaps_multi(route: MissionRoute, proj: RouteProjection, ego: EgoState, groups,
                          index: RoadIndex | None = None):
-    """corridor_gaps for several (agents, half_width, horizon) groups in one projection."""
-    empty = [np.zeros(0) for _ in groups]
-    sel, lens, wids, hws, hors = [], [], [], [], []
-    reach_max = 0.0
-    hx, hy = np.cos(proj.heading), np.sin(proj.heading)
-    for agents, half_width, horizon in groups:
-        if len(agents) == 0:
-            sel.append(None)
-            continue
-        reach = horizon + ego.length + 10.0
-        dx = agents.xy[:, 0] - ego.x
-        dy = agents.xy[:, 1] - ego.y
-        # Near, and not behind the ego along the route direction (cheap cull before projecting).
-        ahead = dx * hx + dy * hy > -ego.length
-        near = np.flatnonzero((dx * dx + dy * dy < reach * reach) & ahead)
-        sel.append(near if len(near) else None)
-        if len(near):
-            reach_max = max(reach_max, reach)
-    if all(x is None for x in sel):
-        return empty
-    xy = np.concatenate([g[0].xy[k] for g, k in zip(groups, sel) if k is not None])
-    s, _, seg, dist = route.project_many(xy, proj.index, route.index_at(proj.s + reach_max) + 1)
-    if index is not None and len(index.grade_crossings):
-        yaw = np.concatenate([g[0].yaw[k] for g, k in zip(groups, sel) if k is not None])
-        other_level = index.grade_separated(xy, yaw, route._seg_yaw[seg])
+    """corridor_gaps for several (agents, half_width, horizon) groups in one pass (numpy call
+    overhead dominates at these sizes, so all groups are culled and projected together)."""
+    groups = [g for g in groups]
+    out = [np.zeros(0) for _ in groups]
+    live = [i for i, g in enumerate(groups) if len(g[0])]
+    if not live:
+        return out
+    if len(live) == 1:
+        a = groups[live[0]][0]
+        xy, yaw, length, width = a.xy, a.yaw, a.length, a.width
+        gid = np.full(len(a), live[0])
     else:
-        other_level = np.zeros(len(xy), bool)
-    s_front = proj.s + ego.length / 2.0
-    out, o = [], 0
-    for (agents, half_width, horizon), k in zip(groups, sel):
-        if k is None:
-            out.append(np.zeros(0))
-            continue
-        n = len(k)
-        sk, dk, lk = s[o:o + n], dist[o:o + n], other_level[o:o + n]
-        o += n
-        length = np.maximum(agents.length[k], 0.0)
-        width = np.maximum(agents.width[k], 0.0)
-        ok = (sk > proj.s) & (dk < half_width + width / 2.0) & ~lk
-        gap = (sk - length / 2.0 - s_front)[ok]
-        out.append(gap[gap < horizon])
+        xy = np.concatenate([groups[i][0].xy for i in live])
+        yaw = np.concatenate([groups[i][0].yaw for i in live])
+        length = np.concatenate([groups[i][0].length for i in live])
+        width = np.concatenate([groups[i][0].width for i in live])
+        gid = np.repeat(live, [len(groups[i][0]) for i in live])
+    half = np.array([g[1] for g in groups])[gid]
+    horizon = np.array([g[2] for g in groups])[gid]
+    reach = horizon + ego.length + 10.0
+    reach_max = float(max(groups[i][2] for i in live)) + ego.length + 10.0
+    lo, hi = proj.index, route.index_at(proj.s + reach_max) + 1
+    win = route.xy[lo:hi + 1]
+    grow = max(g[1] for g in groups) + 3.0
+    bmin, bmax = win.min(axis=0) - grow, win.max(axis=0) + grow
+    dx = xy[:, 0] - ego.x
+    dy = xy[:, 1] - ego.y
+    # Near, not behind the ego along the route direction, inside the window's bounding box.
+    keep = ((dx * dx + dy * dy < reach * reach) &
+            (dx * np.cos(proj.heading) + dy * np.sin(proj.heading) > -ego.length) &
+            (xy[:, 0] >= bmin[0]) & (xy[:, 0] <= bmax[0]) &
+            (xy[:, 1] >= bmin[1]) & (xy[:, 1] <= bmax[1]))
+    k = np.flatnonzero(keep)
+    if len(k) == 0:
+        return out
+    s, _, seg, dist = route.project_many(xy[k], lo, hi)
+    w = np.maximum(width[k], 0.0)
+    ok = (s > proj.s) & (dist < half[k] + w / 2.0)
+    if index is not None and len(index.grade_crossings):
+        ok &= ~index.grade_separated(xy[k], yaw[k], route._seg_yaw[seg])
+    gap = s - np.maximum(length[k], 0.0) / 2.0 - (proj.s + ego.length / 2.0)
+    ok &= gap < horizon[k]
+    g_ok = gid[k][ok]
+    gap = gap[ok]
+    for i in live:
+        out[i] = gap[g_ok == i]
     return out
 
 

@@ -26,10 +26,12 @@ import hashlib
 import json
 import math
 import os
+import re
 import shutil
 import subprocess
 import sys
 import tempfile
+import time
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
@@ -41,7 +43,7 @@ from gp3_ros.world.towns import (DemandSection, Town, _sumo_env, file_lock, load
                                  sumo_home, sumo_version)
 
 # Bump when the generation below changes its output for the same inputs.
-DEMAND_VERSION = 10
+DEMAND_VERSION = 11
 _MAX_CALIBRATION_ROUNDS = 5
 _CALIBRATION_TOLERANCE = 0.12  # relative error on the present count that is accepted
 
@@ -248,9 +250,33 @@ def _start_mid_trip(elements: list[ET.Element], edges: dict[str, tuple[float, fl
         el.set("depart", "0.00")  # all present from the first step
 
 
+_STEP_RE = re.compile(r"<step\s([^>]*)/>")
+_ATTR_RE = re.compile(r'(\w+)="([^"]*)"')
+_KEYS = ("time", "running", "waiting", "halting", "meanSpeed", "walking")
+
+
+def _summary_rows(path: Path) -> list[dict[str, float]]:
+    """``<step .../>`` rows of a SUMO summary file, also while SUMO is still writing it."""
+    if not path.is_file():
+        return []
+    out = []
+    for m in _STEP_RE.finditer(path.read_text(encoding="utf-8", errors="replace")):
+        attrs = dict(_ATTR_RE.findall(m.group(1)))
+        try:
+            out.append({k: float(attrs[k]) for k in _KEYS if k in attrs})
+        except ValueError:
+            continue
+    return [r for r in out if "time" in r]
+
+
 def _simulate(net: Path, work: Path, route_files: list[Path], seed: int, end_s: float,
-              step_s: float) -> tuple[list[dict[str, float]], list[dict[str, float]]]:
-    """SUMO summary rows (vehicles once a second; persons every step), binary ``sumo``."""
+              step_s: float, abort_above: float = math.inf, timeout_s: float = 1800.0
+              ) -> tuple[list[dict[str, float]], list[dict[str, float]], bool]:
+    """SUMO summary rows (vehicles once a second; persons every step), binary ``sumo``.
+
+    A run whose vehicle count passes ``abort_above`` is a hopeless gridlock: it is stopped early
+    (simulating a thousand standing cars is what makes such runs slow) and flagged.
+    """
     summary, psummary = work / "summary.xml", work / "psummary.xml"
     args = [str(sumo_home() / "bin" / "sumo"), "-n", str(net),
             "-r", ",".join(str(p) for p in route_files),
@@ -259,21 +285,42 @@ def _simulate(net: Path, work: Path, route_files: list[Path], seed: int, end_s: 
             "--seed", str(seed), "--no-step-log", "--no-warnings", "--time-to-teleport", "-1",
             "--collision.action", "warn", "--summary-output", summary.name,
             "--person-summary-output", psummary.name, "--duration-log.disable"]
-    _run(args, work, "demand calibration (sumo)", timeout_s=900.0)
-
-    def rows(path: Path) -> list[dict[str, float]]:
-        out = []
-        for _, el in ET.iterparse(str(path)):
-            if el.tag == "step":
-                out.append({k: float(v) for k, v in el.attrib.items()
-                            if k in ("time", "running", "waiting", "halting", "meanSpeed",
-                                     "walking")})
-            el.clear()
-        return out
-
-    result = (rows(summary), rows(psummary))
-    for p in (summary, psummary):
-        p.unlink()
+    aborted = False
+    with open(work / "sumo.log", "w") as log:
+        proc = subprocess.Popen(args, cwd=work, env=_sumo_env(), stdout=log, stderr=log)
+        started = time.monotonic()
+        try:
+            while True:
+                try:
+                    proc.wait(timeout=0.5)
+                    break
+                except subprocess.TimeoutExpired:
+                    pass
+                if time.monotonic() - started > timeout_s:
+                    proc.kill()
+                    proc.wait()
+                    raise InputError(f"demand calibration (sumo): ran longer than {timeout_s} s")
+                if math.isfinite(abort_above) and summary.is_file():
+                    with open(summary, "rb") as f:
+                        f.seek(max(0, summary.stat().st_size - 4000))
+                        tail = f.read().decode("utf-8", errors="replace")
+                    counts = re.findall(r'running="(\d+)"', tail)
+                    if counts and int(counts[-1]) > abort_above:
+                        aborted = True
+                        proc.kill()
+                        proc.wait()
+                        break
+        except BaseException:
+            proc.kill()
+            proc.wait()
+            raise
+    if not aborted and proc.returncode != 0:
+        lines = [l.strip() for l in (work / "sumo.log").read_text().splitlines() if l.strip()]
+        raise InputError(f"demand calibration (sumo): {lines[-1] if lines else 'failed'}")
+    result = (_summary_rows(summary), _summary_rows(psummary), aborted)
+    for p in (summary, psummary, work / "sumo.log"):
+        if p.exists():
+            p.unlink()
     return result
 
 
@@ -382,14 +429,16 @@ def _generate(town: Town, density: str, seed: int, cfg: DemandSection, out: Path
             for k, p in parts.items():
                 flow_files.append(out / f"calib_{k}.rou.xml")
                 _write_routes(flow_files[-1], p["initial"] + p["flow"])
-            rows_v, rows_p = _simulate(net, out, flow_files, seed, end, cfg.calibration_step_s)
+            abort = 2.5 * parts["veh"]["n"] + 20.0 if "veh" in parts else math.inf
+            rows_v, rows_p, aborted = _simulate(net, out, flow_files, seed, end,
+                                                cfg.calibration_step_s, abort)
             for f in flow_files:
                 f.unlink()
             redo = []
             for k, p in parts.items():
                 rows = rows_v if k == "veh" else rows_p
                 m = _mean_after(rows, "running" if k == "veh" else "walking", p["warmup"])
-                jam = k == "veh" and _jammed(rows, p["n"], p["warmup"])
+                jam = k == "veh" and (aborted or _jammed(rows, p["n"], p["warmup"]))
                 tried[k].append((p["period"], m, jam, p["flow"]))
                 ratio = m / p["n"]
                 if not jam and m > 0.0:

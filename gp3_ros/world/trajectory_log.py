@@ -77,7 +77,11 @@ class TrajectoryLog:
             raise InputError(f"TrajectoryLog: sensor_range = {sensor_range}, stride = {stride}, "
                              f"max_frames = {max_frames} must be positive")
         self.root = Path(root)
-        self.root.mkdir(parents=True, exist_ok=True)
+        try:
+            self.root.mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise InputError(f"{self.root}: cannot create the trajectory log directory "
+                             f"({e.strerror or e})") from None
         self.town, self.density = town, density
         self.sensor_range = float(sensor_range)
         self.stride, self.dt = int(stride), stride * dt_step

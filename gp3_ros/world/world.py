@@ -136,7 +136,8 @@ class RouteLog:
 
 
 class DrivingWorld:
-    """See the module docstring. ``town``: a Town (gp3_ros.world.towns) or a town name."""
+    """See the module docstring. ``town``: a Town (gp3_ros.world.towns), a town name or the path
+    of a SUMO ``.net.xml``."""
 
     def __init__(self, config: WorldConfig | None = None, town: Any = None,
                  density: str = "regular", seed: int = 0, ego_driver: str = "policy",
@@ -147,8 +148,10 @@ class DrivingWorld:
         from gp3_ros.world import towns
 
         self.cfg = config or load_world_config()
-        if town is None or isinstance(town, str):
-            town = towns.resolve_town(town, None)
+        if town is None or isinstance(town, (str, Path)):
+            t = str(town) if town is not None else None
+            is_net = t is not None and (t.endswith(".xml") or Path(t).is_file())
+            town = towns.resolve_town(None, t) if is_net else towns.resolve_town(t, None)
         self.town = town
         self.density = density
         self.ego_driver = ego_driver

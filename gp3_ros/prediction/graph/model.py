@@ -139,30 +139,35 @@ class GraphTrajectron(nn.Module):
         return out
 
     def prepare(self, node_xy: torch.Tensor, node_valid: torch.Tensor, nb_xy: torch.Tensor,
-                nb_valid: torch.Tensor, nb_class: torch.Tensor) -> GraphInputs:
+                nb_valid: torch.Tensor, nb_class: torch.Tensor,
+                nb_mask: torch.Tensor | None = None) -> GraphInputs:
         """Build the local-frame inputs from world-frame histories.
 
-        ``node_xy`` (B, H, 2), ``node_valid`` (B, H) (contiguous recent part, last step True),
-        ``nb_xy`` (B, K, H, 2), ``nb_valid`` (B, K, H), ``nb_class`` (B, K).
+        ``node_xy`` (B, H, 2), ``node_valid`` (B, H) (contiguous recent part, last step True).
+        Neighbours per target: ``nb_xy`` (B, K, H, 2), ``nb_valid`` (B, K, H), ``nb_class``
+        (B, K); or shared by all targets (a whole scene, as in inference): ``nb_xy`` (K, H, 2),
+        ``nb_valid`` (K, H), ``nb_class`` (K,) and ``nb_mask`` (B, K) False where candidate k
+        is not a neighbour of target b (itself).
         """
         cfg = self.cfg
         dt = cfg.dt
         node_xy = node_xy.float()
         nb_xy = nb_xy.float()
+        b = node_xy.shape[0]
         origin = node_xy[:, -1]
         st = backward_states(node_xy, node_valid, dt)  # world frame (B, H, 6)
         v_last = st[:, -1, 2:4]
         if cfg.heading_normalise:
             n_valid = node_valid.sum(-1).clamp(min=1)
             first = (node_xy.shape[1] - n_valid).clamp(min=0)
-            disp = origin - node_xy[torch.arange(node_xy.shape[0]), first]
+            disp = origin - node_xy[torch.arange(b), first]
             speed = v_last.norm(dim=-1, keepdim=True)
             dnorm = disp.norm(dim=-1, keepdim=True)
             use_v = speed >= cfg.heading_min_speed
             use_d = ~use_v & (dnorm >= cfg.heading_min_speed * dt)
-            hvec = torch.where(use_v, v_last, torch.where(use_d, disp,
-                                                          torch.ones_like(disp) * torch.tensor(
-                                                              [1.0, 0.0], device=disp.device)))
+            x_axis = torch.zeros_like(disp)
+            x_axis[:, 0] = 1.0
+            hvec = torch.where(use_v, v_last, torch.where(use_d, disp, x_axis))
             hvec = hvec / hvec.norm(dim=-1, keepdim=True).clamp(min=1e-9)
         else:
             hvec = torch.zeros_like(origin)
@@ -170,29 +175,38 @@ class GraphTrajectron(nn.Module):
         c, s = hvec[:, 0], hvec[:, 1]
         rot = torch.stack([torch.stack([c, -s], -1), torch.stack([s, c], -1)], -2)  # local->world
         rt = rot.transpose(1, 2)  # world -> local
-
-        def to_local(state: torch.Tensor, rel_origin: bool) -> torch.Tensor:
-            # state (B, ..., 6) world -> local, positions relative to the target now
-            shape = state.shape
-            x = state.reshape(shape[0], -1, 3, 2)
-            if rel_origin:
-                x = torch.cat([x[:, :, :1] - origin[:, None, None], x[:, :, 1:]], 2)
-            x = torch.einsum("bij,bnkj->bnki", rt, x)
-            return x.reshape(shape)
-
         scale = torch.tensor([cfg.pos_scale] * 2 + [cfg.vel_scale] * 2 + [cfg.acc_scale] * 2,
                              device=node_xy.device)
-        node_local = to_local(st, True)
-        node_in = torch.cat([node_local / scale, node_valid.float()[..., None]], -1)
-        nb_st = backward_states(nb_xy, nb_valid, dt)  # (B, K, H, 6)
-        nb_local = to_local(nb_st, True) / scale
-        edge = edges_within_radius(node_xy, node_valid, nb_xy, nb_valid, cfg.edge_radius)
+
+        def to_local(state: torch.Tensor, weight: torch.Tensor | None) -> torch.Tensor:
+            # state (B, ..., 6) world -> local; positions relative to the target now (a sum of
+            # ``weight`` states is shifted by weight x origin: the transform is affine).
+            shape = state.shape
+            x = state.reshape(shape[0], -1, 3, 2)
+            o = origin[:, None] if weight is None else weight.reshape(shape[0], -1, 1) * origin[:, None]
+            x = torch.cat([x[:, :, :1] - o[:, :, None], x[:, :, 1:]], 2)
+            x = torch.einsum("bij,bnkj->bnki", rt, x)
+            return x.reshape(shape) / scale
+
+        node_local = to_local(st, None)
+        node_in = torch.cat([node_local, node_valid.float()[..., None]], -1)
+        shared = nb_xy.dim() == 3
+        nb_st = backward_states(nb_xy, nb_valid, dt)  # (B, K, H, 6) or shared (K, H, 6)
+        if shared:
+            valid_b = nb_valid[None].expand(b, -1, -1)
+            if nb_mask is not None:
+                valid_b = valid_b & nb_mask[..., None]
+            edge = edges_within_radius(node_xy, node_valid, nb_xy[None], valid_b,
+                                       cfg.edge_radius)
+            types = self.class_to_type(nb_class)[None].expand(b, -1)
+        else:
+            edge = edges_within_radius(node_xy, node_valid, nb_xy, nb_valid, cfg.edge_radius)
+            types = self.class_to_type(nb_class)
         w = modulating_filter(edge, cfg.edge_addition_filter, cfg.edge_removal_filter)
-        types = self.class_to_type(nb_class)
-        sums = neighbour_sums(nb_local, w, types, self.n_types)  # (B, E, H, 6)
-        onehot = torch.nn.functional.one_hot(types, self.n_types + 1)[..., :self.n_types].float()
-        edge_any = (torch.einsum("bkh,bke->be", w, onehot) > 0).float()
-        node_rep = (node_local / scale)[:, None].expand(-1, self.n_types, -1, -1)
+        sums_w, wsum = neighbour_sums(nb_st, w, types, self.n_types)  # world frame
+        sums = to_local(sums_w, wsum)  # per edge type, in the target's frame, scaled
+        edge_any = (wsum.sum(-1) > 0).float()
+        node_rep = node_local[:, None].expand(-1, self.n_types, -1, -1)
         edges = torch.cat([node_rep, sums], -1)
         v_now = torch.einsum("bij,bj->bi", rt, v_last)
         return GraphInputs(origin, rot, node_in, edges, edge_any, v_now)

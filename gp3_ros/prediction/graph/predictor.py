@@ -67,12 +67,11 @@ class ModelRunner:
             nb_valid = np.zeros((1,) + nb_valid.shape[1:], bool)
             nb_class = np.zeros(1, np.int64)
             c = 1
-        bx = torch.from_numpy(nb_xy).float()[None].expand(n, -1, -1, -1)
-        bvalid = torch.from_numpy(nb_valid)[None].expand(n, -1, -1).clone()
+        mask = np.ones((n, c), bool)
         rows = np.flatnonzero(self_index >= 0)
-        bvalid[torch.from_numpy(rows), torch.from_numpy(self_index[rows])] = False
-        bcls = torch.from_numpy(nb_class.astype(np.int64))[None].expand(n, -1)
-        inp = m.prepare(nx, nv, bx, bvalid, bcls)
+        mask[rows, self_index[rows]] = False  # an agent is not its own neighbour
+        inp = m.prepare(nx, nv, torch.from_numpy(nb_xy).float(), torch.from_numpy(nb_valid),
+                        torch.from_numpy(nb_class.astype(np.int64)), torch.from_numpy(mask))
         x = m.encode(inp)
         log_pz = torch.log_softmax(m.p_z(x), -1)
         mu, sig, lp = m.top_modes(x, log_pz, inp.v_now, modes)

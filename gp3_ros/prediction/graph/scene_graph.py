@@ -53,11 +53,18 @@ def modulating_filter(edge: torch.Tensor, addition: list[float],
 
 
 def neighbour_sums(nb_state: torch.Tensor, weight: torch.Tensor, nb_type: torch.Tensor,
-                   n_types: int) -> torch.Tensor:
-    """(B, E, H, D): per edge type, the filter-weighted sum of the neighbours' states.
+                   n_types: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """Per edge type, the filter-weighted sum of the neighbours' states and the weight total.
 
-    ``nb_state`` (B, K, H, D), ``weight`` (B, K, H), ``nb_type`` (B, K) long in [0, E) (values
-    outside mean "no type": such neighbours are ignored).
+    ``nb_state`` (B, K, H, D), or (K, H, D) when all targets share the same candidates (a whole
+    scene); ``weight`` (B, K, H); ``nb_type`` (B, K) long in [0, E] (E = "no type": ignored).
+    Returns sums (B, E, H, D) and weight totals (B, E, H) (the latter lets a caller move a sum
+    of positions into a target's frame: the frame change is affine).
     """
     onehot = torch.nn.functional.one_hot(nb_type.clamp(0, n_types), n_types + 1)[..., :n_types]
-    return torch.einsum("bkhd,bkh,bke->behd", nb_state, weight, onehot.to(nb_state.dtype))
+    wt = torch.einsum("bkh,bke->behk", weight, onehot.to(weight.dtype))
+    if nb_state.dim() == 3:
+        sums = torch.einsum("behk,khd->behd", wt, nb_state)
+    else:
+        sums = torch.einsum("behk,bkhd->behd", wt, nb_state)
+    return sums, wt.sum(-1)

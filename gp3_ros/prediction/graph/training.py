@@ -114,7 +114,7 @@ def train(agent_class: str, mc: ModelConfig, tc: TrainConfig, train_ws: WindowSe
         from torch.utils.tensorboard import SummaryWriter
 
         writer = SummaryWriter(log_dir=str(tensorboard_dir(out)), purge_step=start or None)
-    base_meta = {"class": agent_class, "seed": seed, "n_train_windows": n,
+    base_meta = {"class": agent_class, "seed": seed, "total_steps": steps, "n_train_windows": n,
                  "n_val_windows": 0 if val is None else len(val), **(meta or {})}
 
     def save_state(step: int) -> None:

@@ -1,0 +1,60 @@
+"""The shipped predictor weights load, validate and beat constant velocity on fixed slices.
+
+The slices in test/data/ are held out from the shipped models (see make_predictor_fixtures.py):
+the ETH/UCY ``eth`` test scene for the pedestrian model (trained on the other four scenes) and
+the held-out town of the SUMO collection for the vehicle model.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import torch
+
+from gp3_ros.core.paths import models_dir
+from gp3_ros.prediction.checkpoint import load_checkpoint
+from gp3_ros.prediction.datasets import ETH_UCY_SPLITS, WindowSet
+from gp3_ros.prediction.graph.evaluation import evaluate
+
+torch.set_num_threads(1)
+DATA = Path(__file__).resolve().parent / "data"
+PRED = models_dir() / "predictor"
+
+
+def _report(model_file: Path, slice_file: Path) -> dict:
+    model, cfg, cls, obj = load_checkpoint(model_file)
+    ws = WindowSet.load(slice_file)
+    assert len(ws) >= 100
+    return evaluate(model, ws, samples=20, seed=0)
+
+
+@pytest.mark.parametrize("name", ["vehicle.pt", "pedestrian.pt"] +
+                         [f"eth_ucy/{s}.pt" for s in ETH_UCY_SPLITS])
+def test_shipped_files_are_small_and_valid(name):
+    p = PRED / name
+    assert p.is_file(), f"{p} is not shipped"
+    assert p.stat().st_size < 2_000_000
+    model, cfg, cls, obj = load_checkpoint(p)
+    assert cls == ("vehicle" if name == "vehicle.pt" else "pedestrian")
+    assert cfg.history == 8 and cfg.horizon == 7 and cfg.dt == pytest.approx(0.4)
+    assert "optimizer" not in obj  # the shipped file is the selected model, not a train state
+
+
+def test_shipped_pedestrian_model_beats_constant_velocity():
+    r = _report(PRED / "pedestrian.pt", DATA / "eth_test_slice.npz")
+    m, cv = r["model"], r["constant_velocity"]
+    assert m["nll"] < cv["nll"]
+    assert m["min_ade_20"] < cv["min_ade_20"] and m["min_fde_20"] < cv["min_fde_20"]
+    # The most likely trajectory is NOT asserted: on the ETH scene it is about 6 % worse than
+    # constant velocity (docs/predictor.md, "Results"); the distribution is what beats it.
+    assert m["ade"] < cv["ade"] * 1.25
+
+
+def test_shipped_vehicle_model_beats_constant_velocity():
+    f = DATA / "sumo_vehicle_test_slice.npz"
+    r = _report(PRED / "vehicle.pt", f)
+    m, cv = r["model"], r["constant_velocity"]
+    assert m["ade"] < cv["ade"] and m["fde"] < cv["fde"]
+    assert m["nll"] < cv["nll"]
+    assert m["min_ade_20"] < cv["min_ade_20"]
