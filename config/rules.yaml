@@ -15,6 +15,8 @@ infractions:
   layout_corner_inset_m: 0.5
   # pedestrian box side used when length/width are missing or smaller, m [0.0, 2.0]
   pedestrian_min_size_m: 0.5
+  # a pedestrian off crossings and normal lanes (sidewalk, walking area, junction corner) counts as hit only by the ego box shrunk by this on each side, m [0.0, 1.0]
+  pedestrian_kerb_inset_m: 0.5
   # distance to the route centre line that ends the episode (paper: 3.5 m) [0.5, 50.0]
   route_deviation_m: 3.5
   # heading vs lane tangent difference counted as wrong way, deg [60.0, 180.0]

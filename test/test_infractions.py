@@ -437,3 +437,62 @@ def test_sumo_red_light_runner_by_real_lane_mapping(grid):
     assert "red_light" in kinds
     _, kinds, _ = _sumo_drive(grid, r, all_red=True, use_route=True, max_steps=600)
     assert kinds[0] == "red_light"
+
+
+def test_pedestrian_at_the_kerb_is_not_hit_by_the_overhang(grid):
+    """A pedestrian on the sidewalk 0.3 m inside the ego's side is not hit (kerb overhang); the
+    same offset on the road is a collision; deep on the sidewalk is a collision."""
+    lane, side = grid.lanes["A0A1_1"], grid.lanes["A0A1_0"]
+    y = float(lane.shape.mean(axis=0)[1])
+    x_edge = float(max(lane.shape[0, 0], side.shape[0, 0]) - side.width / 2)  # road/sidewalk
+    assert not grid.on_drivable(np.array([[x_edge + 0.2, y]]))[0]
+    assert grid.on_drivable(np.array([[x_edge - 0.2, y]]))[0]
+    proj = RouteProjection(0.0, 0.0, np.pi / 2, 0, 0.0)
+
+    def hit(ego_x, ped_x):
+        mon = InfractionMonitor(grid, CFG)
+        mon.reset(None)
+        ego = ego_at(ego_x, y, np.pi / 2, 3.0)
+        ped = agents([[ped_x, y]], 0.0, 0.0, 0.0)
+        out = mon.step(StepInput(0.0, ego, "A0A1_1", AgentArray.empty(), ped, {}, proj, 3.0))
+        return "collision_pedestrian" in [i.kind for i in out]
+
+    # Ego side 0.35 m over the kerb, pedestrian 0.3 m on the sidewalk: overhang only.
+    assert not hit(x_edge + 0.35 - 0.95, x_edge + 0.30)
+    # The same geometry with the pedestrian on the road side of the kerb: contact.
+    assert hit(x_edge - 0.40 - 0.95 + 0.3, x_edge - 0.40)
+    # Ego well onto the sidewalk: contact (and a layout collision, tested elsewhere).
+    assert hit(x_edge + 1.2 - 0.95, x_edge + 0.7)
+
+
+def test_pedestrian_lane_from_sumo_decides_kerb_or_crossing(grid):
+    """With SUMO's lane of the person: on a walking area it is at the kerb (only a deep overlap
+    hits), on a crossing it is exposed (any contact hits), whatever the 2-D position says."""
+    wa = next(li.id for li in grid.lanes.values() if li.function == "walkingarea")
+    cr = next(li.id for li in grid.lanes.values() if li.function == "crossing")
+    lane = grid.lanes["A0A1_1"]
+    p = lane.shape.mean(axis=0)
+    proj = RouteProjection(0.0, 0.0, np.pi / 2, 0, 0.0)
+
+    def hit(ped_dx, ped_lane):
+        mon = InfractionMonitor(grid, CFG)
+        mon.reset(None)
+        ego = ego_at(p[0], p[1], np.pi / 2, 3.0)
+        ped = agents([p + [ped_dx, 0.0]], 0.0, 0.0, 0.0)
+        out = mon.step(StepInput(0.0, ego, "A0A1_1", AgentArray.empty(), ped, {}, proj, 3.0,
+                                 pedestrian_lanes=[ped_lane]))
+        return "collision_pedestrian" in [i.kind for i in out]
+
+    # 1.05 m right of the ego centre: touches the full box (0.95 + 0.25), not the inset one.
+    assert hit(1.05, "") and hit(1.05, cr) and hit(1.05, "A0A1_1")
+    assert not hit(1.05, wa) and not hit(1.05, "A0A1_0")
+    assert hit(0.3, wa)  # under the car: a collision wherever SUMO thinks the person is
+    # The lanes may come as a callable asked only for the people touching the ego.
+    mon = InfractionMonitor(grid, CFG)
+    mon.reset(None)
+    asked = []
+    out = mon.step(StepInput(0.0, ego_at(p[0], p[1], np.pi / 2, 3.0), "A0A1_1",
+                             AgentArray.empty(), agents([p + [1.05, 0.0], p + [30.0, 0.0]], 0.0,
+                                                        0.0, 0.0), {}, proj, 3.0,
+                             pedestrian_lanes=lambda i: asked.append(i) or wa))
+    assert out == [] and asked == [0]

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 
 import numpy as np
 import pytest
@@ -142,3 +141,39 @@ def test_evaluation_report_structure_and_baselines():
     assert len(cv["per_step"]["fde"]) == 7 and rep["n_windows"] == len(ws)
     m = mean_reports([rep, rep])
     assert m["constant_velocity"]["ade"] == pytest.approx(cv["ade"])
+
+
+def test_collect_skips_finished_units_and_replaces_partial_ones(tmp_path, monkeypatch):
+    """Resumability without running SUMO: finished units are skipped, the rest collected."""
+    import argparse
+
+    import gp3_ros.cli.collect as C
+    import gp3_ros.world.towns as towns
+
+    done = tmp_path / "train" / "town01_regular_s0.done"
+    done.parent.mkdir(parents=True)
+    done.write_text("{}")
+    partial = tmp_path / "train" / "town01_regular_s1_ep000000_part000"
+    partial.mkdir()
+    calls = []
+
+    def fake_unit(out, part, town, density, seed, steps, cfg, max_frames, upd=None):
+        C._clear_partial(out / part, C.unit_name(town.name, density, seed))
+        calls.append((part, town.name, density, seed))
+        return {"unit": C.unit_name(town.name, density, seed), "part": part}
+
+    class T:
+        def __init__(self, name):
+            self.name = name
+
+    monkeypatch.setattr(C, "collect_unit", fake_unit)
+    monkeypatch.setattr(towns, "get_town", lambda name: T(name))
+    args = argparse.Namespace(out=tmp_path, towns=["town01", "town02"], densities=["regular"],
+                              seeds=[0, 1, 2], steps=10, test_towns=["town02"], val_seeds=None,
+                              config=None, max_frames=10, json=False)
+    assert C.run(args) == 0
+    assert ("train", "town01", "regular", 0) not in calls  # finished: skipped
+    assert ("train", "town01", "regular", 1) in calls
+    assert ("val", "town01", "regular", 2) in calls  # last seed = validation
+    assert {c[0] for c in calls if c[1] == "town02"} == {"test"}
+    assert not partial.exists()  # an unfinished unit is redone from scratch

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 
 import numpy as np
 import pytest
@@ -11,7 +10,7 @@ import torch
 from gp3_ros.core.errors import InputError
 from gp3_ros.core.state import PEDESTRIAN, VEHICLE
 from gp3_ros.prediction.checkpoint import load_checkpoint, save_checkpoint
-from gp3_ros.prediction.graph import ModelConfig, PredictorConfig, TrainConfig
+from gp3_ros.prediction.graph import ModelConfig, TrainConfig
 from gp3_ros.prediction.graph.model import GraphTrajectron, VelocityGMM, backward_states
 from gp3_ros.prediction.graph.predictor import GraphPredictor, ModelRunner
 from gp3_ros.prediction.graph.scene_graph import (edges_within_radius, modulating_filter,

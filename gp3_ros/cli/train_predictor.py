@@ -61,8 +61,8 @@ def run(args) -> int:
         source = {"source": "eth_ucy", "split": args.split}
     else:
         part = args.split or "train"
-        tr = D.load_collect(args.data, part, args.agent_class, neighbour_classes=mc.neighbour_classes,
-                            **common)
+        tr = D.load_collect(args.data, part, args.agent_class,
+                            neighbour_classes=mc.neighbour_classes, **common)
         try:
             va = D.load_collect(args.data, "val", args.agent_class,
                                 neighbour_classes=mc.neighbour_classes, **common)

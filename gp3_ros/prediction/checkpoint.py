@@ -30,7 +30,8 @@ KIND = "gp3_ros.predictor"
 
 
 def save_checkpoint(path: str | Path, agent_class: str, config: ModelConfig, model,
-                    meta: dict[str, Any] | None = None, extra: dict[str, Any] | None = None) -> None:
+                    meta: dict[str, Any] | None = None,
+                    extra: dict[str, Any] | None = None) -> None:
     """Write atomically (temp file in the same directory, then ``os.replace``)."""
     import torch
 

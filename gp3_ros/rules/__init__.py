@@ -41,6 +41,10 @@ class InfractionConfig:
                                          "drivable test (tolerates kerb brushing), m", 0.0, 1.0)
     pedestrian_min_size_m: float = param(0.5, "pedestrian box side used when length/width are "
                                          "missing or smaller, m", 0.0, 2.0)
+    pedestrian_kerb_inset_m: float = param(0.5, "a pedestrian off crossings and normal lanes "
+                                           "(sidewalk, walking area, junction corner) counts as "
+                                           "hit only by the ego box shrunk by this on each side, "
+                                           "m", 0.0, 1.0)
     route_deviation_m: float = param(3.5, "distance to the route centre line that ends the "
                                      "episode (paper: 3.5 m)", 0.5, 50.0)
     wrong_way_angle_deg: float = param(120.0, "heading vs lane tangent difference counted as "

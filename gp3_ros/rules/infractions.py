@@ -11,7 +11,15 @@ Definitions (constants in ``config/rules.yaml``, section ``infractions``):
   an agent's box, separating-axis test over the 4 box axes, vectorised over all agents after a
   bounding-circle pre-filter. Agents near a grade crossing (bridge) that cross the ego's heading
   at more than 30 deg are on the other level and ignored (``RoadIndex.grade_separated``).
-  Pedestrian boxes are at least ``pedestrian_min_size_m`` square.
+  Pedestrian boxes are at least ``pedestrian_min_size_m`` square. A pedestrian whose centre is
+  neither on a crossing nor on a normal vehicle lane (sidewalk, walking area, junction corner;
+  ``RoadIndex.pedestrian_exposed``) is hit only by the ego box shrunk by
+  ``pedestrian_kerb_inset_m`` on every side (the kerb overhang ``collision_layout`` tolerates
+  too): SUMO places people waiting on a walking area along paths that cut across the corner
+  of tight turning lanes and into the ends of crossings, and a turning car's side sweeps over
+  them there without any contact in SUMO. When the world passes ``pedestrian_lanes`` (SUMO's
+  lane of each person), a person on a walking area or sidewalk lane is at the kerb whatever
+  its position, one on a crossing or vehicle lane is exposed.
 - ``collision_layout``: one of the ego box's 4 corners, each moved ``layout_corner_inset_m`` into
   the box, is off the drivable area (vehicle lanes + junctions; sidewalks are not road). With
   ``layout_check: centre`` only the box centre is tested.
@@ -84,6 +92,11 @@ class StepInput:
     tls_states: dict  # {tls_id: getRedYellowGreenState string}
     projection: RouteProjection  # the ego centre on the mission route
     v_assigned: float
+    # Optional: SUMO lane id of each pedestrian (person.getLaneID), '' where unknown: a list
+    # aligned with ``pedestrians``, or a callable(i) -> lane id (asked only for the few people
+    # touching the ego). A person on a walking area or sidewalk lane is at the kerb whatever its
+    # 2-D position says.
+    pedestrian_lanes: object = None
 
 
 def boxes_overlap(c: np.ndarray, yaw: float, length: float, width: float, centres: np.ndarray,
@@ -185,7 +198,24 @@ class InfractionMonitor:
         if len(near):
             hit = boxes_overlap(ego.xy, ego.yaw, ego.length, ego.width, agents.xy[near],
                                 agents.yaw[near], length[near], width[near])
-            hits = set(int(i) for i in agents.ids[near[hit]])
+            near = near[hit]
+            inset = self.cfg.pedestrian_kerb_inset_m
+            if kind == "collision_pedestrian" and len(near) and inset > 0:
+                # Off crossings and lanes only the ego box less the tolerated kerb overhang counts.
+                off = ~self.index.pedestrian_exposed(agents.xy[near])
+                lanes = inp.pedestrian_lanes
+                if lanes is not None and (callable(lanes) or len(lanes) == len(agents)):
+                    get = lanes if callable(lanes) else lanes.__getitem__
+                    for j, a in enumerate(near):
+                        li = self.index.lanes.get(get(int(a)) or "")
+                        if li is not None:
+                            off[j] = not (li.function == "crossing" or li.vehicle)
+                if off.any():
+                    deep = boxes_overlap(ego.xy, ego.yaw, max(ego.length - 2 * inset, 0.0),
+                                         max(ego.width - 2 * inset, 0.0), agents.xy[near],
+                                         agents.yaw[near], length[near], width[near])
+                    near = near[~off | deep]
+            hits = set(int(i) for i in agents.ids[near])
         for aid in sorted(hits - self._touching[kind]):
             out.append(Infraction(kind, inp.time, ego.x, ego.y, f"agent {aid}"))
         self._touching[kind] = hits

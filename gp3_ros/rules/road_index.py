@@ -25,6 +25,8 @@ route planner need every 0.1 s step as numpy arrays:
   seams) plus the junction polygons minus the walking areas.
   Sidewalks are not road. Exact point-in-polygon with shapely 2 ``contains_xy`` on the prepared
   union (measured about 10 us for the 4 ego corners on a town-sized union, see the report).
+- ``pedestrian_exposed(xy)``: on a crossing or a normal vehicle lane (the pedestrian collision
+  test shrinks the ego box by the kerb tolerance for people elsewhere).
 - ``grade_crossings`` (G, 2): points where vehicle lanes cross without a shared junction (bridges
   of a flat network, e.g. a highway interchange); ``grade_separated(xy, yaw, ref_yaw)`` tells
   which agents near one of them cross the reference heading, i.e. are on the other level. The
@@ -250,6 +252,21 @@ class RoadIndex:
             pieces.append(poly)
         self.drivable = shapely.union_all(pieces)
         shapely.prepare(self.drivable)
+        # Where a pedestrian is really in the cars' way: crossings and normal vehicle lanes.
+        # (SUMO places people on a walking area along paths that may cut across the corner of a
+        # junction's turning lanes; that is the kerb, not the carriageway.)
+        exposed = []
+        for li in self.lanes.values():
+            if len(li.shape) < 2 or not (li.function == "crossing" or
+                                         (li.vehicle and not li.internal)):
+                continue
+            pts = li.shape[np.concatenate([[True], np.hypot(*np.diff(li.shape, axis=0).T)
+                                           > 1e-6])]
+            if len(pts) >= 2:
+                exposed.append(LineString(pts).buffer(li.width / 2.0, cap_style="flat"))
+        self.pedestrian_exposed_area = shapely.union_all(exposed) if exposed else \
+            shapely.Polygon()
+        shapely.prepare(self.pedestrian_exposed_area)
 
         # Segment grid of the vehicle lanes (normal and internal) for nearest_lane.
         a, b, owner = [], [], []
@@ -353,6 +370,14 @@ class RoadIndex:
 
         xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
         return shapely.contains_xy(self.drivable, xy[:, 0], xy[:, 1])
+
+    def pedestrian_exposed(self, xy: np.ndarray) -> np.ndarray:
+        """bool (N,): is each point on a crossing or a normal vehicle lane (where a pedestrian
+        is in the cars' way), as opposed to sidewalks, walking areas and junction corners?"""
+        import shapely
+
+        xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+        return shapely.contains_xy(self.pedestrian_exposed_area, xy[:, 0], xy[:, 1])
 
     def nearest_lane(self, xy, yaw: float | None = None, max_dist: float = _GRID_CELL_M / 2
                      ) -> tuple[str, float, float]:

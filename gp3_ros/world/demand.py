@@ -1,22 +1,23 @@
 """Seeded background demand: vehicles and pedestrians at NoCrash-style densities.
 
 The density counts (``config/towns.yaml``, ``demand``) mean agents *present at once*. They are
-given for the reference (Town01-size) town and scaled to a town by its drivable lane length
-(vehicles) and sidewalk length (pedestrians), with per-km caps.
+given for the reference (Town01-size) town and scaled to a town by its speed-weighted drivable lane
+length (vehicles) and sidewalk length (pedestrians), with per-km caps (:func:`target_counts`).
 
-To hold that population over a long episode the demand has two parts, both drawn by SUMO's
+To hold that population over a long episode each agent type has two parts, both drawn by SUMO's
 ``randomTrips.py --validate --seed`` and routed by duarouter:
 
-- an initial population of ``N`` trips departing in the first second at random positions on their
-  start edges, so the town is populated at t = 0 instead of filling up over minutes, and
+- an initial population of ``N`` trips departing at t = 0, each starting at a uniformly drawn
+  point along its route, so the town is populated from the first step, and
 - a steady flow from t = 0 to ``end_s`` with one departure every ``period`` seconds. By Little's law
-  the flow keeps ``N = mean trip time / period`` agents present once the initial trips have ended.
+  the flow keeps ``N = mean trip time / period`` agents present.
 
 The period is first guessed from the routes' free-flow travel times and then calibrated: SUMO (the
-binary, in a subprocess, so a libsumo simulation in this process is untouched) runs the demand
-with 1 s steps, the mean number present after a warm-up is measured and the period rescaled, up to
-three times. Vehicles and persons go to separate files. Everything is cached by (net hash, density,
-seed, demand config) under ``cache_dir()/demand/``, built in a temp dir and renamed into place.
+binary, in a subprocess, so a libsumo simulation in this process is untouched) runs the demand,
+the mean number present in the steady state is measured and the period rescaled / bisected; flows
+that gridlock are backed off. Vehicles and persons go to separate files. Everything is cached by
+(town net hash, density, target counts, seed, demand config) under ``cache_dir()/demand/``, built
+in a temp dir and renamed into place under a file lock.
 """
 
 from __future__ import annotations
@@ -43,7 +44,7 @@ from gp3_ros.world.towns import (DemandSection, Town, _sumo_env, file_lock, load
                                  sumo_home, sumo_version)
 
 # Bump when the generation below changes its output for the same inputs.
-DEMAND_VERSION = 11
+DEMAND_VERSION = 12
 _MAX_CALIBRATION_ROUNDS = 5
 _CALIBRATION_TOLERANCE = 0.12  # relative error on the present count that is accepted
 
@@ -411,40 +412,42 @@ def _generate(town: Town, density: str, seed: int, cfg: DemandSection, out: Path
     measured: dict[str, float] = {}
     build_flows(list(parts))
     if cfg.calibrate and parts:
-        # Calibrate the whole demand (the initial load can tip a town into gridlock) in the flow's
-        # steady state: skip `warmup_trip_times` trip times before averaging. Little's
-        # law rescales the period until the period is bracketed (too many or gridlock below, too
-        # few above), then bisection; SUMO never teleports here, so a gridlocked flow counts as
-        # too many. The best non-jammed round is kept: a town that cannot hold the target keeps
-        # what it can, and `measured_*` says how many that is.
-        tried: dict[str, list[tuple[float, float, bool, list]]] = {k: [] for k in parts}
-        for round_ in range(_MAX_CALIBRATION_ROUNDS):
-            for p in parts.values():
+        # One part at a time, pedestrians first (alone: cars hardly slow walkers down, but
+        # walkers on crossings do slow cars), then vehicles together with the calibrated walkers.
+        # Each run simulates the whole part (its initial load can tip a town into gridlock) and
+        # averages over the flow's steady state, after `warmup_trip_times` trip times. Little's
+        # law rescales the period until it is bracketed (too many or gridlock below, too few
+        # above), then bisection. SUMO never teleports here, so gridlock counts as too many; the
+        # best round that kept moving is kept: a town that cannot hold the target keeps what it
+        # can, and `measured_*` says how many that is.
+        for k in [key for key in ("ped", "veh") if key in parts]:
+            p = parts[k]
+            tried: list[tuple[float, float, bool, list]] = []
+            for round_ in range(_MAX_CALIBRATION_ROUNDS):
                 p["warmup"] = min(max(cfg.calibration_warmup_s,
                                       cfg.warmup_trip_times * p["trip_s"]),
                                   max(cfg.end_s - cfg.calibration_window_s, 0.0), 1800.0)
-            end = min(max(p["warmup"] for p in parts.values()) + cfg.calibration_window_s,
-                      cfg.end_s)
-            flow_files = []
-            for k, p in parts.items():
-                flow_files.append(out / f"calib_{k}.rou.xml")
-                _write_routes(flow_files[-1], p["initial"] + p["flow"])
-            abort = 2.5 * parts["veh"]["n"] + 20.0 if "veh" in parts else math.inf
-            rows_v, rows_p, aborted = _simulate(net, out, flow_files, seed, end,
-                                                cfg.calibration_step_s, abort)
-            for f in flow_files:
-                f.unlink()
-            redo = []
-            for k, p in parts.items():
+                end = min(p["warmup"] + cfg.calibration_window_s, cfg.end_s)
+                files = []
+                for key in ("ped", "veh"):
+                    if key == k or (key == "ped" and k == "veh" and "ped" in parts):
+                        files.append(out / f"calib_{key}.rou.xml")
+                        _write_routes(files[-1], parts[key]["initial"] + parts[key]["flow"])
+                abort = 2.5 * p["n"] + 20.0 if k == "veh" else math.inf
+                rows_v, rows_p, aborted = _simulate(net, out, files, seed, end,
+                                                    cfg.calibration_step_s, abort)
+                for f in files:
+                    f.unlink()
                 rows = rows_v if k == "veh" else rows_p
                 m = _mean_after(rows, "running" if k == "veh" else "walking", p["warmup"])
                 jam = k == "veh" and (aborted or _jammed(rows, p["n"], p["warmup"]))
-                tried[k].append((p["period"], m, jam, p["flow"]))
+                tried.append((p["period"], m, jam, p["flow"]))
                 ratio = m / p["n"]
                 if not jam and m > 0.0:
                     p["trip_s"] = m * p["period"]  # Little's law, measured
-                if not jam and abs(ratio - 1.0) <= _CALIBRATION_TOLERANCE:
-                    continue
+                if (not jam and abs(ratio - 1.0) <= _CALIBRATION_TOLERANCE) \
+                        or round_ == _MAX_CALIBRATION_ROUNDS - 1:
+                    break
                 # Bracket the period: too short (too many present, or gridlock) / too long.
                 if jam or ratio > 1.0:
                     p["lo"] = max(p.get("lo", 0.0), p["period"])
@@ -457,14 +460,10 @@ def _generate(town: Town, density: str, seed: int, cfg: DemandSection, out: Path
                 else:  # Little's law: present = trip time / period, trip time roughly fixed
                     new = p["period"] * min(max(ratio, 0.2), 5.0)
                 p["period"] = max(new, 0.05)
-                redo.append(k)
-            if not redo or round_ == _MAX_CALIBRATION_ROUNDS - 1:
-                break
-            build_flows(redo)
-        for k, p in parts.items():  # keep the best round that flowed
-            ok = [t for t in tried[k] if not t[2]]
+                build_flows([k])
+            ok = [t for t in tried if not t[2]]
             best = (min(ok, key=lambda t: (abs(t[1] / p["n"] - 1.0), -t[0])) if ok
-                    else max(tried[k], key=lambda t: t[0]))  # all jammed: the lightest flow
+                    else max(tried, key=lambda t: t[0]))  # all jammed: the lightest flow
             p["period"], measured[k], _, p["flow"] = best
     n_vt, n_pt = write_all()
     return Demand(

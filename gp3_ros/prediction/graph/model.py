@@ -87,7 +87,8 @@ def backward_states(xy: torch.Tensor, valid: torch.Tensor, dt: float) -> torch.T
     first_xy = torch.gather(xy, -2, first[..., None, None].expand(*first.shape, 1, 2))
     xy = torch.where(valid[..., None], xy, first_xy)
     v = torch.zeros_like(xy)
-    v[..., 1:, :] = (xy[..., 1:, :] - xy[..., :-1, :]) / dt * (vf[..., 1:] * vf[..., :-1])[..., None]
+    ok1 = (vf[..., 1:] * vf[..., :-1])[..., None]
+    v[..., 1:, :] = (xy[..., 1:, :] - xy[..., :-1, :]) / dt * ok1
     a = torch.zeros_like(xy)
     ok2 = vf[..., 2:] * vf[..., 1:-1] * vf[..., :-2]
     a[..., 2:, :] = (v[..., 2:, :] - v[..., 1:-1, :]) / dt * ok2[..., None]
@@ -183,7 +184,9 @@ class GraphTrajectron(nn.Module):
             # ``weight`` states is shifted by weight x origin: the transform is affine).
             shape = state.shape
             x = state.reshape(shape[0], -1, 3, 2)
-            o = origin[:, None] if weight is None else weight.reshape(shape[0], -1, 1) * origin[:, None]
+            o = origin[:, None]
+            if weight is not None:
+                o = weight.reshape(shape[0], -1, 1) * o
             x = torch.cat([x[:, :, :1] - o[:, :, None], x[:, :, 1:]], 2)
             x = torch.einsum("bij,bnkj->bnki", rt, x)
             return x.reshape(shape) / scale

@@ -25,7 +25,7 @@ from gp3_ros.core.paths import share_dir
 from gp3_ros.core.state import PEDESTRIAN, VEHICLE
 from gp3_ros.prediction.baselines import ConstantVelocityPredictor
 from gp3_ros.prediction.checkpoint import load_checkpoint
-from gp3_ros.prediction.graph import CLASS_BY_NAME, PredictorConfig
+from gp3_ros.prediction.graph import CLASS_BY_NAME, PredictorConfig, load_predictor_config
 from gp3_ros.prediction.interface import AgentHistories, PredictedTrajectories
 
 
@@ -83,14 +83,19 @@ class ModelRunner:
 
 
 class GraphPredictor:
-    """The learned predictor: a model per class, constant velocity where there is none."""
+    """The learned predictor: a model per class, constant velocity where there is none.
+
+    ``vehicle`` / ``pedestrian``: ``"default"`` (the weights named in ``config/predictor.yaml``
+    ``inference``), a checkpoint path, a :class:`ModelRunner`, or None (constant velocity for
+    that class). A missing or invalid file raises :class:`InputError`.
+    """
 
     name = "graph"
 
     def __init__(self, vehicle: ModelRunner | str | Path | None = "default",
                  pedestrian: ModelRunner | str | Path | None = "default",
                  config: PredictorConfig | None = None):
-        self.config = config or PredictorConfig()
+        self.config = config or load_predictor_config()
         inf = self.config.inference
         self.runners: dict[int, ModelRunner] = {}
         for cls_id, spec, default in ((VEHICLE, vehicle, inf.vehicle_weights),
