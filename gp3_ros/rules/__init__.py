@@ -6,13 +6,14 @@ Definitions and every deviation from the paper: ``docs/reward_and_infractions.md
 Typical use by the world, every 0.1 s step::
 
     index = RoadIndex.from_net(town.net_path)
-    route = plan_route(index, rng, cfg.route.min_length_m)
-    monitor = InfractionMonitor(index, cfg); monitor.reset(route)
+    route = plan_route(index, rng, cfg.route.min_length_m)   # spawn the ego at route.xy[0]
+    monitor = InfractionMonitor(index, cfg); monitor.reset(route)   # counters are per route
     proj = route.project(ego.xy, hint_index=prev.index)
     lights = index.light_states(tls_states)          # (M,) LIGHT_* per light line
     v_a = assigned_speed(index, route, proj, ego, vehicles, pedestrians, lights, cfg,
                          distance_since_stop=monitor.distance_since_stop)
-    infr = monitor.step(StepInput(t, ego, ego_lane, vehicles, pedestrians, tls_states, proj, v_a))
+    infr = monitor.step(StepInput(t, ego, ego_lane, vehicles, pedestrians, tls_states, proj, v_a,
+                                  pedestrian_lanes=lambda i: person_lane(i)))  # optional
     r, terms = compute_reward(cfg, ego, proj, v_a, cfg.assigned_speed.v_max_mps, steer,
                               prev_steer, infr)
 """
