@@ -31,7 +31,7 @@ demand:
   reference_lane_km: 4.916
   # sidewalk length (km) of the reference town: our town01
   reference_sidewalk_km: 4.916
-  # cap on vehicles per traffic lane km (keeps dense traffic out of gridlock)
+  # cap on the vehicle target per traffic lane km (the calibration still backs off flows that jam)
   max_vehicles_per_lane_km: 40.0
   # cap on pedestrians per sidewalk km
   max_pedestrians_per_sidewalk_km: 120.0

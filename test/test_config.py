@@ -62,3 +62,17 @@ def test_flatten_roundtrip_for_ros_parameters():
     assert flat["inner.wheelbase"] == (2.9, "m")
     values = {k: v for k, (v, _) in flat.items()}
     assert from_dict(Outer, unflatten(values)) == Outer()
+
+
+@dataclass
+class WithOptional:
+    limit: float | None = param(None, "optional limit", lo=0.0)
+
+
+def test_optional_fields_are_validated():
+    assert from_dict(WithOptional, {"limit": None}).limit is None
+    assert from_dict(WithOptional, {"limit": 2}).limit == 2.0
+    with pytest.raises(ConfigError, match="limit = 'x' must be a number"):
+        from_dict(WithOptional, {"limit": "x"})
+    with pytest.raises(ConfigError, match="out of range"):
+        from_dict(WithOptional, {"limit": -1})

@@ -5,7 +5,8 @@ lanes and crossing streets, pedestrians walking near each other, so that edges e
 with :class:`GraphPredictor` (the shipped weights, or freshly initialised models of the shipped
 config when the weights are missing: same cost). ``torch.set_num_threads(1)`` and inference
 mode. Reports the median ``ms_per_scene`` over repeats, its 90th percentile, and constant
-velocity on the same scene for reference. Target: under 5 ms.
+velocity on the same scene for reference, and ``cpu_ms_per_scene`` (process CPU time: less
+sensitive than wall time to other jobs sharing the core). Target: under 5 ms.
 """
 
 from __future__ import annotations
@@ -88,11 +89,12 @@ def run(args) -> int:
     with torch.inference_mode():
         for _ in range(10):
             gp.predict(scene)
-        times = []
+        times, cpu = [], []
         for _ in range(args.repeats):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             gp.predict(scene)
             times.append(time.perf_counter() - t0)
+            cpu.append(time.process_time() - c0)
     cv_t = []
     for _ in range(args.repeats):
         t0 = time.perf_counter()
@@ -100,6 +102,7 @@ def run(args) -> int:
         cv_t.append(time.perf_counter() - t0)
     ms = np.asarray(times) * 1e3
     figures = {"ms_per_scene": float(np.median(ms)), "ms_p90": float(np.percentile(ms, 90)),
+               "cpu_ms_per_scene": float(np.median(cpu) * 1e3),
                "agents": len(scene), "vehicles": args.vehicles, "pedestrians": args.pedestrians,
                "modes": gp.modes, "constant_velocity_ms": float(np.median(cv_t) * 1e3),
                "weights": source, "threads": torch.get_num_threads(), "target_ms": 5.0}

@@ -44,7 +44,7 @@ from gp3_ros.world.towns import (DemandSection, Town, _sumo_env, file_lock, load
                                  sumo_home, sumo_version)
 
 # Bump when the generation below changes its output for the same inputs.
-DEMAND_VERSION = 12
+DEMAND_VERSION = 13
 _MAX_CALIBRATION_ROUNDS = 5
 _CALIBRATION_TOLERANCE = 0.12  # relative error on the present count that is accepted
 
@@ -465,6 +465,12 @@ def _generate(town: Town, density: str, seed: int, cfg: DemandSection, out: Path
             best = (min(ok, key=lambda t: (abs(t[1] / p["n"] - 1.0), -t[0])) if ok
                     else max(tried, key=lambda t: t[0]))  # all jammed: the lightest flow
             p["period"], measured[k], _, p["flow"] = best
+            if measured[k] < (1.0 - _CALIBRATION_TOLERANCE) * p["n"]:
+                # The town holds fewer than the target: start with only as many as it holds,
+                # a full initial load would jam it in the first minutes.
+                vtypes = [e for e in p["initial"] if e.tag == "vType"]
+                agents = [e for e in p["initial"] if e.tag != "vType"]
+                p["initial"] = vtypes + agents[:max(1, round(measured[k]))]
     n_vt, n_pt = write_all()
     return Demand(
         vehicle_routes=veh_path, person_routes=ped_path if "ped" in parts else None,

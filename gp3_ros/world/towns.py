@@ -183,7 +183,7 @@ class DemandSection:
         4.916, "sidewalk length (km) of the reference town; pedestrian counts scale by "
              "sidewalk_km / reference_sidewalk_km", lo=0.1, hi=1000.0)
     max_vehicles_per_lane_km: float = param(
-        40.0, "cap on vehicles per traffic lane km (keeps dense traffic out of gridlock)",
+        40.0, "cap on the vehicle target per traffic lane km (calibration backs off jams)",
         lo=1.0, hi=150.0)
     max_pedestrians_per_sidewalk_km: float = param(
         120.0, "cap on pedestrians per sidewalk km", lo=1.0, hi=1000.0)
