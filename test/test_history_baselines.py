@@ -84,3 +84,44 @@ def test_prediction_check_rejects_bad_shapes():
     bad = PredictedTrajectories(np.array([1]), np.array([0], np.uint8), np.zeros((1, 7, 2)), np.zeros((1, 6)))
     with pytest.raises(InputError, match="sigma has shape"):
         bad.check()
+
+
+def _naive_histories(frames, length, stride):
+    """Reference: look every agent of the newest frame up in the sampled past frames by id."""
+    ids_now, xy_now = frames[-1]
+    out = np.zeros((len(ids_now), length, 2))
+    valid = np.zeros((len(ids_now), length), bool)
+    for i, agent in enumerate(ids_now):
+        for k in range(length):
+            idx = len(frames) - 1 - k * stride
+            if idx < 0:
+                break
+            f_ids, f_xy = frames[idx]
+            where = np.flatnonzero(f_ids == agent)
+            if len(where) == 0:
+                break  # only the contiguous recent part counts
+            out[i, length - 1 - k] = f_xy[where[0]]
+            valid[i, length - 1 - k] = True
+    return ids_now, out, valid
+
+
+def test_history_matches_naive_reference_under_churn_and_slot_reuse():
+    rng = np.random.default_rng(3)
+    h = TrackHistory(length=4, stride=3, capacity=4)  # tiny capacity: forces growth and recycling
+    frames = []
+    for step in range(400):
+        present = np.flatnonzero(rng.random(40) < 0.3) + 100 * (step // 150)  # ids churn every 150 steps
+        xy = rng.normal(size=(len(present), 2))
+        perm = rng.permutation(len(present))  # unsorted input order must not matter
+        h.push(agents(present[perm], xy[perm]), VEHICLE)
+        frames.append((present, xy))
+        got = h.histories()
+        ids, ref_xy, ref_valid = _naive_histories(frames, 4, 3)
+        np.testing.assert_array_equal(got.ids, ids)
+        np.testing.assert_array_equal(got.valid, ref_valid)
+        np.testing.assert_allclose(np.where(got.valid[..., None], got.xy, 0), ref_xy)
+
+
+def test_history_rejects_duplicate_ids():
+    with pytest.raises(ValueError, match="duplicate"):
+        TrackHistory().push(agents([1, 1], [[0, 0], [1, 1]]), VEHICLE)
