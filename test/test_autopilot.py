@@ -27,6 +27,8 @@ def world():
 def test_make_agent():
     assert make_agent("autopilot").ego_driver == "sumo"
     assert make_agent("random").ego_driver == "policy"
+    with pytest.raises(InputError, match="world"):
+        make_agent("follower")
     with pytest.raises(InputError, match="nope"):
         make_agent("nope")
     a = RandomAgent(seed=1).act()

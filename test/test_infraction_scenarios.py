@@ -7,7 +7,6 @@ it ignores whatever it should stop for.
 """
 
 import dataclasses
-import math
 
 import numpy as np
 import pytest
@@ -73,7 +72,7 @@ def test_collision_with_a_pedestrian(world):
     edge = w.route.edges[0]
     ts.person.add("walker", edge, 0.0)
     ts.person.appendWalkingStage("walker", [edge], 10.0)
-    p = w.route.point_at(w._proj.s + 20.0)
+    p = w.route.point_at(w.projection.s + 20.0)
     yaw_deg = 0.0
 
     def hold_on_lane(k):  # keep the person standing in the ego's lane
@@ -90,7 +89,7 @@ def test_collision_with_the_layout(world):
     follow = RouteFollowerAgent(w, speed=7.0)
 
     def act(state, info):
-        if state.time - w._log.start_time < 2.0:
+        if state.time - w.route_log.start_time < 2.0:
             return follow.act(state, info)
         return np.array([0.2, 1.0])  # hard right: over the kerb onto the sidewalk
 
@@ -197,9 +196,8 @@ def test_compliant_drives_report_no_infraction():
     town03 (all-way stops) finish routes without any infraction."""
     w = DrivingWorld(town="town01", density="empty", seed=0, ego_driver="sumo")
     try:
-        state = w.reset(seed=1)
-        agent, info = AutopilotAgent(), {}
-        kinds = run_until_routes(w, agent, 2, 4000)
+        w.reset(seed=1)
+        kinds = run_until_routes(w, AutopilotAgent(), 2, 4000)
         assert kinds == [] and w.routes_completed >= 2
     finally:
         w.close()

@@ -24,7 +24,7 @@ import numpy as np
 
 from gp3_ros.core.errors import InputError
 
-AGENTS = ("autopilot", "random")
+AGENTS = ("autopilot", "random", "follower")
 
 
 class AutopilotAgent:
@@ -91,8 +91,8 @@ class RouteFollowerAgent:
         w = self.world
         ego = state.ego
         route = w.route
-        proj = route.project(ego.xy, getattr(w, "_proj", None).index if getattr(
-            w, "_proj", None) is not None else None)
+        last = w.projection
+        proj = route.project(ego.xy, last.index if last is not None else None)
         # Pure pursuit from the rear axle towards the route point lookahead ahead.
         m = w.model
         # Look ahead from the rear axle's projection (the pure-pursuit reference point).
@@ -111,11 +111,21 @@ class RouteFollowerAgent:
         return np.array([acc, steer])
 
 
-def make_agent(name: str, seed: int = 0):
+#: which ego_driver each agent needs (known before the world exists)
+AGENT_DRIVERS = {"autopilot": "sumo", "random": "policy", "follower": "policy"}
+
+
+def make_agent(name: str, seed: int = 0, world=None):
+    """``autopilot`` | ``random`` | ``follower`` (RouteFollowerAgent at v_assigned; needs
+    ``world``)."""
     if name == "autopilot":
         return AutopilotAgent(seed)
     if name == "random":
         return RandomAgent(seed)
+    if name == "follower":
+        if world is None:
+            raise InputError("the follower agent needs the world it drives in")
+        return RouteFollowerAgent(world)
     raise InputError(f"--agent {name!r} is not known (known: {', '.join(AGENTS)})")
 
 

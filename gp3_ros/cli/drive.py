@@ -1,4 +1,5 @@
-"""``gp3 drive``: drive N mission routes with the SUMO autopilot or random actions; print metrics.
+"""``gp3 drive``: drive N mission routes (SUMO autopilot, random actions or the route follower);
+print the driving metrics.
 
 Episodes run back to back (episode k uses seed ``--seed + k``); each route that ends (arrived,
 an infraction, or its time limit) is one record of the CARLA Leaderboard / NoCrash metrics
@@ -17,8 +18,10 @@ from gp3_ros.cli.common import add_json_flag, emit_json, log
 def register(sub) -> None:
     p = sub.add_parser("drive", help="drive mission routes and print the driving metrics",
                        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--agent", default="autopilot", choices=["autopilot", "random"],
-                   help="who drives: SUMO's driver model (autopilot) or uniform random actions")
+    p.add_argument("--agent", default="autopilot", choices=["autopilot", "random", "follower"],
+                   help="who drives: SUMO's driver model (autopilot), uniform random actions, or "
+                        "follower (pure pursuit on the route at v_assigned through our bicycle "
+                        "model)")
     p.add_argument("--town", default=None, help="town name (default: town01); see `gp3 towns`")
     p.add_argument("--net", default=None, help="drive on this SUMO .net.xml instead of a town")
     p.add_argument("--density", default="regular",
@@ -38,7 +41,7 @@ def register(sub) -> None:
 def run(args) -> int:
     import dataclasses
 
-    from gp3_ros.agents.autopilot import make_agent
+    from gp3_ros.agents.autopilot import AGENT_DRIVERS, make_agent
     from gp3_ros.cli.common import progress
     from gp3_ros.core.errors import InputError
     from gp3_ros.metrics.driving import aggregate, format_table, route_metrics
@@ -58,8 +61,9 @@ def run(args) -> int:
     if args.density not in density_names():
         raise InputError(f"--density {args.density!r} is not known "
                          f"(known: {', '.join(density_names())})")
-    agent = make_agent(args.agent, args.seed)
-    world = DrivingWorld(cfg, town, args.density, args.seed, ego_driver=agent.ego_driver)
+    world = DrivingWorld(cfg, town, args.density, args.seed,
+                         ego_driver=AGENT_DRIVERS[args.agent])
+    agent = make_agent(args.agent, args.seed, world)
     tlog = None
     if args.trajectories is not None:
         from gp3_ros.world.trajectory_log import TrajectoryLog

@@ -167,6 +167,8 @@ class DrivingWorld:
         self.route_logs: list[RouteLog] = []  # finished routes of the current episode
         self._state: WorldState | None = None
         self._state_lost = False
+        self._proj = None
+        self._log: RouteLog | None = None
         self._stop_signs = StopLines(self.index.stop_sign_lines.copy(),
                                      np.full(len(self.index.stop_sign_lines), LIGHT_RED, np.int8))
         self.ego_id = -1
@@ -181,6 +183,16 @@ class DrivingWorld:
         if self._state is None:
             raise RuntimeError("DrivingWorld.state before reset()")
         return self._state
+
+    @property
+    def projection(self):
+        """The ego centre on the current mission route (rules RouteProjection) at the last step."""
+        return self._proj
+
+    @property
+    def route_log(self) -> RouteLog:
+        """Bookkeeping of the route being driven (finished ones are in ``route_logs``)."""
+        return self._log
 
     @property
     def routes_completed(self) -> int:

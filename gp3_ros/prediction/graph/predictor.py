@@ -35,12 +35,20 @@ def _resolve(path: str | Path) -> Path:
 
 
 class ModelRunner:
-    """One loaded model: batched inference on (targets, candidate neighbours)."""
+    """One loaded model: batched inference on (targets, candidate neighbours).
+
+    Inference goes through :class:`.fast.FastInference` (the same function as the reference
+    path of ``model.py`` with fewer operations: ``run(..., reference=True)`` takes the
+    reference path; ``test_predictor_model`` checks that both agree).
+    """
 
     def __init__(self, model, agent_class: str):
+        from gp3_ros.prediction.graph.fast import FastInference
+
         self.model = model.eval()
         self.cfg = model.cfg
         self.agent_class = agent_class
+        self.fast = FastInference(self.model)
 
     @classmethod
     def from_file(cls, path: str | Path) -> "ModelRunner":
@@ -50,7 +58,7 @@ class ModelRunner:
     @torch.inference_mode()
     def run(self, node_xy: np.ndarray, node_valid: np.ndarray, nb_xy: np.ndarray,
             nb_valid: np.ndarray, nb_class: np.ndarray, self_index: np.ndarray,
-            modes: int) -> tuple[np.ndarray, ...]:
+            modes: int, reference: bool = False) -> tuple[np.ndarray, ...]:
         """Targets (N, H, 2)/(N, H), candidates (C, H, 2)/(C, H)/(C,) shared by all targets;
         ``self_index[i]`` = the candidate that is target ``i`` (or -1).
 
@@ -70,16 +78,19 @@ class ModelRunner:
         mask = np.ones((n, c), bool)
         rows = np.flatnonzero(self_index >= 0)
         mask[rows, self_index[rows]] = False  # an agent is not its own neighbour
-        inp = m.prepare(nx, nv, torch.from_numpy(nb_xy).float(), torch.from_numpy(nb_valid),
-                        torch.from_numpy(nb_class.astype(np.int64)), torch.from_numpy(mask))
-        x = m.encode(inp)
-        log_pz = torch.log_softmax(m.p_z(x), -1)
-        mu, sig, lp = m.top_modes(x, log_pz, inp.v_now, modes)
-        ml, ml_sig = m.combine_modes(mu, sig, lp)
-        prob = torch.softmax(lp, -1)
-        return (m.to_world(inp, ml).double().numpy(), ml_sig.double().numpy(),
-                m.to_world(inp, mu).double().numpy(), sig.double().numpy(),
-                prob.double().numpy())
+        args = (nx, nv, torch.from_numpy(nb_xy).float(), torch.from_numpy(nb_valid),
+                torch.from_numpy(nb_class.astype(np.int64)), torch.from_numpy(mask))
+        if reference:
+            inp = m.prepare(*args)
+            x = m.encode(inp)
+            log_pz = torch.log_softmax(m.p_z(x), -1)
+            mu, sig, lp = m.top_modes(x, log_pz, inp.v_now, modes)
+            ml, ml_sig = m.combine_modes(mu, sig, lp)
+            out = (m.to_world(inp, ml), ml_sig, m.to_world(inp, mu), sig,
+                   torch.softmax(lp, -1))
+        else:
+            out = self.fast.run(*args, modes)
+        return tuple(o.double().numpy() for o in out)
 
 
 class GraphPredictor:
@@ -87,14 +98,17 @@ class GraphPredictor:
 
     ``vehicle`` / ``pedestrian``: ``"default"`` (the weights named in ``config/predictor.yaml``
     ``inference``), a checkpoint path, a :class:`ModelRunner`, or None (constant velocity for
-    that class). A missing or invalid file raises :class:`InputError`.
+    that class). A missing or invalid file raises :class:`InputError`. Each model decodes its
+    own ``inference_modes``; ``mode_*`` have the largest count, a model with fewer repeats its
+    last mode at probability 0.
     """
 
     name = "graph"
 
     def __init__(self, vehicle: ModelRunner | str | Path | None = "default",
                  pedestrian: ModelRunner | str | Path | None = "default",
-                 config: PredictorConfig | None = None):
+                 config: PredictorConfig | None = None, reference: bool = False):
+        self.reference = reference  # True: the reference (slow) inference path, for checks
         self.config = config or load_predictor_config()
         inf = self.config.inference
         self.runners: dict[int, ModelRunner] = {}
@@ -158,8 +172,11 @@ class GraphPredictor:
             hx, hv = self._fit_history(h.xy, valid, cfg.history)
             pos = np.full(n, -1, np.int64)
             pos[cand] = np.arange(cand.size)
+            # each model decodes its own inference_modes (what its evaluation measured)
             mlxy, mlsig, mxy, msig, mprob = runner.run(hx[tgt], hv[tgt], hx[cand], hv[cand],
-                                                       h.agent_class[cand], pos[tgt], m_modes)
+                                                       h.agent_class[cand], pos[tgt],
+                                                       min(cfg.inference_modes, m_modes),
+                                                       reference=self.reference)
             k = mxy.shape[1]
             xy[tgt], sigma[tgt] = mlxy, mlsig
             mode_xy[tgt, :k], mode_sigma[tgt, :k] = mxy, msig
