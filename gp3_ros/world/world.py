@@ -292,7 +292,8 @@ class DrivingWorld:
             v_assigned = self.rules.assigned_speed(state, self._ahead, self._ahead_proj)
         else:
             v_assigned = self.rules.assigned_speed(state, route, proj)
-        infractions = self.rules.infractions(state, lane, self._tls, proj, v_assigned)
+        infractions = self.rules.infractions(state, lane, self._tls, proj, v_assigned,
+                                             self._person_lane)
         reward, terms = self.rules.reward(ego, proj, v_assigned, u.steer, self._prev_steer,
                                           infractions)
         t4 = perf_counter()
@@ -491,6 +492,7 @@ class DrivingWorld:
         ego = EgoState(cx, cy, m.yaw, m.v, vx, vy, u.steer, u.throttle, u.brake, e.length,
                        e.width)
         veh, per = ses.nearby()
+        self._person_names = per.sumo_ids
         lane = ts.vehicle.getLaneID(EGO_ID)
         self._tls = ses.tls_states()
         lights = StopLines(self.index.light_lines, self.index.light_states(self._tls))
@@ -498,6 +500,11 @@ class DrivingWorld:
                            pedestrians=per.agents, lights=lights, stop_signs=self._stop_signs,
                            route_xy=self.route.xy)
         return state, lane
+
+    def _person_lane(self, i: int) -> str:
+        """SUMO lane of the i-th pedestrian of the current state (asked only for the few that
+        touch the ego: the monitor tells people on a walking area from people on the road)."""
+        return self.session.ts.person.getLaneID(self._person_names[i])
 
     # ------------------------------------------------------------------ routes
     def _new_route_log(self) -> None:
@@ -628,10 +635,10 @@ class _Rules:
             state.lights.state, self.cfg,
             distance_since_stop=getattr(self.monitor, "distance_since_stop", float("inf"))))
 
-    def infractions(self, state: WorldState, lane: str, tls: dict, proj, v_assigned: float
-                    ) -> list:
+    def infractions(self, state: WorldState, lane: str, tls: dict, proj, v_assigned: float,
+                    pedestrian_lane=None) -> list:
         si = self.mod.StepInput(state.time, state.ego, lane, state.vehicles, state.pedestrians,
-                                tls, proj, v_assigned)
+                                tls, proj, v_assigned, pedestrian_lanes=pedestrian_lane)
         return list(self.monitor.step(si))
 
     def reward(self, ego, proj, v_assigned, steer, prev_steer, infractions):

@@ -79,7 +79,7 @@ class FastInference:
             return modulating_filter(edge, self.cfg.edge_addition_filter,
                                      self.cfg.edge_removal_filter)
         code = (edge.long() * self.pow2).sum(-1)
-        return self.filter_lut[code]
+        return self.filter_lut.index_select(0, code.reshape(-1)).reshape(edge.shape)
 
     def prepare(self, node_xy: torch.Tensor, node_valid: torch.Tensor, nb_xy: torch.Tensor,
                 nb_valid: torch.Tensor, nb_class: torch.Tensor,
@@ -174,28 +174,30 @@ class FastInference:
         k = min(modes, cfg.latent_values)
         top = log_pz.topk(k, -1)
         b, hid, t_len, kk = x.shape[0], self.hid, cfg.horizon, cfg.gmm_components
+        bm = b * k
         a = torch.addmm(self.b_all, x, self.w_x)  # (B, 6h)
-        pre = (a[:, None] + self.w_z[top.indices]).reshape(b * k, 6 * hid)
+        zcols = self.w_z.index_select(0, top.indices.reshape(-1)).reshape(b, k, 6 * hid)
+        pre = (a[:, None] + zcols).reshape(bm, 6 * hid)
         gin = pre[:, :4 * hid]
         h = torch.tanh(pre[:, 4 * hid:5 * hid])
         c = pre[:, 5 * hid:]
-        outs = torch.empty(b * k, t_len, hid)
+        outs = torch.empty(t_len, bm, hid)  # time-major: each step's output is contiguous
         for step in range(t_len):
             g = torch.addmm(gin, h, self.w_hh_t).sigmoid_()
             i, f, gg, o = g[:, :hid], g[:, hid:2 * hid], g[:, 2 * hid:3 * hid], g[:, 3 * hid:]
-            c = torch.addcmul(f * c, i, gg * 2.0 - 1.0)
-            h = o * torch.tanh(c)
-            outs[:, step] = h
-        p = torch.addmm(self.head_b, outs.reshape(-1, hid), self.head_w_t)
-        p = p.reshape(b, k, t_len, 5, kk)
-        comp = p[:, :, :, 0].argmax(-1, keepdim=True)  # (B, M, T, 1) heaviest component
-        mu_v = v_now[:, None, None, :, None] + cfg.vel_scale * p[:, :, :, 1:3]  # (B,M,T,2,K)
-        ls = (p[:, :, :, 3:5] + self.log_sig0).clamp(cfg.log_sigma_min, cfg.log_sigma_max)
-        sig = torch.exp(ls)
-        var = sig * sig
+            c = torch.addcmul(f * c, i, gg.mul_(2.0).sub_(1.0))
+            h = torch.mul(o, torch.tanh(c), out=outs[step])
+        p = torch.addmm(self.head_b, outs.reshape(t_len * bm, hid), self.head_w_t)
+        p = p.reshape(t_len, bm, 5, kk)
+        comp = p[:, :, 0].argmax(-1)  # (T, BM) heaviest component per step
+        v0 = v_now[:, None].expand(b, k, 2).reshape(bm, 2)
+        mu_v = v0[None, :, :, None] + cfg.vel_scale * p[:, :, 1:3]  # (T, BM, 2, K)
+        sig = torch.exp((p[:, :, 3:5] + self.log_sig0).clamp(cfg.log_sigma_min,
+                                                              cfg.log_sigma_max))
         # integrate per component (positions, variances), then take the heaviest one
-        both = torch.cumsum(torch.cat([mu_v, var], 3), dim=2)  # (B, M, T, 4, K)
-        sel = torch.gather(both, 4, comp[..., None, :].expand(b, k, t_len, 4, 1))[..., 0]
+        both = torch.cumsum(torch.cat([mu_v, sig * sig], 2), dim=0)  # (T, BM, 4, K)
+        sel = torch.gather(both, 3, comp[:, :, None, None].expand(t_len, bm, 4, 1))[..., 0]
+        sel = sel.permute(1, 0, 2).reshape(b, k, t_len, 4)
         mu = sel[..., :2] * cfg.dt
         tr = (sel[..., 2] + sel[..., 3]) * (cfg.dt * cfg.dt)
         return mu, torch.sqrt((tr / 2).clamp(min=0)), top.values
