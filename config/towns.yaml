@@ -4,8 +4,11 @@
 # covers the recipe, the build section and the SUMO version, so editing a recipe rebuilds it).
 
 build:
-  # netconvert options for every town
-  netconvert_common: ["--no-turnarounds.except-deadend", "--junctions.corner-detail", "5"]
+  # netconvert options for every town. Junction radius 9 m (SUMO default 4): with the default,
+  # right-turn lanes cut through the walking-area corners where SUMO parks waiting pedestrians,
+  # and SUMO's own driver hit 2 of them in 12 town01 routes; with 9 m none in 44 routes.
+  netconvert_common: ["--no-turnarounds.except-deadend", "--junctions.corner-detail", "5",
+                      "--default.junctions.radius", "9"]
   # netconvert options where a town has urban road (sidewalks, crossings, walking areas)
   netconvert_urban: ["--sidewalks.guess", "--sidewalks.guess.max-speed", "13.9",
                      "--crossings.guess", "--walkingareas"]
@@ -28,9 +31,9 @@ demand:
     regular: {vehicles: 20, pedestrians: 50}
     dense: {vehicles: 100, pedestrians: 250}
   # traffic lane length (km) of the reference town: our town01 (Town01-size, all lanes 50 km/h)
-  reference_lane_km: 4.916
+  reference_lane_km: 4.496
   # sidewalk length (km) of the reference town: our town01
-  reference_sidewalk_km: 4.916
+  reference_sidewalk_km: 4.496
   # cap on the vehicle target per traffic lane km (the calibration still backs off flows that jam)
   max_vehicles_per_lane_km: 40.0
   # cap on pedestrians per sidewalk km

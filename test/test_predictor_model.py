@@ -168,6 +168,88 @@ def test_batched_equals_one_by_one_without_neighbours():
         assert np.allclose(one, all_at_once[i], atol=1e-4)
 
 
+# ----------------------------------------------------------------------------- fast inference
+def _perturbed(cfg: ModelConfig, seed: int) -> GraphTrajectron:
+    """A model whose every path (edges, attention, all GMM components) matters."""
+    torch.manual_seed(seed)
+    m = GraphTrajectron(cfg)
+    with torch.no_grad():
+        for prm in m.parameters():
+            prm.add_(torch.randn_like(prm) * 0.3)
+    return m.eval()
+
+
+def _crowd(n: int, seed: int) -> AgentHistories:
+    h = histories(n, seed=seed)
+    if n > 4:  # close agents (edges), one that appears mid-history, one standing still
+        h.xy[: n // 2] = h.xy[: n // 2] * 0.1
+        h.valid[3, :3] = False
+        h.xy[4] = h.xy[4, -1]
+    return h
+
+
+@pytest.mark.parametrize("classes", [["vehicle"], ["vehicle", "pedestrian"]])
+@pytest.mark.parametrize("n", [1, 2, 9, 40])
+def test_fast_inference_equals_the_reference_path(classes, n):
+    vc = small_config(neighbour_classes=classes, inference_modes=3, edge_radius=8.0)
+    pc = small_config(neighbour_classes=["pedestrian", "vehicle"][: len(classes)],
+                      inference_modes=2, edge_radius=3.0)
+    veh, ped = ModelRunner(_perturbed(vc, 1), "vehicle"), ModelRunner(_perturbed(pc, 2),
+                                                                      "pedestrian")
+    fast = GraphPredictor(vehicle=veh, pedestrian=ped)
+    ref = GraphPredictor(vehicle=veh, pedestrian=ped, reference=True)
+    h = _crowd(n, seed=n)
+    a, b = fast.predict(h), ref.predict(h)
+    for k in ("xy", "sigma", "mode_xy", "mode_sigma", "mode_prob"):
+        assert np.allclose(getattr(a, k), getattr(b, k), rtol=1e-5, atol=1e-5), k
+    assert not np.allclose(a.xy, fast.fallback.predict(h).xy, atol=1e-3)  # the models ran
+
+
+def test_fast_prepare_and_decoder_equal_the_reference_on_windows():
+    from gp3_ros.prediction.datasets import extract_windows, grid_from_rows
+    from gp3_ros.prediction.graph.evaluation import window_tensors
+    from gp3_ros.prediction.graph.fast import FastInference
+
+    rng = np.random.default_rng(4)
+    f, ids, xy = [], [], []
+    for a in range(10):  # agents crossing a small area, some leaving early
+        t = np.arange(rng.integers(0, 6), rng.integers(20, 30))
+        v = rng.normal(0, 1.0, 2)
+        f.append(t)
+        ids.append(np.full(t.size, a))
+        xy.append(rng.uniform(-3, 3, 2) + v * (t[:, None] - 10) * 0.4)
+    g = grid_from_rows(np.concatenate(f), np.concatenate(ids), np.concatenate(xy),
+                       np.full(sum(x.size for x in f), PEDESTRIAN, np.uint8))
+    ws = extract_windows(g, 8, 7, 3.0, 8, PEDESTRIAN, [PEDESTRIAN])
+    assert len(ws) > 20
+    m = _perturbed(small_config(neighbour_classes=["pedestrian"], edge_radius=3.0,
+                                inference_modes=3), 5)
+    fi = FastInference(m)
+    t = window_tensors(ws)
+    args = (t["node_xy"], t["node_valid"], t["nb_xy"], t["nb_valid"], t["nb_class"])
+    with torch.inference_mode():
+        i1, i2 = m.prepare(*args), fi.prepare(*args)
+        assert float(i1.edge_any.sum()) > 0  # neighbours present
+        for k in ("origin", "rot", "node", "edges", "edge_any", "v_now"):
+            assert torch.allclose(getattr(i1, k), getattr(i2, k), atol=1e-6), k
+        x1, x2 = m.encode(i1), fi.encode(i1)
+        assert torch.allclose(x1, x2, atol=1e-5)
+        lp = torch.log_softmax(m.p_z(x1), -1)
+        for u, v in zip(m.top_modes(x1, lp, i1.v_now, 3), fi.top_modes(x1, lp, i1.v_now, 3)):
+            assert torch.allclose(u, v, rtol=1e-5, atol=1e-5)
+
+
+def test_each_model_decodes_its_own_inference_modes():
+    veh = ModelRunner(GraphTrajectron(small_config(inference_modes=2)), "vehicle")
+    ped = ModelRunner(GraphTrajectron(small_config(inference_modes=3)), "pedestrian")
+    h = histories(9)
+    p = GraphPredictor(vehicle=veh, pedestrian=ped).predict(h)
+    assert p.mode_xy.shape[1] == 3
+    cand = (h.agent_class == VEHICLE) & h.valid.all(1)
+    assert np.all(p.mode_prob[cand, 2] == 0) and np.allclose(p.mode_prob[cand, :2].sum(1), 1)
+    assert np.allclose(p.mode_xy[cand, 2], p.mode_xy[cand, 1])  # padded with its last mode
+
+
 # ----------------------------------------------------------------------------- training
 def test_short_training_run_lowers_the_loss(tmp_path):
     from gp3_ros.prediction.datasets import grid_from_rows, extract_windows

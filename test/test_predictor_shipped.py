@@ -58,3 +58,28 @@ def test_shipped_vehicle_model_beats_constant_velocity():
     assert m["ade"] < cv["ade"] and m["fde"] < cv["fde"]
     assert m["nll"] < cv["nll"]
     assert m["min_ade_20"] < cv["min_ade_20"]
+
+
+@pytest.mark.parametrize("model_name,slice_name", [("pedestrian.pt", "eth_test_slice.npz"),
+                                                    ("vehicle.pt", "sumo_vehicle_test_slice.npz")])
+def test_fast_inference_of_shipped_models_equals_the_reference(model_name, slice_name):
+    """The inference path of GraphPredictor (graph/fast.py) computes the same function as the
+    evaluated reference path of model.py, on the shipped weights and held-out windows."""
+    from gp3_ros.prediction.graph.evaluation import window_tensors
+    from gp3_ros.prediction.graph.fast import FastInference
+
+    model, cfg, cls, obj = load_checkpoint(PRED / model_name)
+    fi = FastInference(model)
+    t = window_tensors(WindowSet.load(DATA / slice_name))
+    args = (t["node_xy"], t["node_valid"], t["nb_xy"], t["nb_valid"], t["nb_class"])
+    with torch.inference_mode():
+        i1, i2 = model.prepare(*args), fi.prepare(*args)
+        for k in ("node", "edges", "edge_any", "v_now"):
+            assert torch.allclose(getattr(i1, k), getattr(i2, k), atol=1e-6), k
+        x = model.encode(i1)
+        assert torch.allclose(x, fi.encode(i1), atol=1e-5)
+        lp = torch.log_softmax(model.p_z(x), -1)
+        ref = model.top_modes(x, lp, i1.v_now, cfg.inference_modes)
+        fast = fi.top_modes(x, lp, i1.v_now, cfg.inference_modes)
+        for u, v in zip(ref, fast):
+            assert torch.allclose(u, v, rtol=1e-5, atol=1e-5)

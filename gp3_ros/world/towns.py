@@ -177,10 +177,10 @@ class DemandSection:
          "dense": DensityLevel(100, 250)},
         "NoCrash-style agents present at once on the reference town, per density name")
     reference_lane_km: float = param(
-        4.916, "traffic lane length (km) of the reference town (our town01, Town01-size); vehicle "
+        4.496, "traffic lane length (km) of the reference town (our town01, Town01-size); vehicle "
                "counts scale by Town.traffic_lane_km / reference_lane_km", lo=0.1, hi=1000.0)
     reference_sidewalk_km: float = param(
-        4.916, "sidewalk length (km) of the reference town; pedestrian counts scale by "
+        4.496, "sidewalk length (km) of the reference town; pedestrian counts scale by "
              "sidewalk_km / reference_sidewalk_km", lo=0.1, hi=1000.0)
     max_vehicles_per_lane_km: float = param(
         40.0, "cap on the vehicle target per traffic lane km (calibration backs off jams)",

@@ -23,6 +23,7 @@ Training, evaluation (samples, NLL) and ``component_estimate: mean`` use the ref
 from __future__ import annotations
 
 import math
+import threading
 
 import torch
 
@@ -30,6 +31,21 @@ from gp3_ros.prediction.graph.model import GraphInputs, backward_states
 from gp3_ros.prediction.graph.scene_graph import modulating_filter
 
 LUT_MAX_HISTORY = 12  # the filter lookup table has 2^H rows; longer histories use the loop
+_BUFFERS = threading.local()  # per-thread scratch tensors, reused across calls
+
+
+def _scratch(name: str, shape: tuple[int, ...]) -> torch.Tensor:
+    """A reused scratch tensor (contents undefined). Fresh large allocations cost page faults
+    on every call (measured: a third of the decoder's element-wise time); internal temporaries
+    only, never returned to the caller."""
+    cache = getattr(_BUFFERS, "cache", None)
+    if cache is None:
+        cache = _BUFFERS.cache = {}
+    t = cache.get(name)
+    n = math.prod(shape)
+    if t is None or t.numel() < n:
+        t = cache[name] = torch.empty(n)
+    return t[:n].view(shape)
 
 
 class FastInference:
@@ -41,14 +57,13 @@ class FastInference:
         self.cfg = cfg
         xd, hid, kk = model.x_dim, cfg.decoder_hidden, cfg.gmm_components
         with torch.no_grad():
-            w_ih = model.decoder.weight_ih_l0.detach().clone()
-            w_hh = model.decoder.weight_hh_l0.detach().clone()
-            b = (model.decoder.bias_ih_l0 + model.decoder.bias_hh_l0).detach().clone()
-            # cell-gate rows (PyTorch order i, f, g, o) x2: tanh(u) = 2 sigmoid(2u) - 1
-            g_rows = slice(2 * hid, 3 * hid)
-            w_ih[g_rows] *= 2.0
-            w_hh[g_rows] *= 2.0
-            b[g_rows] *= 2.0
+            # gate rows reordered from PyTorch's (i, f, g, o) to (i, f, o, g): one sigmoid over
+            # the first three blocks, one tanh over the last
+            order = torch.cat([torch.arange(0, 2 * hid), torch.arange(3 * hid, 4 * hid),
+                               torch.arange(2 * hid, 3 * hid)])
+            w_ih = model.decoder.weight_ih_l0.detach()[order]
+            w_hh = model.decoder.weight_hh_l0.detach()[order]
+            b = (model.decoder.bias_ih_l0 + model.decoder.bias_hh_l0).detach()[order]
             wh0, wc0 = model.dec_h0.weight.detach(), model.dec_c0.weight.detach()
             w_all = torch.cat([w_ih, wh0, wc0], 0)  # (4h + 2h, xd + Z)
             self.w_x = w_all[:, :xd].t().contiguous()  # (xd, 6h)
@@ -61,6 +76,9 @@ class FastInference:
             self.head_w_t = hw[:, :5].permute(1, 0, 2).reshape(5 * kk, hid).t().contiguous()
             self.head_b = hb[:, :5].t().reshape(5 * kk).contiguous()
         self.hid = hid
+        self.encoder = _merged_encoder(model)
+        # neighbour class id -> edge type (n_types = "not a neighbour"), as class_to_type
+        self.type_lut = model.class_to_type(torch.arange(256))  # class ids are uint8
         self.scale = torch.tensor([cfg.pos_scale] * 2 + [cfg.vel_scale] * 2
                                   + [cfg.acc_scale] * 2)
         self.log_sig0 = math.log(cfg.vel_scale * 0.3)
@@ -118,44 +136,43 @@ class FastInference:
         c, s = hvec[:, 0], hvec[:, 1]
         rot = torch.stack([torch.stack([c, -s], -1), torch.stack([s, c], -1)], -2)
         scale = self.scale
+        o6 = torch.cat([origin, torch.zeros(b, 4)], -1)[:, None]  # (B, 1, 6)
 
         def to_local(state: torch.Tensor, weight: torch.Tensor | None) -> torch.Tensor:
-            # (B, ..., 6) world -> local (rotation by the transpose of ``rot``), scaled
+            # (B, ..., 6) world -> local: positions relative to the origin (a sum of ``weight``
+            # states by weight x origin), row vectors times ``rot`` (= rotation by its
+            # transpose), scaled
             shape = state.shape
-            x = state.reshape(b, -1, 3, 2)
-            o = origin[:, None]
-            if weight is not None:
-                o = weight.reshape(b, -1, 1) * o
-            x = torch.cat([x[:, :, :1] - o[:, :, None], x[:, :, 1:]], 2)
-            cb, sb = c[:, None, None], s[:, None, None]
-            px, py = x[..., 0], x[..., 1]
-            x = torch.stack([cb * px + sb * py, cb * py - sb * px], -1)
+            x = state.reshape(b, -1, 6)
+            x = x - (o6 if weight is None else weight.reshape(b, -1, 1) * o6)
+            x = torch.bmm(x.reshape(b, -1, 2), rot)
             return x.reshape(shape) / scale
 
         node_local = to_local(st, None)
         node_in = torch.cat([node_local, node_valid.float()[..., None]], -1)
+        types = self.type_lut.index_select(0, nb_class.reshape(-1).long()).reshape(nb_class.shape)
         if shared:
             d2 = ((nb_xy[None] - node_xy[:, None]) ** 2).sum(-1)
             valid_b = nb_valid[None] & node_valid[:, None]
             if nb_mask is not None:
                 valid_b = valid_b & nb_mask[..., None]
-            types = m.class_to_type(nb_class)
         else:
             d2 = ((nb_xy - node_xy[:, None]) ** 2).sum(-1)
             valid_b = nb_valid & node_valid[:, None]
-            types = m.class_to_type(nb_class)
         edge = (d2 <= cfg.edge_radius * cfg.edge_radius) & valid_b
         w = self._filter(edge)  # (B, K, H)
         n_types = m.n_types
         onehot = torch.nn.functional.one_hot(types.clamp(0, n_types), n_types + 1)[..., :n_types]
         onehot = onehot.to(w.dtype)
-        if shared:
-            wt = torch.einsum("bkh,ke->behk", w, onehot)
-            sums_w = torch.einsum("behk,khd->behd", wt, nb_st)
+        if shared:  # per step h: (B*E, K) weights @ (K, D) neighbour states
+            wt = w.permute(2, 0, 1)[:, :, None, :] * onehot.t()[None, None]  # (H, B, E, K)
+            sums_w = torch.bmm(wt.reshape(h, b * n_types, -1), nb_st.transpose(0, 1))
+            sums_w = sums_w.reshape(h, b, n_types, -1).permute(1, 2, 0, 3)  # (B, E, H, D)
+            wsum = wt.sum(-1).permute(1, 2, 0)  # (B, E, H)
         else:
             wt = torch.einsum("bkh,bke->behk", w, onehot)
             sums_w = torch.einsum("behk,bkhd->behd", wt, nb_st)
-        wsum = wt.sum(-1)
+            wsum = wt.sum(-1)
         sums = to_local(sums_w, wsum)
         edge_any = (wsum.sum(-1) > 0).float()
         node_rep = node_local[:, None].expand(-1, n_types, -1, -1)
@@ -164,43 +181,72 @@ class FastInference:
                              c * v_last[:, 1] - s * v_last[:, 0]], -1)
         return GraphInputs(origin, rot, node_in, edges, edge_any, v_now)
 
+    # ------------------------------------------------------------------------ encoder
+    def encode(self, inp: GraphInputs) -> torch.Tensor:
+        """Same result as :meth:`GraphTrajectron.encode`, with the node and edge LSTMs run as one
+        block-diagonal LSTM (one call instead of two; the zero blocks add exact zeros)."""
+        m = self.model
+        b, h = inp.node.shape[0], inp.node.shape[1]
+        e = inp.edges.permute(0, 2, 1, 3).reshape(b, h, -1)
+        _, (hn, _) = self.encoder(torch.cat([inp.node, e], -1))
+        hn = hn[-1]
+        nh = self.cfg.node_hidden
+        h_node = hn[:, :nh]
+        h_edge = hn[:, nh:].reshape(b, m.n_types, -1) * inp.edge_any[..., None]
+        score = m.att_v(torch.tanh(m.att_q(h_node)[:, None] + m.att_k(h_edge)))[..., 0]
+        if m.n_types == 1:
+            att = torch.sigmoid(score) * inp.edge_any
+        else:
+            score = score.masked_fill(inp.edge_any <= 0, -1e9)
+            att = torch.softmax(score, -1) * inp.edge_any
+        influence = (att[..., None] * h_edge).sum(1)
+        return torch.cat([h_node, influence], -1)
+
     # ------------------------------------------------------------------------ decoder
-    def top_modes(self, x: torch.Tensor, log_pz: torch.Tensor, v_now: torch.Tensor,
-                  modes: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """Same contract and result as :meth:`GraphTrajectron.top_modes`."""
-        cfg = self.cfg
-        if cfg.component_estimate != "mode":
-            return self.model.top_modes(x, log_pz, v_now, modes)
-        k = min(modes, cfg.latent_values)
+    def decoder_start(self, x: torch.Tensor, log_pz: torch.Tensor, modes: int):
+        """The ``modes`` most likely z and the decoder's constant input gates and (h0, c0),
+        one row per (target, mode)."""
+        hid = self.hid
+        k = min(modes, self.cfg.latent_values)
         top = log_pz.topk(k, -1)
-        b, hid, t_len, kk = x.shape[0], self.hid, cfg.horizon, cfg.gmm_components
-        bm = b * k
+        b = x.shape[0]
         a = torch.addmm(self.b_all, x, self.w_x)  # (B, 6h)
         zcols = self.w_z.index_select(0, top.indices.reshape(-1)).reshape(b, k, 6 * hid)
-        pre = (a[:, None] + zcols).reshape(bm, 6 * hid)
-        gin = pre[:, :4 * hid]
-        h = torch.tanh(pre[:, 4 * hid:5 * hid])
-        c = pre[:, 5 * hid:]
-        outs = torch.empty(t_len, bm, hid)  # time-major: each step's output is contiguous
-        for step in range(t_len):
-            g = torch.addmm(gin, h, self.w_hh_t).sigmoid_()
-            i, f, gg, o = g[:, :hid], g[:, hid:2 * hid], g[:, 2 * hid:3 * hid], g[:, 3 * hid:]
-            c = torch.addcmul(f * c, i, gg.mul_(2.0).sub_(1.0))
-            h = torch.mul(o, torch.tanh(c), out=outs[step])
-        p = torch.addmm(self.head_b, outs.reshape(t_len * bm, hid), self.head_w_t)
-        p = p.reshape(t_len, bm, 5, kk)
-        comp = p[:, :, 0].argmax(-1)  # (T, BM) heaviest component per step
+        pre = (a[:, None] + zcols).reshape(b * k, 6 * hid)
+        return top, pre[:, :4 * hid], torch.tanh(pre[:, 4 * hid:5 * hid]), pre[:, 5 * hid:]
+
+    def decoder_finish(self, outs: torch.Tensor, v_now: torch.Tensor, top, b: int, k: int):
+        """Head and integration of the decoder outputs ``outs`` (B*k, T, h): local mu
+        (B, k, T, 2), sigma (B, k, T) and the log p(z|x) of the modes."""
+        cfg = self.cfg
+        bm, t_len, hid = outs.shape
+        kk = cfg.gmm_components
+        p = torch.addmm(self.head_b, outs.reshape(bm * t_len, hid), self.head_w_t,
+                        out=_scratch("head", (bm * t_len, 5 * kk)))
+        p = p.reshape(bm, t_len, 5, kk)
+        comp = p[:, :, 0].argmax(-1)  # (BM, T) heaviest component per step
         v0 = v_now[:, None].expand(b, k, 2).reshape(bm, 2)
-        mu_v = v0[None, :, :, None] + cfg.vel_scale * p[:, :, 1:3]  # (T, BM, 2, K)
+        mu_v = v0[:, None, :, None] + cfg.vel_scale * p[:, :, 1:3]  # (BM, T, 2, K)
         sig = torch.exp((p[:, :, 3:5] + self.log_sig0).clamp(cfg.log_sigma_min,
                                                               cfg.log_sigma_max))
         # integrate per component (positions, variances), then take the heaviest one
-        both = torch.cumsum(torch.cat([mu_v, sig * sig], 2), dim=0)  # (T, BM, 4, K)
-        sel = torch.gather(both, 3, comp[:, :, None, None].expand(t_len, bm, 4, 1))[..., 0]
-        sel = sel.permute(1, 0, 2).reshape(b, k, t_len, 4)
+        both = torch.cat([mu_v, sig * sig], 2, out=_scratch("integrated", (bm, t_len, 4, kk)))
+        for step in range(1, t_len):  # cumsum over time (faster than torch.cumsum here)
+            both[:, step] += both[:, step - 1]
+        sel = torch.gather(both, 3, comp[:, :, None, None].expand(bm, t_len, 4, 1))
+        sel = sel.reshape(b, k, t_len, 4)
         mu = sel[..., :2] * cfg.dt
         tr = (sel[..., 2] + sel[..., 3]) * (cfg.dt * cfg.dt)
         return mu, torch.sqrt((tr / 2).clamp(min=0)), top.values
+
+    def top_modes(self, x: torch.Tensor, log_pz: torch.Tensor, v_now: torch.Tensor,
+                  modes: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Same contract and result as :meth:`GraphTrajectron.top_modes`."""
+        if self.cfg.component_estimate != "mode":
+            return self.model.top_modes(x, log_pz, v_now, modes)
+        top, gin, h, c = self.decoder_start(x, log_pz, modes)
+        outs = recurrence([(self, gin, h, c)])[0]
+        return self.decoder_finish(outs, v_now, top, x.shape[0], top.indices.shape[1])
 
     def run(self, node_xy: torch.Tensor, node_valid: torch.Tensor, nb_xy: torch.Tensor,
             nb_valid: torch.Tensor, nb_class: torch.Tensor, nb_mask: torch.Tensor | None,
@@ -209,8 +255,73 @@ class FastInference:
         mode_prob)`` as :meth:`ModelRunner.run` (torch tensors)."""
         m = self.model
         inp = self.prepare(node_xy, node_valid, nb_xy, nb_valid, nb_class, nb_mask)
-        x = m.encode(inp)
+        x = self.encode(inp)
         log_pz = torch.log_softmax(m.p_z(x), -1)
         mu, sig, lp = self.top_modes(x, log_pz, inp.v_now, modes)
         ml, ml_sig = m.combine_modes(mu, sig, lp)
         return (m.to_world(inp, ml), ml_sig, m.to_world(inp, mu), sig, torch.softmax(lp, -1))
+
+
+def recurrence(items: list) -> list[torch.Tensor]:
+    """Decoder LSTM recurrence of several models at once: ``items`` = ``(FastInference, gates_in
+    (n, 4h), h0 (n, h), c0 (n, h))`` with the same ``h`` and horizon. Each model's ``h W_hh^T``
+    is its own ``addmm``, but the element-wise cell update runs once over all rows (half the
+    operations with two models). Returns per item its outputs (n, T, h), views of a
+    per-thread scratch buffer: consume them before the next call."""
+    hid = items[0][0].hid
+    t_len = items[0][0].cfg.horizon
+    rows = [it[1].shape[0] for it in items]
+    bounds = [0]
+    for r in rows:
+        bounds.append(bounds[-1] + r)
+    n = bounds[-1]
+    if len(items) == 1:
+        h, c = items[0][2], items[0][3]
+    else:
+        h, c = torch.cat([it[2] for it in items]), torch.cat([it[3] for it in items])
+    g = _scratch("gates", (n, 4 * hid))
+    outs = _scratch("outputs", (n, t_len, hid))  # each model's rows contiguous
+    for step in range(t_len):
+        for (fi, gin, _, _), r0, r1 in zip(items, bounds[:-1], bounds[1:]):
+            torch.addmm(gin, h[r0:r1], fi.w_hh_t, out=g[r0:r1])
+        g[:, :3 * hid].sigmoid_()
+        g[:, 3 * hid:].tanh_()
+        c = torch.addcmul(g[:, hid:2 * hid] * c, g[:, :hid], g[:, 3 * hid:])
+        h = torch.mul(g[:, 2 * hid:3 * hid], torch.tanh(c), out=outs[:, step])
+    return [outs[r0:r1] for r0, r1 in zip(bounds[:-1], bounds[1:])]
+
+
+def _merged_encoder(model) -> torch.nn.LSTM:
+    """One LSTM equal to the node LSTM and the edge LSTM (shared by the ``n_types`` edge
+    sequences) side by side: input ``[node ; edge_0 ; ... ]``, hidden ``[node ; edge_0 ; ...]``,
+    block-diagonal weights, PyTorch's gate order (i, f, g, o) per block."""
+    cfg = model.cfg
+    nh, eh, e = cfg.node_hidden, cfg.edge_hidden, model.n_types
+    ni, ei = model.node_lstm.input_size, model.edge_lstm.input_size
+    hid, inp = nh + e * eh, ni + e * ei
+    lstm = torch.nn.LSTM(inp, hid, batch_first=True)
+    w_ih = torch.zeros(4 * hid, inp)
+    w_hh = torch.zeros(4 * hid, hid)
+    b_ih = torch.zeros(4 * hid)
+    b_hh = torch.zeros(4 * hid)
+    nl, el = model.node_lstm, model.edge_lstm
+    with torch.no_grad():
+        for q in range(4):
+            r = q * hid
+            w_ih[r:r + nh, :ni] = nl.weight_ih_l0[q * nh:(q + 1) * nh]
+            w_hh[r:r + nh, :nh] = nl.weight_hh_l0[q * nh:(q + 1) * nh]
+            b_ih[r:r + nh] = nl.bias_ih_l0[q * nh:(q + 1) * nh]
+            b_hh[r:r + nh] = nl.bias_hh_l0[q * nh:(q + 1) * nh]
+            for t in range(e):
+                r0, c0, h0 = r + nh + t * eh, ni + t * ei, nh + t * eh
+                w_ih[r0:r0 + eh, c0:c0 + ei] = el.weight_ih_l0[q * eh:(q + 1) * eh]
+                w_hh[r0:r0 + eh, h0:h0 + eh] = el.weight_hh_l0[q * eh:(q + 1) * eh]
+                b_ih[r0:r0 + eh] = el.bias_ih_l0[q * eh:(q + 1) * eh]
+                b_hh[r0:r0 + eh] = el.bias_hh_l0[q * eh:(q + 1) * eh]
+        lstm.weight_ih_l0.copy_(w_ih)
+        lstm.weight_hh_l0.copy_(w_hh)
+        lstm.bias_ih_l0.copy_(b_ih)
+        lstm.bias_hh_l0.copy_(b_hh)
+    for prm in lstm.parameters():
+        prm.requires_grad_(False)
+    return lstm.eval()

@@ -66,20 +66,8 @@ class ModelRunner:
         ``mode_xy`` (N, M, T, 2), ``mode_sigma`` (N, M, T), ``mode_prob`` (N, M) with mode 0 the
         most likely z.
         """
+        args = self.inputs(node_xy, node_valid, nb_xy, nb_valid, nb_class, self_index)
         m = self.model
-        n, c = node_xy.shape[0], nb_xy.shape[0]
-        nx = torch.from_numpy(node_xy).float()
-        nv = torch.from_numpy(node_valid)
-        if c == 0:  # one invalid dummy neighbour keeps the shapes non-empty
-            nb_xy = np.zeros((1,) + nb_xy.shape[1:])
-            nb_valid = np.zeros((1,) + nb_valid.shape[1:], bool)
-            nb_class = np.zeros(1, np.int64)
-            c = 1
-        mask = np.ones((n, c), bool)
-        rows = np.flatnonzero(self_index >= 0)
-        mask[rows, self_index[rows]] = False  # an agent is not its own neighbour
-        args = (nx, nv, torch.from_numpy(nb_xy).float(), torch.from_numpy(nb_valid),
-                torch.from_numpy(nb_class.astype(np.int64)), torch.from_numpy(mask))
         if reference:
             inp = m.prepare(*args)
             x = m.encode(inp)
@@ -91,6 +79,55 @@ class ModelRunner:
         else:
             out = self.fast.run(*args, modes)
         return tuple(o.double().numpy() for o in out)
+
+    @staticmethod
+    def inputs(node_xy: np.ndarray, node_valid: np.ndarray, nb_xy: np.ndarray,
+               nb_valid: np.ndarray, nb_class: np.ndarray, self_index: np.ndarray) -> tuple:
+        """numpy arrays of :meth:`run` -> the tensors of ``prepare`` (with the neighbour mask)."""
+        n, c = node_xy.shape[0], nb_xy.shape[0]
+        if c == 0:  # one invalid dummy neighbour keeps the shapes non-empty
+            nb_xy = np.zeros((1,) + nb_xy.shape[1:])
+            nb_valid = np.zeros((1,) + nb_valid.shape[1:], bool)
+            nb_class = np.zeros(1, np.int64)
+            c = 1
+        mask = np.ones((n, c), bool)
+        rows = np.flatnonzero(self_index >= 0)
+        mask[rows, self_index[rows]] = False  # an agent is not its own neighbour
+        return (torch.from_numpy(node_xy).float(), torch.from_numpy(node_valid),
+                torch.from_numpy(nb_xy).float(), torch.from_numpy(nb_valid),
+                torch.from_numpy(nb_class.astype(np.int64)), torch.from_numpy(mask))
+
+
+def _run_joint(jobs: list) -> list[tuple[np.ndarray, ...]]:
+    """Fast inference of several (runner, prepare-args, modes) jobs, with the decoder
+    recurrence of the models that can share it (same decoder size and horizon, ``mode``
+    estimate) run together (:func:`.fast.recurrence`). Returns :meth:`ModelRunner.run`'s
+    outputs per job."""
+    from gp3_ros.prediction.graph.fast import recurrence
+
+    states, results = [], [None] * len(jobs)
+    for j, (runner, args, modes) in enumerate(jobs):
+        fi = runner.fast
+        if fi.cfg.component_estimate != "mode":
+            results[j] = tuple(o.double().numpy() for o in fi.run(*args, modes))
+            continue
+        inp = fi.prepare(*args)
+        x = fi.encode(inp)
+        log_pz = torch.log_softmax(runner.model.p_z(x), -1)
+        top, gin, h0, c0 = fi.decoder_start(x, log_pz, modes)
+        states.append((j, fi, inp, x.shape[0], top, (fi, gin, h0, c0)))
+    groups: dict[tuple, list] = {}
+    for st in states:
+        groups.setdefault((st[1].hid, st[1].cfg.horizon), []).append(st)
+    for group in groups.values():
+        outs = recurrence([st[5] for st in group])
+        for (j, fi, inp, b, top, _), o in zip(group, outs):
+            m = fi.model
+            mu, sig, lp = fi.decoder_finish(o, inp.v_now, top, b, top.indices.shape[1])
+            ml, ml_sig = m.combine_modes(mu, sig, lp)
+            out = (m.to_world(inp, ml), ml_sig, m.to_world(inp, mu), sig, torch.softmax(lp, -1))
+            results[j] = tuple(t.double().numpy() for t in out)
+    return results
 
 
 class GraphPredictor:
@@ -156,6 +193,7 @@ class GraphPredictor:
         # Contiguous recent part only (an agent that vanished and came back has a gap).
         valid = np.cumprod(h.valid[:, ::-1], axis=1)[:, ::-1].astype(bool)
         n_valid = valid.sum(1)
+        jobs, targets = [], []
         for cls_id, runner in self.runners.items():
             cfg = runner.cfg
             if abs(cfg.dt - h.dt) > 1e-6:
@@ -173,10 +211,17 @@ class GraphPredictor:
             pos = np.full(n, -1, np.int64)
             pos[cand] = np.arange(cand.size)
             # each model decodes its own inference_modes (what its evaluation measured)
-            mlxy, mlsig, mxy, msig, mprob = runner.run(hx[tgt], hv[tgt], hx[cand], hv[cand],
-                                                       h.agent_class[cand], pos[tgt],
-                                                       min(cfg.inference_modes, m_modes),
-                                                       reference=self.reference)
+            call = (hx[tgt], hv[tgt], hx[cand], hv[cand], h.agent_class[cand], pos[tgt],
+                    min(cfg.inference_modes, m_modes))
+            jobs.append((runner, call))
+            targets.append(tgt)
+        if self.reference:
+            results = [runner.run(*call, reference=True) for runner, call in jobs]
+        else:
+            with torch.inference_mode():
+                results = _run_joint([(runner, runner.inputs(*call[:6]), call[6])
+                                      for runner, call in jobs])
+        for tgt, (mlxy, mlsig, mxy, msig, mprob) in zip(targets, results):
             k = mxy.shape[1]
             xy[tgt], sigma[tgt] = mlxy, mlsig
             mode_xy[tgt, :k], mode_sigma[tgt, :k] = mxy, msig
