@@ -1,7 +1,6 @@
 """Infraction detection: SAT unit tests and scripted ego drives on generated networks."""
 
 import dataclasses
-import subprocess
 from pathlib import Path
 
 import numpy as np
@@ -12,16 +11,9 @@ from gp3_ros.rules import load_rules_config
 from gp3_ros.rules.infractions import InfractionMonitor, StepInput, boxes_overlap
 from gp3_ros.rules.road_index import RoadIndex
 from gp3_ros.rules.route import RouteProjection, plan_route
+from netgen import netgenerate
 
 CFG = load_rules_config()
-
-
-def netgenerate(path: Path, *args: str) -> Path:
-    import sumo
-
-    exe = Path(sumo.SUMO_HOME) / "bin" / "netgenerate"
-    subprocess.run([str(exe), *args, "-o", str(path)], check=True, capture_output=True)
-    return path
 
 
 @pytest.fixture(scope="module")

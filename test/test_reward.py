@@ -1,7 +1,6 @@
 """The paper's reward terms against hand values, and v_assigned near each kind of hazard."""
 
 import dataclasses
-import subprocess
 from pathlib import Path
 
 import numpy as np
@@ -15,6 +14,7 @@ from gp3_ros.rules.infractions import Infraction
 from gp3_ros.rules.reward import compute_reward
 from gp3_ros.rules.road_index import RoadIndex
 from gp3_ros.rules.route import RouteProjection, plan_route
+from netgen import netgenerate
 
 CFG = load_rules_config()
 
@@ -83,14 +83,6 @@ def test_config_validation(tmp_path):
 
 
 # ------------------------------------------------------------------------------ v_assigned
-
-def netgenerate(path: Path, *args: str) -> Path:
-    import sumo
-
-    exe = Path(sumo.SUMO_HOME) / "bin" / "netgenerate"
-    subprocess.run([str(exe), *args, "-o", str(path)], check=True, capture_output=True)
-    return path
-
 
 @pytest.fixture(scope="module")
 def nets(tmp_path_factory):

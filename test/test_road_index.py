@@ -9,14 +9,7 @@ import pytest
 from gp3_ros.core.errors import InputError
 from gp3_ros.core.state import LIGHT_GREEN, LIGHT_RED, LIGHT_YELLOW
 from gp3_ros.rules.road_index import RoadIndex
-
-
-def netgenerate(path: Path, *args: str) -> Path:
-    import sumo
-
-    exe = Path(sumo.SUMO_HOME) / "bin" / "netgenerate"
-    subprocess.run([str(exe), *args, "-o", str(path)], check=True, capture_output=True)
-    return path
+from netgen import netgenerate
 
 
 GRID = ["--grid", "--grid.number", "3", "--grid.length", "100", "--tls.guess", "true",

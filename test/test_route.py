@@ -1,6 +1,5 @@
 """Mission route planning and route geometry on generated networks."""
 
-import subprocess
 from pathlib import Path
 
 import numpy as np
@@ -9,14 +8,7 @@ import pytest
 from gp3_ros.core.errors import InputError
 from gp3_ros.rules.road_index import RoadIndex
 from gp3_ros.rules.route import MAX_SPACING_M, build_route, plan_route
-
-
-def netgenerate(path: Path, *args: str) -> Path:
-    import sumo
-
-    exe = Path(sumo.SUMO_HOME) / "bin" / "netgenerate"
-    subprocess.run([str(exe), *args, "-o", str(path)], check=True, capture_output=True)
-    return path
+from netgen import netgenerate
 
 
 @pytest.fixture(scope="module")
