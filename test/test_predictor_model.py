@@ -250,6 +250,30 @@ def test_each_model_decodes_its_own_inference_modes():
     assert np.allclose(p.mode_xy[cand, 2], p.mode_xy[cand, 1])  # padded with its last mode
 
 
+def test_point_estimate_study_ends_of_the_blend_are_cv_and_the_shipped_choice():
+    from gp3_ros.prediction.datasets import extract_windows, grid_from_rows
+    from gp3_ros.prediction.graph.studies import point_estimate_study
+
+    rng = np.random.default_rng(2)
+    f, ids, xy = [], [], []
+    for a in range(6):
+        t = np.arange(0, 24)
+        f.append(t)
+        ids.append(np.full(t.size, a))
+        xy.append(rng.uniform(-3, 3, 2) + rng.normal(0, 1, 2) * t[:, None] * 0.4)
+    g = grid_from_rows(np.concatenate(f), np.concatenate(ids), np.concatenate(xy),
+                       np.full(6 * 24, PEDESTRIAN, np.uint8))
+    ws = extract_windows(g, 8, 7, 3.0, 8, PEDESTRIAN, [PEDESTRIAN])
+    m = _perturbed(small_config(neighbour_classes=["pedestrian"], inference_modes=3), 3)
+    r = point_estimate_study(m, ws)
+    blend = r["blend_with_constant_velocity"]
+    assert blend["0.00"] == pytest.approx(r["constant_velocity"])
+    assert blend["1.00"] == pytest.approx(r["choices"][r["shipped_choice"]])
+    assert r["shipped_choice"] == "mode/expected/3" and m.cfg.inference_modes == 3
+    assert len(r["choices"]) == 10 and r["choices"]["mode/most_likely/1"] != r["choices"][
+        "mode/expected/25"]
+
+
 # ----------------------------------------------------------------------------- training
 def test_short_training_run_lowers_the_loss(tmp_path):
     from gp3_ros.prediction.datasets import grid_from_rows, extract_windows

@@ -6,7 +6,10 @@ with :class:`GraphPredictor` (the shipped weights, or freshly initialised models
 config when the weights are missing: same cost). ``torch.set_num_threads(1)`` and inference
 mode. Reports the median ``ms_per_scene`` over repeats, its 90th percentile, and constant
 velocity on the same scene for reference, and ``cpu_ms_per_scene`` (process CPU time: less
-sensitive than wall time to other jobs sharing the core). Target: under 5 ms.
+sensitive than wall time to other jobs sharing the core). ``reference_ms_per_scene`` is the
+same prediction through the reference (unoptimised) path of ``model.py``, timed interleaved
+with the fast path in the same run so that the two compare under the same load. Target: under
+5 ms.
 """
 
 from __future__ import annotations
@@ -78,6 +81,7 @@ def run(args) -> int:
 
     from gp3_ros.benchmarks.report import finish
     from gp3_ros.core.errors import InputError
+    from gp3_ros.core.state import PEDESTRIAN, VEHICLE
     from gp3_ros.prediction.baselines import ConstantVelocityPredictor
 
     if args.repeats < 1 or args.vehicles < 0 or args.pedestrians < 0:
@@ -86,15 +90,24 @@ def run(args) -> int:
     gp, source = build_predictor()
     scene = make_scene(args.vehicles, args.pedestrians, args.seed)
     cv = ConstantVelocityPredictor()
+    from gp3_ros.prediction.graph.predictor import GraphPredictor
+
+    ref = GraphPredictor(gp.runners.get(VEHICLE), gp.runners.get(PEDESTRIAN), gp.config,
+                         reference=True)
     with torch.inference_mode():
         for _ in range(10):
             gp.predict(scene)
-        times, cpu = [], []
-        for _ in range(args.repeats):
+            ref.predict(scene)
+        times, cpu, ref_t = [], [], []
+        for i in range(args.repeats):
             t0, c0 = time.perf_counter(), time.process_time()
             gp.predict(scene)
             times.append(time.perf_counter() - t0)
             cpu.append(time.process_time() - c0)
+            if i % 4 == 0:  # a quarter as many reference runs, interleaved
+                t0 = time.perf_counter()
+                ref.predict(scene)
+                ref_t.append(time.perf_counter() - t0)
     cv_t = []
     for _ in range(args.repeats):
         t0 = time.perf_counter()
@@ -105,8 +118,10 @@ def run(args) -> int:
                "cpu_ms_per_scene": float(np.median(cpu) * 1e3),
                "agents": len(scene), "vehicles": args.vehicles, "pedestrians": args.pedestrians,
                "modes": gp.modes, "constant_velocity_ms": float(np.median(cv_t) * 1e3),
+               "reference_ms_per_scene": float(np.median(ref_t) * 1e3),
                "weights": source, "threads": torch.get_num_threads(), "target_ms": 5.0}
     lines = [f"graph predictor: {figures['ms_per_scene']:.2f} ms per scene of {len(scene)} "
-             f"agents (p90 {figures['ms_p90']:.2f} ms; constant velocity "
+             f"agents (p90 {figures['ms_p90']:.2f} ms; reference path "
+             f"{figures['reference_ms_per_scene']:.2f} ms; constant velocity "
              f"{figures['constant_velocity_ms']:.3f} ms); weights {source}"]
     return finish(args, "predictor", figures, lines)

@@ -1,21 +1,29 @@
 """Fast inference for :class:`GraphTrajectron`: the same function, fewer and cheaper operations.
 
-Inference on one core is dominated by the decoder LSTM and by per-operation overhead, so this
-path rewrites the inference computation (not the weights: it reads them from the model, and
-``test_predictor_model`` checks that it matches the reference path of ``model.py`` to 1e-5):
+Inference on one core is dominated by the decoder LSTM (compute-bound matrix products) and by
+per-operation overhead. This path rewrites the inference computation, not the weights: it
+takes a snapshot of the model's weights at construction, rearranged, and the tests
+(``test_predictor_model``, ``test_predictor_shipped``) check that it matches the reference path
+of ``model.py`` to 1e-5.
 
-- Decoder input ``[x ; z]`` is the same at every step and ``z`` is one-hot, so the input
-  projection of the LSTM (and of the ``h0``/``c0`` layers) is ``W_x x + W_z[:, z] + b``: one
-  matrix product per agent (not per agent, mode and step) plus a gathered column per mode.
-  The recurrence is then one ``addmm`` of ``h W_hh^T`` per step, with all four gates through a
-  single sigmoid (``tanh(u) = 2 sigmoid(2u) - 1``: the cell-gate rows are pre-scaled by 2).
-- The output head only computes what the point estimate needs (component logits, velocity
-  means and log stds; not the correlation, which the isotropic sigma does not use) and the
-  heaviest component is taken on the logits (``argmax`` of ``log_softmax`` is that of the
-  logits).
-- The modulating filter of the scene graph is a lookup table over the 2^H edge patterns, built
-  once from :func:`.scene_graph.modulating_filter` itself; node and candidate states come from one
-  ``backward_states`` call; frame changes are written out instead of ``einsum``.
+- Decoder: the input ``[x ; z]`` is the same at every step and ``z`` is one-hot, so the LSTM's
+  input projection (and the ``h0`` / ``c0`` layers) is ``W_x x + W_z[:, z] + b``: one matrix
+  product per agent (not per agent, mode and step: the ``nn.LSTM`` call recomputed it at all 7
+  steps, a third of the decoder's arithmetic) plus a gathered row per mode. The recurrence is
+  one ``addmm`` of ``h W_hh^T`` per step with the gate rows reordered to (i, f, o, g): one
+  sigmoid and one tanh over contiguous blocks.
+- Both models' recurrences run in one loop (:func:`recurrence`): their own ``addmm`` each, the
+  element-wise cell update once over all rows (half the operations).
+- The output head computes only what the point estimate needs (component logits, velocity
+  means, log stds; not the correlation, which the isotropic sigma does not use); the heaviest
+  component is the ``argmax`` of the logits (that of ``log_softmax``).
+- Encoders: the node and edge LSTMs run as one block-diagonal ``nn.LSTM`` (one call; the zero
+  blocks add exact zeros).
+- Scene graph: the modulating filter is a lookup table over the 2^H edge patterns, built once
+  from :func:`.scene_graph.modulating_filter` itself; node and candidate states come from one
+  ``backward_states`` call; frame changes and neighbour sums are ``bmm`` instead of ``einsum``.
+- Large temporaries are per-thread scratch buffers reused across calls (fresh ones cost page
+  faults on every call).
 
 Training, evaluation (samples, NLL) and ``component_estimate: mean`` use the reference code.
 """
@@ -152,14 +160,15 @@ class FastInference:
         node_in = torch.cat([node_local, node_valid.float()[..., None]], -1)
         types = self.type_lut.index_select(0, nb_class.reshape(-1).long()).reshape(nb_class.shape)
         if shared:
-            d2 = ((nb_xy[None] - node_xy[:, None]) ** 2).sum(-1)
+            d = nb_xy[None] - node_xy[:, None]
             valid_b = nb_valid[None] & node_valid[:, None]
             if nb_mask is not None:
                 valid_b = valid_b & nb_mask[..., None]
         else:
-            d2 = ((nb_xy - node_xy[:, None]) ** 2).sum(-1)
+            d = nb_xy - node_xy[:, None]
             valid_b = nb_valid & node_valid[:, None]
-        edge = (d2 <= cfg.edge_radius * cfg.edge_radius) & valid_b
+        d = d * d  # dx^2 + dy^2 as one add: bit-identical to the reference's sum(-1), faster
+        edge = ((d[..., 0] + d[..., 1]) <= cfg.edge_radius * cfg.edge_radius) & valid_b
         w = self._filter(edge)  # (B, K, H)
         n_types = m.n_types
         onehot = torch.nn.functional.one_hot(types.clamp(0, n_types), n_types + 1)[..., :n_types]

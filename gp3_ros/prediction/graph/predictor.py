@@ -39,7 +39,8 @@ class ModelRunner:
 
     Inference goes through :class:`.fast.FastInference` (the same function as the reference
     path of ``model.py`` with fewer operations: ``run(..., reference=True)`` takes the
-    reference path; ``test_predictor_model`` checks that both agree).
+    reference path; ``test_predictor_model`` checks that both agree). The fast path holds a
+    snapshot of the model's weights taken here: build a new runner after changing them.
     """
 
     def __init__(self, model, agent_class: str):
