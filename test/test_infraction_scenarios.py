@@ -29,7 +29,7 @@ def find_seed(w, pred, n=80):
         w.reset(seed=seed)
         if pred(w):
             return seed
-    pytest.skip("no suitable route found for the scenario")
+    pytest.fail("no suitable route found for the scenario")
 
 
 def first_lane_len(w):

@@ -372,7 +372,7 @@ def _sumo_drive(index, route, *, all_red=False, use_route=True, max_steps=3000):
     import sumo
 
     if ls.simulation.isLoaded():
-        pytest.skip("another libsumo simulation is running in this process")
+        pytest.fail("another libsumo simulation is still running in this process (a test leaked it)")
     ls.start([str(Path(sumo.SUMO_HOME) / "bin" / "sumo"), "-n", str(index.net_path),
               "--step-length", "0.1", "--no-step-log", "--no-warnings", "--seed", "1",
               "--collision.action", "warn", "--time-to-teleport", "-1"])

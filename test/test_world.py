@@ -103,7 +103,7 @@ def _long_first_lane_seed(world, min_len):
         li = world.index.lanes[str(world.route.lane_ids[0])]
         if li.length - world.cfg.spawn_offset_m > min_len:
             return seed
-    pytest.skip("no route with a long first lane")
+    pytest.fail("no route with a long first lane among 100 seeds")
 
 
 def test_follower_brakes_behind_a_stopped_ego():
