@@ -17,15 +17,6 @@ CFG = load_rules_config()
 
 
 @pytest.fixture(scope="module")
-def grid(tmp_path_factory):
-    d = tmp_path_factory.mktemp("nets")
-    return RoadIndex.from_net(netgenerate(
-        d / "grid.net.xml", "--grid", "--grid.number", "3", "--grid.length", "100",
-        "--tls.guess", "true", "--tls.guess.threshold", "40", "--sidewalks.guess",
-        "--crossings.guess", "--walkingareas"))
-
-
-@pytest.fixture(scope="module")
 def allway(tmp_path_factory):
     d = tmp_path_factory.mktemp("nets")
     return RoadIndex.from_net(netgenerate(

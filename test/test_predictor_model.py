@@ -386,3 +386,58 @@ def test_config_pedestrian_defaults_and_bad_values(tmp_path):
     p.write_text("vehicle:\n  model:\n    neighbour_classes: [cyclist]\n")
     with pytest.raises(ConfigError, match="cyclist"):
         load_predictor_config(p)
+
+
+def test_decode_joint_equals_each_models_own_decoder():
+    """Stacked decoding of several models (rows padded to the largest model) gives each model's
+    own result, whatever the row counts and order, and across repeated calls (reused buffers)."""
+    from gp3_ros.prediction.graph.fast import FastInference, decode_joint, joint_key
+
+    fis = [FastInference(_perturbed(small_config(neighbour_classes=["pedestrian"],
+                                                 inference_modes=3), s)) for s in (7, 8, 9)]
+    assert len({joint_key(f) for f in fis}) == 1
+    gen = torch.Generator().manual_seed(0)
+    with torch.inference_mode():
+        cases = (((5, 12, 1), (3, 2, 3)), ((12, 5, 30), (1, 3, 2)), ((4, 4, 4), (2, 2, 2)))
+        for sizes, modes in cases:
+            items, refs = [], []
+            for fi, b, k in zip(fis, sizes, modes):
+                x = torch.randn(b, fi.model.x_dim, generator=gen)
+                lp = torch.log_softmax(torch.randn(b, fi.cfg.latent_values, generator=gen), -1)
+                v_now = torch.randn(b, 2, generator=gen)
+                refs.append(fi.model.top_modes(x, lp, v_now, k))
+                top, gin, h0, c0 = fi.decoder_start(x, lp, k)
+                items.append((fi, gin, h0, c0, v_now, b, k))
+            for (mu, sig), (rmu, rsig, _) in zip(decode_joint(items), refs):
+                assert mu.shape == rmu.shape and sig.shape == rsig.shape
+                assert torch.allclose(mu, rmu, rtol=1e-5, atol=1e-5)
+                assert torch.allclose(sig, rsig, rtol=1e-5, atol=1e-5)
+                assert torch.isfinite(mu).all() and float(mu.abs().max()) > 1e-3
+
+
+def test_fast_states_equal_backward_states_exactly():
+    from gp3_ros.prediction.graph.fast import _states
+    from gp3_ros.prediction.graph.model import backward_states
+
+    g = torch.Generator().manual_seed(1)
+    xy = torch.randn(12, 8, 2, generator=g) * 30
+    full = torch.ones(12, 8, dtype=torch.bool)
+    assert torch.equal(_states(xy, full, 0.4), backward_states(xy, full, 0.4))
+    part = full.clone()
+    part[2, :5] = False
+    part[7, :7] = False
+    assert torch.equal(_states(xy, part, 0.4), backward_states(xy, part, 0.4))
+
+
+@pytest.mark.parametrize("component,latent", [("mode", "expected"), ("mode", "most_likely"),
+                                              ("mean", "expected")])
+def test_model_runner_fast_equals_reference(component, latent):
+    cfg = small_config(neighbour_classes=["vehicle"], inference_modes=3, edge_radius=8.0,
+                       component_estimate=component, latent_estimate=latent)
+    runner = ModelRunner(_perturbed(cfg, 11), "vehicle")
+    h = _crowd(9, seed=2)
+    args = (h.xy, h.valid, h.xy, h.valid, h.agent_class, np.arange(9))
+    fast, ref = runner.run(*args, modes=3), runner.run(*args, modes=3, reference=True)
+    for u, v in zip(fast, ref):
+        assert u.dtype == np.float64 and u.shape == v.shape
+        assert np.allclose(u, v, rtol=1e-5, atol=1e-5)

@@ -83,3 +83,26 @@ def test_fast_inference_of_shipped_models_equals_the_reference(model_name, slice
         fast = fi.top_modes(x, lp, i1.v_now, cfg.inference_modes)
         for u, v in zip(ref, fast):
             assert torch.allclose(u, v, rtol=1e-5, atol=1e-5)
+
+
+@pytest.mark.parametrize("n_veh,n_ped", [(50, 30), (7, 23)])
+def test_joint_fast_predictor_equals_the_reference_on_shipped_weights(n_veh, n_ped):
+    """GraphPredictor's joint path (both shipped models decoded as one stacked pass, rows padded
+    when the models have different row counts) equals the reference path on the bench scene."""
+    import numpy as np
+
+    from gp3_ros.benchmarks.predictor import make_scene
+    from gp3_ros.prediction.graph.predictor import GraphPredictor, ModelRunner
+
+    veh = ModelRunner.from_file(PRED / "vehicle.pt")
+    ped = ModelRunner.from_file(PRED / "pedestrian.pt")
+    scene = make_scene(n_veh, n_ped, seed=3)
+    fast = GraphPredictor(veh, ped)
+    ref = GraphPredictor(veh, ped, reference=True)
+    a = fast.predict(scene)
+    fast.predict(make_scene(n_ped, n_veh, seed=4))  # other shapes in between (reused buffers)
+    a2, b = fast.predict(scene), ref.predict(scene)
+    for k in ("xy", "sigma", "mode_xy", "mode_sigma", "mode_prob"):
+        assert np.allclose(getattr(a, k), getattr(b, k), rtol=1e-5, atol=1e-5), k
+        assert np.array_equal(getattr(a, k), getattr(a2, k)), k
+    assert not np.allclose(a.xy, fast.fallback.predict(scene).xy, atol=1e-2)  # the models ran

@@ -12,15 +12,6 @@ from netgen import netgenerate
 
 
 @pytest.fixture(scope="module")
-def grid(tmp_path_factory):
-    d = tmp_path_factory.mktemp("nets")
-    return RoadIndex.from_net(netgenerate(
-        d / "grid.net.xml", "--grid", "--grid.number", "3", "--grid.length", "100",
-        "--tls.guess", "true", "--tls.guess.threshold", "40", "--sidewalks.guess",
-        "--crossings.guess", "--walkingareas"))
-
-
-@pytest.fixture(scope="module")
 def multilane(tmp_path_factory):
     d = tmp_path_factory.mktemp("nets")
     return RoadIndex.from_net(netgenerate(

@@ -9,14 +9,20 @@ of ``model.py`` to 1e-5.
 - Decoder: the input ``[x ; z]`` is the same at every step and ``z`` is one-hot, so the LSTM's
   input projection (and the ``h0`` / ``c0`` layers) is ``W_x x + W_z[:, z] + b``: one matrix
   product per agent (not per agent, mode and step: the ``nn.LSTM`` call recomputed it at all 7
-  steps, a third of the decoder's arithmetic) plus a gathered row per mode. The recurrence is
-  one ``addmm`` of ``h W_hh^T`` per step with the gate rows reordered to (i, f, o, g): one
-  sigmoid and one tanh over contiguous blocks.
-- Both models' recurrences run in one loop (:func:`recurrence`): their own ``addmm`` each, the
-  element-wise cell update once over all rows (half the operations).
+  steps, a third of the decoder's arithmetic) plus a gathered row per mode. The gate rows are
+  reordered to (i, f, o, g): one sigmoid and one tanh over contiguous blocks.
+- Decoder of both models in one batched pass (:func:`decode_joint`): their rows padded to the
+  larger count and stacked on a leading model axis, so each step is one ``baddbmm`` over the
+  stacked ``W_hh`` and one set of in-place element-wise cell operations for all rows, and the
+  output head one ``baddbmm``.
 - The output head computes only what the point estimate needs (component logits, velocity
-  means, log stds; not the correlation, which the isotropic sigma does not use); the heaviest
-  component is the ``argmax`` of the logits (that of ``log_softmax``).
+  means, log stds; not the correlation, which the isotropic sigma does not use), with the
+  output scalings folded into its weights at construction; the heaviest component is the
+  ``argmax`` of the logits (that of ``log_softmax``); means and variances are integrated in
+  place and the last velocity's share added after taking the heaviest component.
+- The most likely trajectory and the modes go to the world frame in one ``bmm``
+  (:meth:`FastInference.finish`); node and candidate states come from one call that writes
+  into one output and skips the back-fill when every step is observed (:func:`_states`).
 - Encoders: the node and edge LSTMs run as one block-diagonal ``nn.LSTM`` (one call; the zero
   blocks add exact zeros).
 - Scene graph: the modulating filter is a lookup table over the 2^H edge patterns, built once
@@ -54,6 +60,23 @@ def _scratch(name: str, shape: tuple[int, ...]) -> torch.Tensor:
     if t is None or t.numel() < n:
         t = cache[name] = torch.empty(n)
     return t[:n].view(shape)
+
+
+def _states(xy: torch.Tensor, valid: torch.Tensor, dt: float) -> torch.Tensor:
+    """:func:`.model.backward_states` of (N, H, 2) histories with the same arithmetic in fewer
+    operations: written into one output (no zero tensors and ``cat``); when every step is
+    observed the back-fill and the validity factors (exact ones) are skipped."""
+    n, h = xy.shape[0], xy.shape[1]
+    out = torch.empty(n, h, 6)
+    p, v, a = out[..., :2], out[..., 2:4], out[..., 4:]
+    v[:, 0] = 0.0
+    a[:, :2] = 0.0
+    if bool(valid.all()):
+        p.copy_(xy)
+        torch.sub(xy[:, 1:], xy[:, :-1], out=v[:, 1:]).div_(dt)
+        torch.sub(v[:, 2:], v[:, 1:-1], out=a[:, 2:]).div_(dt)
+        return out
+    return backward_states(xy, valid, dt)
 
 
 class FastInference:
@@ -118,8 +141,7 @@ class FastInference:
         b, h = node_xy.shape[0], node_xy.shape[1]
         shared = nb_xy.dim() == 3
         if shared:  # one backward_states call for targets and candidates
-            st_all = backward_states(torch.cat([node_xy, nb_xy]),
-                                     torch.cat([node_valid, nb_valid]), dt)
+            st_all = _states(torch.cat([node_xy, nb_xy]), torch.cat([node_valid, nb_valid]), dt)
             st, nb_st = st_all[:b], st_all[b:]
         else:
             st = backward_states(node_xy, node_valid, dt)
@@ -224,80 +246,47 @@ class FastInference:
         pre = (a[:, None] + zcols).reshape(b * k, 6 * hid)
         return top, pre[:, :4 * hid], torch.tanh(pre[:, 4 * hid:5 * hid]), pre[:, 5 * hid:]
 
-    def decoder_finish(self, outs: torch.Tensor, v_now: torch.Tensor, top, b: int, k: int):
-        """Head and integration of the decoder outputs ``outs`` (B*k, T, h): local mu
-        (B, k, T, 2), sigma (B, k, T) and the log p(z|x) of the modes."""
-        cfg = self.cfg
-        bm, t_len, hid = outs.shape
-        kk = cfg.gmm_components
-        p = torch.addmm(self.head_b, outs.reshape(bm * t_len, hid), self.head_w_t,
-                        out=_scratch("head", (bm * t_len, 5 * kk)))
-        p = p.reshape(bm, t_len, 5, kk)
-        comp = p[:, :, 0].argmax(-1)  # (BM, T) heaviest component per step
-        v0 = v_now[:, None].expand(b, k, 2).reshape(bm, 2)
-        mu_v = v0[:, None, :, None] + cfg.vel_scale * p[:, :, 1:3]  # (BM, T, 2, K)
-        sig = torch.exp((p[:, :, 3:5] + self.log_sig0).clamp(cfg.log_sigma_min,
-                                                              cfg.log_sigma_max))
-        # integrate per component (positions, variances), then take the heaviest one
-        both = torch.cat([mu_v, sig * sig], 2, out=_scratch("integrated", (bm, t_len, 4, kk)))
-        for step in range(1, t_len):  # cumsum over time (faster than torch.cumsum here)
-            both[:, step] += both[:, step - 1]
-        sel = torch.gather(both, 3, comp[:, :, None, None].expand(bm, t_len, 4, 1))
-        sel = sel.reshape(b, k, t_len, 4)
-        mu = sel[..., :2] * cfg.dt
-        tr = (sel[..., 2] + sel[..., 3]) * (cfg.dt * cfg.dt)
-        return mu, torch.sqrt((tr / 2).clamp(min=0)), top.values
-
     def top_modes(self, x: torch.Tensor, log_pz: torch.Tensor, v_now: torch.Tensor,
                   modes: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """Same contract and result as :meth:`GraphTrajectron.top_modes`."""
         if self.cfg.component_estimate != "mode":
             return self.model.top_modes(x, log_pz, v_now, modes)
         top, gin, h, c = self.decoder_start(x, log_pz, modes)
-        outs = recurrence([(self, gin, h, c)])[0]
-        return self.decoder_finish(outs, v_now, top, x.shape[0], top.indices.shape[1])
+        b, k = x.shape[0], top.indices.shape[1]
+        mu, sig = decode_joint([(self, gin, h, c, v_now, b, k)])[0]
+        return mu, sig, top.values
+
+    def finish(self, inp: GraphInputs, mu: torch.Tensor, sig: torch.Tensor,
+               log_p: torch.Tensor) -> tuple:
+        """:meth:`GraphTrajectron.combine_modes` and the world frame of the most likely
+        trajectory and of the modes in one pass: ``(ml_xy, ml_sigma, mode_xy, mode_sigma,
+        mode_prob)`` as float32 numpy arrays (one rotation ``bmm`` for both, p(z|x)
+        renormalised once)."""
+        b, k, t_len, _ = mu.shape
+        prob = torch.softmax(log_p, -1)
+        if self.cfg.latent_estimate == "most_likely" or k == 1:
+            mean, ml_sig = mu[:, 0], sig[:, 0]
+        else:
+            w = prob[..., None]  # (B, M, 1)
+            mean = (w[..., None] * mu).sum(1)
+            spread = ((mu - mean[:, None]) ** 2).sum(-1) / 2
+            ml_sig = torch.sqrt((w * (sig ** 2 + spread)).sum(1))
+        local = torch.cat([mean[:, None], mu], 1).reshape(b, (k + 1) * t_len, 2)
+        world = torch.baddbmm(inp.origin[:, None], local, inp.rot.transpose(1, 2))
+        world = world.reshape(b, k + 1, t_len, 2).numpy()
+        return world[:, 0], ml_sig.numpy(), world[:, 1:], sig.numpy(), prob.numpy()
 
     def run(self, node_xy: torch.Tensor, node_valid: torch.Tensor, nb_xy: torch.Tensor,
             nb_valid: torch.Tensor, nb_class: torch.Tensor, nb_mask: torch.Tensor | None,
             modes: int) -> tuple[torch.Tensor, ...]:
         """Local-frame inputs to world-frame outputs: ``(ml_xy, ml_sigma, mode_xy, mode_sigma,
-        mode_prob)`` as :meth:`ModelRunner.run` (torch tensors)."""
+        mode_prob)`` as :meth:`ModelRunner.run` (float32 numpy arrays)."""
         m = self.model
         inp = self.prepare(node_xy, node_valid, nb_xy, nb_valid, nb_class, nb_mask)
         x = self.encode(inp)
         log_pz = torch.log_softmax(m.p_z(x), -1)
         mu, sig, lp = self.top_modes(x, log_pz, inp.v_now, modes)
-        ml, ml_sig = m.combine_modes(mu, sig, lp)
-        return (m.to_world(inp, ml), ml_sig, m.to_world(inp, mu), sig, torch.softmax(lp, -1))
-
-
-def recurrence(items: list) -> list[torch.Tensor]:
-    """Decoder LSTM recurrence of several models at once: ``items`` = ``(FastInference, gates_in
-    (n, 4h), h0 (n, h), c0 (n, h))`` with the same ``h`` and horizon. Each model's ``h W_hh^T``
-    is its own ``addmm``, but the element-wise cell update runs once over all rows (half the
-    operations with two models). Returns per item its outputs (n, T, h), views of a
-    per-thread scratch buffer: consume them before the next call."""
-    hid = items[0][0].hid
-    t_len = items[0][0].cfg.horizon
-    rows = [it[1].shape[0] for it in items]
-    bounds = [0]
-    for r in rows:
-        bounds.append(bounds[-1] + r)
-    n = bounds[-1]
-    if len(items) == 1:
-        h, c = items[0][2], items[0][3]
-    else:
-        h, c = torch.cat([it[2] for it in items]), torch.cat([it[3] for it in items])
-    g = _scratch("gates", (n, 4 * hid))
-    outs = _scratch("outputs", (n, t_len, hid))  # each model's rows contiguous
-    for step in range(t_len):
-        for (fi, gin, _, _), r0, r1 in zip(items, bounds[:-1], bounds[1:]):
-            torch.addmm(gin, h[r0:r1], fi.w_hh_t, out=g[r0:r1])
-        g[:, :3 * hid].sigmoid_()
-        g[:, 3 * hid:].tanh_()
-        c = torch.addcmul(g[:, hid:2 * hid] * c, g[:, :hid], g[:, 3 * hid:])
-        h = torch.mul(g[:, 2 * hid:3 * hid], torch.tanh(c), out=outs[:, step])
-    return [outs[r0:r1] for r0, r1 in zip(bounds[:-1], bounds[1:])]
+        return self.finish(inp, mu, sig, lp)
 
 
 def _merged_encoder(model) -> torch.nn.LSTM:
@@ -334,3 +323,104 @@ def _merged_encoder(model) -> torch.nn.LSTM:
     for prm in lstm.parameters():
         prm.requires_grad_(False)
     return lstm.eval()
+
+
+def joint_key(fi: FastInference) -> tuple:
+    """Models whose decoders can run as one batched pass (:func:`decode_joint`) share this key:
+    same decoder size, horizon, components, dt, log-std clamps and the ``mode`` estimate."""
+    c = fi.cfg
+    return (fi.hid, c.horizon, c.gmm_components, c.dt, c.log_sigma_min, c.log_sigma_max,
+            c.component_estimate)
+
+
+_STACKED: dict = {}  # id tuple of FastInference objects -> their stacked decoder weights
+
+
+def _stacked(fis: list) -> tuple:
+    """The decoders' recurrent and head weights stacked on a leading model axis (built once per
+    set of models; the FastInference objects are kept alive by the cache entry)."""
+    key = tuple(id(f) for f in fis)
+    hit = _STACKED.get(key)
+    if hit is None or any(a is not b for a, b in zip(hit[0], fis)):
+        kk = fis[0].cfg.gmm_components
+        ws, bs = [], []
+        for f in fis:  # head with the output scalings folded in: [logit, v - v_now, log std]
+            w, b = f.head_w_t.clone(), f.head_b.clone()
+            w[:, kk:3 * kk] *= f.cfg.vel_scale
+            b[kk:3 * kk] *= f.cfg.vel_scale
+            b[3 * kk:] += f.log_sig0
+            ws.append(w)
+            bs.append(b)
+        hit = (list(fis),
+               torch.stack([f.w_hh_t for f in fis]),  # (G, h, 4h)
+               torch.stack(ws),  # (G, h, 5K)
+               torch.stack(bs)[:, None],  # (G, 1, 5K)
+               torch.arange(1, fis[0].cfg.horizon + 1, dtype=torch.float32)[:, None])
+        if len(_STACKED) > 16:
+            _STACKED.clear()
+        _STACKED[key] = hit
+    return hit
+
+
+def decode_joint(items: list) -> list[tuple[torch.Tensor, torch.Tensor]]:
+    """Decoder recurrence, output head and integration of several models in one batched pass:
+    ``items`` = ``(FastInference, gates_in (n, 4h), h0 (n, h), c0 (n, h), v_now (B, 2), B, k)``
+    with ``n = B k`` and the same :func:`joint_key`. The models' rows are padded to the largest
+    ``n`` and stacked on a leading model axis, so every step is one ``baddbmm`` over the stacked
+    ``W_hh`` and one set of element-wise cell operations, and the head one ``baddbmm``
+    (padded rows start from zero gates and state and stay finite; they are dropped). Returns per
+    item the local mu (B, k, T, 2) and sigma (B, k, T) of the ``mode`` point estimate (as
+    :meth:`GraphTrajectron.point_estimate` of the integrated mixture).
+    """
+    fis = [it[0] for it in items]
+    f0 = fis[0]
+    cfg = f0.cfg
+    hid, t_len, kk = f0.hid, cfg.horizon, cfg.gmm_components
+    _, w_hh, head_w, head_b, steps = _stacked(fis)
+    g_n = len(items)
+    rows = [it[1].shape[0] for it in items]
+    n = max(rows)
+    gin = _scratch("j_gin", (g_n, n, 4 * hid))
+    h = _scratch("j_h0", (g_n, n, hid))
+    c = _scratch("j_c", (g_n, n, hid))
+    v0 = _scratch("j_v0", (g_n, n, 1, 2))
+    for i, (fi, gi, h0, c0, v_now, b, k) in enumerate(items):
+        r = rows[i]
+        gin[i, :r] = gi
+        h[i, :r] = h0
+        c[i, :r] = c0
+        v0[i, :r, 0] = v_now[:, None].expand(b, k, 2).reshape(r, 2)
+        if r < n:
+            gin[i, r:] = 0.0
+            h[i, r:] = 0.0
+            c[i, r:] = 0.0
+            v0[i, r:] = 0.0
+    g = _scratch("j_gates", (g_n, n, 4 * hid))
+    tc = _scratch("j_tanh_c", (g_n, n, hid))
+    outs = _scratch("j_outputs", (g_n, n, t_len, hid))
+    for step in range(t_len):
+        torch.baddbmm(gin, h, w_hh, out=g)
+        g[..., :3 * hid].sigmoid_()
+        g[..., 3 * hid:].tanh_()
+        c.mul_(g[..., hid:2 * hid]).addcmul_(g[..., :hid], g[..., 3 * hid:])
+        torch.tanh(c, out=tc)
+        h = torch.mul(g[..., 2 * hid:3 * hid], tc, out=outs[:, :, step])
+    p = torch.baddbmm(head_b, outs.view(g_n, n * t_len, hid), head_w,
+                      out=_scratch("j_head", (g_n, n * t_len, 5 * kk)))
+    p = p.view(g_n, n, t_len, 5, kk)
+    comp = p[:, :, :, 0].argmax(-1)  # (G, n, T) heaviest component per step
+    # velocity residuals (scaled) and variances exp(2 log std), integrated over time in place;
+    # the last velocity's share, (t + 1) v_now, is added after taking the heaviest component
+    q = p[:, :, :, 1:]
+    q[:, :, :, 2:].clamp_(cfg.log_sigma_min, cfg.log_sigma_max).mul_(2.0).exp_()
+    for step in range(1, t_len):  # cumsum over time (faster than torch.cumsum here)
+        q[:, :, step] += q[:, :, step - 1]
+    sel = torch.gather(q, 4, comp[..., None, None].expand(g_n, n, t_len, 4, 1))[..., 0]
+    mu_all = torch.addcmul(sel[..., :2], steps, v0).mul_(cfg.dt)
+    tr_all = (sel[..., 2] + sel[..., 3]) * (cfg.dt * cfg.dt)
+    sig_all = torch.sqrt((tr_all / 2).clamp(min=0))
+    res = []
+    for i, (_, _, _, _, _, b, k) in enumerate(items):
+        r = rows[i]
+        res.append((mu_all[i, :r].reshape(b, k, t_len, 2), sig_all[i, :r].reshape(b, k, t_len)))
+    return res

@@ -77,9 +77,8 @@ class ModelRunner:
             ml, ml_sig = m.combine_modes(mu, sig, lp)
             out = (m.to_world(inp, ml), ml_sig, m.to_world(inp, mu), sig,
                    torch.softmax(lp, -1))
-        else:
-            out = self.fast.run(*args, modes)
-        return tuple(o.double().numpy() for o in out)
+            return tuple(o.double().numpy() for o in out)
+        return tuple(o.astype(np.float64) for o in self.fast.run(*args, modes))
 
     @staticmethod
     def inputs(node_xy: np.ndarray, node_valid: np.ndarray, nb_xy: np.ndarray,
@@ -100,34 +99,32 @@ class ModelRunner:
 
 
 def _run_joint(jobs: list) -> list[tuple[np.ndarray, ...]]:
-    """Fast inference of several (runner, prepare-args, modes) jobs, with the decoder
-    recurrence of the models that can share it (same decoder size and horizon, ``mode``
-    estimate) run together (:func:`.fast.recurrence`). Returns :meth:`ModelRunner.run`'s
-    outputs per job."""
-    from gp3_ros.prediction.graph.fast import recurrence
+    """Fast inference of several (runner, prepare-args, modes) jobs, with the decoders of the
+    models that can share them (same :func:`.fast.joint_key`) run as one batched pass
+    (:func:`.fast.decode_joint`: stacked weights, one ``baddbmm`` per step for all models).
+    Returns :meth:`ModelRunner.run`'s outputs per job (float32 arrays on the joint path: the
+    caller copies them into float64 arrays)."""
+    from gp3_ros.prediction.graph.fast import decode_joint, joint_key
 
     states, results = [], [None] * len(jobs)
     for j, (runner, args, modes) in enumerate(jobs):
         fi = runner.fast
         if fi.cfg.component_estimate != "mode":
-            results[j] = tuple(o.double().numpy() for o in fi.run(*args, modes))
+            results[j] = fi.run(*args, modes)
             continue
         inp = fi.prepare(*args)
         x = fi.encode(inp)
         log_pz = torch.log_softmax(runner.model.p_z(x), -1)
         top, gin, h0, c0 = fi.decoder_start(x, log_pz, modes)
-        states.append((j, fi, inp, x.shape[0], top, (fi, gin, h0, c0)))
+        b, k = x.shape[0], top.indices.shape[1]
+        states.append((j, fi, inp, top, (fi, gin, h0, c0, inp.v_now, b, k)))
     groups: dict[tuple, list] = {}
     for st in states:
-        groups.setdefault((st[1].hid, st[1].cfg.horizon), []).append(st)
+        groups.setdefault(joint_key(st[1]), []).append(st)
     for group in groups.values():
-        outs = recurrence([st[5] for st in group])
-        for (j, fi, inp, b, top, _), o in zip(group, outs):
-            m = fi.model
-            mu, sig, lp = fi.decoder_finish(o, inp.v_now, top, b, top.indices.shape[1])
-            ml, ml_sig = m.combine_modes(mu, sig, lp)
-            out = (m.to_world(inp, ml), ml_sig, m.to_world(inp, mu), sig, torch.softmax(lp, -1))
-            results[j] = tuple(t.double().numpy() for t in out)
+        decoded = decode_joint([st[4] for st in group])
+        for (j, fi, inp, top, _), (mu, sig) in zip(group, decoded):
+            results[j] = fi.finish(inp, mu, sig, top.values)
     return results
 
 
@@ -207,7 +204,9 @@ class GraphPredictor:
             if tgt.size == 0:
                 continue
             nb_ids = [CLASS_BY_NAME[c] for c in cfg.neighbour_classes]
-            cand = np.flatnonzero(np.isin(h.agent_class, nb_ids))
+            is_nb = np.zeros(256, bool)  # class ids are uint8: a lookup instead of np.isin
+            is_nb[nb_ids] = True
+            cand = np.flatnonzero(is_nb[h.agent_class])
             hx, hv = self._fit_history(h.xy, valid, cfg.history)
             pos = np.full(n, -1, np.int64)
             pos[cand] = np.arange(cand.size)
