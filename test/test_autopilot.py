@@ -73,8 +73,7 @@ def test_recovered_steer_sign_in_turns(world):
     """Right turns give steer > 0 (paper convention), left turns steer < 0."""
     seen = {"r": [], "l": []}
     for seed in range(10):
-        state = world.reset(seed=seed)
-        info = {}
+        world.reset(seed=seed)
         for _ in range(1500):
             r = world.step(np.zeros(2))
             lane = r.info["lane"]

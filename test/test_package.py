@@ -7,8 +7,6 @@ import sys
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
-import pytest
-
 ROOT = Path(__file__).resolve().parents[1]
 COLCON = Path(sys.executable).with_name("colcon")
 
@@ -29,8 +27,8 @@ def test_setup_cfg_installs_scripts_to_lib_package():
     assert "install_scripts=$base/lib/gp3_ros" in text
 
 
-@pytest.mark.skipif(not COLCON.exists(), reason="colcon is installed by requirements-dev.txt")
 def test_colcon_build_installs_working_executables(tmp_path):
+    assert COLCON.exists(), f"{COLCON} missing: scripts/setup.sh installs requirements-dev.txt"
     src = tmp_path / "src" / "gp3_ros"
     ignore = shutil.ignore_patterns(".venv", ".git", ".cache", "build", "install", "log", "*.egg-info",
                                     "__pycache__", "runs")

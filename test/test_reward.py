@@ -1,7 +1,6 @@
 """The paper's reward terms against hand values, and v_assigned near each kind of hazard."""
 
 import dataclasses
-from pathlib import Path
 
 import numpy as np
 import pytest

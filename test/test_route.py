@@ -1,6 +1,5 @@
 """Mission route planning and route geometry on generated networks."""
 
-from pathlib import Path
 
 import numpy as np
 import pytest

@@ -650,7 +650,7 @@ def _highway_part(recipe: TownRecipe, plain: _Plain) -> None:
         # turning left, so the whole highway is one strongly connected loop.
         cy, rad = m / 2.0, 30.0
         for x, sgn, frm, to, a0 in ((L, 1.0, f"hwE{L:.0f}", f"hwW{L:.0f}", -150.0),
-                                    (0.0, -1.0, f"hwW0", f"hwE0", 30.0)):
+                                    (0.0, -1.0, "hwW0", "hwE0", 30.0)):
             cx = x + sgn * 70.0
             pts = [plain.xy(frm)]
             for k in range(13):

@@ -41,7 +41,7 @@ import threading
 
 import torch
 
-from gp3_ros.prediction.graph.model import GraphInputs, backward_states
+from gp3_ros.prediction.graph.model import GraphInputs, backward_states, heading_frame
 from gp3_ros.prediction.graph.scene_graph import modulating_filter
 
 LUT_MAX_HISTORY = 12  # the filter lookup table has 2^H rows; longer histories use the loop
@@ -148,23 +148,8 @@ class FastInference:
             nb_st = backward_states(nb_xy, nb_valid, dt)
         origin = node_xy[:, -1]
         v_last = st[:, -1, 2:4]
-        if cfg.heading_normalise:
-            n_valid = node_valid.sum(-1).clamp(min=1)
-            first = (h - n_valid).clamp(min=0)
-            disp = origin - node_xy[torch.arange(b), first]
-            speed = v_last.norm(dim=-1, keepdim=True)
-            dnorm = disp.norm(dim=-1, keepdim=True)
-            use_v = speed >= cfg.heading_min_speed
-            use_d = ~use_v & (dnorm >= cfg.heading_min_speed * dt)
-            x_axis = torch.zeros_like(disp)
-            x_axis[:, 0] = 1.0
-            hvec = torch.where(use_v, v_last, torch.where(use_d, disp, x_axis))
-            hvec = hvec / hvec.norm(dim=-1, keepdim=True).clamp(min=1e-9)
-        else:
-            hvec = torch.zeros_like(origin)
-            hvec[:, 0] = 1.0
-        c, s = hvec[:, 0], hvec[:, 1]
-        rot = torch.stack([torch.stack([c, -s], -1), torch.stack([s, c], -1)], -2)
+        rot = heading_frame(cfg, node_xy, node_valid, v_last)
+        c, s = rot[:, 0, 0], rot[:, 1, 0]
         scale = self.scale
         o6 = torch.cat([origin, torch.zeros(b, 4)], -1)[:, None]  # (B, 1, 6)
 

@@ -95,6 +95,34 @@ def backward_states(xy: torch.Tensor, valid: torch.Tensor, dt: float) -> torch.T
     return torch.cat([xy, v, a], -1)
 
 
+def heading_frame(cfg: ModelConfig, node_xy: torch.Tensor, node_valid: torch.Tensor,
+                  v_last: torch.Tensor) -> torch.Tensor:
+    """(B, 2, 2) rotation local -> world of each target's frame.
+
+    With ``heading_normalise`` +x is the agent's heading: its last velocity, or its displacement
+    over the observed history when slow, or the world's x axis when it stands still.
+    """
+    b = node_xy.shape[0]
+    origin = node_xy[:, -1]
+    if cfg.heading_normalise:
+        n_valid = node_valid.sum(-1).clamp(min=1)
+        first = (node_xy.shape[1] - n_valid).clamp(min=0)
+        disp = origin - node_xy[torch.arange(b), first]
+        speed = v_last.norm(dim=-1, keepdim=True)
+        dnorm = disp.norm(dim=-1, keepdim=True)
+        use_v = speed >= cfg.heading_min_speed
+        use_d = ~use_v & (dnorm >= cfg.heading_min_speed * cfg.dt)
+        x_axis = torch.zeros_like(disp)
+        x_axis[:, 0] = 1.0
+        hvec = torch.where(use_v, v_last, torch.where(use_d, disp, x_axis))
+        hvec = hvec / hvec.norm(dim=-1, keepdim=True).clamp(min=1e-9)
+    else:
+        hvec = torch.zeros_like(origin)
+        hvec[:, 0] = 1.0
+    c, s = hvec[:, 0], hvec[:, 1]
+    return torch.stack([torch.stack([c, -s], -1), torch.stack([s, c], -1)], -2)
+
+
 def gaussian2d_logpdf(d: torch.Tensor, var_x: torch.Tensor, var_y: torch.Tensor,
                       cov_xy: torch.Tensor) -> torch.Tensor:
     """log N(d; 0, [[var_x, cov], [cov, var_y]]) for offsets ``d`` (..., 2)."""
@@ -158,23 +186,7 @@ class GraphTrajectron(nn.Module):
         origin = node_xy[:, -1]
         st = backward_states(node_xy, node_valid, dt)  # world frame (B, H, 6)
         v_last = st[:, -1, 2:4]
-        if cfg.heading_normalise:
-            n_valid = node_valid.sum(-1).clamp(min=1)
-            first = (node_xy.shape[1] - n_valid).clamp(min=0)
-            disp = origin - node_xy[torch.arange(b), first]
-            speed = v_last.norm(dim=-1, keepdim=True)
-            dnorm = disp.norm(dim=-1, keepdim=True)
-            use_v = speed >= cfg.heading_min_speed
-            use_d = ~use_v & (dnorm >= cfg.heading_min_speed * dt)
-            x_axis = torch.zeros_like(disp)
-            x_axis[:, 0] = 1.0
-            hvec = torch.where(use_v, v_last, torch.where(use_d, disp, x_axis))
-            hvec = hvec / hvec.norm(dim=-1, keepdim=True).clamp(min=1e-9)
-        else:
-            hvec = torch.zeros_like(origin)
-            hvec[:, 0] = 1.0
-        c, s = hvec[:, 0], hvec[:, 1]
-        rot = torch.stack([torch.stack([c, -s], -1), torch.stack([s, c], -1)], -2)  # local->world
+        rot = heading_frame(cfg, node_xy, node_valid, v_last)  # local -> world
         rt = rot.transpose(1, 2)  # world -> local
         scale = torch.tensor([cfg.pos_scale] * 2 + [cfg.vel_scale] * 2 + [cfg.acc_scale] * 2,
                              device=node_xy.device)
