@@ -3,13 +3,14 @@
 Each module defines ``register(subparsers)`` which adds its parser and sets ``func`` to a
 ``run(args) -> int``. Modules import heavy dependencies (torch, libsumo) inside ``run`` so that
 ``gp3 --help`` stays fast. A :class:`~gp3_ros.core.errors.Gp3Error` becomes a one-line message on
-stderr and exit code 2; Ctrl-C exits 130 after the command has saved what it had.
+stderr and exit code 2; Ctrl-C or SIGTERM exits 130 after the command has saved what it had.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import signal
 import sys
 
 from gp3_ros import __version__
@@ -43,7 +44,14 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _terminate(signum, frame):
+    """SIGTERM (``kill``, a scheduler, ``timeout``) takes the same path as Ctrl-C, so every
+    command saves what it has recorded or trained before it exits."""
+    raise KeyboardInterrupt
+
+
 def main(argv: list[str] | None = None) -> int:
+    signal.signal(signal.SIGTERM, _terminate)
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
