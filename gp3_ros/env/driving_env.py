@@ -97,8 +97,7 @@ class DrivingEnv(gym.Env):
             info.pop("route_logs", None)
             info.pop("lane", None)
         info["terms"] = r.terms
-        info["infractions"] = [i.to_dict() if hasattr(i, "to_dict") else i
-                               for i in r.infractions]
+        info["infractions"] = [i.to_dict() for i in r.infractions]
         return self._obs(r.state), float(r.reward), bool(r.terminated), bool(r.truncated), info
 
     def close(self) -> None:

@@ -633,7 +633,7 @@ class _Rules:
         return float(self.mod.assigned_speed(
             self.index, route, proj, state.ego, state.vehicles, state.pedestrians,
             state.lights.state, self.cfg,
-            distance_since_stop=getattr(self.monitor, "distance_since_stop", float("inf"))))
+            distance_since_stop=self.monitor.distance_since_stop))
 
     def infractions(self, state: WorldState, lane: str, tls: dict, proj, v_assigned: float,
                     pedestrian_lane=None) -> list:
