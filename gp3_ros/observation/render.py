@@ -103,7 +103,7 @@ def save_figure(bev: np.ndarray, channels: list[str], groups: list[str], geom: B
     ax.set_title("composite" + (f"\n{title}" if title else ""), fontsize=9)
     if measurements is not None:
         names = ["throttle", "brake", "steer", "vx", "vy"]
-        txt = "  ".join(f"{k}={v:.2f}" for k, v in zip(names, measurements))
+        txt = "  ".join(f"{k}={float(v) + 0.0:.2f}" for k, v in zip(names, measurements))
         ax.set_xlabel("O_m: " + txt, fontsize=7)
     ax.set_xticks([])
     ax.set_yticks([])
