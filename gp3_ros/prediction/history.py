@@ -97,7 +97,6 @@ class TrackHistory:
 
     def histories(self) -> AgentHistories:
         """Histories of the agents present in the newest frame (empty if nothing was pushed)."""
-        n = len(self._now_ids)
         newest = self._frames - 1
         frame = newest - self.stride * np.arange(self.length - 1, -1, -1)  # oldest ... now
         exists = frame >= 0
@@ -108,4 +107,4 @@ class TrackHistory:
         # An agent that vanished and came back has a gap: keep only the contiguous recent part.
         contiguous = np.cumprod(valid[:, ::-1], axis=1)[:, ::-1].astype(bool)
         return AgentHistories(self._now_ids.copy(), self._cls[self._now_slots].copy(), xy,
-                              contiguous if n else np.zeros((0, self.length), bool), self.dt)
+                              contiguous, self.dt)

@@ -208,15 +208,8 @@ class FastInference:
         hn = hn[-1]
         nh = self.cfg.node_hidden
         h_node = hn[:, :nh]
-        h_edge = hn[:, nh:].reshape(b, m.n_types, -1) * inp.edge_any[..., None]
-        score = m.att_v(torch.tanh(m.att_q(h_node)[:, None] + m.att_k(h_edge)))[..., 0]
-        if m.n_types == 1:
-            att = torch.sigmoid(score) * inp.edge_any
-        else:
-            score = score.masked_fill(inp.edge_any <= 0, -1e9)
-            att = torch.softmax(score, -1) * inp.edge_any
-        influence = (att[..., None] * h_edge).sum(1)
-        return torch.cat([h_node, influence], -1)
+        h_edge = hn[:, nh:].reshape(b, m.n_types, -1)
+        return m.with_edge_influence(h_node, h_edge, inp.edge_any)
 
     # ------------------------------------------------------------------------ decoder
     def decoder_start(self, x: torch.Tensor, log_pz: torch.Tensor, modes: int):

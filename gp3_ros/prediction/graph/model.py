@@ -245,13 +245,20 @@ class GraphTrajectron(nn.Module):
         h_node = h_node[-1]
         e = inp.edges.reshape(b * self.n_types, inp.edges.shape[2], inp.edges.shape[3])
         _, (h_edge, _) = self.edge_lstm(e)
-        h_edge = h_edge[-1].reshape(b, self.n_types, -1) * inp.edge_any[..., None]
+        h_edge = h_edge[-1].reshape(b, self.n_types, -1)
+        return self.with_edge_influence(h_node, h_edge, inp.edge_any)
+
+    def with_edge_influence(self, h_node: torch.Tensor, h_edge: torch.Tensor,
+                            edge_any: torch.Tensor) -> torch.Tensor:
+        """``[h_node ; influence]``: the edge encodings (B, E, D) of edge types with any edge,
+        gated (one type) or attended over with the node encoding as the query (several)."""
+        h_edge = h_edge * edge_any[..., None]
         score = self.att_v(torch.tanh(self.att_q(h_node)[:, None] + self.att_k(h_edge)))[..., 0]
         if self.n_types == 1:
-            att = torch.sigmoid(score) * inp.edge_any
+            att = torch.sigmoid(score) * edge_any
         else:
-            score = score.masked_fill(inp.edge_any <= 0, -1e9)
-            att = torch.softmax(score, -1) * inp.edge_any
+            score = score.masked_fill(edge_any <= 0, -1e9)
+            att = torch.softmax(score, -1) * edge_any
         influence = (att[..., None] * h_edge).sum(1)
         return torch.cat([h_node, influence], -1)
 
