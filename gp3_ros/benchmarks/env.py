@@ -16,6 +16,8 @@ from __future__ import annotations
 import os
 import time
 
+from gp3_ros.cli.common import non_negative_int, positive_int, seed_int
+
 
 def register(sub) -> None:
     from gp3_ros.benchmarks.report import add_report_args
@@ -25,10 +27,10 @@ def register(sub) -> None:
     p.add_argument("--town", default=None, help="town (default town01)")
     p.add_argument("--net", default=None, help="or a SUMO .net.xml")
     p.add_argument("--density", default="regular", help="background density (default regular)")
-    p.add_argument("--steps", type=int, default=5000, help="world steps to time (default 5000)")
-    p.add_argument("--highway-steps", type=int, default=300,
+    p.add_argument("--steps", type=positive_int, default=5000, help="world steps to time (default 5000)")
+    p.add_argument("--highway-steps", type=non_negative_int, default=300,
                    help="highway-env steps to time (default 300; 0 skips it)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=seed_int, default=0)
     add_report_args(p)
     p.set_defaults(func=run)
 

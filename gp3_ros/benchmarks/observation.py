@@ -16,7 +16,7 @@ import time
 from pathlib import Path
 
 from gp3_ros.benchmarks.report import add_report_args, finish
-from gp3_ros.cli.common import add_seed, log, progress
+from gp3_ros.cli.common import add_seed, log, non_negative_int, positive_int, progress
 
 
 def register(sub) -> None:
@@ -27,8 +27,8 @@ def register(sub) -> None:
     g.add_argument("--town", default=None, help="town (default: the default town)")
     g.add_argument("--net", default=None, help="a SUMO .net.xml instead of a town")
     p.add_argument("--density", default="regular", help="traffic density (default regular)")
-    p.add_argument("--steps", type=int, default=3000, help="timed steps (default 3000)")
-    p.add_argument("--warmup", type=int, default=100, help="untimed steps first (default 100)")
+    p.add_argument("--steps", type=positive_int, default=3000, help="timed steps (default 3000)")
+    p.add_argument("--warmup", type=non_negative_int, default=100, help="untimed steps first (default 100)")
     p.add_argument("--agent", default="autopilot", choices=["autopilot", "random"],
                    help="ego driver (default autopilot: long episodes, few resets)")
     p.add_argument("--config", type=Path, default=None, help="observation config YAML")

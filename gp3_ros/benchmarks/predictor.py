@@ -18,17 +18,19 @@ import time
 
 import numpy as np
 
+from gp3_ros.cli.common import non_negative_int, positive_int, seed_int
+
 
 def register(sub) -> None:
     from gp3_ros.benchmarks.report import add_report_args
 
     p = sub.add_parser("predictor", help="graph predictor inference, one scene, one core",
                        description=__doc__.split("\n\n")[0])
-    p.add_argument("--vehicles", type=int, default=50, help="vehicles in the scene (default 50)")
-    p.add_argument("--pedestrians", type=int, default=30,
+    p.add_argument("--vehicles", type=non_negative_int, default=50, help="vehicles in the scene (default 50)")
+    p.add_argument("--pedestrians", type=non_negative_int, default=30,
                    help="pedestrians in the scene (default 30)")
-    p.add_argument("--repeats", type=int, default=200, help="timed predictions (default 200)")
-    p.add_argument("--seed", type=int, default=0, help="scene seed (default 0)")
+    p.add_argument("--repeats", type=positive_int, default=200, help="timed predictions (default 200)")
+    p.add_argument("--seed", type=seed_int, default=0, help="scene seed (default 0)")
     add_report_args(p)
     p.set_defaults(func=run)
 

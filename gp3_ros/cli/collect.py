@@ -19,7 +19,8 @@ import json
 import shutil
 from pathlib import Path
 
-from gp3_ros.cli.common import add_json_flag, emit_json, log, progress
+from gp3_ros.cli.common import (add_json_flag, emit_json, log, positive_int, progress,
+                                seed_int)
 
 
 def register(sub) -> None:
@@ -30,16 +31,16 @@ def register(sub) -> None:
                    help="towns (default: every town); the --test-towns among them form test/")
     p.add_argument("--densities", nargs="+", default=["regular", "dense"],
                    help="background densities (default regular dense)")
-    p.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2],
+    p.add_argument("--seeds", nargs="+", type=seed_int, default=[0, 1, 2],
                    help="seeds per town and density (default 0 1 2)")
-    p.add_argument("--steps", type=int, default=3000,
+    p.add_argument("--steps", type=positive_int, default=3000,
                    help="world steps of 0.1 s per (town, density, seed) (default 3000 = 300 s)")
     p.add_argument("--test-towns", nargs="+", default=["town02"],
                    help="held-out towns: the test split (default town02)")
-    p.add_argument("--val-seeds", nargs="+", type=int, default=None,
+    p.add_argument("--val-seeds", nargs="+", type=seed_int, default=None,
                    help="seeds of the validation split (default: the last of --seeds)")
     p.add_argument("--config", type=Path, default=None, help="world.yaml overrides")
-    p.add_argument("--max-frames", type=int, default=250,
+    p.add_argument("--max-frames", type=positive_int, default=250,
                    help="flush an episode directory every this many 0.4 s samples (default 250)")
     add_json_flag(p)
     p.set_defaults(func=run)

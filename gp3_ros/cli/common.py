@@ -1,19 +1,40 @@
-"""Helpers shared by subcommands: JSON output, progress bars, common arguments.
+"""Helpers shared by subcommands: JSON output, progress bars, range-checked argument types.
 
 Figures go to stdout as one JSON object with ``--json``; everything else (logs, progress, tables
 for humans) goes to stderr, so ``gp3 ... --json | jq`` always works.
+
+Every numeric flag uses one of the argparse types below (:func:`non_negative_int`,
+:func:`positive_int`, :func:`seed_int`, :func:`positive_float`, ...): a bad value is rejected while
+the command line is parsed, before anything is built or written, with one line naming the flag and
+the value (``gp3 drive: error: argument --seed: -5 must be >= 0``) and exit code 2
+(:class:`Gp3ArgumentParser`).
 """
 
 from __future__ import annotations
 
+import argparse
 import json
 import math
+import os
 import sys
-from typing import Any, Iterable, TypeVar
+from typing import Any, Callable, Iterable, TypeVar
 
 import numpy as np
 
 T = TypeVar("T")
+
+#: largest accepted seed: SUMO's ``--seed`` is a 32-bit int and episode seeds add offsets to it
+MAX_SEED = 2_000_000_000
+
+_QUIET = {"on": os.environ.get("GP3_QUIET", "") not in ("", "0")}
+
+
+class Gp3ArgumentParser(argparse.ArgumentParser):
+    """An ArgumentParser whose errors are ONE line (``gp3 drive: error: ...``) and exit code 2,
+    like every other user error of the command line (argparse prints the whole usage first)."""
+
+    def error(self, message: str):  # noqa: D401 - argparse API
+        self.exit(2, f"{self.prog}: error: {message}\n")
 
 
 def _plain(obj: Any) -> Any:
@@ -40,13 +61,23 @@ def log(*parts: Any) -> None:
     print(*parts, file=sys.stderr, flush=True)
 
 
+def set_quiet(quiet: bool) -> None:
+    """Silence every progress bar of this process (``--quiet``; also env ``GP3_QUIET=1``)."""
+    _QUIET["on"] = bool(quiet)
+
+
+def progress_enabled() -> bool:
+    """Progress bars are drawn only on a terminal, and never with ``--quiet``."""
+    return not _QUIET["on"] and sys.stderr.isatty()
+
+
 def progress(iterable: Iterable[T], desc: str, total: int | None = None,
              disable: bool = False) -> Iterable[T]:
-    """A tqdm progress bar on stderr."""
+    """A tqdm progress bar on stderr; a plain pass-through off a terminal or with ``--quiet``."""
     from tqdm import tqdm
 
-    return tqdm(iterable, desc=desc, total=total, file=sys.stderr, disable=disable,
-                dynamic_ncols=True, leave=False)
+    return tqdm(iterable, desc=desc, total=total, file=sys.stderr,
+                disable=disable or not progress_enabled(), dynamic_ncols=True, leave=False)
 
 
 def add_json_flag(parser) -> None:
@@ -54,5 +85,55 @@ def add_json_flag(parser) -> None:
                         help="print the figures as one JSON object on stdout")
 
 
-def add_seed(parser, default: int = 0) -> None:
-    parser.add_argument("--seed", type=int, default=default, help=f"random seed (default {default})")
+def add_quiet_flag(parser) -> None:
+    parser.add_argument("--quiet", action="store_true",
+                        help="no progress display (it is drawn only on a terminal anyway)")
+
+
+# ---------------------------------------------------------------------------- argument types
+def _number(kind: type, lo: float | None, hi: float | None, name: str,
+            lo_open: bool = False) -> Callable[[str], Any]:
+    """An argparse ``type=`` that parses ``kind`` and checks ``lo <= value <= hi`` (``lo <
+    value`` with ``lo_open``)."""
+
+    def parse(text: str):
+        try:
+            value = kind(text)
+        except (TypeError, ValueError):
+            raise argparse.ArgumentTypeError(
+                f"{text!r} is not {'an integer' if kind is int else 'a number'}") from None
+        if kind is float and not math.isfinite(value):
+            raise argparse.ArgumentTypeError(f"{text} must be a finite number")
+        if lo is not None and lo_open and value <= lo:
+            raise argparse.ArgumentTypeError(f"{text} must be > {lo:g}")
+        if lo is not None and value < lo:
+            raise argparse.ArgumentTypeError(f"{text} must be >= {lo:g}")
+        if hi is not None and value > hi:
+            raise argparse.ArgumentTypeError(f"{text} must be <= {hi:g}")
+        return value
+
+    parse.__name__ = name
+    return parse
+
+
+def int_range(lo: int | None = None, hi: int | None = None) -> Callable[[str], int]:
+    """Integers in [lo, hi] (either bound may be None)."""
+    return _number(int, lo, hi, f"int[{lo},{hi}]")
+
+
+def float_range(lo: float | None = None, hi: float | None = None) -> Callable[[str], float]:
+    """Finite floats in [lo, hi] (either bound may be None)."""
+    return _number(float, lo, hi, f"float[{lo},{hi}]")
+
+
+non_negative_int = _number(int, 0, None, "non_negative_int")
+positive_int = _number(int, 1, None, "positive_int")
+seed_int = _number(int, 0, MAX_SEED, "seed_int")
+positive_float = _number(float, 0.0, None, "positive_float", lo_open=True)
+non_negative_float = _number(float, 0.0, None, "non_negative_float")
+fraction = _number(float, 0.0, 1.0, "fraction")
+
+
+def add_seed(parser, default: int = 0, help: str | None = None) -> None:
+    parser.add_argument("--seed", type=seed_int, default=default,
+                        help=help or f"random seed, 0..{MAX_SEED} (default {default})")

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from gp3_ros.cli.common import add_json_flag, emit_json, log, progress
+from gp3_ros.cli.common import add_json_flag, emit_json, log, positive_int, progress
 
 
 def register(sub) -> None:
@@ -29,7 +29,7 @@ def register(sub) -> None:
     p.add_argument("--models-dir", type=Path, default=None,
                    help="directory of <split>.pt for --benchmark (default the shipped ones)")
     p.add_argument("--config", type=Path, default=None, help="predictor YAML (default shipped)")
-    p.add_argument("--samples", type=int, default=None, help="best-of-N samples (default 20)")
+    p.add_argument("--samples", type=positive_int, default=None, help="best-of-N samples (default 20)")
     add_json_flag(p)
     p.set_defaults(func=run)
 

@@ -8,7 +8,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from gp3_ros.cli.common import add_json_flag, add_seed, emit_json, log, progress
+from gp3_ros.cli.common import (add_json_flag, add_seed, emit_json, log, non_negative_int,
+                                progress)
 
 
 def register(sub) -> None:
@@ -21,7 +22,7 @@ def register(sub) -> None:
     g.add_argument("--net", default=None, help="a SUMO .net.xml instead of a town")
     p.add_argument("--density", default="regular", help="traffic density (default regular)")
     add_seed(p)
-    p.add_argument("--steps", type=int, default=80, help="world steps of 0.1 s before the "
+    p.add_argument("--steps", type=non_negative_int, default=80, help="world steps of 0.1 s before the "
                    "picture (default 80)")
     p.add_argument("--agent", default="autopilot", choices=["autopilot", "random"],
                    help="who drives the ego (default autopilot)")

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import argparse
 
-from gp3_ros.cli.common import add_json_flag, emit_json, log, progress
+from gp3_ros.cli.common import add_json_flag, emit_json, log, positive_int, progress
 
 
 def register(sub) -> None:
@@ -28,7 +28,7 @@ def register(sub) -> None:
                         help="also generate (and cache) the background demand at this density "
                              "(empty, regular, dense) for seeds 0..--seeds-1 and report the "
                              "measured counts; implies --build")
-    parser.add_argument("--seeds", type=int, default=1, metavar="N",
+    parser.add_argument("--seeds", type=positive_int, default=1, metavar="N",
                         help="demand seeds to generate with --demand (default 1)")
     parser.add_argument("--config", metavar="PATH", default=None,
                         help="town recipes to use instead of the shipped config/towns.yaml")

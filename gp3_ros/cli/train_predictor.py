@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from gp3_ros.cli.common import add_json_flag, emit_json, log
+from gp3_ros.cli.common import add_json_flag, emit_json, log, positive_int, seed_int
 
 
 def register(sub) -> None:
@@ -25,9 +25,9 @@ def register(sub) -> None:
                    help="ETH/UCY split (eth, hotel, univ, zara1, zara2); with --data: the "
                         "training part (default train; validation is always val)")
     p.add_argument("--out", type=Path, required=True, help="checkpoint to write (.pt)")
-    p.add_argument("--steps", type=int, default=None, help="optimiser steps (default: config)")
+    p.add_argument("--steps", type=positive_int, default=None, help="optimiser steps (default: config)")
     p.add_argument("--resume", action="store_true", help="continue from OUT.train.pt")
-    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--seed", type=seed_int, default=0, help="random seed (default 0)")
     p.add_argument("--config", type=Path, default=None, help="predictor YAML (default shipped)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_json_flag(p)
