@@ -55,6 +55,7 @@ prediction:
   history_length: 8  # observed positions per agent fed to the predictor (3.2 s)
   stride_steps: 4  # simulation steps between history samples (0.4 s)
   range_m: 50.0  # only agents within this distance of the ego are predicted (m)
+  every_steps: 4  # predict every this many 0.1 s steps (4 = 0.4 s, the cadence of the predictor's inputs; 1 = every step); in between the last prediction is interpolated in time
   # constant-velocity predictor (default and fallback)
   baseline:
     horizon: 7  # prediction steps of dt (7 x 0.4 s = 2.8 s)

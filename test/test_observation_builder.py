@@ -79,7 +79,7 @@ def test_default_layout_is_21_channels(smap):
 @pytest.mark.parametrize("overrides,expected", [
     ({"past": {"frames": 2}}, 3 + 2 * 3 + 6),
     ({"past": {"frames": 6}}, 3 + 6 * 3 + 6),
-    ({"future": {"steps": 7}}, 3 + 12 + 7),
+    ({"future": {"steps": 7}, "prediction": {"every_steps": 1}}, 3 + 12 + 7),
     ({"future": {"steps": 0}}, 15),
     ({"future": {"steps": 3, "separate_classes": True}}, 3 + 12 + 6),
     ({"past": {"stop_signs_channel": True}}, 21 + 4),

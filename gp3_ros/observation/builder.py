@@ -1,17 +1,23 @@
 """The GP3Net observation O = [O_c; O_p; O_f; O_m], built from WorldStates; used by env and ROS.
 
-Call pattern (the gymnasium env and the ROS observation node do exactly this)::
+Call pattern (the gymnasium env does exactly this; the ROS sim_bridge_node draws O_c and O_p
+with :meth:`ObservationBuilder.context_past_layers`, the future_mask_node O_f with the same
+FutureMaskGenerator and :func:`gp3_ros.prediction.cadence.advance_predictions`)::
 
     builder = make_observation_builder("town01")          # or ObservationBuilder(cfg, smap, pred)
     builder.reset()
     builder.update(state)                                  # every 0.1 s step
     obs = builder.build()                                  # Observation(bev, measurements, ...)
+    obs = builder.build(predictions)                       # O_f from predictions made elsewhere
 
 ``update`` keeps a ring buffer of the past frames O_p needs (k frames, ``stride_steps`` apart;
-before k frames exist the oldest frame is repeated, as Roach does) and one ``TrackHistory`` per
-class for the predictor. ``build`` draws everything in the CURRENT ego frame (past agents included), so the
-CNN sees motion relative to where the ego is now. Pure numpy + OpenCV: the same state sequence
-gives the same observation bit for bit.
+before k frames exist the oldest frame is repeated, as Roach does) and feeds the
+:class:`~gp3_ros.prediction.routing.PredictionRouter` (per-class track histories, range filter,
+one batch per predictor). Without ``predictions``, ``build`` predicts itself at the cadence
+``prediction.every_steps`` (see :mod:`gp3_ros.prediction.cadence`); predictions passed in are
+drawn as they are (made for the current state). ``build`` draws everything in the CURRENT ego frame
+(past agents included), so the CNN sees motion relative to where the ego is now. Pure numpy +
+OpenCV: the same state sequence gives the same observation bit for bit.
 """
 
 from __future__ import annotations
@@ -27,16 +33,20 @@ import numpy as np
 
 from gp3_ros.core.config import load_config, param, section
 from gp3_ros.core.errors import ConfigError, InputError
-from gp3_ros.core.state import (LIGHT_GREEN, LIGHT_RED, LIGHT_YELLOW, PEDESTRIAN, VEHICLE,
+from gp3_ros.core.state import (LIGHT_GREEN, LIGHT_RED, LIGHT_YELLOW,
                                 AgentArray, StopLines, WorldState)
 from gp3_ros.observation.bev import (BevConfig, BevGeometry, crop_static,
                                      RouteCache, cv2_thickness, draw_route, fill_fixed, fixed_px,
                                      polylines_by_state)
 from gp3_ros.observation.future_masks import FutureConfig, FutureMaskGenerator
 from gp3_ros.observation.static_map import LAYER_BITS, StaticMap, StaticMapConfig
-from gp3_ros.prediction.baselines import ConstantVelocityPredictor, KinematicBaselineConfig
-from gp3_ros.prediction.history import TrackHistory
-from gp3_ros.prediction.interface import AgentHistories, PredictedTrajectories
+from gp3_ros.prediction.baselines import KinematicBaselineConfig
+from gp3_ros.prediction.cadence import advance_predictions, check_cadence, is_prediction_step
+from gp3_ros.prediction.interface import PredictedTrajectories
+from gp3_ros.prediction.routing import (PREDICTOR_NAMES, PredictionRouter,  # noqa: F401
+                                        concat_predictions, resolve_predictor)
+
+_concat_predictions = concat_predictions  # the name older callers import
 
 MEASUREMENT_NAMES = ["throttle", "brake", "steer", "vx", "vy"]
 
@@ -86,6 +96,9 @@ class PredictionConfig:
     stride_steps: int = param(4, "simulation steps between history samples (0.4 s)", lo=1, hi=100)
     range_m: float = param(50.0, "only agents within this distance of the ego are predicted (m)",
                            lo=1.0, hi=10000.0)
+    every_steps: int = param(4, "predict every this many 0.1 s steps (4 = 0.4 s, the cadence of "
+                             "the predictor's inputs; 1 = every step); in between the last "
+                             "prediction is interpolated in time", lo=1, hi=100)
     baseline: KinematicBaselineConfig = section(
         KinematicBaselineConfig, "constant-velocity predictor (default and fallback)")
 
@@ -103,6 +116,8 @@ class ObservationConfig:
         if self.future.steps > self.prediction.baseline.horizon:
             raise ConfigError(f"future.steps = {self.future.steps} exceeds "
                               f"prediction.baseline.horizon = {self.prediction.baseline.horizon}")
+        check_cadence(self.prediction.every_steps, self.future.steps,
+                      self.prediction.baseline.horizon, 0.1, self.prediction.stride_steps * 0.1)
 
 
 def load_observation_config(path: str | Path | None = None) -> ObservationConfig:
@@ -173,12 +188,10 @@ class ObservationBuilder:
         self.static_map = static_map
         self.geom = BevGeometry(c.bev)
         self.future = FutureMaskGenerator(c.future, c.bev, c.prediction.stride_steps * 0.1)
-        self._predictors = self._resolve_predictors(predictor)
+        self.router = PredictionRouter.from_config(c.prediction, c.future, predictor)
         self._frames: deque[_Frame] = deque(maxlen=(c.past.frames - 1) * c.past.stride_steps + 1)
-        hist = c.prediction
-        self._tracks = {VEHICLE: TrackHistory(hist.history_length, hist.stride_steps),
-                        PEDESTRIAN: TrackHistory(hist.history_length, hist.stride_steps)}
         self._state: WorldState | None = None
+        self._last_pred: tuple[int, PredictedTrajectories] | None = None  # (step, prediction)
         self._route_cache = RouteCache(c.context.route_width_m)
         ppm = c.bev.px_per_m
         self._line_px = cv2_thickness(c.past.stop_line_width_m * ppm)
@@ -199,21 +212,6 @@ class ObservationBuilder:
     @staticmethod
     def _lut(fn) -> np.ndarray:
         return np.array([fn(v) for v in range(256)], np.uint8)
-
-    def _resolve_predictors(self, predictor: Any) -> dict[int, Any]:
-        base = ConstantVelocityPredictor(self.config.prediction.baseline)
-        if predictor is None:
-            out = {VEHICLE: base, PEDESTRIAN: base}
-        elif isinstance(predictor, dict):
-            out = {VEHICLE: predictor.get("vehicle", base),
-                   PEDESTRIAN: predictor.get("pedestrian", base)}
-        else:
-            out = {VEHICLE: predictor, PEDESTRIAN: predictor}
-        for cls, p in out.items():
-            if getattr(p, "horizon", 0) < self.config.future.steps:
-                raise ConfigError(f"future.steps = {self.config.future.steps} exceeds the "
-                                  f"{type(p).__name__} horizon {getattr(p, 'horizon', None)}")
-        return out
 
     def _make_table(self) -> list[tuple[str, str, str, str]]:
         c = self.config
@@ -271,9 +269,9 @@ class ObservationBuilder:
     def reset(self) -> None:
         """Forget the past (new episode)."""
         self._frames.clear()
-        for t in self._tracks.values():
-            t.reset()
+        self.router.reset()
         self._state = None
+        self._last_pred = None
 
     def update(self, state: WorldState) -> None:
         """Record one 0.1 s step (copies what it keeps: the caller may reuse its arrays)."""
@@ -293,8 +291,7 @@ class ObservationBuilder:
         self._frames.append(_Frame(
             v.xy.copy(), _world_corners(v, p.vehicle_min_size_m),
             ped.xy.copy(), _world_corners(ped, p.pedestrian_min_size_m), lights, stops))
-        self._tracks[VEHICLE].push(v, VEHICLE)
-        self._tracks[PEDESTRIAN].push(ped, PEDESTRIAN)
+        self.router.push(v, ped)
         # The ego is a small dataclass: keep a copy. The route is compared by content when drawn.
         self._state = WorldState(state.time, state.town, dataclasses.replace(state.ego),
                                  v, ped, state.lights, state.stop_signs, state.route_xy)
@@ -305,57 +302,71 @@ class ObservationBuilder:
             self.timings[part] = self.timings.get(part, 0.0) + (t1 - t0)
         return t1
 
+    @property
+    def step(self) -> int:
+        """Steps since the last reset (0 = the reset state)."""
+        return self.router.steps_pushed - 1
+
     def predict(self) -> PredictedTrajectories:
-        """Predictions for the agents within ``prediction.range_m`` of the ego (all classes).
-
-        One ``predict`` call per distinct predictor: with the default (one constant-velocity
-        predictor for both classes) vehicles and pedestrians go in one batch."""
+        """Fresh predictions for the agents within ``prediction.range_m`` of the ego now (all
+        classes), with :class:`~gp3_ros.prediction.routing.PredictionRouter`."""
         st = self._state
-        c = self.config
-        ego = np.array([st.ego.x, st.ego.y])
-        f = self._frames[-1]  # this step's positions, as copied by update()
-        now = {VEHICLE: f.veh_xy, PEDESTRIAN: f.ped_xy}
-        r2 = c.prediction.range_m ** 2
-        batches: dict[int, tuple[Any, list[AgentHistories]]] = {}
-        for cls in c.future.class_ids:
-            xy = now[cls]
-            if xy.shape[0] == 0:
-                continue
-            d = xy - ego
-            if not ((d[:, 0] ** 2 + d[:, 1] ** 2) <= r2).any():
-                continue  # nobody of this class in range now: skip the history lookup
-            h = self._tracks[cls].histories()
-            d = h.xy[:, -1] - ego
-            near = (d[:, 0] ** 2 + d[:, 1] ** 2) <= r2
-            if near.any():
-                predictor = self._predictors[cls]
-                batches.setdefault(id(predictor), (predictor, []))[1].append(h.select(near))
-        parts = []
-        for predictor, hs in batches.values():
-            h = hs[0] if len(hs) == 1 else AgentHistories(
-                np.concatenate([x.ids for x in hs]), np.concatenate([x.agent_class for x in hs]),
-                np.concatenate([x.xy for x in hs]), np.concatenate([x.valid for x in hs]), hs[0].dt)
-            pred = predictor.predict(h)
-            if not isinstance(predictor, ConstantVelocityPredictor):
-                pred.check()  # a foreign predictor's output is validated, ours is trusted
-            parts.append(pred)
-        if not parts:
-            return PredictedTrajectories.empty(c.prediction.baseline.horizon,
-                                               self._tracks[VEHICLE].dt)
-        return parts[0] if len(parts) == 1 else _concat_predictions(parts)
+        return self.router.predict((st.ego.x, st.ego.y))
 
-    def build(self) -> Observation:
-        """The observation for the last ``update``d state."""
+    def cadenced_prediction(self) -> PredictedTrajectories:
+        """What O_f draws now: a fresh prediction on the cadence's steps, else the last one
+        advanced to now (see :mod:`gp3_ros.prediction.cadence`)."""
+        step = self.step
+        every = self.config.prediction.every_steps
+        if self._last_pred is None or (self._last_pred[0] != step
+                                       and is_prediction_step(step, every)):
+            self._last_pred = (step, self.predict())
+        made, pred = self._last_pred
+        return advance_predictions(pred, (step - made) * 0.1, self.config.future.steps)
+
+    @property
+    def last_prediction(self) -> tuple[int, PredictedTrajectories] | None:
+        """(step it was made at, the prediction) of the last fresh prediction, if any."""
+        return self._last_pred
+
+    def build(self, predictions: PredictedTrajectories | None = None) -> Observation:
+        """The observation for the last ``update``d state; O_f from ``predictions`` (made for
+        this state) when given, else from the builder's own cadenced prediction."""
         if self._state is None:
             raise InputError("ObservationBuilder.build() called before update(state)")
+        ego = self._state.ego
+        bev = np.zeros((self.n_channels, self.geom.height, self.geom.width), np.uint8)
+        m = self.geom.world_to_crop(ego.x, ego.y, ego.yaw)
+        t0 = self._draw_context_past(bev, m)
+        nf = self.future.n_channels
+        if nf:
+            pred = self.cadenced_prediction() if predictions is None else predictions
+            t0 = self._tick("prediction", t0)
+            if len(pred):
+                self.future.stamp(bev[self.n_channels - nf:], self.future.points(pred, m))
+            t0 = self._tick("future_masks", t0)
+        meas = np.array([ego.throttle, ego.brake, ego.steer, ego.vx, ego.vy], np.float32)
+        return Observation(bev, meas, list(self.channels))
+
+    def context_past_layers(self) -> np.ndarray:
+        """O_c and O_p of the last ``update``d state: the first ``n_channels - future
+        channels`` channels of :meth:`build`, bit for bit (what the ROS bridge publishes)."""
+        if self._state is None:
+            raise InputError("ObservationBuilder.context_past_layers() called before "
+                             "update(state)")
+        ego = self._state.ego
+        n = self.n_channels - self.future.n_channels
+        bev = np.zeros((n, self.geom.height, self.geom.width), np.uint8)
+        self._draw_context_past(bev, self.geom.world_to_crop(ego.x, ego.y, ego.yaw))
+        return bev
+
+    def _draw_context_past(self, bev: np.ndarray, m: np.ndarray) -> float:
+        """Draw O_c and O_p into the first channels of ``bev``; returns the tick time."""
         st = self._state
         c = self.config
         geom = self.geom
         ego = st.ego
-        h, w = geom.height, geom.width
-        bev = np.zeros((self.n_channels, h, w), np.uint8)
         t0 = time.perf_counter()
-        m = geom.world_to_crop(ego.x, ego.y, ego.yaw)
         center = np.array([ego.x, ego.y])
         radius = geom.radius_m
 
@@ -397,19 +408,7 @@ class ObservationBuilder:
                         # g < k: vehicles of frame g; else pedestrians of frame g - k
                         fill_fixed(bev[ch + g], sel)
         self._draw_lines(bev, ch, frames, m, center, radius + 10.0)
-        t0 = self._tick("dynamic_layers", t0)
-
-        # O_f ---------------------------------------------------------------------------
-        nf = self.future.n_channels
-        if nf:
-            pred = self.predict()
-            t0 = self._tick("prediction", t0)
-            if len(pred):
-                self.future.stamp(bev[self.n_channels - nf:], self.future.points(pred, m))
-            t0 = self._tick("future_masks", t0)
-
-        meas = np.array([ego.throttle, ego.brake, ego.steer, ego.vx, ego.vy], np.float32)
-        return Observation(bev, meas, list(self.channels))
+        return self._tick("dynamic_layers", t0)
 
     def _draw_lines(self, bev: np.ndarray, ch: int, frames: list[_Frame], m: np.ndarray,
                     center: np.ndarray, cull_radius: float) -> None:
@@ -446,41 +445,6 @@ class ObservationBuilder:
         self.reset()
         self.update(state)
         return self.build()
-
-
-def _concat_predictions(parts: list[PredictedTrajectories]) -> PredictedTrajectories:
-    """One PredictedTrajectories of several (modes kept when every part has the same count)."""
-    t = min(p.horizon for p in parts)
-    cat = np.concatenate
-    modes = [p.mode_xy is not None and p.mode_prob is not None for p in parts]
-    same_m = all(modes) and len({p.mode_xy.shape[1] for p in parts}) == 1
-    mode_xy = mode_sigma = mode_prob = None
-    if same_m:
-        mode_xy = cat([p.mode_xy[:, :, :t] for p in parts])
-        mode_prob = cat([p.mode_prob for p in parts])
-        if all(p.mode_sigma is not None for p in parts):
-            mode_sigma = cat([p.mode_sigma[:, :, :t] for p in parts])
-    return PredictedTrajectories(cat([p.ids for p in parts]), cat([p.agent_class for p in parts]),
-                                 cat([p.xy[:, :t] for p in parts]),
-                                 cat([p.sigma[:, :t] for p in parts]), parts[0].dt,
-                                 mode_xy, mode_sigma, mode_prob)
-
-
-PREDICTOR_NAMES = ("constant_velocity", "graph")
-
-
-def resolve_predictor(predictor: Any) -> Any:
-    """A predictor name becomes the object; anything else is passed through."""
-    if not isinstance(predictor, str):
-        return predictor
-    if predictor == "constant_velocity":
-        return None  # the builder's default
-    if predictor == "graph":
-        from gp3_ros.prediction.graph.predictor import GraphPredictor  # imports torch
-
-        return GraphPredictor()
-    raise InputError(f"predictor = {predictor!r} is not known (known: "
-                     f"{', '.join(PREDICTOR_NAMES)})")
 
 
 def make_observation_builder(town_or_net_path: str | Path, config: ObservationConfig | str | Path |

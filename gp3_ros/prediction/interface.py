@@ -58,6 +58,9 @@ class PredictedTrajectories:
     mode_xy: np.ndarray | None = None  # (N, M, T, 2) optional modes
     mode_sigma: np.ndarray | None = None  # (N, M, T)
     mode_prob: np.ndarray | None = None  # (N, M), rows sum to 1
+    #: (N, 2) each agent's position at the prediction time (the trajectory's time-0 point), set
+    #: by the PredictionRouter; used to interpolate between predictions (prediction/cadence.py)
+    origin_xy: np.ndarray | None = None
 
     def __len__(self) -> int:
         return int(self.ids.shape[0])
@@ -81,6 +84,11 @@ class PredictedTrajectories:
                              f"expected {self.xy.shape[:2]}")
         if np.any(~np.isfinite(self.sigma)) or np.any(self.sigma < 0):
             raise InputError("PredictedTrajectories.sigma must be finite and >= 0")
+        if not np.all(np.isfinite(self.xy)):
+            raise InputError("PredictedTrajectories.xy must be finite")
+        if self.origin_xy is not None and self.origin_xy.shape != (n, 2):
+            raise InputError(f"PredictedTrajectories.origin_xy has shape {self.origin_xy.shape}, "
+                             f"expected ({n}, 2)")
         if self.mode_prob is not None:
             if self.mode_xy is None or self.mode_xy.shape[:1] != (n,):
                 raise InputError("PredictedTrajectories.mode_prob given without matching mode_xy")

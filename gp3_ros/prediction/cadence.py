@@ -1,0 +1,83 @@
+"""Prediction cadence: predict every ``every_steps`` steps, interpolate in between.
+
+The predictor's inputs are sampled every 0.4 s (4 steps), so predicting every 0.1 s step spends
+four times the compute on inputs that changed by one sample at most. With ``every_steps = 4``
+(``prediction.every_steps`` in config/observation.yaml) a prediction is made on the steps where
+the track history takes a new sample (steps 0, 4, 8, ... since the episode's reset); in between,
+the last prediction, made at ``t_p``, is reused: O_f at ``t = t_p + j * 0.1 s`` draws, for horizon
+step ``k`` (``t + k * 0.4 s``), that prediction's trajectory linearly interpolated in time at
+``j * 0.1 + k * 0.4 s`` after ``t_p`` (its time-0 point: each agent's position at ``t_p``,
+``PredictedTrajectories.origin_xy``). Sigmas are interpolated the same way (time 0 has the first
+step's sigma). Agents first seen after ``t_p`` get no future mask until the next prediction; agents
+gone since ``t_p`` keep theirs until then.
+
+The observation builder and the ROS ``future_mask_node`` (predictions at 2.5 Hz, odometry at
+10 Hz) both call :func:`advance_predictions`, so they draw the same O_f bit for bit. The elapsed
+time is rounded to whole milliseconds first, so that ``t - t_p`` computed from float world times or
+from ROS stamps (integer nanoseconds) gives the same interpolation weights.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from gp3_ros.core.errors import ConfigError, InputError
+from gp3_ros.prediction.interface import PredictedTrajectories
+
+
+def check_cadence(every_steps: int, steps_rendered: int, horizon: int, step_s: float = 0.1,
+                  dt: float = 0.4) -> None:
+    """Refuse a cadence whose interpolation would need times past the predicted horizon."""
+    need = (every_steps - 1) * step_s + steps_rendered * dt
+    if need > horizon * dt + 1e-9:
+        raise ConfigError(f"prediction.every_steps = {every_steps}: O_f would need the prediction "
+                          f"{need:.1f} s ahead, past its horizon {horizon * dt:.1f} s "
+                          f"({horizon} x {dt:g} s)")
+
+
+def advance_predictions(pred: PredictedTrajectories, elapsed_s: float,
+                        steps: int) -> PredictedTrajectories:
+    """``pred`` (made ``elapsed_s`` ago) as predictions made now: ``steps`` steps of ``pred.dt``.
+
+    ``elapsed_s == 0`` returns ``pred`` itself (no arithmetic: bit-for-bit the prediction).
+    """
+    ms = int(round(float(elapsed_s) * 1000.0))
+    if ms < 0:
+        raise InputError(f"prediction made {-ms} ms in the future of the observation")
+    if ms == 0:
+        return pred
+    if pred.origin_xy is None:
+        raise InputError("PredictedTrajectories.origin_xy is needed to interpolate predictions")
+    dt_ms = int(round(pred.dt * 1000.0))
+    tau = ms + dt_ms * np.arange(1, steps + 1)  # ms after t_p, one per rendered step
+    if tau[-1] > dt_ms * pred.horizon:
+        raise InputError(f"prediction of {pred.horizon} x {pred.dt:g} s used {ms} ms later for "
+                         f"{steps} steps: past its horizon")
+    i0 = tau // dt_ms  # index into [origin, step 1, ..., step T]
+    frac = (tau % dt_ms) / dt_ms
+    i1 = np.minimum(i0 + 1, pred.horizon)
+    w1 = frac[None, :, None]
+    w0 = 1.0 - w1
+
+    def lerp_xy(origin: np.ndarray, xy: np.ndarray) -> np.ndarray:
+        origin = np.broadcast_to(origin[..., None, :], xy.shape[:-2] + (1, 2))
+        full = np.concatenate([origin, xy], axis=-2)  # (..., T+1, 2)
+        return w0 * full[..., i0, :] + w1 * full[..., i1, :]
+
+    def lerp_sigma(sig: np.ndarray) -> np.ndarray:
+        full = np.concatenate([sig[..., :1], sig], axis=-1)  # time 0: the first step's sigma
+        return w0[..., 0] * full[..., i0] + w1[..., 0] * full[..., i1]
+
+    mode_xy = mode_sigma = None
+    if pred.mode_xy is not None:
+        mode_xy = lerp_xy(pred.origin_xy[:, None, :], pred.mode_xy[:, :, :pred.horizon])
+        if pred.mode_sigma is not None:
+            mode_sigma = lerp_sigma(pred.mode_sigma[:, :, :pred.horizon])
+    return PredictedTrajectories(pred.ids, pred.agent_class, lerp_xy(pred.origin_xy, pred.xy),
+                                 lerp_sigma(pred.sigma), pred.dt, mode_xy, mode_sigma,
+                                 pred.mode_prob, pred.origin_xy)
+
+
+def is_prediction_step(step: int, every_steps: int) -> bool:
+    """True on the steps (counted from the episode's reset, 0 first) that predict afresh."""
+    return step % every_steps == 0
