@@ -20,11 +20,16 @@ route planner need every 0.1 s step as numpy arrays:
   ``libsumo.trafficlight.getRedYellowGreenState(light_tls[i])[light_link[i]]``
   (see :func:`light_states_from_tls`). ``light_line_of_via`` maps a via-lane to its line.
 - ``stop_sign_lines`` (K, 2, 2) with ``stop_via``, ``stop_lane``; ``stop_line_of_via``.
-- ``on_drivable(xy (N, 2)) -> bool (N,)``: the road = every vehicle lane (normal and internal,
-  buffered by half its width, flat caps; normal lanes extended 1 m into their junctions to close
-  seams) plus the junction polygons minus the walking areas.
-  Sidewalks are not road. Exact point-in-polygon with shapely 2 ``contains_xy`` on the prepared
-  union (measured about 10 us for the 4 ego corners on a town-sized union, see the report).
+- ``on_drivable(xy (N, 2)) -> bool (N,)``: the road as SUMO drives it (:meth:`drivable`, one
+  definition shared with the BEV road layer of ``observation/static_map.py``): every normal edge
+  *as a whole*, from the right border of its rightmost road lane to the left border of its
+  leftmost one (so real-world imports whose lanes are 3.3 m apart with 3.2 m widths leave no
+  sliver between them), every road lane (normal ones extended 1 m into their junctions to close
+  seams, internal ones buffered by half their width), plus each junction polygon minus its own
+  walking areas. A *road lane* (:func:`is_road_lane`) allows any of ``ROAD_CLASSES`` (so bus and
+  taxi lanes are road) on a normal or internal edge; sidewalks, bike-only lanes, crossings and
+  walking areas are not. Exact point-in-polygon with shapely 2 ``contains_xy`` on the prepared
+  union (about 10 us for the 4 ego corners on a town-sized union).
 - ``pedestrian_exposed(xy)``: on a crossing or a normal vehicle lane (the pedestrian collision
   test shrinks the ego box by the kerb tolerance for people elsewhere).
 - ``grade_crossings`` (G, 2): points where vehicle lanes cross without a shared junction (bridges
@@ -48,6 +53,9 @@ from gp3_ros.core.errors import InputError
 from gp3_ros.core.state import LIGHT_GREEN, LIGHT_RED, LIGHT_YELLOW
 
 VEHICLE_CLASS = "passenger"
+#: Vehicle classes whose lanes are road surface (the drivable area and the BEV road layer).
+ROAD_CLASSES = ("passenger", "private", "taxi", "bus", "coach", "delivery", "truck", "trailer",
+                "emergency", "evehicle", "motorcycle")
 #: SUMO link-state characters that forbid entering the junction (red, red-yellow, off-blocking).
 RED_STATES = frozenset("rRu")
 YELLOW_STATES = frozenset("yY")
@@ -76,6 +84,42 @@ class LaneInfo:
     internal: bool  # internal junction lane (edge function "internal")
     vehicle: bool  # allows vClass "passenger"
     function: str  # sumolib edge function: "", "internal", "crossing", "walkingarea", "connector"
+    road: bool = False  # road surface (is_road_lane: any of ROAD_CLASSES; bus lanes too)
+
+
+def is_road_lane(lane, function: str = "") -> bool:
+    """Is a sumolib lane road surface? It allows one of ``ROAD_CLASSES`` and lies on a normal or
+    internal edge. The one definition of "road" for the layout test and the BEV road layer."""
+    return function in ("", "normal", "internal") and any(lane.allows(c) for c in ROAD_CLASSES)
+
+
+def offset_polyline(pts: np.ndarray, d: float) -> np.ndarray:
+    """A polyline (P, 2) moved ``d`` metres to its left (negative: right), mitred joins capped
+    at 2x (the way SUMO offsets lane borders from lane centre lines)."""
+    seg = np.diff(pts, axis=0)
+    length = np.linalg.norm(seg, axis=1, keepdims=True)
+    seg = seg / np.maximum(length, 1e-9)
+    normal = np.stack([-seg[:, 1], seg[:, 0]], axis=1)
+    vn = np.empty_like(pts)
+    vn[0], vn[-1] = normal[0], normal[-1]
+    if len(pts) > 2:
+        m = normal[:-1] + normal[1:]
+        m /= np.maximum(np.linalg.norm(m, axis=1, keepdims=True), 1e-9)
+        cos = np.sum(m * normal[1:], axis=1, keepdims=True)
+        vn[1:-1] = m / np.maximum(cos, 0.5)
+    return pts + d * vn
+
+
+def _clean(pts: np.ndarray) -> np.ndarray:
+    """Drop repeated points of a polyline."""
+    if len(pts) < 2:
+        return pts
+    return pts[np.concatenate([[True], np.hypot(*np.diff(pts, axis=0).T) > 1e-6])]
+
+
+def _junction_of_walkingarea(edge_id: str) -> str:
+    """``':J_w0'`` -> ``'J'`` (SUMO names walking areas after their junction)."""
+    return edge_id[1:edge_id.rfind("_w")] if edge_id.startswith(":") and "_w" in edge_id else ""
 
 
 def link_state_to_light(ch: str) -> int:
@@ -153,7 +197,7 @@ class RoadIndex:
                     width=float(lane.getWidth()), speed=float(lane.getSpeed()),
                     length=float(lane.getLength()), internal=fn == "internal",
                     vehicle=bool(lane.allows(VEHICLE_CLASS)) and fn in ("", "internal"),
-                    function=fn)
+                    function=fn, road=is_road_lane(lane, fn))
         self.edge_lanes: dict[str, list[str]] = {}  # edge -> its vehicle lanes, by index
         for li in sorted(self.lanes.values(), key=lambda x: x.index):
             if li.vehicle:
@@ -219,38 +263,7 @@ class RoadIndex:
         self._joined_len, self._joined_pos = -1, np.zeros(0, np.int64)
         self._lane_segs: dict[str, tuple] = {}
 
-        # Drivable area: vehicle lanes buffered by half width + junctions minus walking areas.
-        pieces = []
-        for li in self.lanes.values():
-            if not li.vehicle or len(li.shape) < 2:
-                continue
-            pts = li.shape
-            keep = np.concatenate([[True], np.hypot(*np.diff(pts, axis=0).T) > 1e-6])
-            pts = pts[keep]
-            if len(pts) < 2:
-                continue
-            if not li.internal:
-                # Extend normal lanes into their junctions: closes the thin seams between a
-                # lane's flat end and a junction polygon that meets it at an angle.
-                t0 = (pts[0] - pts[1]) / np.hypot(*(pts[0] - pts[1]))
-                t1 = (pts[-1] - pts[-2]) / np.hypot(*(pts[-1] - pts[-2]))
-                pts = np.vstack([pts[0] + _SEAM_M * t0, pts, pts[-1] + _SEAM_M * t1])
-            pieces.append(LineString(pts).buffer(li.width / 2.0, cap_style="flat",
-                                                  join_style="round", quad_segs=4))
-        walk = [Polygon(li.shape) for li in self.lanes.values()
-                if li.function == "walkingarea" and len(li.shape) >= 3]
-        walk_union = shapely.union_all([shapely.make_valid(w) for w in walk]) if walk else None
-        for node in net.getNodes():
-            shp = node.getShape()
-            if shp is None or len(shp) < 3:
-                continue
-            poly = shapely.make_valid(Polygon(np.asarray(shp, dtype=np.float64)[:, :2]))
-            if poly.is_empty:
-                continue
-            if walk_union is not None:
-                poly = poly.difference(walk_union)
-            pieces.append(poly)
-        self.drivable = shapely.union_all(pieces)
+        self.drivable = self._drivable_area(net)
         shapely.prepare(self.drivable)
         # Where a pedestrian is really in the cars' way: crossings and normal vehicle lanes.
         # (SUMO places people on a walking area along paths that may cut across the corner of a
@@ -288,6 +301,69 @@ class RoadIndex:
         self.grade_crossings = self._find_grade_crossings(net)
         xmin, ymin, xmax, ymax = net.getBBoxXY()[0] + net.getBBoxXY()[1]
         self.bounds = (float(xmin), float(ymin), float(xmax), float(ymax))
+
+    def _drivable_area(self, net):
+        """The road as SUMO drives it (module doc): whole edges, road lanes, junctions minus
+        their own walking areas. Each junction only loses the walking areas named after it, so
+        the cost grows linearly with the network (no difference against a city-wide union)."""
+        import shapely
+        from shapely.geometry import LineString, Polygon
+
+        pieces = []
+        by_edge: dict[str, list[LaneInfo]] = {}
+        for li in self.lanes.values():
+            if not li.road:
+                continue
+            by_edge.setdefault(li.edge, []).append(li)
+            pts = _clean(li.shape)
+            if len(pts) < 2:
+                continue
+            if not li.internal:
+                # Extend normal lanes into their junctions: closes the thin seams between a
+                # lane's flat end and a junction polygon that meets it at an angle.
+                t0 = (pts[0] - pts[1]) / np.hypot(*(pts[0] - pts[1]))
+                t1 = (pts[-1] - pts[-2]) / np.hypot(*(pts[-1] - pts[-2]))
+                pts = np.vstack([pts[0] + _SEAM_M * t0, pts, pts[-1] + _SEAM_M * t1])
+            pieces.append(LineString(pts).buffer(li.width / 2.0, cap_style="flat",
+                                                  join_style="round", quad_segs=4))
+        # Whole edges: right border of the rightmost road lane to the left border of the
+        # leftmost one, so no sliver stays between lanes whose spacing exceeds their widths.
+        for edge_id, lanes in by_edge.items():
+            if len(lanes) < 2 or lanes[0].internal:
+                continue
+            lo = min(lanes, key=lambda x: x.index)
+            hi = max(lanes, key=lambda x: x.index)
+            a, b = _clean(lo.shape), _clean(hi.shape)
+            if len(a) < 2 or len(b) < 2:
+                continue
+            ring = np.vstack([offset_polyline(a, -lo.width / 2.0),
+                              offset_polyline(b, hi.width / 2.0)[::-1]])
+            poly = shapely.make_valid(Polygon(ring))
+            if not poly.is_empty:
+                pieces.append(poly)
+        walks: dict[str, list] = {}
+        for li in self.lanes.values():
+            if li.function == "walkingarea" and len(li.shape) >= 3:
+                w = shapely.make_valid(Polygon(li.shape))
+                if not w.is_empty:
+                    walks.setdefault(_junction_of_walkingarea(li.edge), []).append(w)
+        for node in net.getNodes():
+            shp = node.getShape()
+            if shp is None or len(shp) < 3:
+                continue
+            poly = shapely.make_valid(Polygon(np.asarray(shp, dtype=np.float64)[:, :2]))
+            if poly.is_empty:
+                continue
+            own = walks.get(node.getID())
+            if own:
+                poly = poly.difference(shapely.union_all(own))
+            pieces.append(poly)
+        area = shapely.union_all(pieces) if pieces else shapely.Polygon()
+        # Keep only the areal part (unions of touching pieces may carry stray lines / points).
+        if area.geom_type == "GeometryCollection":
+            area = shapely.union_all([g for g in area.geoms
+                                      if g.geom_type in ("Polygon", "MultiPolygon")])
+        return area
 
     def _find_grade_crossings(self, net) -> np.ndarray:
         """(G, 2) points where two vehicle lanes cross without sharing a junction: bridges /

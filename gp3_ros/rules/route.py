@@ -1,11 +1,19 @@
 """Mission routes: random source/destination, shortest path, driveable lane sequence, geometry.
 
 ``plan_route(index, rng, min_length_m, start_edge=None, start_xy=None, start_yaw=None)`` draws a
-random destination (and source, unless ``start_edge`` / ``start_xy`` fixes it) among the vehicle
-edges, runs sumolib's Dijkstra (``net.getShortestPath``, vClass ``passenger``) and keeps the first
-path at least ``min_length_m`` long (at most ``max_tries`` draws, then ``InputError``). Paths with
-a turnaround connection (direction ``t``) are rejected: a U-turn inside one junction is not
-driveable by a car-sized kinematic model.
+source (unless ``start_edge`` / ``start_xy`` fixes it) among the planning edges, runs one Dijkstra
+from it over the :class:`PlanningGraph` and draws the destination among the planning edges whose
+shortest path is at least ``min_length_m`` long (at most ``max_tries`` draws, then ``InputError``).
+
+The planning graph links vehicle edges (a lane allowing vClass ``passenger``) by their passenger
+connections *without* turnarounds (direction ``t``: a U-turn inside one junction is not driveable
+by a car-sized kinematic model). Real maps are full of dead ends, one-way fragments and
+disconnected islands, so routes are planned on the graph's largest strongly connected component
+(``mode == "scc"``): from every edge of it every other edge of it can be reached, so a route
+ending anywhere in it can always be continued. Where that component holds less than
+``MIN_SCC_SHARE`` of the drivable road length (e.g. one junction with dead-end arms, where no
+edge can be reached twice), the whole graph is used (``mode == "open"``) and a route may end
+where nothing continues (the world then ends the episode with that route).
 
 ``MissionRoute`` holds the path as the lanes actually driven: for each edge the lane the previous
 connection enters and the lane of the connection to the next edge (chosen by dynamic programming
@@ -40,6 +48,9 @@ from gp3_ros.core.errors import InputError
 from gp3_ros.rules.road_index import VEHICLE_CLASS, RoadIndex
 
 MAX_SPACING_M = 1.0
+#: The largest strongly connected component is the planning set if it holds at least this share
+#: of the drivable road length (else routes are planned on the whole graph, "open" mode).
+MIN_SCC_SHARE = 0.25
 _HINT_BACK, _HINT_AHEAD, _HINT_FALLBACK_M = 20, 80, 20.0
 
 
@@ -429,12 +440,157 @@ def vehicle_edges(index: RoadIndex) -> list[str]:
             if (e.getFunction() or "") == "" and _vehicle_lanes(e)]
 
 
-def _has_turnaround(index: RoadIndex, path) -> bool:
-    for a, b in zip(path[:-1], path[1:]):
-        cs = _connections(index, a, b)
-        if cs and all(c.getDirection() in ("t", "T") for _, _, c in cs):
-            return True
-    return False
+def _strongly_connected(nodes: list[str], succ: dict[str, list[str]]) -> list[list[str]]:
+    """Tarjan's strongly connected components, iterative (no recursion limit on city nets)."""
+    index_of: dict[str, int] = {}
+    low: dict[str, int] = {}
+    on_stack: set[str] = set()
+    stack: list[str] = []
+    out: list[list[str]] = []
+    counter = 0
+    for root in nodes:
+        if root in index_of:
+            continue
+        work = [(root, iter(succ.get(root, ())))]
+        index_of[root] = low[root] = counter
+        counter += 1
+        stack.append(root)
+        on_stack.add(root)
+        while work:
+            v, it = work[-1]
+            pushed = False
+            for w in it:
+                if w not in index_of:
+                    index_of[w] = low[w] = counter
+                    counter += 1
+                    stack.append(w)
+                    on_stack.add(w)
+                    work.append((w, iter(succ.get(w, ()))))
+                    pushed = True
+                    break
+                if w in on_stack:
+                    low[v] = min(low[v], index_of[w])
+            if pushed:
+                continue
+            work.pop()
+            if work:
+                u = work[-1][0]
+                low[u] = min(low[u], low[v])
+            if low[v] == index_of[v]:
+                comp = []
+                while True:
+                    w = stack.pop()
+                    on_stack.discard(w)
+                    comp.append(w)
+                    if w == v:
+                        break
+                out.append(comp)
+    return out
+
+
+@dataclass
+class PlanningGraph:
+    """Vehicle edges linked by passenger connections (module doc), with the planning set."""
+
+    edges: list[str]  # every vehicle edge, network order
+    succ: dict[str, list[str]]  # edge -> successor edges (no turnarounds unless allowed)
+    length: dict[str, float]  # edge -> length, m
+    planning: list[str]  # edges routes start and end on (network order)
+    mode: str  # "scc" (largest strongly connected component) or "open" (whole graph)
+    note: str  # one line saying which, for logs and `gp3 towns --net`
+    _dijkstra: dict = field(default_factory=dict, repr=False)
+
+    def shortest_from(self, src: str) -> tuple[dict[str, float], dict[str, str]]:
+        """(distance, predecessor) of every edge reachable from ``src`` (distance = the lengths
+        of the edges after ``src``). Memoised per source (bounded)."""
+        hit = self._dijkstra.get(src)
+        if hit is not None:
+            return hit
+        import heapq
+
+        dist = {src: 0.0}
+        pred: dict[str, str] = {}
+        heap = [(0.0, src)]
+        done: set[str] = set()
+        while heap:
+            d, u = heapq.heappop(heap)
+            if u in done:
+                continue
+            done.add(u)
+            for w in self.succ.get(u, ()):
+                nd = d + self.length[w]
+                if nd < dist.get(w, float("inf")):
+                    dist[w] = nd
+                    pred[w] = u
+                    heapq.heappush(heap, (nd, w))
+        if len(self._dijkstra) >= 512:
+            self._dijkstra.pop(next(iter(self._dijkstra)))
+        self._dijkstra[src] = (dist, pred)
+        return dist, pred
+
+    def path(self, src: str, dst: str) -> list[str] | None:
+        dist, pred = self.shortest_from(src)
+        if dst not in dist:
+            return None
+        out = [dst]
+        while out[-1] != src:
+            out.append(pred[out[-1]])
+        return out[::-1]
+
+    def summary(self) -> dict:
+        total = sum(self.length.values())
+        part = sum(self.length[e] for e in self.planning)
+        return {"mode": self.mode, "planning_edges": len(self.planning),
+                "vehicle_edges": len(self.edges), "planning_km": round(part / 1000.0, 3),
+                "road_km": round(total / 1000.0, 3), "note": self.note}
+
+
+def planning_graph(index: RoadIndex, allow_turnaround: bool = False) -> PlanningGraph:
+    """The :class:`PlanningGraph` of ``index`` (built once per index and turnaround choice)."""
+    cache = index.__dict__.setdefault("_planning_graphs", {})
+    hit = cache.get(allow_turnaround)
+    if hit is not None:
+        return hit
+    net = index.net
+    edges = vehicle_edges(index)
+    known = set(edges)
+    succ: dict[str, list[str]] = {}
+    length: dict[str, float] = {}
+    for eid in edges:
+        e = net.getEdge(eid)
+        length[eid] = float(e.getLength())
+        nxt: list[str] = []
+        for ln in _vehicle_lanes(e):
+            for c in ln.getOutgoing():
+                tl = c.getToLane()
+                to = tl.getEdge().getID()
+                if to not in known or to in nxt or not tl.allows(VEHICLE_CLASS):
+                    continue
+                if not allow_turnaround and c.getDirection() in ("t", "T"):
+                    continue
+                nxt.append(to)
+        succ[eid] = nxt
+    comps = _strongly_connected(edges, succ)
+    order = {e: i for i, e in enumerate(edges)}
+    best = max(comps, key=lambda c: (sum(length[e] for e in c), -min(order[e] for e in c))) \
+        if comps else []
+    total = sum(length.values()) or 1.0
+    share = sum(length[e] for e in best) / total
+    if len(best) >= 2 and share >= MIN_SCC_SHARE:
+        planning = sorted(best, key=order.__getitem__)
+        mode = "scc"
+        note = (f"routes on the largest strongly connected component: {len(planning)} of "
+                f"{len(edges)} vehicle edges ({100 * share:.0f} % of the road length)")
+    else:
+        planning = list(edges)
+        mode = "open"
+        note = (f"no strongly connected component holds {100 * MIN_SCC_SHARE:.0f} % of the road "
+                f"(largest: {len(best)} edges, {100 * share:.0f} %): routes on all "
+                f"{len(edges)} vehicle edges, an episode ends where its route cannot go on")
+    g = PlanningGraph(edges=edges, succ=succ, length=length, planning=planning, mode=mode,
+                      note=note)
+    cache[allow_turnaround] = g
+    return g
 
 
 def plan_route(index: RoadIndex, rng: np.random.Generator, min_length_m: float,
@@ -452,12 +608,13 @@ def plan_route(index: RoadIndex, rng: np.random.Generator, min_length_m: float,
     junction or off a dead end). The route ends ``end_offset_m`` before the end of its last
     edge, so that an ego (or SUMO's driver, which leaves the network when its front bumper
     reaches the edge end) reaches 100 % progress with its centre still on the lane.
-    Deterministic for a given ``rng`` state.
+    Destinations lie in the planning set (:func:`planning_graph`). Deterministic for a given
+    ``rng`` state.
     """
     if not np.isfinite(min_length_m) or min_length_m < 0:
         raise InputError(f"min_length_m = {min_length_m!r} must be a finite number >= 0")
-    net = index.net
-    cands = vehicle_edges(index)
+    graph = planning_graph(index, allow_turnaround)
+    cands = graph.planning
     prefix: list[str] = []
     if not cands:
         raise InputError(f"{index.net_path}: no vehicle edges to route on")
@@ -480,25 +637,31 @@ def plan_route(index: RoadIndex, rng: np.random.Generator, min_length_m: float,
         else:
             start_edge = li.edge
             start_lane = lane_id
-    if start_edge is not None and start_edge not in set(cands):
+    if start_edge is not None and start_edge not in graph.length:
         raise InputError(f"start_edge = {start_edge!r} is not a vehicle edge of {index.net_path}")
     last_err = "no candidate long enough"
     for _ in range(max_tries):
         src = start_edge if start_edge is not None else cands[int(rng.integers(len(cands)))]
-        dst = cands[int(rng.integers(len(cands)))]
-        if dst == src:
+        dist, _ = graph.shortest_from(src)
+        head = graph.length[src]
+        reach = [e for e in cands if e != src and e in dist]
+        if not reach:
+            last_err = f"nothing reachable from edge {src!r}"
+            if start_edge is not None:
+                break
             continue
-        path, cost = net.getShortestPath(net.getEdge(src), net.getEdge(dst),
-                                         vClass=VEHICLE_CLASS)
-        if path is None:
-            last_err = "unconnected source and destination"
+        long = [e for e in reach if head + dist[e] >= min_length_m]
+        if not long:
+            last_err = (f"the longest route from edge {src!r} is "
+                        f"{max(head + dist[e] for e in reach):.0f} m")
+            if start_edge is not None:
+                break
             continue
-        if not allow_turnaround and _has_turnaround(index, path):
-            last_err = "only paths with a U-turn"
-            continue
+        dst = long[int(rng.integers(len(long)))]
+        path = graph.path(src, dst)
         try:
-            route = build_route(index, prefix + [e.getID() for e in path], start_xy=start_xy,
-                                start_lane=start_lane, end_offset_m=end_offset_m)
+            route = build_route(index, prefix + path, start_xy=start_xy, start_lane=start_lane,
+                                end_offset_m=end_offset_m)
         except InputError as e:
             last_err = str(e)
             continue

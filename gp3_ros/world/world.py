@@ -167,13 +167,14 @@ class DrivingWorld:
         self.route_logs: list[RouteLog] = []  # finished routes of the current episode
         self._state: WorldState | None = None
         self._state_lost = False
+        self._episode_over = False
+        self._continuation_error: str | None = None
         self._proj = None
         self._log: RouteLog | None = None
         self._stop_signs = StopLines(self.index.stop_sign_lines.copy(),
                                      np.full(len(self.index.stop_sign_lines), LIGHT_RED, np.int8))
         self.ego_id = -1
         self._closed = False
-        self._exit_cache: dict[str, bool] = {}
         #: seconds spent per part of step() since construction (gp3 bench env reads them)
         self.timers: dict[str, float] = {k: 0.0 for k in TIMER_KEYS}
 
@@ -204,6 +205,8 @@ class DrivingWorld:
 
         self.episode += 1
         self._state_lost = False
+        self._episode_over = False
+        self._continuation_error: str | None = None
         self.ego_driver = self._init_driver  # a hand-over lasts until the episode ends
         self.episode_seed = int(seed) if seed is not None else self.base_seed + self.episode
         s = self.episode_seed
@@ -247,6 +250,9 @@ class DrivingWorld:
             raise RuntimeError("DrivingWorld.step before reset()")
         if self._state_lost:
             raise RuntimeError("the ego left the simulation and the episode was truncated; "
+                               "call reset()")
+        if self._episode_over:
+            raise RuntimeError("the episode ended (its route could not be continued); "
                                "call reset()")
         ts = ses.ts
         cfg = self.cfg
@@ -310,20 +316,31 @@ class DrivingWorld:
         terminated = bool(infractions)
         timed_out = state.time - log.start_time > (cfg.route_timeout_base_s
                                                    + cfg.route_timeout_s_per_m * log.length_m)
-        truncated = (not terminated) and (self.steps >= cfg.max_episode_steps or timed_out)
+        at_limit = self.steps >= cfg.max_episode_steps
+        truncated = (not terminated) and (at_limit or timed_out)
         remaining = route.length - proj.s
         if not terminated and remaining <= cfg.extend_lookahead_m and self._next_edges is None:
             self._plan_next()
         new_route = False
+        end_note = ""
         if not terminated and remaining <= cfg.arrival_margin_m:
-            truncated = self.steps >= cfg.max_episode_steps  # arrival beats a route time-out
+            truncated = at_limit  # arrival beats a route time-out
             log.completed = True
             log.ended_by = "arrived"
             self.route_logs.append(log)
-            self._start_next_route(ego, lane)
-            new_route = True
+            end_note = self._continuation_error or ""
+            if not end_note and not truncated:
+                end_note = self._start_next_route(ego, lane)
+            if end_note:  # nowhere to go on from here: the episode ends with this route
+                truncated = True
+                self._episode_over = True
+            else:
+                new_route = not truncated
         elif terminated or truncated:
-            log.ended_by = infractions[0].kind if terminated else "timeout"
+            # A cut by the episode step limit is not the route's own time limit: the metrics
+            # leave such routes out (metrics.driving.aggregate).
+            log.ended_by = (infractions[0].kind if terminated
+                            else "timeout" if timed_out and not at_limit else "episode_limit")
             self.route_logs.append(log)
         self._refresh_sumo_route(ts)
         state.route_xy = self.route.xy
@@ -334,6 +351,8 @@ class DrivingWorld:
                 "v_assigned": v_assigned, "action": applied, "lane": lane,
                 "episode_step": self.steps, "episode_seed": self.episode_seed,
                 "lateral": proj.lateral, "route_s": proj.s}
+        if end_note:
+            info["end_of_network"] = end_note
         if terminated or truncated:
             info["route_logs"] = list(self.route_logs)
         tm["bookkeeping"] += perf_counter() - t4
@@ -512,40 +531,34 @@ class DrivingWorld:
                              length_m=float(self.route.length), start_time=self.session.time,
                              end_time=self.session.time)
 
-    def _has_exit(self, edge_id: str) -> bool:
-        """Does a vehicle leave ``edge_id`` other than by a U-turn? (else no next route)"""
-        hit = self._exit_cache.get(edge_id)
-        if hit is None:
-            edge = self.index.net.getEdge(edge_id)
-            hit = any(c.getDirection() not in ("t", "T") and c.getToLane().allows("passenger")
-                      for ln in edge.getLanes() if ln.allows("passenger")
-                      for c in ln.getOutgoing())
-            self._exit_cache[edge_id] = hit
-        return hit
-
     def _plan(self, start_edge: str | None = None):
-        """A mission route (rules.plan_route) that does not end in a dead end, so the next route
-        can follow it without a U-turn; a dead-end destination is redrawn (bounded)."""
-        from gp3_ros.rules.route import plan_route
+        """A mission route (rules.plan_route) on the planning graph: at least the configured
+        length where the network allows it, else any length. In an "open" network (no large
+        strongly connected component) a destination that can be continued is preferred."""
+        from gp3_ros.rules.route import plan_route, planning_graph
 
+        graph = planning_graph(self.index)
         route = None
-        for _ in range(20):
+        for _ in range(1 if graph.mode == "scc" else 10):
             try:
                 route = plan_route(self.index, self.rng, self.rules.min_route_length_m,
                                    start_edge=start_edge)
             except InputError:
-                # e.g. nothing long enough from here: accept any length, U-turns as last resort
-                try:
-                    route = plan_route(self.index, self.rng, 0.0, start_edge=start_edge)
-                except InputError:
-                    route = plan_route(self.index, self.rng, 0.0, start_edge=start_edge,
-                                       allow_turnaround=True)
-            if self._has_exit(route.edges[-1]):
-                return route
+                # e.g. nothing long enough from here: accept any length
+                route = plan_route(self.index, self.rng, 0.0, start_edge=start_edge)
+            if graph.succ.get(route.edges[-1]):
+                break
         return route
 
     def _plan_next(self) -> None:
-        nxt = self._plan(start_edge=self.route.edges[-1])
+        """Plan the route after this one (from its last edge) and extend SUMO's route of the
+        ego; where nothing can follow, remember why (the episode then ends on arrival)."""
+        try:
+            nxt = self._plan(start_edge=self.route.edges[-1])
+        except InputError as e:
+            self._next_edges = []
+            self._continuation_error = f"no route continues from {self.route.edges[-1]}: {e}"
+            return
         self._next_edges = list(nxt.edges)
         # The current route continued by the next one: v_assigned looks through the route end
         # (a red light right behind it must slow the ego down before it arrives).
@@ -568,19 +581,43 @@ class DrivingWorld:
             except ts.TraCIException:
                 pass  # the policy ego is off its SUMO route; _refresh_sumo_route re-sets it
 
-    def _start_next_route(self, ego: EgoState, lane: str) -> None:
+    def _ego_edge_index(self) -> int:
+        """Index in ``route.edges`` of the edge the ego is on (a junction counts as the edge
+        before it), from its projection on the route."""
+        r, idx = self.route, self.index
+        lane_id = str(r.lane_ids[min(self._proj.index + 1, len(r.lane_ids) - 1)])
+        li = idx.lanes.get(lane_id)
+        if li is None:
+            return len(r.edges) - 1
+        edge = idx.lanes[idx.internal_link[lane_id][0]].edge \
+            if li.internal and lane_id in idx.internal_link else li.edge
+        for k in range(len(r.edges) - 1, -1, -1):
+            if r.edges[k] == edge:
+                return k
+        return len(r.edges) - 1
+
+    def _start_next_route(self, ego: EgoState, lane: str) -> str:
+        """Start the next route at the ego. It runs from the edge the ego is on (the end of the
+        arrived route may lie on an edge shorter than the arrival margin, ahead of the ego) into
+        the planned continuation. Returns '' or, when no route can start here, why not."""
         from gp3_ros.rules.route import build_route, plan_route
 
         if self._next_edges is None:
             self._plan_next()
-        edges = self._next_edges
+        if not self._next_edges:
+            return self._continuation_error or "no route continues from here"
+        edges = self.route.edges[self._ego_edge_index():] + self._next_edges[1:]
         start_lane = lane if self.index.lanes.get(lane) is not None and \
             self.index.lanes[lane].edge == edges[0] else None
         try:
-            route = build_route(self.index, edges, start_xy=ego.xy, start_lane=start_lane)
+            route = build_route(self.index, edges, start_xy=ego.xy, start_lane=start_lane,
+                                end_offset_m=5.0)
         except InputError:
-            route = plan_route(self.index, self.rng, self.rules.min_route_length_m,
-                               start_xy=ego.xy, start_yaw=ego.yaw)
+            try:
+                route = plan_route(self.index, self.rng, self.rules.min_route_length_m,
+                                   start_xy=ego.xy, start_yaw=ego.yaw)
+            except InputError as e:
+                return f"no route starts at the ego: {e}"
         self.route = route
         self._next_edges = None
         self._ahead = None
@@ -589,6 +626,7 @@ class DrivingWorld:
         self._new_route_log()
         self.rules.reset(route)
         self._last_road = ""
+        return ""
 
     def _refresh_sumo_route(self, ts) -> None:
         """When the ego enters a planned edge, make SUMO's route the rest of the plan."""
