@@ -21,6 +21,10 @@ infraction, or time-out), then:
 infraction rates ``<kind>_per_km`` = total count / total km driven (at least 1 m, so an empty run
 gives 0 for zero counts instead of a division by zero); ``vehicle_halts``, ``lights_met`` and
 ``lights_passed`` as means per route; ``n_routes``; ``km_driven``.
+
+``aggregate_seeds(records_by_seed)``: the evaluation suites' figure: :func:`aggregate` per seed,
+then the mean and the sample standard deviation over seeds of every aggregate key (``std`` 0 with
+one seed), as the paper reports its tables (mean over 5 seeds).
 """
 
 from __future__ import annotations
@@ -57,6 +61,19 @@ class RouteRecord:
         self.completion = float(min(max(self.completion, 0.0), 1.0))
         if self.completed is None:
             self.completed = self.completion >= COMPLETED_FRACTION
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "RouteRecord":
+        """Inverse of :meth:`to_dict` (infractions stay dicts with ``kind``)."""
+        return cls(route_length_m=float(d["route_length_m"]),
+                   distance_driven_m=float(d["distance_driven_m"]),
+                   completion=float(d["completion"]), infractions=list(d.get("infractions", [])),
+                   lights_met=int(d.get("lights_met", 0)),
+                   lights_passed=int(d.get("lights_passed", 0)),
+                   vehicle_halts=int(d.get("vehicle_halts", 0)),
+                   duration_s=float(d.get("duration_s", 0.0)), completed=d.get("completed"),
+                   end_reason=str(d.get("end_reason", "")), town=str(d.get("town", "")),
+                   seed=d.get("seed"))
 
     def kinds(self) -> list[str]:
         return [_kind(i) for i in self.infractions]
@@ -102,8 +119,15 @@ def route_metrics(rec: RouteRecord) -> dict:
     return out
 
 
+#: Route ends that say nothing about the driving: the episode step limit (a training device) cut
+#: the route. Such routes are left out of :func:`aggregate`.
+UNJUDGED_END_REASONS = ("episode_limit",)
+
+
 def aggregate(records: list[RouteRecord]) -> dict:
-    """Aggregate over routes (definitions in the module doc); zeros for an empty list."""
+    """Aggregate over routes (definitions in the module doc); zeros for an empty list. Routes
+    cut by the episode step limit (``UNJUDGED_END_REASONS``) are left out."""
+    records = [r for r in records if r.end_reason not in UNJUDGED_END_REASONS]
     n = len(records)
     per = [route_metrics(r) for r in records]
 
@@ -121,6 +145,26 @@ def aggregate(records: list[RouteRecord]) -> dict:
         count = sum(m["infractions"][k] for m in per)
         out[f"{k}_per_km"] = count / max(km, _MIN_KM)
     return out
+
+
+def aggregate_seeds(records_by_seed: dict) -> dict:
+    """``{"mean": {...}, "std": {...}, "per_seed": {seed: aggregate}}`` over the seeds' aggregates
+    (definitions in the module doc). ``mean["n_routes"]`` and ``mean["km_driven"]`` are totals."""
+    import numpy as np
+
+    per_seed = {k: aggregate(v) for k, v in sorted(records_by_seed.items())}
+    if not per_seed:
+        empty = aggregate([])
+        return {"mean": empty, "std": {k: 0.0 for k in empty}, "per_seed": {}}
+    keys = list(next(iter(per_seed.values())))
+    table = np.array([[float(a[k]) for k in keys] for a in per_seed.values()])
+    mean = dict(zip(keys, table.mean(axis=0).tolist()))
+    std = dict(zip(keys, (table.std(axis=0, ddof=1) if len(table) > 1
+                          else np.zeros(len(keys))).tolist()))
+    mean["n_routes"] = int(table[:, keys.index("n_routes")].sum())
+    mean["km_driven"] = float(table[:, keys.index("km_driven")].sum())
+    std["n_routes"] = std["km_driven"] = 0.0
+    return {"mean": mean, "std": std, "per_seed": per_seed}
 
 
 def format_table(records: list[RouteRecord], agg: dict | None = None, width: int = 140) -> str:

@@ -1,0 +1,213 @@
+"""``gp3 evaluate``: run a benchmark suite (leaderboard, nocrash, conditions) for one or more agents.
+
+Every route is the first mission route of one world episode; route i of evaluation seed k drives
+episode seed ``--seed + k * seed_stride + i``, so every agent and condition drives the same routes
+in the same traffic. Each finished route is written at once into ``--out DIR`` (default
+``results/<suite>``); a rerun with the same ``--out`` continues where the last one stopped, and
+more agents or routes can be added to a folder later. Workers run in parallel (one SUMO each).
+``--json`` prints one object (``cells``: per agent and table cell the mean and std over seeds of
+the driving metrics, ``routes``: every finished route); Ctrl-C keeps and prints what finished.
+``gp3 report DIR`` turns the folder into the paper's tables and plots. Suites and conditions:
+config/evaluation.yaml and docs/evaluation.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from gp3_ros.cli.common import (add_json_flag, add_quiet_flag, emit_json, int_range, log,
+                                positive_int, seed_int)
+
+SUITES = ("leaderboard", "nocrash", "conditions")
+
+
+def register(sub) -> None:
+    from gp3_ros.agents import AGENT_NAMES
+
+    p = sub.add_parser("evaluate", help="benchmark suites: leaderboard, nocrash, conditions",
+                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--suite", required=True, choices=SUITES, help="which suite")
+    p.add_argument("--agent", dest="agents", action="append", choices=AGENT_NAMES,
+                   metavar="AGENT", help=f"agent to evaluate, repeatable ({', '.join(AGENT_NAMES)})"
+                                         "; default autopilot")
+    p.add_argument("--checkpoint", type=Path, default=None,
+                   help="a policy checkpoint for the one learned agent given (instead of its "
+                        "shipped model)")
+    p.add_argument("--towns", nargs="+", default=None, metavar="TOWN",
+                   help="towns instead of the suite's (nocrash: TRAIN NEW)")
+    p.add_argument("--net", action="append", default=None, metavar="PATH",
+                   help="a SUMO .net.xml to drive instead of the towns (repeatable; nocrash: "
+                        "the new town), demand generated for it")
+    p.add_argument("--density", default=None,
+                   help="one density instead of the suite's (empty, regular, dense)")
+    p.add_argument("--condition", dest="conditions", action="append", default=None,
+                   metavar="NAME", help="conditions to drive (leaderboard, conditions suites; "
+                                        "repeatable; default: the suite's)")
+    p.add_argument("--routes", type=int_range(1, 100000), default=None,
+                   help="routes per cell and seed (default: config/evaluation.yaml)")
+    p.add_argument("--seeds", type=int_range(1, 100), default=None,
+                   help="evaluation seeds (default: config, 5)")
+    p.add_argument("--seed", type=seed_int, default=0, help="base episode seed (default 0)")
+    p.add_argument("--workers", type=positive_int, default=None,
+                   help="worker processes, one SUMO each (default: config, 2)")
+    p.add_argument("--out", type=Path, default=None,
+                   help="results folder (default results/<suite>); reused to resume")
+    p.add_argument("--config", type=Path, default=None,
+                   help="evaluation.yaml overrides (default: config/evaluation.yaml)")
+    p.add_argument("--world-config", type=Path, default=None,
+                   help="world.yaml overrides (default: config/world.yaml)")
+    add_json_flag(p)
+    add_quiet_flag(p)
+    p.set_defaults(func=run)
+
+
+def resolve_agents(names: list[str], checkpoint: Path | None) -> list[tuple[str, str, str]]:
+    """(label, registry name, checkpoint) per agent; a user checkpoint's label carries its hash."""
+    from gp3_ros.agents import POLICY_AGENTS
+    from gp3_ros.core.errors import InputError
+    from gp3_ros.evaluation.suites import checkpoint_tag
+
+    names = list(dict.fromkeys(names))
+    if checkpoint is None:
+        return [(n, n, "") for n in names]
+    learned = [n for n in names if n in POLICY_AGENTS]
+    if len(learned) != 1:
+        raise InputError(f"--checkpoint {checkpoint} needs exactly one learned agent among "
+                         f"--agent ({', '.join(POLICY_AGENTS)}), got {len(learned)}")
+    tag = checkpoint_tag(checkpoint)
+    return [(f"{n}@{tag}", n, str(checkpoint.resolve())) if n in POLICY_AGENTS else (n, n, "")
+            for n in names]
+
+
+def run(args) -> int:
+    import time
+
+    from gp3_ros.cli.common import progress_enabled, set_quiet
+    from gp3_ros.core.errors import InputError
+    from gp3_ros.evaluation.config import load_evaluation_config
+    from gp3_ros.evaluation.runner import RunSettings, run_jobs, write_json_atomic
+    from gp3_ros.evaluation.suites import Venue, build_jobs
+    from gp3_ros.evaluation.summary import summarize
+    from gp3_ros.world.demand import density_names
+    from gp3_ros.world.towns import TOWN_NAMES, town_from_net
+    from gp3_ros.world.world import load_world_config
+
+    set_quiet(args.quiet)
+    cfg = load_evaluation_config(args.config)
+    load_world_config(args.world_config)  # a bad world.yaml fails here, not in a worker
+    agents = resolve_agents(args.agents or ["autopilot"], args.checkpoint)
+    if args.density is not None and args.density not in density_names():
+        raise InputError(f"--density {args.density!r} is not known "
+                         f"(known: {', '.join(density_names())})")
+    for t in args.towns or []:
+        if t not in TOWN_NAMES:
+            raise InputError(f"--towns: unknown town {t!r} (known: {', '.join(TOWN_NAMES)})")
+    for name in args.conditions or []:
+        if name not in cfg.condition_set:
+            raise InputError(f"--condition {name!r} is not known "
+                             f"(known: {', '.join(cfg.condition_set)})")
+    if args.conditions and args.suite == "nocrash":
+        raise InputError("--condition: the nocrash suite drives its training and new condition "
+                         "groups (see config/evaluation.yaml)")
+    venues = [Venue(t) for t in args.towns] if args.towns else None
+    if args.net:
+        nets = [Venue(town_from_net(n).name, str(Path(n).resolve())) for n in args.net]
+        if args.suite == "nocrash":
+            train = venues[0] if venues else Venue(cfg.nocrash.train_town)
+            if len(nets) != 1:
+                raise InputError(f"--net: the nocrash suite takes one new network, not "
+                                 f"{len(nets)}")
+            venues = [train, nets[0]]
+        else:
+            venues = (venues or []) + nets
+    jobs = build_jobs(args.suite, cfg, agents, base_seed=args.seed, towns=venues,
+                      routes=args.routes, seeds=args.seeds, density=args.density,
+                      conditions=args.conditions)
+    out_dir = args.out or Path("results") / args.suite
+    settings = RunSettings(out_dir=str(out_dir.resolve()),
+                           world_config=str(args.world_config.resolve()) if args.world_config
+                           else None,
+                           evaluation_config=str(args.config.resolve()) if args.config else None)
+    workers = args.workers or cfg.workers
+    log(f"evaluate {args.suite}: {len(jobs)} routes ({', '.join(a[0] for a in agents)}), "
+        f"results in {out_dir}, {workers} worker(s)")
+
+    display = _Progress(len(jobs), args.suite, progress_enabled())
+    t0 = time.perf_counter()
+    outcome = run_jobs(jobs, settings, workers=workers, on_result=display.update)
+    display.close()
+    summary = summarize(args.suite, jobs, outcome.results, cfg.condition_set,
+                        results_dir=str(out_dir), interrupted=outcome.interrupted,
+                        routes_reused=outcome.reused, routes_driven=outcome.driven,
+                        failed=outcome.failed, wall_s=round(time.perf_counter() - t0, 1))
+    write_json_atomic(out_dir / "summary.json", summary)
+    log(format_cells(summary))
+    if args.json:
+        emit_json(summary)
+    if outcome.interrupted:
+        raise KeyboardInterrupt
+    return 1 if outcome.failed else 0
+
+
+class _Progress:
+    """Routes done, running success rate and time left: a bar on a terminal, otherwise (unless
+    --quiet) a log line at every tenth of the run."""
+
+    def __init__(self, total: int, suite: str, bar: bool) -> None:
+        import time
+
+        self.total, self.t0, self.n, self.succ = total, time.perf_counter(), 0, 0
+        self.bar = None
+        self.every = max(1, total // 10)
+        self.quiet = not bar
+        from gp3_ros.cli.common import _QUIET
+
+        self.lines = not bar and not _QUIET["on"]
+        if bar:
+            from tqdm import tqdm
+            import sys
+
+            self.bar = tqdm(total=total, desc=f"evaluate {suite}", file=sys.stderr,
+                            dynamic_ncols=True, leave=False, unit="route")
+
+    def update(self, result: dict, outcome) -> None:
+        import time
+
+        if self.n == 0 and outcome.reused:
+            self.n = outcome.reused
+            if self.bar is not None:
+                self.bar.update(outcome.reused)
+        self.n += 1
+        self.succ += bool(result["metrics"]["success"])
+        sr = self.succ / max(1, outcome.driven)
+        if self.bar is not None:
+            self.bar.update(1)
+            self.bar.set_postfix_str(f"SR {sr:.2f}")
+        elif self.lines and (self.n % self.every == 0 or self.n == self.total):
+            el = time.perf_counter() - self.t0
+            left = el / max(1, outcome.driven) * (self.total - self.n)
+            from gp3_ros.cli.common import log
+
+            log(f"evaluate: {self.n}/{self.total} routes, SR {sr:.2f} (this run), "
+                f"{left / 60:.1f} min left")
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+def format_cells(summary: dict) -> str:
+    """One line per cell for humans (stderr)."""
+    from gp3_ros.evaluation.suites import CELL_KEYS
+
+    keys = CELL_KEYS[summary["suite"]]
+    lines = [f"{summary['suite']}: {summary['n_routes_done']}/{summary['n_routes']} routes"
+             + (" (interrupted)" if summary.get("interrupted") else "")]
+    for c in summary["cells"]:
+        a, s = c["aggregate"], c["std"]
+        lines.append("  " + " ".join(str(c[k]) for k in keys if c[k] != "")
+                     + f": SR {100 * a['success_rate']:.1f} +- {100 * s['success_rate']:.1f} %"
+                     + f"  DS {a['driving_score']:.3f} +- {s['driving_score']:.3f}"
+                     + f"  ({c['n_routes']} routes, {c['n_seeds']} seeds)")
+    return "\n".join(lines)

@@ -1,0 +1,292 @@
+"""Drive route jobs, resumably and in parallel, into a results folder.
+
+Layout of a results folder (``gp3 evaluate --out DIR``)::
+
+    DIR/routes/<agent>/<town>/<density>/<condition>/seed<episode seed>.json   one per finished route
+    DIR/summary.json                                                          the suite's figures
+
+Each route file is written atomically by the worker that drove it (temp file + ``os.replace``)
+the moment the route ends, so a killed evaluation loses at most the routes in flight, and a
+restarted one skips every job whose file exists with the same configuration hash (world, rules,
+condition and package version; a file from another configuration is driven again). Jobs are
+independent (one episode each, seeded by its episode seed), so the result is the same whatever
+the number of workers or the order in which they finish.
+
+Workers are spawned processes (one libsumo simulation each, torch limited to one thread); they
+ignore SIGINT, and Ctrl-C in the main process terminates them: what finished is on disk.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import signal
+import tempfile
+import time
+import traceback
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Callable
+
+from gp3_ros.core.errors import Gp3Error, InputError
+from gp3_ros.evaluation.suites import Job
+
+ROUTES_DIR = "routes"
+
+
+def write_json_atomic(path: Path, obj) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w") as f:
+            json.dump(obj, f, indent=1, sort_keys=True)
+            f.write("\n")
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+@dataclass
+class RunSettings:
+    """What every worker needs besides the job (picklable)."""
+
+    out_dir: str
+    world_config: str | None = None  # world.yaml overrides (None: shipped)
+    evaluation_config: str | None = None  # evaluation.yaml (None: shipped)
+
+
+def config_hash(settings: RunSettings, condition: str) -> str:
+    """Hash of everything besides the job that decides a route's outcome."""
+    from gp3_ros import __version__
+    from gp3_ros.core.config import to_dict
+    from gp3_ros.evaluation.config import load_evaluation_config
+    from gp3_ros.rules import load_rules_config
+    from gp3_ros.world.world import load_world_config
+
+    ecfg = load_evaluation_config(settings.evaluation_config)
+    blob = json.dumps({"world": to_dict(load_world_config(settings.world_config)),
+                       "rules": to_dict(load_rules_config()),
+                       "condition": to_dict(ecfg.condition_set[condition]),
+                       "version": __version__}, sort_keys=True, default=str)
+    return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+# ---------------------------------------------------------------------------- one route
+class _Worker:
+    """Per-process caches: configs, one world per (venue, density, driver, grip), policies."""
+
+    def __init__(self, settings: RunSettings) -> None:
+        from gp3_ros.evaluation.config import load_evaluation_config
+        from gp3_ros.world.world import load_world_config
+
+        self.settings = settings
+        self.world_cfg = load_world_config(settings.world_config)
+        self.eval_cfg = load_evaluation_config(settings.evaluation_config)
+        self.worlds: dict = {}
+        self.policies: dict = {}
+        self.hashes: dict[str, str] = {}
+
+    def world(self, job: Job, layer):
+        import dataclasses
+
+        from gp3_ros.agents import agent_driver
+        from gp3_ros.world.world import DrivingWorld
+
+        # Routes are judged by their own time limit; no episode cap cuts them.
+        cfg = layer.world_config(dataclasses.replace(self.world_cfg, max_episode_steps=10**9))
+        driver = agent_driver(registry_name(job.agent))
+        key = (job.net or job.town, job.density, driver, cfg.ego.max_accel, cfg.ego.max_decel)
+        w = self.worlds.get(key)
+        if w is None:
+            w = self.worlds[key] = DrivingWorld(cfg, job.net or job.town, job.density,
+                                                job.episode_seed, ego_driver=driver)
+        return w
+
+    def agent(self, job: Job, world):
+        from gp3_ros.agents import POLICY_AGENTS, make_agent
+
+        name = registry_name(job.agent)
+        if name not in POLICY_AGENTS:
+            return make_agent(name, job.episode_seed, world)
+        key = (name, job.checkpoint, id(world))
+        a = self.policies.get(key)
+        if a is None:
+            a = self.policies[key] = make_agent(name, job.episode_seed, world,
+                                                checkpoint=job.checkpoint or None)
+        return a
+
+    def run(self, job: Job) -> dict:
+        from gp3_ros.evaluation.conditions import ConditionLayer
+        from gp3_ros.metrics.driving import route_metrics
+
+        layer = ConditionLayer(self.eval_cfg.condition_set[job.condition], job.condition)
+        world = self.world(job, layer)
+        agent = self.agent(job, world)
+        rec = drive_one_route(world, agent, layer, job.episode_seed, job.town)
+        h = self.hashes.get(job.condition)
+        if h is None:
+            h = self.hashes[job.condition] = config_hash(self.settings, job.condition)
+        out = {"job": job.to_dict(), "record": rec.to_dict(), "metrics": route_metrics(rec),
+               "config_hash": h}
+        write_json_atomic(Path(self.settings.out_dir) / ROUTES_DIR / job.key, out)
+        return out
+
+
+def registry_name(label: str) -> str:
+    """``gp3@1a2b3c`` (a user checkpoint) -> ``gp3``."""
+    return label.split("@", 1)[0]
+
+
+def drive_one_route(world, agent, layer, episode_seed: int, town: str = ""):
+    """Reset ``world`` with ``episode_seed`` and drive its first mission route to its end; the
+    metrics RouteRecord of that route. ``layer``: a ConditionLayer (perception, world changes)."""
+    state = world.reset(seed=episode_seed)
+    perceived = layer.on_reset(world, state, episode_seed)
+    agent.reset(perceived)
+    info: dict = {}
+    while True:
+        layer.before_step(world)
+        r = world.step(agent.act(perceived, info))
+        info = r.info
+        if world.route_logs:
+            return world.route_logs[0].to_record(town or world.town.name)
+        if r.terminated or r.truncated:  # the world logs every route end; this is a guard
+            raise RuntimeError(f"episode {episode_seed} ended without a route log")
+        perceived = layer.perceive(r.state)
+
+
+_WORKER: _Worker | None = None
+
+
+def _init_worker(settings: RunSettings) -> None:
+    """Worker process set-up: Ctrl-C goes to the main process only; one torch thread."""
+    global _WORKER
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    try:
+        import torch
+
+        torch.set_num_threads(1)
+    except ImportError:  # pragma: no cover - torch is a dependency
+        pass
+    _WORKER = _Worker(settings)
+
+
+def _run_in_worker(job: Job) -> tuple[str, Job, object]:
+    try:
+        return "ok", job, _WORKER.run(job)
+    except Gp3Error as e:
+        return "fatal", job, str(e)
+    except Exception as e:  # one route's failure must not lose the others
+        tb = traceback.extract_tb(e.__traceback__)
+        where = f" ({tb[-1].filename.rsplit('/', 1)[-1]}:{tb[-1].lineno})" if tb else ""
+        return "error", job, f"{type(e).__name__}: {e}{where}"
+
+
+# ---------------------------------------------------------------------------- many routes
+@dataclass
+class RunOutcome:
+    results: dict[str, dict] = field(default_factory=dict)  # job key -> route result
+    failed: list[dict] = field(default_factory=list)  # {"job": ..., "error": ...}
+    interrupted: bool = False
+    reused: int = 0  # results found in the folder
+    driven: int = 0  # results driven now
+    wall_s: float = 0.0
+
+
+def load_existing(jobs: list[Job], settings: RunSettings) -> tuple[dict[str, dict], int]:
+    """Finished results in the folder for ``jobs`` with the current configuration hash;
+    also how many were skipped because another configuration made them."""
+    root = Path(settings.out_dir) / ROUTES_DIR
+    done, stale, hashes = {}, 0, {}
+    for j in jobs:
+        p = root / j.key
+        if not p.is_file():
+            continue
+        try:
+            res = json.loads(p.read_text())
+        except (OSError, ValueError):
+            continue  # unreadable: drive it again
+        h = hashes.get(j.condition)
+        if h is None:
+            h = hashes[j.condition] = config_hash(settings, j.condition)
+        if res.get("config_hash") != h:
+            stale += 1
+            continue
+        done[j.key] = res
+    return done, stale
+
+
+def run_jobs(jobs: list[Job], settings: RunSettings, workers: int = 2,
+             on_result: Callable[[dict, RunOutcome], None] | None = None) -> RunOutcome:
+    """Drive every job of ``jobs`` not yet in the results folder (module docstring).
+
+    ``on_result(result, outcome)`` is called in the main process after each finished route
+    (progress display). A user error in a worker (e.g. a missing model) stops the run and is
+    raised as InputError; any other exception fails that route only (``outcome.failed``; a rerun
+    tries it again). Ctrl-C stops the run with ``outcome.interrupted`` set.
+    """
+    from gp3_ros.cli.common import log
+
+    t0 = time.perf_counter()
+    out = RunOutcome()
+    done, stale = load_existing(jobs, settings)
+    if stale:
+        log(f"evaluate: {stale} route results in {settings.out_dir} were made with another "
+            f"configuration; driving them again")
+    out.results.update(done)
+    out.reused = len(done)
+    todo = [j for j in jobs if j.key not in done]
+    seen: set[str] = set()
+    todo = [j for j in todo if not (j.key in seen or seen.add(j.key))]
+
+    def handle(status: str, job: Job, payload) -> None:
+        if status == "ok":
+            out.results[job.key] = payload
+            out.driven += 1
+            if on_result is not None:
+                on_result(payload, out)
+        elif status == "fatal":
+            raise InputError(payload)
+        else:
+            log(f"evaluate: route {job.key} failed: {payload}")
+            out.failed.append({"job": job.to_dict(), "error": payload})
+
+    try:
+        if workers <= 1 or len(todo) <= 1:
+            global _WORKER
+            prev = _WORKER
+            _WORKER = _Worker(settings)
+            try:
+                for job in todo:
+                    handle(*_run_in_worker(job))
+            finally:
+                for w in _WORKER.worlds.values():
+                    w.close()
+                _WORKER = prev
+        else:
+            import multiprocessing as mp
+
+            pool = mp.get_context("spawn").Pool(min(workers, len(todo)), _init_worker,
+                                                (settings,))
+            try:
+                for res in pool.imap_unordered(_run_in_worker, todo, chunksize=1):
+                    handle(*res)
+                pool.close()
+            except BaseException:
+                pool.terminate()
+                raise
+            finally:
+                pool.join()
+    except KeyboardInterrupt:
+        out.interrupted = True
+    out.wall_s = time.perf_counter() - t0
+    return out
+
+
+def settings_dict(settings: RunSettings) -> dict:
+    return asdict(settings)
