@@ -41,5 +41,7 @@ setup(
         "console_scripts": [
             "gp3 = gp3_ros.cli.main:main",
         ],
+        # gymnasium 0.26-0.29 load this group; 1.x needs `import gp3_ros.env` (see gp3_ros/env)
+        "gymnasium.envs": ["gp3_ros = gp3_ros.env:register_envs"],
     },
 )

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import importlib
 
-BENCHMARKS = ["env", "observation", "predictor"]
+BENCHMARKS = ["env", "observation", "predictor", "train", "stack"]
 
 
 def register(sub) -> None:

@@ -14,22 +14,27 @@ import signal
 import sys
 
 from gp3_ros import __version__
+from gp3_ros.cli.common import Gp3ArgumentParser
 from gp3_ros.core.errors import Gp3Error
 
 # Module names under gp3_ros.cli, in help order.
 SUBCOMMANDS = [
     "towns",
     "drive",
+    "evaluate",
+    "report",
+    "stack",
     "render",
     "collect",
     "train_predictor",
     "eval_predictor",
+    "train",
     "bench",
 ]
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = Gp3ArgumentParser(  # one-line errors; subcommand parsers inherit the class
         prog="gp3", description="GP3Net planner on SUMO: towns, driving, observation, prediction.")
     parser.add_argument("--version", action="version", version=f"gp3 {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="<command>")

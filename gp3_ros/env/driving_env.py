@@ -3,17 +3,26 @@
 Action: ``Box([-1, -1], [1, 1])`` = the paper's ``[acc, steer]`` (acc > 0 throttle, < 0 brake;
 steer +1 = full right).
 
-Observation:
+Observation (``measurements`` is the same bounded box in both modes):
 - with an observation builder (``observation_builder=`` an ``ObservationBuilder``, or ``"default"``
-  to make one for the env's town with ``make_observation_builder``): the GP3Net observation
+  to make one for the env's town, with O_f from ``prediction``: ``"cv"`` constant velocity,
+  ``"graph"`` the learned graph predictor, ``"none"`` empty O_f; see
+  :mod:`gp3_ros.policy.observation`): the GP3Net observation
   ``{"bev": uint8 (C, H, W), "measurements": float32 (5,)}``;
-- without one: ``{"measurements": float32 (5,)}`` = [throttle, brake, steer, vx, vy] and the full
-  :class:`WorldState` in ``info["state"]`` (always there, in both cases).
+- without one: ``{"measurements": float32 (5,)}`` = [throttle, brake, steer, vx, vy].
+
+``state_in_info=True`` also puts the full :class:`WorldState` in ``info["state"]`` (off by
+default: gymnasium's checker compares infos with ``==``, which arrays do not support; the state is
+always at ``env.world.state``). ``expert="follower"`` puts the privileged expert's action for the
+current state in ``info["expert_action"]`` after every step (DAgger labels: the expert is asked
+at every state, whoever drives; none at reset, before the world has a v_assigned). ``render_mode="rgb_array"``: ``render()`` gives the BEV colour composite (uint8
+(H, W, 3)).
 
 Reward and termination come from the world (the paper's reward, every infraction terminates,
 ``max_episode_steps`` truncates); arriving at the route end starts the next route and the episode
 goes on (``info["routes_completed"]``). ``reset(seed=...)`` fixes the episode exactly (same seed,
-same trajectory); ``reset()`` without a seed continues the env's own seed sequence.
+same trajectory); ``reset()`` without a seed continues the env's own seed sequence (the last
+explicit seed + 1, + 2, ...: a vector env's auto-resets depend only on the seeds it was given).
 
 libsumo: one DrivingEnv per process (see :mod:`gp3_ros.env.vector_env` for many).
 """
@@ -27,68 +36,96 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from gp3_ros.core.errors import InputError
 from gp3_ros.world.world import DrivingWorld, WorldConfig, load_world_config
-
 
 #: [throttle, brake, steer, vx, vy]: controls in their ranges, body velocities within +-100 m/s.
 MEASUREMENTS_SPACE = spaces.Box(np.array([0.0, 0.0, -1.0, -100.0, -100.0], np.float32),
                                 np.array([1.0, 1.0, 1.0, 100.0, 100.0], np.float32), (5,),
                                 np.float32)
+EXPERTS = ("follower",)
 
 
 def measurements(state) -> np.ndarray:
-    """O_m = [throttle, brake, steer, vx, vy] of the ego (float32)."""
+    """O_m = [throttle, brake, steer, vx, vy] of the ego (float32, clipped to the space)."""
     e = state.ego
-    return np.array([e.throttle, e.brake, e.steer, e.vx, e.vy], dtype=np.float32)
+    m = np.array([e.throttle, e.brake, e.steer, e.vx, e.vy], dtype=np.float32)
+    return np.clip(m, MEASUREMENTS_SPACE.low, MEASUREMENTS_SPACE.high)
 
 
 class DrivingEnv(gym.Env):
-    metadata = {"render_modes": [], "render_fps": 10}
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
 
     def __init__(self, town: Any = None, density: str = "regular", seed: int = 0,
                  config: WorldConfig | str | Path | None = None, ego_driver: str = "policy",
                  observation_builder: Any = None, rules_config: Any = None,
-                 state_in_info: bool = True) -> None:
+                 state_in_info: bool = False, prediction: str = "cv",
+                 expert: str | None = None, render_mode: str | None = None) -> None:
         super().__init__()
+        if render_mode not in (None, "rgb_array"):
+            raise InputError(f"render_mode = {render_mode!r} must be None or 'rgb_array'")
+        if expert not in (None,) + EXPERTS:
+            raise InputError(f"expert = {expert!r} must be None or one of {EXPERTS}")
         cfg = config if isinstance(config, WorldConfig) else load_world_config(config)
         self.world = DrivingWorld(cfg, town, density, seed, ego_driver=ego_driver,
                                   rules_config=rules_config)
         self._seed = int(seed)
         self._episodes = 0
         self.state_in_info = state_in_info
+        self.render_mode = render_mode
+        self.prediction = prediction
         if isinstance(observation_builder, str):
             if observation_builder != "default":
-                raise ValueError(f"observation_builder = {observation_builder!r}: pass a builder "
+                raise InputError(f"observation_builder = {observation_builder!r}: pass a builder "
                                  "object or 'default'")
-            from gp3_ros.observation.builder import make_observation_builder
+            from gp3_ros.policy.observation import make_policy_builder
 
-            observation_builder = make_observation_builder(self.world.town.net_path)
+            observation_builder = make_policy_builder(self.world.town.net_path, prediction)
         self.builder = observation_builder
+        if render_mode == "rgb_array" and self.builder is None:
+            from gp3_ros.policy.observation import make_policy_builder
+
+            self._render_builder = make_policy_builder(self.world.town.net_path, "none")
+        else:
+            self._render_builder = None
+        self._expert = None
+        if expert == "follower":
+            from gp3_ros.agents.autopilot import RouteFollowerAgent
+
+            self._expert = RouteFollowerAgent(self.world)
         self.action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
         if self.builder is not None:
-            self.observation_space = self.builder.observation_space()
+            bev = self.builder.observation_space()["bev"]
+            self.observation_space = spaces.Dict({"bev": bev, "measurements": MEASUREMENTS_SPACE})
         else:
             self.observation_space = spaces.Dict({"measurements": MEASUREMENTS_SPACE})
+        self._last_obs: dict[str, np.ndarray] | None = None
 
     # ------------------------------------------------------------------ gymnasium API
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         if seed is None:
             seed = self._seed + self._episodes
+        else:  # an explicit seed restarts the sequence: later resets use seed + 1, seed + 2, ...
+            self._seed, self._episodes = int(seed), 0
         self._episodes += 1
         state = self.world.reset(seed=int(seed))
-        if self.builder is not None:
-            self.builder.reset()
-            self.builder.update(state)
+        for b in (self.builder, self._render_builder):
+            if b is not None:
+                b.reset()
+                b.update(state)
         info = {"episode_seed": int(seed), "routes_completed": 0, "town": self.world.town.name}
+        if self._expert is not None:  # no label at reset: v_assigned comes with the first step
+            self._expert.reset(state)
         if self.state_in_info:
             info["state"] = state
         return self._obs(state), info
 
     def step(self, action):
         r = self.world.step(np.asarray(action, dtype=np.float64))
-        if self.builder is not None:
-            self.builder.update(r.state)
+        for b in (self.builder, self._render_builder):
+            if b is not None:
+                b.update(r.state)
         info = dict(r.info)
         info["town"] = self.world.town.name
         if self.state_in_info:
@@ -98,13 +135,40 @@ class DrivingEnv(gym.Env):
             info.pop("lane", None)
         info["terms"] = r.terms
         info["infractions"] = [i.to_dict() for i in r.infractions]
+        if self._expert is not None:
+            info["expert_action"] = self._expert_action(r.state, info)
         return self._obs(r.state), float(r.reward), bool(r.terminated), bool(r.truncated), info
+
+    def render(self):
+        """``rgb_array``: the BEV colour composite of the current observation, uint8 (H, W, 3)."""
+        if self.render_mode != "rgb_array":
+            return None
+        from gp3_ros.observation.render import composite
+
+        b = self.builder if self.builder is not None else self._render_builder
+        if b is None or b._state is None:
+            return None
+        obs = b.build() if self._last_obs is None or "bev" not in self._last_obs else None
+        bev = obs.bev if obs is not None else self._last_obs["bev"]
+        p = b.config.past
+        lv = {"green": p.green_value, "yellow": p.yellow_value, "red": p.red_value}
+        if not p.stop_signs_channel:
+            lv["stop_sign"] = p.stop_sign_value
+        img = composite(bev, b.channels, b.geom, lv)
+        return (np.clip(img, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8)
 
     def close(self) -> None:
         self.world.close()
 
     # ------------------------------------------------------------------ helpers
+    def _expert_action(self, state, info: dict) -> np.ndarray:
+        return np.asarray(self._expert.act(state, info), np.float32)
+
     def _obs(self, state) -> dict[str, np.ndarray]:
         if self.builder is not None:
-            return self.builder.build().as_dict()
-        return {"measurements": measurements(state)}
+            o = self.builder.build()
+            out = {"bev": o.bev, "measurements": measurements(state)}
+        else:
+            out = {"measurements": measurements(state)}
+        self._last_obs = out
+        return out

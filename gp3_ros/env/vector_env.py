@@ -36,7 +36,8 @@ def _watch_parent(parent_pid: int, period_s: float = 1.0) -> None:
 
 
 def _make_worker_env(town: Any, density: str, seed: int, config: Any, ego_driver: str,
-                     observation_builder: Any, parent_pid: int, rules_config: Any = None):
+                     observation_builder: Any, parent_pid: int, rules_config: Any = None,
+                     prediction: str = "cv", expert: str | None = None):
     """Runs in the worker process: build the DrivingEnv there (libsumo imported here).
 
     gymnasium also calls it once in the parent for the spaces (no SUMO is started by that)."""
@@ -52,17 +53,22 @@ def _make_worker_env(town: Any, density: str, seed: int, config: Any, ego_driver
 
     return DrivingEnv(town=town, density=density, seed=seed, config=config, ego_driver=ego_driver,
                       observation_builder=observation_builder, rules_config=rules_config,
-                      state_in_info=False)
+                      state_in_info=False, prediction=prediction, expert=expert)
 
 
 def make_vector_env(towns: Sequence[Any] | str | None = None, n_envs: int = 2,
                     density: str = "regular", seed: int = 0, config: Any = None,
                     ego_driver: str = "policy", observation_builder: Any = None,
-                    rules_config: Any = None, context: str = "spawn"):
+                    rules_config: Any = None, context: str = "spawn", prediction: str = "cv",
+                    expert: str | None = None, autoreset_mode: str = "NextStep"):
     """An ``AsyncVectorEnv`` of ``n_envs`` DrivingEnvs over ``towns`` (see module doc).
 
     ``observation_builder``: None (measurements only) or ``"default"`` (each worker makes the
-    GP3Net observation builder for its town). ``config``: a WorldConfig or a YAML path.
+    GP3Net observation builder for its town, with O_f from ``prediction``: ``"cv"``, ``"graph"``
+    (the learned predictor runs in each worker) or ``"none"``). ``config``: a WorldConfig or a
+    YAML path. ``expert="follower"``: each step's info carries the expert's action.
+    ``autoreset_mode``: gymnasium's ``"NextStep"`` (default) or ``"SameStep"`` (the trainer's:
+    the final observation comes in ``info["final_obs"]`` and the reset one is returned).
     """
     from gymnasium.vector import AsyncVectorEnv
 
@@ -89,5 +95,8 @@ def make_vector_env(towns: Sequence[Any] | str | None = None, n_envs: int = 2,
     pid = os.getpid()
     fns = [partial(_make_worker_env, resolved[i % len(resolved)], density,
                    seed + i * SEED_STRIDE, config, ego_driver, observation_builder, pid,
-                   rules_config) for i in range(n_envs)]
-    return AsyncVectorEnv(fns, context=context, shared_memory=False, daemon=True)
+                   rules_config, prediction, expert) for i in range(n_envs)]
+    from gymnasium.vector import AutoresetMode
+
+    return AsyncVectorEnv(fns, context=context, shared_memory=False, daemon=True,
+                          autoreset_mode=AutoresetMode(autoreset_mode))

@@ -1,0 +1,39 @@
+# Training of the GP3Net policy: `gp3 train` (gp3_ros/training). Loaded by
+# gp3_ros.training.config.load_train_config; unknown keys are errors. The PPO values here are the
+# paper's; `--profile NAME` lays config/train_profiles/NAME.yaml over this file.
+env:
+  towns: [town01, town02, town03, town04]  # training towns, round-robin over the workers
+  n_envs: 2  # worker processes, one SUMO each
+  density: regular  # empty | regular | dense
+  prediction: graph  # O_f: graph (GP3Net) | cv (constant velocity) | none (no prediction module)
+  max_episode_steps: 2000  # episode cap while training (200 s)
+ppo:
+  rollout_steps: 1024  # steps per worker per update
+  epochs: 30  # paper
+  minibatch_size: 256
+  learning_rate: 3.0e-5  # paper
+  gamma: 0.99  # paper
+  gae_lambda: 0.97  # paper
+  clip_ratio: 0.2  # paper
+  target_kl: 0.01  # paper
+  value_coef: 0.5  # c1 (Roach)
+  entropy_coef: 0.01  # c2 (Roach)
+  max_grad_norm: 0.5
+  normalize_advantages: true
+  value_warmup_updates: 0  # updates that train only the value head
+dagger:
+  rounds: 6  # round 0: the expert drives (behaviour cloning data); then the student drives more
+  steps_per_round: 20000  # labelled states per round
+  expert_prob_start: 1.0  # P(expert's action executed) in round 0
+  expert_prob_decay: 0.5  # multiplied each round
+  epochs_per_round: 2.0  # passes over all labels after each round
+  minibatch_size: 128
+  learning_rate: 3.0e-4
+  value_coef: 0.5  # value regression on the collected returns (warm-starts the critic)
+  action_eps: 0.02  # expert actions pulled inside [-1, 1] for the Beta likelihood
+  max_labels: 400000  # lz4-compressed in memory (~13 KB each)
+run:
+  seed: 0
+  checkpoint_every: 1  # PPO updates between checkpoints
+  torch_threads: 2
+  ppo_updates: 100

@@ -1,0 +1,109 @@
+"""The GP3Net AV network: state encoder (BEV CNN + O_m MLP -> FC 512 -> FC 256), Beta policy
+head and value head, trained end to end (paper, "State Encoder" and "Policy Network" tables).
+
+Input: ``bev`` uint8 (B, C, H, W) as the observation builder makes it (scaled to [0, 1] here) and
+``measurements`` float32 (B, 5) = [throttle, brake, steer, vx, vy] (velocities divided by
+``speed_scale``). The CNN runs in ``channels_last`` (3x faster on this CPU's oneDNN) and, in
+training updates, under bf16 autocast (AMX; another 3x): the heads and the distribution stay fp32.
+"""
+
+from __future__ import annotations
+
+import contextlib
+
+import torch
+from torch import nn
+
+from gp3_ros.policy.config import PolicyConfig
+from gp3_ros.policy.distribution import BetaActions
+
+N_MEASUREMENTS = 5
+N_ACTIONS = 2
+
+
+class StateEncoder(nn.Module):
+    """O = [O_c; O_p; O_f] (CNN) and O_m (MLP), concatenated, FC -> FC = the 256-wide state."""
+
+    def __init__(self, cfg: PolicyConfig, in_channels: int, height: int, width: int) -> None:
+        super().__init__()
+        layers: list[nn.Module] = []
+        c = in_channels
+        for out, k, s in zip(cfg.conv_channels, cfg.conv_kernels, cfg.conv_strides):
+            layers += [nn.Conv2d(c, out, k, stride=s), nn.ReLU(inplace=True)]
+            c = out
+        layers.append(nn.Flatten())
+        self.cnn = nn.Sequential(*layers)
+        with torch.no_grad():
+            self.n_flatten = int(self.cnn(torch.zeros(1, in_channels, height, width)).shape[1])
+        mlp: list[nn.Module] = []
+        d = N_MEASUREMENTS
+        for h in cfg.measurement_hidden:
+            mlp += [nn.Linear(d, h), nn.ReLU(inplace=True)]
+            d = h
+        self.measurement_mlp = nn.Sequential(*mlp)
+        self.fuse = nn.Sequential(nn.Linear(self.n_flatten + d, cfg.state_hidden),
+                                  nn.ReLU(inplace=True),
+                                  nn.Linear(cfg.state_hidden, cfg.state_dim), nn.ReLU(inplace=True))
+        self.register_buffer("measurement_scale", torch.tensor(
+            [1.0, 1.0, 1.0, 1.0 / cfg.speed_scale, 1.0 / cfg.speed_scale]), persistent=False)
+
+    def forward(self, bev: torch.Tensor, measurements: torch.Tensor) -> torch.Tensor:
+        x = self.cnn(bev)
+        m = self.measurement_mlp(measurements.float() * self.measurement_scale)
+        return self.fuse(torch.cat([x.float(), m], dim=1))
+
+
+class GP3NetPolicy(nn.Module):
+    """State encoder + Beta policy head (alpha, beta for [acc, steer]) + value head."""
+
+    def __init__(self, cfg: PolicyConfig, in_channels: int, height: int, width: int) -> None:
+        super().__init__()
+        self.cfg = cfg
+        self.input_shape = (int(in_channels), int(height), int(width))
+        self.encoder = StateEncoder(cfg, in_channels, height, width)
+        self.policy_fc = nn.Sequential(nn.Linear(cfg.state_dim, cfg.policy_hidden),
+                                       nn.ReLU(inplace=True))
+        self.alpha_head = nn.Linear(cfg.policy_hidden, N_ACTIONS)
+        self.beta_head = nn.Linear(cfg.policy_hidden, N_ACTIONS)
+        self.value_head = nn.Sequential(nn.Linear(cfg.state_dim, cfg.value_hidden),
+                                        nn.ReLU(inplace=True), nn.Linear(cfg.value_hidden, 1))
+        if cfg.channels_last:
+            self.encoder.cnn.to(memory_format=torch.channels_last)
+
+    # ------------------------------------------------------------------ core
+    def prepare(self, bev: torch.Tensor) -> torch.Tensor:
+        """uint8 (B, C, H, W) -> float in [0, 1], in the CNN's memory format."""
+        x = bev.float().mul_(1.0 / 255.0)
+        if self.cfg.channels_last:
+            x = x.contiguous(memory_format=torch.channels_last)
+        return x
+
+    def _autocast(self, enabled: bool):
+        if enabled and self.cfg.bf16_autocast:
+            return torch.autocast("cpu" if self.alpha_head.weight.device.type == "cpu" else "cuda",
+                                  dtype=torch.bfloat16)
+        return contextlib.nullcontext()
+
+    def forward(self, bev: torch.Tensor, measurements: torch.Tensor, autocast: bool = False
+                ) -> tuple[BetaActions, torch.Tensor]:
+        """(action distribution, value (B,)). ``autocast``: bf16 CNN (training batches)."""
+        x = self.prepare(bev)
+        with self._autocast(autocast):
+            feat = self.encoder.cnn(x)
+        m = self.encoder.measurement_mlp(measurements.float() * self.encoder.measurement_scale)
+        state = self.encoder.fuse(torch.cat([feat.float(), m], dim=1))
+        h = self.policy_fc(state)
+        c = self.cfg
+        lo, hi = c.min_concentration + 1e-3, c.max_concentration
+        alpha = (nn.functional.softplus(self.alpha_head(h)) + lo).clamp(max=hi)
+        beta = (nn.functional.softplus(self.beta_head(h)) + lo).clamp(max=hi)
+        value = self.value_head(state).squeeze(-1)
+        return BetaActions(alpha, beta), value
+
+    @torch.no_grad()
+    def act(self, bev: torch.Tensor, measurements: torch.Tensor, deterministic: bool = False
+            ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """(action (B, 2), log-prob (B,), value (B,)) for a batch of observations."""
+        dist, value = self(bev, measurements)
+        action = dist.mode() if deterministic else dist.sample()
+        return action, dist.log_prob(action), value

@@ -1,0 +1,216 @@
+"""DAgger warm start (Ross et al. 2011), ours (the paper trains PPO from scratch; docs/policy.md):
+the privileged ``follower`` expert labels EVERY state the learner visits, not only its own
+roll-outs, so the student learns to recover from its own mistakes (no covariate shift).
+
+Round ``r`` executes the expert's action with probability ``expert_prob_start *
+expert_prob_decay**r`` and the student's deterministic action otherwise; every visited state gets
+the expert's label; after each round the whole network is trained on all labels so far: the Beta
+head by likelihood of the expert's action, the value head on the collected discounted returns (so
+PPO starts with a critic too).
+
+Labels are many (hundreds of thousands) and a raw observation is 774 KB, so the store keeps each
+observation lz4-compressed (about 13 KB: the masks are mostly zero) and decompresses per
+minibatch (0.1 ms each). Each round's labels are also written to ``labels/round_NNN.npz``
+(atomically), so a resumed run reloads them instead of collecting again.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+import lz4.frame
+import numpy as np
+import torch
+
+from gp3_ros.training.config import DaggerSettings
+from gp3_ros.training.rollout import VectorCollector
+
+
+class LabelStore:
+    """Compressed observations with their expert action and value target."""
+
+    def __init__(self, bev_shape: tuple[int, int, int], max_labels: int) -> None:
+        self.bev_shape = tuple(bev_shape)
+        self.max_labels = int(max_labels)
+        self.bev: list[bytes] = []
+        self.measurements: list[np.ndarray] = []
+        self.actions: list[np.ndarray] = []
+        self.value_targets: list[float] = []
+        self.round_of: list[int] = []
+
+    def __len__(self) -> int:
+        return len(self.bev)
+
+    @property
+    def nbytes(self) -> int:
+        return sum(len(b) for b in self.bev)
+
+    def add(self, bev: np.ndarray, meas: np.ndarray, action: np.ndarray, rnd: int) -> int:
+        self.bev.append(lz4.frame.compress(np.ascontiguousarray(bev).tobytes()))
+        self.measurements.append(np.asarray(meas, np.float32).copy())
+        self.actions.append(np.asarray(action, np.float32).copy())
+        self.value_targets.append(0.0)
+        self.round_of.append(int(rnd))
+        return len(self.bev) - 1
+
+    def trim(self) -> None:
+        """Drop the oldest labels beyond ``max_labels``."""
+        extra = len(self) - self.max_labels
+        if extra > 0:
+            for name in ("bev", "measurements", "actions", "value_targets", "round_of"):
+                del getattr(self, name)[:extra]
+
+    def batch(self, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        bev = np.empty((len(idx),) + self.bev_shape, np.uint8)
+        for j, i in enumerate(idx):
+            bev[j] = np.frombuffer(lz4.frame.decompress(self.bev[i]), np.uint8).reshape(
+                self.bev_shape)
+        meas = np.stack([self.measurements[i] for i in idx])
+        act = np.stack([self.actions[i] for i in idx])
+        val = np.array([self.value_targets[i] for i in idx], np.float32)
+        return bev, meas, act, val
+
+    # ------------------------------------------------------------------ persistence
+    def save_round(self, path: Path, rnd: int) -> int:
+        """Write the labels of round ``rnd`` to ``path`` atomically; returns how many."""
+        sel = [i for i, r in enumerate(self.round_of) if r == rnd]
+        blobs = [self.bev[i] for i in sel]
+        lengths = np.array([len(b) for b in blobs], np.int64)
+        data = np.frombuffer(b"".join(blobs), np.uint8) if blobs else np.zeros(0, np.uint8)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
+        os.close(fd)
+        try:
+            with open(tmp, "wb") as f:
+                np.savez(f, bev_data=data, bev_lengths=lengths,
+                         bev_shape=np.array(self.bev_shape, np.int64),
+                         measurements=np.array([self.measurements[i] for i in sel],
+                                               np.float32).reshape(-1, 5),
+                         actions=np.array([self.actions[i] for i in sel],
+                                          np.float32).reshape(-1, 2),
+                         value_targets=np.array([self.value_targets[i] for i in sel],
+                                                np.float32), round=np.int64(rnd))
+            os.replace(tmp, path)
+        finally:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+        return len(sel)
+
+    def load_round(self, path: Path) -> int:
+        with np.load(path, allow_pickle=False) as z:
+            if tuple(z["bev_shape"].tolist()) != self.bev_shape:
+                from gp3_ros.core.errors import InputError
+
+                raise InputError(f"labels {path}: bev_shape {z['bev_shape'].tolist()} differs "
+                                 f"from the run's {list(self.bev_shape)}")
+            data, lengths = z["bev_data"].tobytes(), z["bev_lengths"]
+            ends = np.cumsum(lengths)
+            rnd = int(z["round"])
+            for k, e in enumerate(ends):
+                self.bev.append(data[e - lengths[k]:e])
+            self.measurements.extend(list(z["measurements"]))
+            self.actions.extend(list(z["actions"]))
+            self.value_targets.extend(z["value_targets"].tolist())
+            self.round_of.extend([rnd] * len(lengths))
+        return len(lengths)
+
+
+def expert_probability(s: DaggerSettings, rnd: int) -> float:
+    return float(s.expert_prob_start * s.expert_prob_decay ** rnd)
+
+
+def collect_round(collector: VectorCollector, policy, store: LabelStore, rnd: int, steps: int,
+                  expert_prob: float, gamma: float, rng: np.random.Generator,
+                  device: torch.device, on_step=None) -> list:
+    """Drive until ``steps`` labelled states are stored; returns the finished EpisodeStats.
+
+    The executed action is the expert's with probability ``expert_prob`` (when the state has a
+    label), else the student's deterministic one. Discounted returns of the executed behaviour
+    become the value targets (bootstrapped by the critic where the round cuts an episode)."""
+    n = collector.n
+    chains: list[list[tuple[int, float]]] = [[] for _ in range(n)]  # (store index or -1, reward)
+    episodes = []
+    added = 0
+
+    def close_chain(i: int, bootstrap: float) -> None:
+        g = bootstrap
+        for idx, r in reversed(chains[i]):
+            g = r + gamma * g
+            if idx >= 0:
+                store.value_targets[idx] = g
+        chains[i] = []
+
+    value = np.zeros(n, np.float32)
+    while added < steps:
+        obs = collector.obs
+        bev_t = torch.from_numpy(obs["bev"]).to(device)
+        meas_t = torch.from_numpy(obs["measurements"]).to(device)
+        student, _, value_t = policy.act(bev_t, meas_t, deterministic=True)
+        student = student.cpu().numpy()
+        value = value_t.float().cpu().numpy()
+        labels = collector.labels
+        has = ~np.isnan(labels[:, 0])
+        use_expert = has & (rng.random(n) < expert_prob)
+        action = np.where(use_expert[:, None], labels, student)
+        idxs = []
+        for i in range(n):
+            if has[i]:
+                idxs.append(store.add(obs["bev"][i], obs["measurements"][i], labels[i], rnd))
+                added += 1
+            else:
+                idxs.append(-1)
+        out = collector.step(action)
+        for i in range(n):
+            chains[i].append((idxs[i], float(out.reward[i])))
+            if out.terminated[i]:
+                close_chain(i, 0.0)
+            elif out.truncated[i]:
+                fo = out.final_obs[i]
+                boot = 0.0
+                if fo is not None:
+                    _, _, v = policy.act(torch.from_numpy(fo["bev"][None]).to(device),
+                                         torch.from_numpy(fo["measurements"][None]).to(device))
+                    boot = float(v[0])
+                close_chain(i, boot)
+        episodes.extend(out.episodes)
+        if on_step is not None:
+            on_step(n, out.episodes)
+    for i in range(n):  # the round ends mid-episode: bootstrap with the critic
+        close_chain(i, float(value[i]))
+    return episodes
+
+
+def bc_update(policy, optimizer, store: LabelStore, s: DaggerSettings, rng: np.random.Generator,
+              device: torch.device, on_batch=None) -> dict[str, float]:
+    """``epochs_per_round`` passes over all labels: -log Beta(expert action) + c * value MSE."""
+    n = len(store)
+    mb = min(s.minibatch_size, n)
+    n_batches = max(1, int(round(s.epochs_per_round * n / mb)))
+    lim = 1.0 - s.action_eps
+    sums = {"bc_nll": 0.0, "bc_value_loss": 0.0, "bc_action_mae": 0.0, "bc_grad_norm": 0.0}
+    policy.train()
+    for b in range(n_batches):
+        idx = np.sort(rng.choice(n, size=mb, replace=False))
+        bev, meas, act, val = store.batch(idx)
+        dist, value = policy(torch.from_numpy(bev).to(device), torch.from_numpy(meas).to(device),
+                             autocast=True)
+        target = torch.from_numpy(act).to(device).clamp(-lim, lim)
+        nll = -dist.log_prob(target).mean()
+        vloss = 0.5 * (value - torch.from_numpy(val).to(device)).pow(2).mean()
+        loss = nll + s.value_coef * vloss
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        gn = torch.nn.utils.clip_grad_norm_(policy.parameters(), 1.0)
+        optimizer.step()
+        with torch.no_grad():
+            mae = (dist.mode() - target).abs().mean()
+        for k, v in (("bc_nll", nll), ("bc_value_loss", vloss), ("bc_action_mae", mae),
+                     ("bc_grad_norm", gn)):
+            sums[k] += float(v.detach())
+        if on_batch is not None:
+            on_batch(b + 1, n_batches, float(nll))
+    policy.eval()
+    return {k: v / n_batches for k, v in sums.items()} | {"bc_batches": float(n_batches),
+                                                          "labels": float(n)}

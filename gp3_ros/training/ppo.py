@@ -1,0 +1,90 @@
+"""PPO's clipped update (Schulman et al. 2017), read top to bottom as in CleanRL's
+``ppo_continuous_action.py``: the loss of one minibatch (:func:`ppo_losses`) and the epochs over a
+rollout with the target-KL stop (:func:`ppo_update`). Every diagnostic is returned for logging.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from gp3_ros.training.buffer import RolloutBuffer
+from gp3_ros.training.config import PPOSettings
+
+
+def ppo_losses(new_log_prob: torch.Tensor, old_log_prob: torch.Tensor, advantages: torch.Tensor,
+               new_value: torch.Tensor, returns: torch.Tensor, entropy: torch.Tensor,
+               clip_ratio: float, value_coef: float, entropy_coef: float
+               ) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+    """The paper's L = -(clipped surrogate) + c1 * value loss - c2 * entropy (to minimise)."""
+    log_ratio = new_log_prob - old_log_prob
+    ratio = log_ratio.exp()
+    pg1 = -advantages * ratio
+    pg2 = -advantages * ratio.clamp(1.0 - clip_ratio, 1.0 + clip_ratio)
+    policy_loss = torch.max(pg1, pg2).mean()
+    value_loss = 0.5 * (new_value - returns).pow(2).mean()
+    entropy_mean = entropy.mean()
+    loss = policy_loss + value_coef * value_loss - entropy_coef * entropy_mean
+    with torch.no_grad():
+        approx_kl = ((ratio - 1.0) - log_ratio).mean()  # the unbiased k3 estimator
+        clip_fraction = ((ratio - 1.0).abs() > clip_ratio).float().mean()
+    return loss, {"policy_loss": policy_loss.detach(), "value_loss": value_loss.detach(),
+                  "entropy": entropy_mean.detach(), "approx_kl": approx_kl,
+                  "clip_fraction": clip_fraction}
+
+
+def ppo_update(policy, optimizer, buf: RolloutBuffer, s: PPOSettings, device: torch.device,
+               generator: np.random.Generator, value_only: bool = False) -> dict[str, float]:
+    """Epochs of minibatch updates over ``buf``; stops early when the mean approximate KL of an
+    epoch exceeds ``target_kl``. ``value_only``: only the value loss (critic warm-up)."""
+    n = buf.steps * buf.n_envs
+    bev, meas = buf.flat("bev"), buf.flat("measurements")
+    actions = torch.from_numpy(buf.flat("actions"))
+    old_lp = torch.from_numpy(buf.flat("log_probs"))
+    adv_all = torch.from_numpy(buf.flat("advantages"))
+    ret_all = torch.from_numpy(buf.flat("returns"))
+    old_v = buf.flat("values")
+    mb = min(s.minibatch_size, n)
+    sums: dict[str, float] = {}
+    count = 0
+    epochs_done = 0
+    stopped_early = False
+    for epoch in range(s.epochs):
+        order = generator.permutation(n)
+        kls = []
+        for start in range(0, n - mb + 1, mb):
+            idx = np.sort(order[start:start + mb])
+            dist, value = policy(torch.from_numpy(bev[idx]).to(device),
+                                 torch.from_numpy(meas[idx]).to(device), autocast=True)
+            adv = adv_all[idx].to(device)
+            if s.normalize_advantages:
+                adv = (adv - adv.mean()) / (adv.std() + 1e-8)
+            new_lp = dist.log_prob(actions[idx].to(device))
+            returns = ret_all[idx].to(device)
+            loss, d = ppo_losses(new_lp, old_lp[idx].to(device), adv, value, returns,
+                                 dist.entropy(), s.clip_ratio, s.value_coef, s.entropy_coef)
+            if value_only:  # critic warm-up: the policy's terms are reported, not optimised
+                loss = 0.5 * (value - returns).pow(2).mean()
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            grad_norm = torch.nn.utils.clip_grad_norm_(policy.parameters(), s.max_grad_norm
+                                                       if s.max_grad_norm > 0 else float("inf"))
+            optimizer.step()
+            d["grad_norm"] = grad_norm.detach()
+            d["loss"] = loss.detach()
+            for k, v in d.items():
+                sums[k] = sums.get(k, 0.0) + float(v)
+            count += 1
+            kls.append(float(d["approx_kl"]))
+        epochs_done = epoch + 1
+        if not value_only and s.target_kl > 0 and np.mean(kls) > s.target_kl:
+            stopped_early = True
+            break
+    out = {k: v / max(count, 1) for k, v in sums.items()}
+    var_y = float(np.var(buf.flat("returns")))
+    out["explained_variance"] = (float("nan") if var_y == 0 else
+                                 1.0 - float(np.var(buf.flat("returns") - old_v)) / var_y)
+    out["epochs"] = float(epochs_done)
+    out["stopped_early"] = float(stopped_early)
+    out["minibatches"] = float(count)
+    return out

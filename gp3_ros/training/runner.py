@@ -1,0 +1,412 @@
+"""``gp3 train``: the DAgger warm start, then PPO fine-tuning, resumable at every round/update.
+
+Phases, in one run directory::
+
+    run_dir/state.pt          the resume state: weights, optimizer, counters (atomic, every
+                              round / every ``checkpoint_every`` updates)
+    run_dir/imitation.pt      the warm-start model (after the last DAgger round)
+    run_dir/policy.pt         the latest PPO model (a plain policy checkpoint: drive it with
+                              ``gp3 drive --agent gp3 --checkpoint run_dir/policy.pt``)
+    run_dir/progress.jsonl    one line per round / update: every figure of the curves
+    run_dir/tb/               TensorBoard
+    run_dir/labels/           the DAgger labels per round (lz4; large, never committed)
+
+Reproducible and exactly resumable by construction: every collection phase starts all workers
+from seeds derived from (run seed, phase, index) and every random draw of the learner comes from a
+generator seeded the same way, so a run stopped after update k and resumed computes what the
+uninterrupted run computes. Ctrl-C / SIGTERM: the state of the last finished round/update is on
+disk (written before the next starts); the interrupted one is redone on ``--resume``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import time
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+import torch
+
+from gp3_ros.core.checkpoint import check_state_dict, read_checked, save_atomic
+from gp3_ros.core.config import from_dict, to_dict
+from gp3_ros.core.errors import InputError
+from gp3_ros.policy.checkpoint import save_policy
+from gp3_ros.policy.config import PolicyConfig
+from gp3_ros.policy.network import GP3NetPolicy
+from gp3_ros.training.buffer import RolloutBuffer, compute_gae
+from gp3_ros.training.config import TrainConfig
+from gp3_ros.training.dagger import (LabelStore, bc_update, collect_round, expert_probability)
+from gp3_ros.training.ppo import ppo_update
+from gp3_ros.training.rollout import VectorCollector, derived_seeds, summarize_episodes
+
+STATE_KIND = "gp3_ros.train_state"
+STATE_VERSION = 1
+PHASE_DAGGER, PHASE_PPO = 0, 1
+
+
+def _rng(seed: int, phase: int, index: int, stream: int) -> np.random.Generator:
+    return np.random.default_rng([int(seed), int(phase), int(index), int(stream)])
+
+
+def _torch_seed(seed: int, phase: int, index: int) -> int:
+    return int(np.random.SeedSequence([int(seed), int(phase), int(index), 99]).generate_state(1)[0])
+
+
+@dataclasses.dataclass
+class TrainState:
+    """Counters of a run (saved in state.pt)."""
+
+    dagger_rounds_done: int = 0
+    ppo_updates_done: int = 0
+    env_steps: int = 0
+    dagger_env_steps: int = 0
+    ppo_env_steps: int = 0
+    wall_s: float = 0.0
+    dagger_wall_s: float = 0.0
+    ppo_wall_s: float = 0.0
+    labels: int = 0
+
+
+class Trainer:
+    def __init__(self, cfg: TrainConfig, run_dir: str | Path, policy_cfg: PolicyConfig | None = None,
+                 observation_config: Any = None, device: str = "cpu", resume: bool = False,
+                 init_checkpoint: str | Path | None = None, backend: str = "local",
+                 ray_address: str | None = None, log: Callable[[str], None] = print,
+                 show_progress: bool = True) -> None:
+        from gp3_ros.observation.builder import load_observation_config
+
+        self.cfg = cfg
+        self.run_dir = Path(run_dir)
+        self.policy_cfg = policy_cfg or PolicyConfig()
+        self.obs_cfg = observation_config or load_observation_config()
+        if device.startswith("cuda") and not torch.cuda.is_available():
+            raise InputError(f"--device {device}: no CUDA device is available")
+        self.device = torch.device(device)
+        self.resume = resume
+        self.init_checkpoint = init_checkpoint
+        self.backend = backend
+        self.ray_address = ray_address
+        self.log = log
+        self.show_progress = show_progress
+        self.state = TrainState()
+        self.envs = None
+        self.writer = None
+
+    # ------------------------------------------------------------------ set-up
+    def _make_envs(self):
+        c = self.cfg.env
+        world = {"max_episode_steps": c.max_episode_steps}
+        from gp3_ros.world.world import load_world_config
+
+        wcfg = dataclasses.replace(load_world_config(), **world)
+        expert = "follower" if self.cfg.dagger.rounds > 0 else None
+        if self.backend == "ray":
+            from gp3_ros.training.ray_backend import RayVectorEnv
+
+            return RayVectorEnv(c.towns, c.n_envs, c.density, self.cfg.run.seed, wcfg,
+                                prediction=c.prediction, expert=expert,
+                                address=self.ray_address)
+        from gp3_ros.env.vector_env import make_vector_env
+
+        return make_vector_env(c.towns, c.n_envs, c.density, self.cfg.run.seed, wcfg,
+                               observation_builder="default", prediction=c.prediction,
+                               expert=expert, autoreset_mode="SameStep")
+
+    def _bev_shape(self) -> tuple[int, int, int]:
+        from gp3_ros.policy.observation import make_policy_builder
+
+        b = make_policy_builder(self.cfg.env.towns[0], "none", self.obs_cfg)
+        return (b.n_channels, b.geom.height, b.geom.width)
+
+    def _state_path(self) -> Path:
+        return self.run_dir / "state.pt"
+
+    def _save_state(self, model, optimizer, phase: str) -> None:
+        obj = {"format_version": STATE_VERSION, "kind": STATE_KIND,
+               "config": to_dict(self.cfg), "policy_config": to_dict(self.policy_cfg),
+               "observation_config": to_dict(self.obs_cfg),
+               "input_shape": list(model.input_shape),
+               "state_dict": {k: v.detach().cpu().clone() for k, v in model.state_dict().items()},
+               "optimizer": optimizer.state_dict(), "optimizer_phase": phase,
+               "train_state": dataclasses.asdict(self.state), "meta": {}}
+        save_atomic(self._state_path(), obj)
+
+    def _load_state(self) -> dict:
+        p = self._state_path()
+        obj = read_checked(p, STATE_KIND, STATE_VERSION, "training state",
+                           required=("config", "state_dict", "train_state", "policy_config",
+                                     "observation_config", "optimizer"))
+        saved = from_dict(TrainConfig, obj["config"], "config")
+        if dataclasses.replace(saved, run=self.cfg.run) != dataclasses.replace(self.cfg,
+                                                                               run=self.cfg.run):
+            diff = [k for k, v in to_dict(saved).items() if to_dict(self.cfg)[k] != v]
+            raise InputError(f"--resume {p}: the training config differs from the saved run's "
+                             f"(sections {', '.join(diff)}); use the same config and profile")
+        return obj
+
+    def _export(self, model, name: str, extra_meta: dict) -> Path:
+        p = self.run_dir / name
+        meta = {"train_state": dataclasses.asdict(self.state), "config": to_dict(self.cfg)}
+        meta.update(extra_meta)
+        save_policy(p, model, self.cfg.env.prediction, self.obs_cfg, meta)
+        return p
+
+    def _progress_line(self, rec: dict) -> None:
+        with open(self.run_dir / "progress.jsonl", "a") as f:
+            f.write(json.dumps(rec) + "\n")
+
+    def _truncate_progress(self) -> None:
+        """Drop curve lines past the resumed state (an interrupted round/update is redone)."""
+        p = self.run_dir / "progress.jsonl"
+        if not p.is_file():
+            return
+        keep = []
+        for line in p.read_text().splitlines():
+            try:
+                r = json.loads(line)
+            except json.JSONDecodeError:
+                continue
+            if r["phase"] == "dagger" and r["index"] < self.state.dagger_rounds_done:
+                keep.append(line)
+            elif r["phase"] == "ppo" and r["index"] < self.state.ppo_updates_done:
+                keep.append(line)
+        p.write_text("".join(x + "\n" for x in keep))
+
+    def _scalars(self, prefix_values: dict[str, float], step: int) -> None:
+        if self.writer is None:
+            return
+        for k, v in prefix_values.items():
+            if isinstance(v, (int, float)) and math.isfinite(v):
+                self.writer.add_scalar(k, v, step)
+        self.writer.flush()
+
+    # ------------------------------------------------------------------ the run
+    def run(self) -> dict[str, Any]:
+        cfg = self.cfg
+        torch.set_num_threads(cfg.run.torch_threads)
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        if self._state_path().is_file() and not self.resume:
+            raise InputError(f"--run-dir {self.run_dir} already holds a run (state.pt): pass "
+                             "--resume to continue it, or choose another --run-dir")
+        if self.resume and not self._state_path().is_file():
+            raise InputError(f"--resume: {self._state_path()} does not exist")
+        bev_shape = self._bev_shape()
+        model = GP3NetPolicy(self.policy_cfg, *bev_shape).to(self.device)
+        saved = None
+        if self.resume:
+            saved = self._load_state()
+            self.policy_cfg = from_dict(PolicyConfig, saved["policy_config"], "policy_config")
+            model = GP3NetPolicy(self.policy_cfg, *saved["input_shape"]).to(self.device)
+            check_state_dict(model, saved["state_dict"], self._state_path(), "training state")
+            model.load_state_dict(saved["state_dict"])
+            self.state = TrainState(**saved["train_state"])
+            self.log(f"resumed {self.run_dir}: {self.state.dagger_rounds_done} DAgger rounds, "
+                     f"{self.state.ppo_updates_done} PPO updates, {self.state.env_steps} env steps")
+        elif self.init_checkpoint is not None:
+            from gp3_ros.policy.checkpoint import build_policy, read_policy
+
+            obj = read_policy(self.init_checkpoint)
+            init_model, _, _ = build_policy(obj, self.init_checkpoint)
+            check_state_dict(model, init_model.state_dict(), self.init_checkpoint,
+                             "policy checkpoint")
+            model.load_state_dict(init_model.state_dict())
+            self.state.dagger_rounds_done = cfg.dagger.rounds  # the warm start is given
+            self.log(f"initialised from {self.init_checkpoint}; DAgger skipped")
+        self._truncate_progress()
+        from torch.utils.tensorboard import SummaryWriter
+
+        self.writer = SummaryWriter(str(self.run_dir / "tb"),
+                                    purge_step=self.state.dagger_rounds_done
+                                    + self.state.ppo_updates_done)
+        self.envs = self._make_envs()
+        collector = VectorCollector(self.envs, cfg.env.n_envs)
+        try:
+            if self.state.dagger_rounds_done < cfg.dagger.rounds:
+                self._run_dagger(model, collector, bev_shape, saved)
+                saved = None
+            if cfg.dagger.rounds > 0 and not (self.run_dir / "imitation.pt").is_file() \
+                    and self.state.dagger_rounds_done >= cfg.dagger.rounds \
+                    and self.init_checkpoint is None:
+                self._export(model, "imitation.pt", {"phase": "dagger"})
+            if self.state.ppo_updates_done < cfg.run.ppo_updates:
+                self._run_ppo(model, collector, bev_shape, saved)
+        finally:
+            self.writer.close()
+            self.envs.close()
+        return {"run_dir": str(self.run_dir), **dataclasses.asdict(self.state)}
+
+    # ------------------------------------------------------------------ DAgger
+    def _run_dagger(self, model, collector, bev_shape, saved) -> None:
+        cfg, s = self.cfg, self.cfg.dagger
+        optimizer = torch.optim.Adam(model.parameters(), lr=s.learning_rate)
+        if saved is not None and saved.get("optimizer_phase") == "dagger":
+            optimizer.load_state_dict(saved["optimizer"])
+        store = LabelStore(bev_shape, s.max_labels)
+        for rnd in range(self.state.dagger_rounds_done):
+            p = self.run_dir / "labels" / f"round_{rnd:03d}.npz"
+            if p.is_file():
+                store.load_round(p)
+            else:
+                self.log(f"labels of round {rnd} are not in {p.parent}: continuing without them")
+        store.trim()
+        bar = _bar(self.show_progress, s.rounds * s.steps_per_round, "dagger")
+        bar.update(self.state.dagger_rounds_done * s.steps_per_round)
+        for rnd in range(self.state.dagger_rounds_done, s.rounds):
+            t0 = time.perf_counter()
+            beta = expert_probability(s, rnd)
+            collector.reset(derived_seeds(cfg.run.seed, PHASE_DAGGER, rnd, collector.n))
+            torch.manual_seed(_torch_seed(cfg.run.seed, PHASE_DAGGER, rnd))
+            steps0, busy0 = collector.env_steps, collector.busy_s
+            model.eval()
+            episodes = collect_round(collector, model, store, rnd, s.steps_per_round, beta,
+                                     cfg.ppo.gamma, _rng(cfg.run.seed, PHASE_DAGGER, rnd, 0),
+                                     self.device, on_step=lambda n, eps: bar.update(n))
+            t_collect = time.perf_counter() - t0
+            n_env_steps = collector.env_steps - steps0
+            store.save_round(self.run_dir / "labels" / f"round_{rnd:03d}.npz", rnd)
+            store.trim()
+            t1 = time.perf_counter()
+            bar.set_postfix_str(f"round {rnd}: training on {len(store)} labels")
+            stats = bc_update(model, optimizer, store, s, _rng(cfg.run.seed, PHASE_DAGGER, rnd, 1),
+                              self.device)
+            t_update = time.perf_counter() - t1
+            self.state.dagger_rounds_done = rnd + 1
+            self.state.env_steps += n_env_steps
+            self.state.dagger_env_steps += n_env_steps
+            dt = time.perf_counter() - t0
+            self.state.wall_s += dt
+            self.state.dagger_wall_s += dt
+            self.state.labels = len(store)
+            self._save_state(model, optimizer, "dagger")
+            ep = summarize_episodes(episodes)
+            rec = {"phase": "dagger", "index": rnd, "env_steps": self.state.env_steps,
+                   "wall_s": self.state.wall_s, "expert_prob": beta, **ep, **stats,
+                   "collect_steps_per_s": n_env_steps / max(t_collect, 1e-9),
+                   "env_busy_fraction": (collector.busy_s - busy0) / max(t_collect, 1e-9),
+                   "update_samples_per_s": stats["bc_batches"] * s.minibatch_size
+                   / max(t_update, 1e-9), "store_mb": store.nbytes / 1e6}
+            self._progress_line(rec)
+            self._scalars({f"dagger/{k}": v for k, v in rec.items() if k not in ("phase",)},
+                          rnd)
+            bar.set_postfix_str(f"round {rnd}: nll {stats['bc_nll']:.2f} mae "
+                                f"{stats['bc_action_mae']:.3f} progress "
+                                f"{ep.get('route_progress', float('nan')):.2f}")
+            self.log(f"dagger round {rnd}: beta {beta:.3f}, {len(store)} labels, nll "
+                     f"{stats['bc_nll']:.3f}, action mae {stats['bc_action_mae']:.3f}, "
+                     f"{n_env_steps / max(t_collect, 1e-9):.0f} env steps/s, "
+                     f"{rec['update_samples_per_s']:.0f} samples/s")
+        bar.close()
+
+    # ------------------------------------------------------------------ PPO
+    def _run_ppo(self, model, collector, bev_shape, saved) -> None:
+        cfg, s = self.cfg, self.cfg.ppo
+        optimizer = torch.optim.Adam(model.parameters(), lr=s.learning_rate, eps=1e-5)
+        if saved is not None and saved.get("optimizer_phase") == "ppo":
+            optimizer.load_state_dict(saved["optimizer"])
+        buf = RolloutBuffer(s.rollout_steps, collector.n, bev_shape)
+        total = cfg.run.ppo_updates * s.rollout_steps * collector.n
+        bar = _bar(self.show_progress, total, "ppo")
+        bar.update(self.state.ppo_updates_done * s.rollout_steps * collector.n)
+        for upd in range(self.state.ppo_updates_done, cfg.run.ppo_updates):
+            t0 = time.perf_counter()
+            collector.reset(derived_seeds(cfg.run.seed, PHASE_PPO, upd, collector.n))
+            torch.manual_seed(_torch_seed(cfg.run.seed, PHASE_PPO, upd))
+            model.eval()
+            episodes, agree = [], []
+            steps0, busy0 = collector.env_steps, collector.busy_s
+            # ---- rollout
+            for t in range(s.rollout_steps):
+                obs = collector.obs
+                bev = torch.from_numpy(obs["bev"]).to(self.device)
+                meas = torch.from_numpy(obs["measurements"]).to(self.device)
+                action, log_prob, value = model.act(bev, meas)
+                a = action.cpu().numpy()
+                buf.add(t, obs, collector.episode_start, a, log_prob.cpu().numpy(),
+                        value.cpu().numpy())
+                lab = collector.labels
+                if not np.isnan(lab).all():
+                    agree.append(float(np.nanmean(np.abs(a - lab))))
+                out = collector.step(a)
+                reward = out.reward.copy()
+                for i in np.flatnonzero(out.truncated & ~out.terminated):
+                    fo = out.final_obs[i]  # bootstrap a cut episode with the critic
+                    if fo is not None:
+                        with torch.no_grad():
+                            _, v = model(torch.from_numpy(fo["bev"][None]).to(self.device),
+                                         torch.from_numpy(fo["measurements"][None]).to(
+                                             self.device))
+                        reward[i] += s.gamma * float(v[0])
+                buf.rewards[t] = reward
+                episodes.extend(out.episodes)
+                bar.update(collector.n)
+            with torch.no_grad():
+                _, next_value = model(torch.from_numpy(collector.obs["bev"]).to(self.device),
+                                      torch.from_numpy(collector.obs["measurements"]).to(
+                                          self.device))
+            adv, ret = compute_gae(buf.rewards, buf.values, buf.episode_starts,
+                                   next_value.cpu().numpy(), collector.episode_start, s.gamma,
+                                   s.gae_lambda)
+            buf.advantages[:], buf.returns[:] = adv, ret
+            t_collect = time.perf_counter() - t0
+            n_env_steps = collector.env_steps - steps0
+            # ---- update
+            t1 = time.perf_counter()
+            model.train()
+            stats = ppo_update(model, optimizer, buf, s, self.device,
+                               _rng(cfg.run.seed, PHASE_PPO, upd, 1),
+                               value_only=upd < s.value_warmup_updates)
+            model.eval()
+            t_update = time.perf_counter() - t1
+            self.state.ppo_updates_done = upd + 1
+            self.state.env_steps += n_env_steps
+            self.state.ppo_env_steps += n_env_steps
+            dt = time.perf_counter() - t0
+            self.state.wall_s += dt
+            self.state.ppo_wall_s += dt
+            ep = summarize_episodes(episodes)
+            rec = {"phase": "ppo", "index": upd, "env_steps": self.state.env_steps,
+                   "ppo_env_steps": self.state.ppo_env_steps, "wall_s": self.state.wall_s,
+                   **ep, **stats, "rollout_reward_mean": float(buf.rewards.mean()),
+                   "expert_action_mae": float(np.mean(agree)) if agree else float("nan"),
+                   "collect_steps_per_s": n_env_steps / max(t_collect, 1e-9),
+                   "env_busy_fraction": (collector.busy_s - busy0) / max(t_collect, 1e-9),
+                   "update_samples_per_s": stats["minibatches"] * min(
+                       s.minibatch_size, buf.steps * buf.n_envs) / max(t_update, 1e-9),
+                   "value_only": upd < s.value_warmup_updates}
+            if (upd + 1) % cfg.run.checkpoint_every == 0 or upd + 1 == cfg.run.ppo_updates:
+                self._save_state(model, optimizer, "ppo")
+                self._export(model, "policy.pt", {"phase": "ppo"})
+            self._progress_line(rec)
+            self._scalars({f"ppo/{k}": float(v) for k, v in rec.items()
+                           if k != "phase" and isinstance(v, (int, float, bool))},
+                          cfg.dagger.rounds + upd)
+            bar.set_postfix_str(f"ret {ep.get('episode_return', float('nan')):.1f} prog "
+                                f"{ep.get('route_progress', float('nan')):.2f} kl "
+                                f"{stats['approx_kl']:.4f} clip {stats['clip_fraction']:.2f}")
+            self.log(f"ppo update {upd}: {n_env_steps / max(t_collect, 1e-9):.0f} env steps/s, "
+                     f"{rec['update_samples_per_s']:.0f} samples/s, epochs {stats['epochs']:.0f},"
+                     f" kl {stats['approx_kl']:.4f}, return "
+                     f"{ep.get('episode_return', float('nan')):.1f}")
+        bar.close()
+
+
+class _NoBar:
+    def update(self, n: int) -> None:
+        pass
+
+    def set_postfix_str(self, s: str) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+
+def _bar(show: bool, total: int, desc: str):
+    if not show:
+        return _NoBar()
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=desc, unit="step", dynamic_ncols=True, smoothing=0.05)
