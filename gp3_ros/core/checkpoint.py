@@ -49,9 +49,13 @@ def read_checked(path: str | Path, kind: str, format_version: int, what: str,
 
     import torch
 
+    import zipfile
+
     path = Path(path)
     if not path.is_file():
         raise InputError(f"{what} {path} does not exist")
+    if not zipfile.is_zipfile(path):  # torch.save writes a zip archive
+        raise InputError(f"{what} {path}: not a valid checkpoint (not a torch.save archive)")
     try:
         obj = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as e:  # noqa: BLE001 - any unpickler failure means "not a checkpoint"

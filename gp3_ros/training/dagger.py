@@ -142,16 +142,17 @@ def collect_round(collector: VectorCollector, policy, store: LabelStore, rnd: in
                 store.value_targets[idx] = g
         chains[i] = []
 
-    value = np.zeros(n, np.float32)
     while added < steps:
         obs = collector.obs
-        bev_t = torch.from_numpy(obs["bev"]).to(device)
-        meas_t = torch.from_numpy(obs["measurements"]).to(device)
-        student, _, value_t = policy.act(bev_t, meas_t, deterministic=True)
-        student = student.cpu().numpy()
-        value = value_t.float().cpu().numpy()
         labels = collector.labels
         has = ~np.isnan(labels[:, 0])
+        if expert_prob < 1.0 or not has.all():  # the student drives (some of) this step
+            bev_t = torch.from_numpy(obs["bev"]).to(device)
+            meas_t = torch.from_numpy(obs["measurements"]).to(device)
+            student, _, value_t = policy.act(bev_t, meas_t, deterministic=True)
+            student = student.cpu().numpy()
+        else:
+            student = np.zeros((n, 2), np.float32)
         use_expert = has & (rng.random(n) < expert_prob)
         action = np.where(use_expert[:, None], labels, student)
         idxs = []
@@ -177,8 +178,11 @@ def collect_round(collector: VectorCollector, policy, store: LabelStore, rnd: in
         episodes.extend(out.episodes)
         if on_step is not None:
             on_step(n, out.episodes)
-    for i in range(n):  # the round ends mid-episode: bootstrap with the critic
-        close_chain(i, float(value[i]))
+    obs = collector.obs  # the round ends mid-episode: bootstrap with the critic
+    _, _, value_t = policy.act(torch.from_numpy(obs["bev"]).to(device),
+                               torch.from_numpy(obs["measurements"]).to(device))
+    for i in range(n):
+        close_chain(i, float(value_t[i]))
     return episodes
 
 

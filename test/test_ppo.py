@@ -1,0 +1,99 @@
+"""PPO pieces against hand-computed values, and a tiny seeded run that learns."""
+
+import numpy as np
+import pytest
+import torch
+
+from gp3_ros.policy import PolicyConfig
+from gp3_ros.policy.network import GP3NetPolicy
+from gp3_ros.training.buffer import RolloutBuffer, compute_gae
+from gp3_ros.training.config import PPOSettings, load_train_config
+from gp3_ros.training.ppo import ppo_losses, ppo_update
+
+
+def test_gae_hand_computed():
+    # One worker, 3 steps, gamma 0.5, lambda 0.5, episode boundary before step 2.
+    r = np.array([[1.0], [2.0], [3.0]], np.float32)
+    v = np.array([[0.5], [1.0], [2.0]], np.float32)
+    starts = np.array([[1.0], [0.0], [1.0]], np.float32)
+    adv, ret = compute_gae(r, v, starts, np.array([4.0], np.float32), np.array([0.0], np.float32),
+                           0.5, 0.5)
+    d2 = 3.0 + 0.5 * 4.0 - 2.0  # 3.0, bootstrapped by next_value
+    d1 = 2.0 + 0.0 - 1.0  # 1.0: obs 2 starts a new episode, nothing flows back
+    d0 = 1.0 + 0.5 * 1.0 - 0.5  # 1.0
+    a2 = d2
+    a1 = d1
+    a0 = d0 + 0.25 * a1
+    assert adv[:, 0].tolist() == pytest.approx([a0, a1, a2])
+    assert ret[:, 0].tolist() == pytest.approx([a0 + 0.5, a1 + 1.0, a2 + 2.0])
+    # next_episode_start cuts the bootstrap
+    adv, _ = compute_gae(r, v, starts, np.array([4.0], np.float32), np.array([1.0], np.float32),
+                         0.5, 0.5)
+    assert adv[2, 0] == pytest.approx(1.0)
+
+
+def test_clipped_objective_hand_computed():
+    old = torch.zeros(4)
+    new = torch.log(torch.tensor([1.5, 0.5, 1.1, 0.7]))  # ratios
+    adv = torch.tensor([1.0, 1.0, -1.0, -1.0])
+    loss, d = ppo_losses(new, old, adv, torch.tensor([1.0, 2.0, 0.0, 0.0]),
+                         torch.tensor([0.0, 0.0, 0.0, 0.0]), torch.tensor([0.3, 0.3, 0.3, 0.3]),
+                         clip_ratio=0.2, value_coef=0.5, entropy_coef=0.1)
+    # per sample: max(-A r, -A clip(r)): A=1, r=1.5 -> -1.2; A=1, r=0.5 -> -0.5;
+    # A=-1, r=1.1 -> 1.1; A=-1, r=0.7 -> 0.8 (clip to 0.8 is the larger)
+    pg = np.mean([-1.2, -0.5, 1.1, 0.8])
+    vl = 0.5 * np.mean([1.0, 4.0, 0.0, 0.0])
+    assert float(d["policy_loss"]) == pytest.approx(pg, abs=1e-6)
+    assert float(d["value_loss"]) == pytest.approx(vl)
+    assert float(loss) == pytest.approx(pg + 0.5 * vl - 0.1 * 0.3, abs=1e-6)
+    assert float(d["clip_fraction"]) == pytest.approx(0.75)  # 1.5, 0.5, 0.7 outside [0.8, 1.2]
+    r = np.array([1.5, 0.5, 1.1, 0.7])
+    assert float(d["approx_kl"]) == pytest.approx(np.mean((r - 1) - np.log(r)), abs=1e-6)
+
+
+def test_profiles():
+    paper = load_train_config(profile="paper").ppo
+    assert (paper.clip_ratio, paper.epochs, paper.gamma, paper.target_kl, paper.gae_lambda,
+            paper.learning_rate) == (0.2, 30, 0.99, 0.01, 0.97, 3e-5)
+    cpu = load_train_config(profile="cpu").ppo
+    assert cpu.epochs == 10 and cpu.clip_ratio == 0.2
+    from gp3_ros.core.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="profile"):
+        load_train_config(profile="nope")
+    with pytest.raises(ConfigError, match="epochs"):
+        load_train_config(overrides={"ppo": {"epochs": 0}})
+
+
+def test_tiny_ppo_run_improves_return():
+    """A contextual bandit through the real network, buffer, GAE and update: the best action is
+    acc = the value written in the measurements, steer = 0; PPO must raise the mean reward."""
+    torch.manual_seed(0)
+    rng = np.random.default_rng(0)
+    cfg = PolicyConfig(conv_channels=[4], conv_kernels=[3], conv_strides=[2],
+                       measurement_hidden=[32], state_hidden=32, state_dim=32, policy_hidden=32,
+                       value_hidden=32, speed_scale=1.0, bf16_autocast=False)
+    model = GP3NetPolicy(cfg, 1, 8, 8)
+    s = PPOSettings(rollout_steps=64, epochs=4, minibatch_size=64, learning_rate=3e-3,
+                    gamma=0.0, gae_lambda=0.0, target_kl=0.0, entropy_coef=0.0)
+    opt = torch.optim.Adam(model.parameters(), lr=s.learning_rate)
+    n = 4
+    buf = RolloutBuffer(s.rollout_steps, n, (1, 8, 8))
+    means = []
+    for upd in range(12):
+        for t in range(s.rollout_steps):
+            target = rng.uniform(-0.8, 0.8, n).astype(np.float32)
+            meas = np.zeros((n, 5), np.float32)
+            meas[:, 3] = target
+            obs = {"bev": np.zeros((n, 1, 8, 8), np.uint8), "measurements": meas}
+            a, lp, v = model.act(torch.from_numpy(obs["bev"]), torch.from_numpy(meas))
+            a = a.numpy()
+            buf.add(t, obs, np.ones(n), a, lp.numpy(), v.numpy())
+            buf.rewards[t] = -np.abs(a[:, 0] - target) - np.abs(a[:, 1])
+        adv, ret = compute_gae(buf.rewards, buf.values, buf.episode_starts, np.zeros(n),
+                               np.ones(n), s.gamma, s.gae_lambda)
+        buf.advantages[:], buf.returns[:] = adv, ret
+        means.append(float(buf.rewards.mean()))
+        stats = ppo_update(model, opt, buf, s, torch.device("cpu"), rng)
+        assert np.isfinite(stats["loss"]) and stats["epochs"] == 4
+    assert np.mean(means[-3:]) > np.mean(means[:3]) + 0.15, means
