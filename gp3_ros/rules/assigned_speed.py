@@ -78,24 +78,28 @@ def corridor_gaps(route: MissionRoute, proj: RouteProjection, ego: EgoState, age
 
 
 def _corridor_gaps_multi(route: MissionRoute, proj: RouteProjection, ego: EgoState, groups,
-                         index: RoadIndex | None = None):
+                         index: RoadIndex | None = None, with_rows: bool = False):
     """corridor_gaps for several (agents, half_width, horizon) groups in one pass (numpy call
-    overhead dominates at these sizes, so all groups are culled and projected together)."""
+    overhead dominates at these sizes, so all groups are culled and projected together).
+    ``with_rows``: per group ``(gaps, rows)``, ``rows`` the agents' indices in their array."""
     groups = [g for g in groups]
     out = [np.zeros(0) for _ in groups]
+    rows = [np.zeros(0, np.int64) for _ in groups]
     live = [i for i, g in enumerate(groups) if len(g[0])]
     if not live:
-        return out
+        return list(zip(out, rows)) if with_rows else out
     if len(live) == 1:
         a = groups[live[0]][0]
         xy, yaw, length, width = a.xy, a.yaw, a.length, a.width
         gid = np.full(len(a), live[0])
+        row = np.arange(len(a))
     else:
         xy = np.concatenate([groups[i][0].xy for i in live])
         yaw = np.concatenate([groups[i][0].yaw for i in live])
         length = np.concatenate([groups[i][0].length for i in live])
         width = np.concatenate([groups[i][0].width for i in live])
         gid = np.repeat(live, [len(groups[i][0]) for i in live])
+        row = np.concatenate([np.arange(len(groups[i][0])) for i in live])
     half = np.array([g[1] for g in groups])[gid]
     horizon = np.array([g[2] for g in groups])[gid]
     reach = horizon + ego.length + 10.0
@@ -113,7 +117,7 @@ def _corridor_gaps_multi(route: MissionRoute, proj: RouteProjection, ego: EgoSta
             (xy[:, 1] >= bmin[1]) & (xy[:, 1] <= bmax[1]))
     k = np.flatnonzero(keep)
     if len(k) == 0:
-        return out
+        return list(zip(out, rows)) if with_rows else out
     s, _, seg, dist = route.project_many(xy[k], lo, hi)
     w = np.maximum(width[k], 0.0)
     ok = (s > proj.s) & (dist < half[k] + w / 2.0)
@@ -123,9 +127,25 @@ def _corridor_gaps_multi(route: MissionRoute, proj: RouteProjection, ego: EgoSta
     ok &= gap < horizon[k]
     g_ok = gid[k][ok]
     gap = gap[ok]
+    r_ok = row[k][ok]
     for i in live:
-        out[i] = gap[g_ok == i]
-    return out
+        sel = g_ok == i
+        out[i] = gap[sel]
+        rows[i] = r_ok[sel]
+    return list(zip(out, rows)) if with_rows else out
+
+
+def _pedestrians_in_the_way(index: RoadIndex | None, pedestrians: AgentArray, gaps: np.ndarray,
+                            rows: np.ndarray) -> np.ndarray:
+    """The corridor gaps of the pedestrians that can be hit: ahead of the front bumper (gap >= 0;
+    one beside or behind the ego is passed, not run into) and on the carriageway or a crossing
+    (``RoadIndex.pedestrian_exposed``; people on a sidewalk or walking area stay at the kerb,
+    as the infraction monitor also judges them)."""
+    ahead = gaps >= 0.0
+    gaps, rows = gaps[ahead], rows[ahead]
+    if len(gaps) and index is not None:
+        gaps = gaps[index.pedestrian_exposed(pedestrians.xy[rows])]
+    return gaps
 
 
 def assigned_speed_detail(index: RoadIndex, route: MissionRoute, projection: RouteProjection,
@@ -160,11 +180,13 @@ def assigned_speed_detail(index: RoadIndex, route: MissionRoute, projection: Rou
         if v < best:
             best, cause, cause_d = v, kind, dmin
 
-    gv, gp = _corridor_gaps_multi(route, projection, ego, [
+    (gv, _), (gp, rp) = _corridor_gaps_multi(route, projection, ego, [
         (vehicles, c.corridor_half_width_m, c.vehicle_slow_m),
-        (pedestrians, c.pedestrian_corridor_half_width_m, c.pedestrian_slow_m)], index)
+        (pedestrians, c.pedestrian_corridor_half_width_m, c.pedestrian_slow_m)], index,
+        with_rows=True)
     consider("vehicle", gv, c.vehicle_stop_m, c.vehicle_slow_m)
-    consider("pedestrian", gp, c.pedestrian_stop_m, c.pedestrian_slow_m)
+    consider("pedestrian", _pedestrians_in_the_way(index, pedestrians, gp, rp),
+             c.pedestrian_stop_m, c.pedestrian_slow_m)
 
     if len(route.light_s):
         d = route.light_s - s_front
