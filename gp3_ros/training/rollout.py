@@ -33,7 +33,11 @@ def _at(infos: dict, key: str, i: int) -> Any:
     mask = infos.get("_" + key)
     if mask is not None and not bool(mask[i]):
         return None
-    return infos[key][i]
+    value = infos[key]
+    if isinstance(value, dict):  # a nested info dict is batched key by key as well
+        return {k: v for k in value if not k.startswith("_")
+                for v in [_at(value, k, i)] if v is not None}
+    return value[i]
 
 
 @dataclass
