@@ -63,6 +63,16 @@ demand:
   # initial guess: mean walking speed in m/s
   pedestrian_speed: 1.2
 
+# Background traffic on a user's network (`--net`, any size; docs/towns.md "User networks"):
+# the same density rule and route files, generated in bounded time.
+user_demand:
+  # routed trips drawn once per agent type besides the initial population, reused by the steady
+  # flow (a calibration round then needs no new randomTrips / duarouter run)
+  flow_pool: 300
+  # wall-clock budget of all calibration runs together (s); a run still going when it is spent
+  # is stopped and measured over what it simulated; 0 = no calibration (the first guess)
+  calibration_budget_s: 6.0
+
 # The town recipes, in listing order (`gp3 towns`). kind: urban | highway | mixed.
 # urban: netgenerate network (generator grid|spider|rand, options '--key=value', speed m/s,
 #   lanes per direction, offset [x, y] m, remove_roads 'A-B' (both directions), junction_mix

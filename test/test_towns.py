@@ -183,7 +183,8 @@ def test_town_from_user_net_and_resolve(built, tmp_path):
     user = tmp_path / "mytown.net.xml"
     user.write_bytes(src.read_bytes())
     town = T.town_from_net(user)
-    assert town.name == "mytown" and town.kind == "custom"
+    # The name carries the start of the net's hash: two different osm.net.xml never clash.
+    assert town.name == f"mytown-{town.net_sha256[:8]}" and town.kind == "custom"
     assert town.n_lights == built["town02"].n_lights and town.lane_km == built["town02"].lane_km
     assert T.resolve_town(None, str(user)).net_path == user.resolve()
     assert T.resolve_town(None, None).name == T.DEFAULT_TOWN
@@ -372,4 +373,4 @@ def test_cli_towns_bad_input_exit_2(tmp_path, town_cache):
     res = _gp3("--demand", "rush", cache=town_cache)
     assert res.returncode == 2 and "unknown density 'rush'" in res.stderr
     res = _gp3("--demand", "regular", "--seeds", "0", cache=town_cache)
-    assert res.returncode == 2 and "--seeds = 0" in res.stderr
+    assert res.returncode == 2 and "--seeds" in res.stderr and "0 must be >= 1" in res.stderr

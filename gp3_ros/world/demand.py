@@ -22,9 +22,11 @@ in a temp dir and renamed into place under a file lock.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import hashlib
 import json
+import logging
 import math
 import os
 import re
@@ -41,10 +43,11 @@ from typing import Any, Optional
 from gp3_ros.core.errors import InputError
 from gp3_ros.core.paths import cache_dir
 from gp3_ros.world.towns import (DemandSection, Town, _sumo_env, file_lock, load_towns_config,
-                                 sumo_home, sumo_version)
+                                 open_net, sumo_home, sumo_version)
 
 # Bump when the generation below changes its output for the same inputs.
 DEMAND_VERSION = 13
+_log = logging.getLogger("gp3_ros.demand")
 _MAX_CALIBRATION_ROUNDS = 5
 _CALIBRATION_TOLERANCE = 0.12  # relative error on the present count that is accepted
 
@@ -66,6 +69,25 @@ class Demand:
     n_person_trips: int = 0
     measured_vehicles: Optional[float] = None  # mean present after warm-up in the calibration run
     measured_pedestrians: Optional[float] = None
+
+    def shortfalls(self) -> list[str]:
+        """One line per agent type whose calibrated count stayed more than the calibration
+        tolerance below its target (the network holds fewer): said, never silent."""
+        out = []
+        for what, target, got in (("vehicles", self.n_vehicles, self.measured_vehicles),
+                                  ("pedestrians", self.n_pedestrians, self.measured_pedestrians)):
+            if got is not None and target > 0 and got < (1.0 - _CALIBRATION_TOLERANCE) * target:
+                out.append(f"the network holds {got:.0f} of the {target} {what} targeted "
+                           f"({100 * got / target:.0f} %)")
+        return out
+
+    def report(self) -> dict[str, Any]:
+        """Achieved vs target, for the JSON of the commands that drive (snake_case keys)."""
+        return {"density": self.density, "seed": self.seed,
+                "target_vehicles": self.n_vehicles, "target_pedestrians": self.n_pedestrians,
+                "measured_vehicles": self.measured_vehicles,
+                "measured_pedestrians": self.measured_pedestrians,
+                "shortfalls": self.shortfalls()}
 
     def route_files(self) -> list[Path]:
         """The files to pass to SUMO's ``-r`` (persons last)."""
@@ -148,6 +170,12 @@ def _random_trips(net: Path, out: Path, *, seed: int, begin: float, end: float, 
         return []
     root = ET.parse(routes).getroot()
     elements = [el for el in root if el.tag in ("vType", "vehicle", "person")]
+    if persons:
+        # SUMO walks people along a road lane where an edge has no sidewalk, and its drivers do
+        # not yield to them there: keep only walks on sidewalks, crossings and walking areas.
+        safe = _walkable_edges(net)
+        elements = [el for el in elements if el.tag != "person" or all(
+            e in safe for w in el.iter("walk") for e in w.get("edges", "").split())]
     for p in (trips, routes, out / f"{prefix}.rou.alt.xml"):
         if p.exists():
             p.unlink()
@@ -190,10 +218,56 @@ def _write_routes(path: Path, elements: list[ET.Element]) -> int:
     return len(agents)
 
 
+_WALKABLE: dict[str, set[str]] = {}
+
+
+def _walkable_edges(net: Path) -> set[str]:
+    """Edges a pedestrian may walk without sharing a lane with cars: crossings, walking areas
+    and normal edges with a lane for pedestrians that cars may not use (a sidewalk)."""
+    key = str(net)
+    hit = _WALKABLE.get(key)
+    if hit is not None:
+        return hit
+    from gp3_ros.world.towns import _allows
+
+    out: set[str] = set()
+    for _, el in ET.iterparse(open_net(net)):
+        if el.tag == "edge":
+            fn = el.get("function", "normal")
+            if fn in ("crossing", "walkingarea"):
+                out.add(el.get("id", ""))
+            elif fn == "normal" and any(_allows(ln, "pedestrian") and not _allows(ln, "passenger")
+                                        for ln in el.findall("lane")):
+                out.add(el.get("id", ""))
+            el.clear()
+    _WALKABLE[key] = out
+    return out
+
+
+def _compose_flow(pool: list[ET.Element], period: float, end_s: float, prefix: str,
+                  seed: int) -> list[ET.Element]:
+    """A steady flow (one departure every ``period`` s up to ``end_s``) whose agents take routes
+    drawn (seeded) from ``pool``: no new randomTrips / duarouter run per calibration round."""
+    import random
+
+    rng = random.Random(seed)
+    agents = [e for e in pool if e.tag != "vType"]
+    out: list[ET.Element] = []
+    if not agents:
+        return out
+    for k in range(int(end_s / period) + 1):
+        el = copy.deepcopy(agents[rng.randrange(len(agents))])
+        el.set("id", f"{prefix}{k}")
+        el.set("depart", f"{k * period:.2f}")
+        el.attrib.pop("departPos", None)
+        out.append(el)
+    return out
+
+
 def _edge_times(net: Path) -> dict[str, tuple[float, float]]:
     """edge id -> (length m, free-flow time s) for normal edges."""
     out = {}
-    for _, el in ET.iterparse(str(net)):
+    for _, el in ET.iterparse(open_net(net)):
         if el.tag == "edge":
             if el.get("function", "normal") == "normal":
                 lanes = el.findall("lane")
@@ -271,12 +345,15 @@ def _summary_rows(path: Path) -> list[dict[str, float]]:
 
 
 def _simulate(net: Path, work: Path, route_files: list[Path], seed: int, end_s: float,
-              step_s: float, abort_above: float = math.inf, timeout_s: float = 1800.0
+              step_s: float, abort_above: float = math.inf, timeout_s: float = 1800.0,
+              budget_s: float | None = None
               ) -> tuple[list[dict[str, float]], list[dict[str, float]], bool]:
     """SUMO summary rows (vehicles once a second; persons every step), binary ``sumo``.
 
     A run whose vehicle count passes ``abort_above`` is a hopeless gridlock: it is stopped early
-    (simulating a thousand standing cars is what makes such runs slow) and flagged.
+    (simulating a thousand standing cars is what makes such runs slow) and flagged. A run still
+    going after ``budget_s`` wall-clock seconds is stopped and its rows so far returned (the
+    caller measures over what was simulated).
     """
     summary, psummary = work / "summary.xml", work / "psummary.xml"
     args = [str(sumo_home() / "bin" / "sumo"), "-n", str(net),
@@ -286,7 +363,7 @@ def _simulate(net: Path, work: Path, route_files: list[Path], seed: int, end_s: 
             "--seed", str(seed), "--no-step-log", "--no-warnings", "--time-to-teleport", "-1",
             "--collision.action", "warn", "--summary-output", summary.name,
             "--person-summary-output", psummary.name, "--duration-log.disable"]
-    aborted = False
+    aborted = cut = False
     with open(work / "sumo.log", "w") as log:
         proc = subprocess.Popen(args, cwd=work, env=_sumo_env(), stdout=log, stderr=log)
         started = time.monotonic()
@@ -297,6 +374,11 @@ def _simulate(net: Path, work: Path, route_files: list[Path], seed: int, end_s: 
                     break
                 except subprocess.TimeoutExpired:
                     pass
+                if budget_s is not None and time.monotonic() - started > budget_s:
+                    proc.kill()
+                    proc.wait()
+                    cut = True
+                    break
                 if time.monotonic() - started > timeout_s:
                     proc.kill()
                     proc.wait()
@@ -315,7 +397,7 @@ def _simulate(net: Path, work: Path, route_files: list[Path], seed: int, end_s: 
             proc.kill()
             proc.wait()
             raise
-    if not aborted and proc.returncode != 0:
+    if not (aborted or cut) and proc.returncode != 0:
         lines = [l.strip() for l in (work / "sumo.log").read_text().splitlines() if l.strip()]
         raise InputError(f"demand calibration (sumo): {lines[-1] if lines else 'failed'}")
     result = (_summary_rows(summary), _summary_rows(psummary), aborted)
@@ -357,8 +439,10 @@ def _jammed(rows: list[dict[str, float]], n_target: int, t0: float) -> bool:
 # --------------------------------------------------------------------------------------------
 
 def _demand_key(town: Town, density: str, seed: int, cfg: DemandSection) -> str:
-    payload = json.dumps({"cfg": dataclasses.asdict(cfg), "v": DEMAND_VERSION,
-                          "sumo": sumo_version()}, sort_keys=True)
+    body = {"cfg": dataclasses.asdict(cfg), "v": DEMAND_VERSION, "sumo": sumo_version()}
+    if town.kind == "custom":  # user networks: the bounded generation of `user_demand`
+        body["user"] = dataclasses.asdict(load_towns_config().user_demand)
+    payload = json.dumps(body, sort_keys=True)
     h = hashlib.sha256(payload.encode()).hexdigest()[:10]
     nv, npd = target_counts(town, density, cfg)
     return f"{town.name}-{town.net_sha256[:12]}-{density}-v{nv}-p{npd}-s{seed}-{h}"
@@ -367,6 +451,10 @@ def _demand_key(town: Town, density: str, seed: int, cfg: DemandSection) -> str:
 def _generate(town: Town, density: str, seed: int, cfg: DemandSection, out: Path) -> Demand:
     nv, npd = target_counts(town, density, cfg)
     net = town.net_path
+    # A user's network may be of any size: its flows reuse one pool of routed trips and the
+    # calibration runs within a wall-clock budget (config `user_demand`, docs/towns.md).
+    user = load_towns_config().user_demand if town.kind == "custom" else None
+    budget_left = [user.calibration_budget_s if user is not None else math.inf]
     edges = _edge_times(net) if (nv or npd) else {}
     what = f"demand for {town.name} ({density}, seed {seed})"
     # Each part has its own seed stream; the same (town, density, seed) always gives the same files.
@@ -379,16 +467,27 @@ def _generate(town: Town, density: str, seed: int, cfg: DemandSection, out: Path
     if npd:
         parts["ped"] = {"n": npd, "persons": True, "seeds": (s_ped0, s_ped),
                         "walk": cfg.pedestrian_speed, "guess": 1.0}
+    # Initial population: n trips in the first second, each starting part-way along its route
+    # (on a user network, plus the flow's pool of routes in the same draw). The agent types are
+    # drawn in parallel (separate randomTrips / duarouter processes).
+    from concurrent.futures import ThreadPoolExecutor
+
+    extra = user.flow_pool if user is not None else 0
+    with ThreadPoolExecutor(max_workers=max(1, len(parts))) as pool_ex:
+        draws = {key: pool_ex.submit(
+            _draw, net, out, seed=p["seeds"][0], begin=0.0, end=1.0,
+            period=1.0 / (p["n"] + extra), prefix=f"{key}0_", persons=p["persons"], cfg=cfg,
+            random_departpos=True, what=what) for key, p in parts.items()}
+        for key, p in parts.items():
+            p["initial"] = draws[key].result()
     for key, p in parts.items():
-        # Initial population: n trips in the first second, each starting part-way along its route.
-        p["initial"] = _draw(net, out, seed=p["seeds"][0], begin=0.0, end=1.0, period=1.0 / p["n"],
-                             prefix=f"{key}0_", persons=p["persons"], cfg=cfg,
-                             random_departpos=True, what=what)
         if not any(e.tag != "vType" for e in p["initial"]):
             raise InputError(f"{what}: randomTrips found no routable "
                              f"{'walks' if p['persons'] else 'trips'} on {net}")
         vtypes = [e for e in p["initial"] if e.tag == "vType"]
-        p["initial"] = vtypes + [e for e in p["initial"] if e.tag != "vType"][:p["n"]]
+        agents = [e for e in p["initial"] if e.tag != "vType"]
+        p["pool"] = vtypes + (agents[p["n"]:] or [copy.deepcopy(a) for a in agents])
+        p["initial"] = vtypes + agents[:p["n"]]
         p["trip_s"] = p["guess"] * _free_flow_time(p["initial"], edges, p["walk"])
         p["period"] = max(p["trip_s"] / p["n"], 0.05)
         _start_mid_trip(p["initial"], edges, p["seeds"][0])
@@ -396,6 +495,10 @@ def _generate(town: Town, density: str, seed: int, cfg: DemandSection, out: Path
     def build_flows(keys: list[str]) -> None:
         for key in keys:
             p = parts[key]
+            if user is not None:
+                p["flow"] = _compose_flow(p["pool"], p["period"], cfg.end_s, f"{key}_",
+                                          p["seeds"][1])
+                continue
             p["flow"] = _draw(net, out, seed=p["seeds"][1], begin=0.0, end=cfg.end_s,
                               period=p["period"], prefix=f"{key}_", persons=p["persons"], cfg=cfg,
                               random_departpos=False, what=what)
@@ -411,7 +514,7 @@ def _generate(town: Town, density: str, seed: int, cfg: DemandSection, out: Path
 
     measured: dict[str, float] = {}
     build_flows(list(parts))
-    if cfg.calibrate and parts:
+    if cfg.calibrate and parts and budget_left[0] > 0:
         # One part at a time, pedestrians first (alone: cars hardly slow walkers down, but
         # walkers on crossings do slow cars), then vehicles together with the calibrated walkers.
         # Each run simulates the whole part (its initial load can tip a town into gridlock) and
@@ -423,7 +526,12 @@ def _generate(town: Town, density: str, seed: int, cfg: DemandSection, out: Path
         for k in [key for key in ("ped", "veh") if key in parts]:
             p = parts[k]
             tried: list[tuple[float, float, bool, list]] = []
+            # Pedestrians first, then vehicles: each part gets its share of the budget left.
+            part_budget = budget_left[0] / (2 if k == "ped" and "veh" in parts else 1)
             for round_ in range(_MAX_CALIBRATION_ROUNDS):
+                share = part_budget
+                if tried and share <= 0.5:
+                    break
                 p["warmup"] = min(max(cfg.calibration_warmup_s,
                                       cfg.warmup_trip_times * p["trip_s"]),
                                   max(cfg.end_s - cfg.calibration_window_s, 0.0), 1800.0)
@@ -434,13 +542,21 @@ def _generate(town: Town, density: str, seed: int, cfg: DemandSection, out: Path
                         files.append(out / f"calib_{key}.rou.xml")
                         _write_routes(files[-1], parts[key]["initial"] + parts[key]["flow"])
                 abort = 2.5 * p["n"] + 20.0 if k == "veh" else math.inf
-                rows_v, rows_p, aborted = _simulate(net, out, files, seed, end,
-                                                    cfg.calibration_step_s, abort)
+                started = time.monotonic()
+                rows_v, rows_p, aborted = _simulate(
+                    net, out, files, seed, end, cfg.calibration_step_s, abort,
+                    budget_s=share if math.isfinite(share) else None)
+                used = time.monotonic() - started
+                budget_left[0] -= used
+                part_budget -= used
                 for f in files:
                     f.unlink()
                 rows = rows_v if k == "veh" else rows_p
-                m = _mean_after(rows, "running" if k == "veh" else "walking", p["warmup"])
-                jam = k == "veh" and (aborted or _jammed(rows, p["n"], p["warmup"]))
+                t_last = rows[-1]["time"] if rows else 0.0
+                # A run stopped by the budget is measured over the later half of what it did.
+                t0 = p["warmup"] if t_last >= p["warmup"] + 60.0 else 0.5 * t_last
+                m = _mean_after(rows, "running" if k == "veh" else "walking", t0)
+                jam = k == "veh" and (aborted or _jammed(rows, p["n"], t0))
                 tried.append((p["period"], m, jam, p["flow"]))
                 ratio = m / p["n"]
                 if not jam and m > 0.0:
@@ -514,4 +630,12 @@ def make_demand(town: Town, density: str, seed: int, config: DemandSection | Non
                 finally:
                     if tmp.exists():
                         shutil.rmtree(tmp, ignore_errors=True)
-    return Demand.from_json(json.loads(meta.read_text()), final)
+    demand = Demand.from_json(json.loads(meta.read_text()), final)
+    for short in demand.shortfalls():
+        if (final.name, short) not in _WARNED:
+            _WARNED.add((final.name, short))
+            _log.warning("demand for %s (%s, seed %d): %s", town.name, density, seed, short)
+    return demand
+
+
+_WARNED: set[tuple[str, str]] = set()

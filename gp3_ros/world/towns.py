@@ -221,9 +221,25 @@ class DemandSection:
 
 
 @dataclass
+class UserNetDemandSection:
+    """Demand on a user's network (``--net``): any size, so generation is bounded. The shipped
+    towns keep the fully calibrated demand of ``demand``."""
+
+    flow_pool: int = param(300, "routed trips drawn once per agent type (besides the initial "
+                                "population) and reused by the steady flow, so a calibration "
+                                "round needs no new randomTrips / duarouter run", lo=10, hi=100000)
+    calibration_budget_s: float = param(
+        6.0, "wall-clock budget of all calibration runs together, in s: a run still going when "
+             "it is spent is stopped and measured over what it simulated; 0 = no calibration",
+        lo=0.0, hi=36000.0)
+
+
+@dataclass
 class TownsConfig:
     build: BuildSection = section(BuildSection, "how recipes are compiled")
     demand: DemandSection = section(DemandSection, "background traffic densities")
+    user_demand: UserNetDemandSection = section(UserNetDemandSection,
+                                                "background traffic on user networks (--net)")
     towns: dict[str, TownRecipe] = param({}, "the town recipes, in listing order")
 
     def validate(self) -> None:
@@ -325,8 +341,86 @@ def _sha256(path: Path) -> str:
     return h.hexdigest()
 
 
-def net_stats(net_path: Path, highway_min_speed: float = 21.9) -> dict[str, Any]:
-    """Counts and lengths of a ``.net.xml``, streamed with ElementTree (no sumolib import).
+def open_net(path: Path):
+    """A binary file object of a ``.net.xml`` or a gzip-compressed one (told by its magic
+    bytes, as SUMO and sumolib do): many published networks ship as ``.net.xml.gz``."""
+    import gzip
+
+    with open(path, "rb") as f:
+        magic = f.read(2)
+    return gzip.open(path, "rb") if magic == b"\x1f\x8b" else open(path, "rb")
+
+
+class _NetChecks:
+    """What can be checked in a network before libsumo starts: libsumo stops (or, for some
+    broken connections, crashes the process) on what SUMO itself rejects, and a crash says
+    nothing. Collected while :func:`net_stats` streams the file."""
+
+    def __init__(self) -> None:
+        self.lanes: dict[str, int] = {}  # edge -> number of lanes
+        self.lane_ids: set[str] = set()
+        self.internal: set[str] = set()  # internal edge ids
+        self.conns: list[tuple[str, str, str, str, str, str, str]] = []
+        self.tls: dict[str, int] = {}  # tlLogic id -> state length
+        self.problems: list[str] = []
+
+    def edge(self, el: ET.Element) -> None:
+        eid = el.get("id", "")
+        lanes = el.findall("lane")
+        self.lanes[eid] = len(lanes)
+        if el.get("function") == "internal":
+            self.internal.add(eid)
+        for ln in lanes:
+            lid = ln.get("id", "")
+            self.lane_ids.add(lid)
+            pts = ln.get("shape", "").split()
+            if len(set(pts)) < 2 and el.get("function") not in ("walkingarea",):
+                self.problems.append(f"lane {lid} has a broken shape ({len(pts)} point(s))")
+
+    def connection(self, el: ET.Element) -> None:
+        self.conns.append(tuple(el.get(k, "") for k in ("from", "to", "fromLane", "toLane",
+                                                        "via", "tl", "linkIndex")))
+
+    def tl_logic(self, el: ET.Element) -> None:
+        states = [ph.get("state", "") for ph in el.findall("phase")]
+        if states:
+            self.tls[el.get("id", "")] = min(len(x) for x in states)
+
+    def finish(self, net_path: Path) -> None:
+        leaving: set[str] = set()
+        for frm, to, fl, tl_, via, tls, link in self.conns:
+            what = f"connection {frm} -> {to}"
+            if frm not in self.lanes:
+                self.problems.append(f"{what}: unknown from-edge {frm!r}")
+                continue
+            if to not in self.lanes:
+                self.problems.append(f"{what}: unknown to-edge {to!r}")
+                continue
+            leaving.add(frm)
+            for key, idx, edge in (("fromLane", fl, frm), ("toLane", tl_, to)):
+                if not idx.lstrip("-").isdigit() or not 0 <= int(idx) < self.lanes[edge]:
+                    self.problems.append(f"{what}: {key} {idx!r} but {edge} has "
+                                         f"{self.lanes[edge]} lane(s)")
+            if via and via not in self.lane_ids:
+                self.problems.append(f"{what}: via-lane {via!r} does not exist")
+            if tls:
+                if tls not in self.tls:
+                    self.problems.append(f"{what}: traffic light {tls!r} has no program")
+                elif not link.isdigit() or int(link) >= self.tls[tls]:
+                    self.problems.append(f"{what}: linkIndex {link!r} outside the "
+                                         f"{self.tls[tls]} links of traffic light {tls!r}")
+        for eid in sorted(self.internal - leaving):
+            self.problems.append(f"internal edge {eid} leads nowhere (no connection from it)")
+        if self.problems:
+            more = f" (and {len(self.problems) - 1} more)" if len(self.problems) > 1 else ""
+            raise InputError(f"network {net_path}: {self.problems[0]}{more}")
+
+
+def net_stats(net_path: Path, highway_min_speed: float = 21.9,
+              check: bool = False) -> dict[str, Any]:
+    """Counts and lengths of a ``.net.xml`` (or ``.net.xml.gz``), streamed with ElementTree (no
+    sumolib import). ``check``: also check the connections, lanes and signal programs the way
+    SUMO does when it loads the network (:class:`_NetChecks`).
 
     Raises ``InputError`` (one line, naming the file) if it is not a readable SUMO network.
     """
@@ -340,8 +434,9 @@ def net_stats(net_path: Path, highway_min_speed: float = 21.9) -> dict[str, Any]
     edges: dict[str, dict[str, Any]] = {}
     n_cross = n_walk = 0
     lane_len = side_len = traffic_len = 0.0
+    checks = _NetChecks() if check else None
     try:
-        for event, el in ET.iterparse(str(net_path), events=("start", "end")):
+        for event, el in ET.iterparse(open_net(net_path), events=("start", "end")):
             if event == "start":
                 if root_tag is None:
                     root_tag = el.tag
@@ -358,10 +453,18 @@ def net_stats(net_path: Path, highway_min_speed: float = 21.9) -> dict[str, Any]
                     raise InputError(f"network {net_path}: malformed convBoundary {b!r}") from None
             elif tag == "tlLogic":
                 n_tls += 1
+                if checks is not None:
+                    checks.tl_logic(el)
             elif tag == "junction":
                 junction_types[el.get("id", "")] = el.get("type", "")
                 el.clear()
+            elif tag == "connection":
+                if checks is not None:
+                    checks.connection(el)
+                el.clear()
             elif tag == "edge":
+                if checks is not None:
+                    checks.edge(el)
                 func = el.get("function", "normal")
                 if func == "crossing":
                     n_cross += 1
@@ -388,8 +491,12 @@ def net_stats(net_path: Path, highway_min_speed: float = 21.9) -> dict[str, Any]
         raise InputError(f"network {net_path}: malformed XML ({e})") from None
     except (ValueError, TypeError) as e:
         raise InputError(f"network {net_path}: malformed value ({e})") from None
+    except (OSError, EOFError) as e:  # e.g. a truncated .gz
+        raise InputError(f"network {net_path}: unreadable ({e})") from None
     if root_tag is None:
         raise InputError(f"network {net_path}: empty file")
+    if checks is not None:
+        checks.finish(net_path)
     if not edges:
         raise InputError(f"network {net_path}: no drivable lanes (no lane allows passenger cars)")
     if bounds is None or len(bounds) != 4:
@@ -435,18 +542,66 @@ def net_stats(net_path: Path, highway_min_speed: float = 21.9) -> dict[str, Any]
     }
 
 
-def town_from_net(path: str | Path) -> Town:
-    """A user's ``.net.xml`` as a :class:`Town` (kind ``custom``, name = file stem).
+def _probe_with_sumo(path: Path, sha: str) -> None:
+    """Load the network once with the SUMO binary (a subprocess, so a crash cannot take this
+    process with it) and turn its first error, or a crash, into one line. Cached per net hash."""
+    ok = cache_dir() / "net_checks" / f"{sha[:24]}.ok"
+    if ok.is_file():
+        return
+    args = [str(sumo_home() / "bin" / "sumo"), "-n", str(path), "--begin", "0", "--end", "1",
+            "--no-step-log", "--no-warnings"]
+    try:
+        res = subprocess.run(args, env=_sumo_env(), capture_output=True, text=True, timeout=300)
+    except subprocess.TimeoutExpired:
+        raise InputError(f"network {path}: SUMO did not load it within 300 s") from None
+    if res.returncode != 0:
+        lines = [l.strip() for l in (res.stderr + res.stdout).splitlines() if l.strip()]
+        err = next((l for l in lines if l.startswith("Error")), lines[-1] if lines else "")
+        how = (f"SUMO crashed loading it (signal {-res.returncode})" if res.returncode < 0
+               else "SUMO rejects it")
+        raise InputError(f"network {path}: {how}: {err or 'no message'}")
+    ok.parent.mkdir(parents=True, exist_ok=True)
+    ok.write_text(json.dumps({"net": str(path)}) + "\n")
 
-    Missing file, malformed XML or a net without drivable lanes -> ``InputError`` naming the path.
+
+def net_name(path: Path, sha: str) -> str:
+    """Town name of a user network: its file stem and the start of its hash, so two different
+    files that are both called ``osm.net.xml`` never report the same town."""
+    name = path.name
+    for suffix in (".net.xml.gz", ".net.xml", ".xml.gz", ".xml", ".gz"):
+        if name.endswith(suffix):
+            name = name[:-len(suffix)]
+            break
+    name = "".join(c if c.isalnum() or c in "_-" else "_" for c in name) or "net"
+    return f"{name}-{sha[:8]}"
+
+
+_NET_TOWNS: dict[tuple[str, float, int], Town] = {}
+
+
+def town_from_net(path: str | Path) -> Town:
+    """A user's ``.net.xml`` (or ``.net.xml.gz``) as a :class:`Town` (kind ``custom``, name =
+    :func:`net_name`). Checked before anything starts libsumo: the XML, the connections, lanes
+    and signal programs (:class:`_NetChecks`), then one load by the SUMO binary.
+
+    Missing file, malformed XML, broken connections, a net SUMO rejects or a net without
+    drivable lanes -> ``InputError`` naming the path and the first problem.
     """
     p = Path(path).expanduser()
     if p.is_dir():
         raise InputError(f"network {p}: is a directory, expected a .net.xml file")
-    stats = net_stats(p, load_towns_config().build.highway_min_speed)
-    name = p.name[:-len(".net.xml")] if p.name.endswith(".net.xml") else p.stem
-    return Town(name=name, net_path=p.resolve(), kind="custom",
-                description=f"user network {p.name}", net_sha256=_sha256(p), **stats)
+    key = (str(p.resolve()), p.stat().st_mtime if p.is_file() else 0.0,
+           p.stat().st_size if p.is_file() else 0)
+    hit = _NET_TOWNS.get(key)
+    if hit is not None:
+        return hit
+    stats = net_stats(p, load_towns_config().build.highway_min_speed, check=True)
+    sha = _sha256(p)
+    _probe_with_sumo(p.resolve(), sha)
+    town = Town(name=net_name(p, sha), net_path=p.resolve(), kind="custom",
+                description=f"user network {p.name}", net_sha256=sha, **stats)
+    _NET_TOWNS[key] = town
+    return town
 
 
 # --------------------------------------------------------------------------------------------

@@ -150,7 +150,7 @@ class DrivingWorld:
         self.cfg = config or load_world_config()
         if town is None or isinstance(town, (str, Path)):
             t = str(town) if town is not None else None
-            is_net = t is not None and (t.endswith(".xml") or Path(t).is_file())
+            is_net = t is not None and (t.endswith((".xml", ".xml.gz")) or Path(t).is_file())
             town = towns.resolve_town(None, t) if is_net else towns.resolve_town(t, None)
         self.town = town
         self.density = density
@@ -165,6 +165,7 @@ class DrivingWorld:
         self.episode_seed = self.base_seed
         self.route = None
         self.route_logs: list[RouteLog] = []  # finished routes of the current episode
+        self.demand = None  # the Demand of the current episode (world.demand.report())
         self._state: WorldState | None = None
         self._state_lost = False
         self._episode_over = False
@@ -213,11 +214,17 @@ class DrivingWorld:
         cfg = self.cfg
         self.rng = np.random.default_rng(s)
         demand = make_demand(self.town, self.density, s % cfg.demand_variants)
+        self.demand = demand  # achieved vs target: demand.report()
         routes = [demand.vehicle_routes, demand.person_routes]
         args = sumo_args(self.town.net_path, [r for r in routes if r], s, cfg.step_length,
                          cfg.lateral_resolution if self.ego_driver == "sumo" else None)
         ses = self.session
-        ses.start(args)
+        try:
+            ses.start(args)
+        except Exception as e:  # libsumo's TraCIException / FatalTraCIError: SUMO said no
+            msg = str(e).strip().splitlines()
+            raise InputError(f"{self.town.name}: SUMO did not start "
+                             f"({msg[0] if msg else type(e).__name__})") from None
         ses.owner = self
         ts = ses.ts
         for _ in range(int(round(cfg.warmup_s / cfg.step_length))):
