@@ -172,6 +172,44 @@ def _same_lines(new: StopLines, old: StopLines | None) -> StopLines | None:
     return None
 
 
+def channel_table_of(config: ObservationConfig) -> list[tuple[str, str, str, str]]:
+    """Rows (name, group O_c/O_p/O_f, source, value range) of the observation ``config`` makes,
+    in channel order (no map needed: the ROS nodes name the channels of the layers they get)."""
+    c = config
+    future = FutureMaskGenerator(c.future, c.bev, c.prediction.stride_steps * 0.1)
+    k, stride = c.past.frames, c.past.stride_steps
+    rows = [("road", "O_c", "static map: vehicle lanes + junction areas (sumolib)", "{0, 255}"),
+            ("route", "O_c", f"WorldState.route_xy, {c.context.route_width_m:g} m wide",
+             "{0, 255}"),
+            ("lane_boundaries", "O_c", "static map: solid (road edge, centre line) / broken "
+             "(between same-direction lanes)",
+             f"{{0, {c.context.lane_broken_value} broken, "
+             f"{c.context.lane_solid_value} solid}}")]
+    if c.context.sidewalks:
+        rows.append(("sidewalks", "O_c", "static map: sidewalks, walking areas, crossings",
+                     "{0, 255}"))
+    times = [-(k - 1 - j) * stride * 0.1 for j in range(k)]  # oldest -> now
+    lab = [f"t{t:+.1f}s" if t else "t0" for t in times]
+    p = c.past
+    lights_range = (f"{{0, {p.green_value} green, {p.yellow_value} yellow, {p.red_value} red"
+                    + ("" if p.stop_signs_channel else f", {p.stop_sign_value} stop sign")
+                    + "}")
+    rows += [(f"vehicles_{t}", "O_p", "WorldState.vehicles boxes", "{0, 255}") for t in lab]
+    rows += [(f"pedestrians_{t}", "O_p", f"WorldState.pedestrians boxes (>= "
+              f"{p.pedestrian_min_size_m:g} m)", "{0, 255}") for t in lab]
+    rows += [(f"lights_{t}", "O_p", "WorldState.lights stop lines" +
+              ("" if p.stop_signs_channel else " + stop_signs"), lights_range) for t in lab]
+    if p.stop_signs_channel:
+        rows += [(f"stop_signs_{t}", "O_p", "WorldState.stop_signs lines",
+                  f"{{0, {p.stop_sign_value}}}") for t in lab]
+    who = "+".join(c.future.classes)
+    for name in future.channel_names():
+        rows.append((name, "O_f", f"predicted {who} positions, Gaussian sigma_px = max("
+                     f"{c.future.sigma_floor_px:g}, sigma_m*{c.bev.px_per_m:g}*"
+                     f"{c.future.sigma_scale:g})", "0..255 (peak 255 at the predicted pixel)"))
+    return rows
+
+
 class ObservationBuilder:
     """Builds O from a stream of WorldStates (see module docstring)."""
 
@@ -214,38 +252,7 @@ class ObservationBuilder:
         return np.array([fn(v) for v in range(256)], np.uint8)
 
     def _make_table(self) -> list[tuple[str, str, str, str]]:
-        c = self.config
-        k, stride = c.past.frames, c.past.stride_steps
-        rows = [("road", "O_c", "static map: vehicle lanes + junction areas (sumolib)", "{0, 255}"),
-                ("route", "O_c", f"WorldState.route_xy, {c.context.route_width_m:g} m wide",
-                 "{0, 255}"),
-                ("lane_boundaries", "O_c", "static map: solid (road edge, centre line) / broken "
-                 "(between same-direction lanes)",
-                 f"{{0, {c.context.lane_broken_value} broken, "
-                 f"{c.context.lane_solid_value} solid}}")]
-        if c.context.sidewalks:
-            rows.append(("sidewalks", "O_c", "static map: sidewalks, walking areas, crossings",
-                         "{0, 255}"))
-        times = [-(k - 1 - j) * stride * 0.1 for j in range(k)]  # oldest -> now
-        lab = [f"t{t:+.1f}s" if t else "t0" for t in times]
-        p = c.past
-        lights_range = (f"{{0, {p.green_value} green, {p.yellow_value} yellow, {p.red_value} red"
-                        + ("" if p.stop_signs_channel else f", {p.stop_sign_value} stop sign")
-                        + "}")
-        rows += [(f"vehicles_{t}", "O_p", "WorldState.vehicles boxes", "{0, 255}") for t in lab]
-        rows += [(f"pedestrians_{t}", "O_p", f"WorldState.pedestrians boxes (>= "
-                  f"{p.pedestrian_min_size_m:g} m)", "{0, 255}") for t in lab]
-        rows += [(f"lights_{t}", "O_p", "WorldState.lights stop lines" +
-                  ("" if p.stop_signs_channel else " + stop_signs"), lights_range) for t in lab]
-        if p.stop_signs_channel:
-            rows += [(f"stop_signs_{t}", "O_p", "WorldState.stop_signs lines",
-                      f"{{0, {p.stop_sign_value}}}") for t in lab]
-        who = "+".join(c.future.classes)
-        for name in self.future.channel_names():
-            rows.append((name, "O_f", f"predicted {who} positions, Gaussian sigma_px = max("
-                         f"{c.future.sigma_floor_px:g}, sigma_m*{c.bev.px_per_m:g}*"
-                         f"{c.future.sigma_scale:g})", "0..255 (peak 255 at the predicted pixel)"))
-        return rows
+        return channel_table_of(self.config)
 
     def channel_table(self) -> list[tuple[str, str, str, str]]:
         """Rows (name, group O_c/O_p/O_f, source, value range), in channel order."""

@@ -1,0 +1,56 @@
+# Parameters of the gp3_ros nodes (gp3_ros/nodes/settings.py; topics in msg_docs/topics.md).
+# A ROS 2 parameter file: `<exe> --ros-args --params-file config/nodes.yaml` works as it is,
+# and every key is optional in a user file (missing keys keep these defaults). The nodes
+# validate the values they end up with at start: a bad one is a one-line error, exit code 2.
+# the simulator bridge
+sim_bridge_node:
+  ros__parameters:
+    town: town01  # town to drive (see `gp3 towns`); ignored when net is set
+    net: ""  # a SUMO .net.xml to drive instead of a town
+    density: regular  # background traffic: empty, regular or dense
+    seed: 0  # first episode seed (episode k uses seed + k)
+    routes: 0  # stop after this many finished routes (0: never)
+    max_steps: 0  # stop after this many steps in all (0: never)
+    mode: lockstep  # lockstep: the world advances when the command for the current step has arrived (reproducible); realtime: rate_hz wall clock with the latest command
+    rate_hz: 10.0  # step rate in realtime mode (Hz)
+    command_timeout_s: 60.0  # lockstep: give up (exit 1) when the command for a step has not come within this time (s)
+    startup_timeout_s: 120.0  # give up when the awaited subscribers have not appeared within this time (s)
+    await_subscribers: [/gp3/ego/state=3, /gp3/perception/objects=2, /gp3/bev/context_past=1, /gp3/prediction/trajectories=1, /gp3/bev/future=1]  # topic=count: start the world only when each topic has that many subscribers (the whole stack is up)
+    await_publishers: [/gp3/control/command=1, /gp3/prediction/trajectories=1, /gp3/bev/future=1]  # topic=count: ... and each of these topics has that many publishers
+    startup_settle_s: 0.5  # wait this long after everything is up before the first step, so that every match has completed (s)
+    world_config: ""  # world.yaml overrides (empty: the shipped config/world.yaml)
+    observation_config: ""  # observation.yaml the policy was trained with (empty: the shipped config/observation.yaml)
+    routes_out: ""  # write the finished routes and the step latencies to this JSON file, rewritten atomically after every route (empty: none)
+    publish_viz: true  # publish the object markers for viewers
+# tracked objects -> predictions
+trajectory_prediction_node:
+  ros__parameters:
+    predictor: graph  # graph: the shipped learned models; cv: constant velocity; none: predict nobody (O_f stays empty)
+    observation_config: ""  # observation.yaml (prediction range, history, cadence; empty: shipped)
+    torch_threads: 1  # torch intra-op threads of the learned predictor
+    publish_viz: true  # publish the predicted paths as markers
+# predictions + ego -> O_f layers
+future_mask_node:
+  ros__parameters:
+    observation_config: ""  # observation.yaml (crop, O_f, cadence; empty: shipped)
+    match: exact  # exact: O_f of step t waits for the prediction of its cadence step (lockstep, bit for bit the offline O_f); latest: the newest prediction at or before t (realtime)
+    publish_viz: true  # publish the O_f maximum as an OccupancyGrid
+# layers + ego -> command
+planner_node:
+  ros__parameters:
+    policy: gp3  # shipped policy name (gp3, gp3-no-prediction, gp3-cv, imitation) or a policy checkpoint path
+    observation_config: ""  # observation.yaml the inputs are made with (empty: the shipped one); must equal the policy's
+    input_timeout_s: 1.0  # watchdog: an ego state or layers message older than this (or missing for a pending step) -> safe stop (s)
+    prediction_wait_s: 0.3  # wait this long for O_f of a step before the fallback (s); must be below input_timeout_s
+    prediction_fallback: true  # missing O_f -> constant-velocity O_f from the tracked objects (said on /diagnostics); false: safe stop
+    watchdog_hz: 20.0  # watchdog check rate (Hz)
+    torch_threads: 1  # torch intra-op threads of the policy
+    publish_viz: true  # publish the BEV colour composite
+    viz_every_steps: 5  # publish the composite every this many steps
+# topics -> MCAP
+recorder_node:
+  ros__parameters:
+    output: gp3_stack.mcap  # the MCAP file to write (rosbag2-compatible)
+    topics: ["*"]  # topics to record ('*': every topic of the contract)
+    flush_interval_s: 1.0  # end a chunk at least this often: a killed recorder leaves a file readable up to the last flush (s)
+    chunk_size_kb: 1024  # end a chunk when it reaches this size (KiB)

@@ -1,0 +1,146 @@
+"""Parameters of every node (``config/nodes.yaml``), as typed, validated config dataclasses.
+
+``config/nodes.yaml`` is laid out as a ROS 2 parameter file (``<node>: ros__parameters: ...``),
+so the same file gives the documented defaults here and works as ``--ros-args --params-file``.
+Each node declares one ROS parameter per field (with its description, type and default from the
+file); the values it ends up with (file, ``-p key:=value`` overrides) are validated through these
+dataclasses at start, and a bad one stops the node with a one-line message naming it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from pathlib import Path
+
+from gp3_ros.core.config import load_config, param, section
+from gp3_ros.core.errors import ConfigError
+
+
+@dataclass
+class BridgeConfig:
+    town: str = param("town01", "town to drive (see `gp3 towns`); ignored when net is set")
+    net: str = param("", "a SUMO .net.xml to drive instead of a town")
+    density: str = param("regular", "background traffic: empty, regular or dense",
+                         choices=["empty", "regular", "dense"])
+    seed: int = param(0, "first episode seed (episode k uses seed + k)", lo=0, hi=2 ** 31 - 1)
+    routes: int = param(0, "stop after this many finished routes (0: never)", lo=0, hi=10 ** 6)
+    max_steps: int = param(0, "stop after this many steps in all (0: never)", lo=0, hi=10 ** 9)
+    mode: str = param("lockstep", "lockstep: the world advances when the command for the current "
+                      "step has arrived (reproducible); realtime: rate_hz wall clock with the "
+                      "latest command", choices=["lockstep", "realtime"])
+    rate_hz: float = param(10.0, "step rate in realtime mode (Hz)", lo=0.1, hi=1000.0)
+    command_timeout_s: float = param(60.0, "lockstep: give up (exit 1) when the command for a "
+                                     "step has not come within this time (s)", lo=0.1, hi=86400.0)
+    startup_timeout_s: float = param(120.0, "give up when the awaited subscribers have not "
+                                     "appeared within this time (s)", lo=0.1, hi=86400.0)
+    await_subscribers: list[str] = param(
+        ["/gp3/ego/state=3", "/gp3/perception/objects=2", "/gp3/bev/context_past=1",
+         "/gp3/prediction/trajectories=1", "/gp3/bev/future=1"],
+        "topic=count: start the world only when each topic has that many subscribers (the "
+        "whole stack is up)")
+    await_publishers: list[str] = param(
+        ["/gp3/control/command=1", "/gp3/prediction/trajectories=1", "/gp3/bev/future=1"],
+        "topic=count: ... and each of these topics has that many publishers")
+    startup_settle_s: float = param(0.5, "wait this long after everything is up before the "
+                                    "first step, so that every match has completed (s)",
+                                    lo=0.0, hi=60.0)
+    world_config: str = param("", "world.yaml overrides (empty: the shipped config/world.yaml)")
+    observation_config: str = param("", "observation.yaml the policy was trained with (empty: "
+                                    "the shipped config/observation.yaml)")
+    routes_out: str = param("", "write the finished routes and the step latencies to this JSON "
+                            "file, rewritten atomically after every route (empty: none)")
+    publish_viz: bool = param(True, "publish the object markers for viewers")
+
+
+@dataclass
+class PredictionNodeConfig:
+    predictor: str = param("graph", "graph: the shipped learned models; cv: constant velocity; "
+                           "none: predict nobody (O_f stays empty)",
+                           choices=["graph", "cv", "none"])
+    observation_config: str = param("", "observation.yaml (prediction range, history, cadence; "
+                                    "empty: shipped)")
+    torch_threads: int = param(1, "torch intra-op threads of the learned predictor", lo=1, hi=64)
+    publish_viz: bool = param(True, "publish the predicted paths as markers")
+
+
+@dataclass
+class FutureMaskConfig:
+    observation_config: str = param("", "observation.yaml (crop, O_f, cadence; empty: shipped)")
+    match: str = param("exact", "exact: O_f of step t waits for the prediction of its cadence "
+                       "step (lockstep, bit for bit the offline O_f); latest: the newest "
+                       "prediction at or before t (realtime)", choices=["exact", "latest"])
+    publish_viz: bool = param(True, "publish the O_f maximum as an OccupancyGrid")
+
+
+@dataclass
+class PlannerConfig:
+    policy: str = param("gp3", "shipped policy name (gp3, gp3-no-prediction, gp3-cv, imitation) "
+                        "or a policy checkpoint path")
+    observation_config: str = param("", "observation.yaml the inputs are made with (empty: the "
+                                    "shipped one); must equal the policy's")
+    input_timeout_s: float = param(1.0, "watchdog: an ego state or layers message older than "
+                                   "this (or missing for a pending step) -> safe stop (s)",
+                                   lo=0.01, hi=3600.0)
+    prediction_wait_s: float = param(0.3, "wait this long for O_f of a step before the "
+                                     "fallback (s); must be below input_timeout_s",
+                                     lo=0.0, hi=3600.0)
+    prediction_fallback: bool = param(True, "missing O_f -> constant-velocity O_f from the "
+                                      "tracked objects (said on /diagnostics); false: safe stop")
+    watchdog_hz: float = param(20.0, "watchdog check rate (Hz)", lo=0.1, hi=1000.0)
+    torch_threads: int = param(1, "torch intra-op threads of the policy", lo=1, hi=64)
+    publish_viz: bool = param(True, "publish the BEV colour composite")
+    viz_every_steps: int = param(5, "publish the composite every this many steps", lo=1,
+                                 hi=10000)
+
+    def validate(self) -> None:
+        if self.prediction_wait_s >= self.input_timeout_s:
+            raise ConfigError(f"prediction_wait_s = {self.prediction_wait_s} must be below "
+                              f"input_timeout_s = {self.input_timeout_s}")
+
+
+@dataclass
+class RecorderConfig:
+    output: str = param("gp3_stack.mcap", "the MCAP file to write (rosbag2-compatible)")
+    topics: list[str] = param(["*"], "topics to record ('*': every topic of the contract)")
+    flush_interval_s: float = param(1.0, "end a chunk at least this often: a killed recorder "
+                                    "leaves a file readable up to the last flush (s)",
+                                    lo=0.01, hi=3600.0)
+    chunk_size_kb: int = param(1024, "end a chunk when it reaches this size (KiB)", lo=1,
+                               hi=1 << 20)
+
+
+def _ros(cls, doc):
+    """``{ros__parameters: cls}``: the ROS 2 parameter-file nesting of one node's section."""
+    return dataclasses.make_dataclass(f"{cls.__name__}Section",
+                                      [("ros__parameters", cls, section(cls, doc))])
+
+
+BridgeSection = _ros(BridgeConfig, "sim_bridge_node parameters")
+PredictionSection = _ros(PredictionNodeConfig, "trajectory_prediction_node parameters")
+FutureMaskSection = _ros(FutureMaskConfig, "future_mask_node parameters")
+PlannerSection = _ros(PlannerConfig, "planner_node parameters")
+RecorderSection = _ros(RecorderConfig, "recorder_node parameters")
+
+
+@dataclass
+class NodesConfig:
+    sim_bridge_node: BridgeSection = section(BridgeSection, "the simulator bridge")
+    trajectory_prediction_node: PredictionSection = section(PredictionSection,
+                                                            "tracked objects -> predictions")
+    future_mask_node: FutureMaskSection = section(FutureMaskSection,
+                                                  "predictions + ego -> O_f layers")
+    planner_node: PlannerSection = section(PlannerSection, "layers + ego -> command")
+    recorder_node: RecorderSection = section(RecorderSection, "topics -> MCAP")
+
+
+def load_nodes_config(path: str | Path | None = None) -> NodesConfig:
+    return load_config(NodesConfig, path, "nodes.yaml")
+
+
+def node_defaults(node_name: str, path: str | Path | None = None):
+    """The parameter dataclass of ``node_name`` with the defaults of ``config/nodes.yaml``."""
+    cfg = load_nodes_config(path)
+    if not hasattr(cfg, node_name):
+        raise ConfigError(f"node {node_name!r} has no section in nodes.yaml")
+    return getattr(cfg, node_name).ros__parameters

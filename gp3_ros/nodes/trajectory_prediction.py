@@ -1,0 +1,85 @@
+"""trajectory_prediction_node: tracked objects + ego state -> predicted trajectories.
+
+Keeps the per-track histories itself (a :class:`~gp3_ros.prediction.routing.PredictionRouter`,
+the object the offline observation builder uses) and predicts, with the shipped learned models
+(or constant velocity / nobody), on the steps of the cadence ``prediction.every_steps`` of the
+observation config (2.5 Hz by default). The predictions carry the stamp of the step they were made
+for and each agent's position then (step 0 of the table), which the future_mask_node interpolates
+from.
+"""
+
+from __future__ import annotations
+
+import sys
+
+from gp3_ros.core.errors import InputError
+from gp3_ros.nodes import contract as C
+from gp3_ros.nodes import messages as M
+from gp3_ros.nodes.common import Gp3Node, node_main
+from gp3_ros.nodes.sync import StampSync
+
+
+class TrajectoryPredictionNode(Gp3Node):
+    def __init__(self) -> None:
+        super().__init__("trajectory_prediction_node")
+        from gp3_ros.observation.builder import load_observation_config
+        from gp3_ros.policy.observation import predictor_for
+        from gp3_ros.prediction.cadence import is_prediction_step
+        from gp3_ros.prediction.routing import PredictionRouter
+
+        p = self.params
+        if p.predictor == "graph":
+            import torch
+
+            torch.set_num_threads(p.torch_threads)
+        self.ocfg = load_observation_config(p.observation_config or None)
+        c = self.ocfg
+        self.router = PredictionRouter.from_config(
+            c.prediction, c.future, predictor_for(p.predictor))
+        self.every = c.prediction.every_steps
+        self._is_due = is_prediction_step
+        self.sync = StampSync(["ego", "objects"])
+        self.episode = None
+        self.predictions = 0
+        self.pub = self.publisher(C.PREDICTIONS)
+        self.viz = self.publisher(C.VIZ_PREDICTIONS) if p.publish_viz else None
+        self.subscribe(C.EGO_STATE, self._on_ego)
+        self.subscribe(C.OBJECTS, self._on_objects)
+
+    def _on_ego(self, msg) -> None:
+        try:
+            ego, step, episode, ns = M.ego_from_msg(msg)
+        except InputError as e:
+            self.reject("ego state", e)
+            return
+        self._put("ego", ns, (ego, step, episode))
+
+    def _on_objects(self, msg) -> None:
+        try:
+            vehicles, pedestrians, ns = M.objects_from_msg(msg)
+        except InputError as e:
+            self.reject("objects", e)
+            return
+        self._put("objects", ns, (vehicles, pedestrians))
+
+    def _put(self, key: str, ns: int, value) -> None:
+        got = self.sync.put(key, ns, value)
+        if got is None:
+            return
+        ego, step, episode = got["ego"]
+        if step == 0 or episode != self.episode:
+            self.router.reset()
+            self.episode = episode
+        self.router.push(*got["objects"])
+        if self._is_due(step, self.every):
+            pred = self.router.predict((ego.x, ego.y))
+            self.pub.publish(M.predictions_to_msg(pred, ns))
+            self.predictions += 1
+            if self.viz is not None:
+                self.viz.publish(M.prediction_markers(pred, ns))
+
+
+main = node_main(TrajectoryPredictionNode, "trajectory_prediction_node", __doc__.split("\n")[0])
+
+if __name__ == "__main__":
+    sys.exit(main())
