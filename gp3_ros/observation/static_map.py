@@ -35,14 +35,13 @@ from gp3_ros.core.errors import ConfigError, InputError
 
 # One bit per layer in the packed raster.
 LAYER_BITS = {
-    "road": 0,  # drivable: vehicle lanes (normal + internal), junction areas minus walking areas
+    "road": 0,  # drivable: RoadIndex.drivable, the area the layout-collision test uses
     "lane_solid": 1,  # solid lane boundaries: road edges and the centre line between directions
     "lane_broken": 2,  # broken (dashed) boundaries between adjacent same-direction vehicle lanes
     "sidewalk": 3,  # sidewalks and walking areas (pedestrian-only surfaces)
     "crossing": 4,  # pedestrian crossings (they lie on the road)
 }
-FORMAT_VERSION = 3
-_VEHICLE_CLASSES = ("passenger", "bus", "truck", "delivery", "taxi", "emergency", "trailer")
+FORMAT_VERSION = 4
 _SHIFT = 3  # fixed-point bits for cv2 drawing (1/8 px accuracy)
 
 
@@ -133,6 +132,7 @@ class _Geometry:
     solid: list[np.ndarray]  # polylines
     broken: list[np.ndarray]  # polylines (already dashed)
     bbox: tuple[float, float, float, float]  # x_min, y_min, x_max, y_max
+    road: object = None  # shapely (Multi)Polygon: RoadIndex.drivable (the road layer)
 
 
 def _lane_polygon(shape: np.ndarray, width: float) -> np.ndarray:
@@ -141,17 +141,17 @@ def _lane_polygon(shape: np.ndarray, width: float) -> np.ndarray:
 
 
 def read_geometry(net_path: Path, config: StaticMapConfig) -> _Geometry:
-    """Parse the net with sumolib into polygons and polylines (world frame)."""
-    import sumolib
+    """Parse the net with sumolib into polygons and polylines (world frame). The road layer is
+    the rules' drivable area itself (``RoadIndex.drivable``): one definition of "road" for the
+    BEV and the layout-collision test (``road_index.is_road_lane``: bus lanes are road too)."""
+    from gp3_ros.rules.road_index import RoadIndex, is_road_lane
 
-    try:
-        net = sumolib.net.readNet(str(net_path), withInternal=True)
-    except Exception as e:  # sumolib raises assorted XML errors
-        raise InputError(f"net {net_path}: cannot be read as a SUMO network ({type(e).__name__})")
-    g = _Geometry([], [], [], [], [], [], [], (0.0, 0.0, 0.0, 0.0))
+    index = RoadIndex.from_net(net_path)
+    net = index.net
+    g = _Geometry([], [], [], [], [], [], [], (0.0, 0.0, 0.0, 0.0), road=index.drivable)
 
     def is_vehicle(lane) -> bool:
-        return any(lane.allows(c) for c in _VEHICLE_CLASSES)
+        return is_road_lane(lane)
 
     for node in net.getNodes():
         if node.getType() == "internal":
@@ -305,8 +305,34 @@ class StaticMap:
             return [np.rint((px[i] - off) * scale).astype(np.int32) for i in np.flatnonzero(hit)]
 
         def fill(img: np.ndarray, polys: list[np.ndarray], value: int) -> None:
+            # One fillPoly per polygon: a single call for many fills with the even-odd rule
+            # and overlapping polygons (internal lanes in a junction) would cut holes.
             for poly in polys:
                 cv2.fillPoly(img, [poly], value, cv2.LINE_8, _SHIFT)
+
+        def fill_area(img: np.ndarray, area, r0: int, c0: int) -> None:
+            """Fill a shapely area clipped to the tile: each polygon's outline and holes in one
+            fillPoly call (even-odd), so holes stay holes."""
+            import shapely
+
+            p0 = pad / ppm
+            xa = x_min + (c0 - 0.5) / ppm - p0
+            xb = x_min + (c0 + tp + 0.5) / ppm + p0
+            ya = y_max - (r0 + tp + 0.5) / ppm - p0
+            yb = y_max - (r0 - 0.5) / ppm + p0
+            part = shapely.clip_by_rect(area, xa, ya, xb, yb)
+            if part.is_empty:
+                return
+            off = np.array([c0, r0], float)
+            for poly in getattr(part, "geoms", [part]):
+                if poly.geom_type != "Polygon" or poly.is_empty:
+                    continue
+                rings = [np.asarray(poly.exterior.coords)] + \
+                    [np.asarray(r.coords) for r in poly.interiors]
+                px = [np.rint((np.stack([(r[:, 0] - x_min) * ppm - 0.5,
+                                         (y_max - r[:, 1]) * ppm - 0.5], 1) - off) * scale
+                              ).astype(np.int32) for r in rings]
+                cv2.fillPoly(img, px, 1, cv2.LINE_8, _SHIFT)
 
         tile_rc, tile_png = [], []
         for tr in range(0, (rows + tp - 1) // tp):
@@ -317,12 +343,13 @@ class StaticMap:
                     continue  # nothing near this tile: not stored (most of a long highway's box)
                 layers = {k: np.zeros((tp, tp), np.uint8) for k in LAYER_BITS}
                 road = layers["road"]
-                # One fillPoly per polygon: a single call for many fills with the even-odd rule
-                # and overlapping polygons (internal lanes in a junction) would cut holes.
-                fill(road, sel["junctions"], 1)
-                fill(road, sel["walkingareas"], 0)
+                if geom.road is not None:
+                    fill_area(road, geom.road, r0, c0)
+                else:  # geometry without a drivable area (tests): junctions, then lanes
+                    fill(road, sel["junctions"], 1)
+                    fill(road, sel["walkingareas"], 0)
+                    fill(road, sel["vehicle_lanes"], 1)
                 fill(layers["sidewalk"], sel["walkingareas"], 1)
-                fill(road, sel["vehicle_lanes"], 1)
                 fill(layers["sidewalk"], sel["sidewalks"], 1)
                 fill(layers["crossing"], sel["crossings"], 1)
                 if sel["solid"]:
