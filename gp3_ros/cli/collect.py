@@ -7,7 +7,9 @@ seed), ``--steps`` world steps (0.1 s) long, written to ``OUT/<part>/<town>_<den
 
 Splits (by town and seed): ``test`` = the ``--test-towns`` (held-out towns, default town02,
 NoCrash's "new town"); among the other towns, ``val`` = the ``--val-seeds`` (default: the last
-seed given), ``train`` = the rest. Resumable: a finished unit leaves ``<unit>.done`` and is
+seed given), ``train`` = the rest. ``--net PATH ...`` records on a user's SUMO networks instead of
+the towns; they are held out (the ``test`` split) unless ``--test-towns`` names others (a user
+network's town name is its file stem plus the start of its hash, as ``gp3 towns --net`` prints). Resumable: a finished unit leaves ``<unit>.done`` and is
 skipped; an interrupted one keeps what it had flushed (episodes are flushed every ``max_frames``
 samples and on Ctrl-C) and is redone from scratch on the next run (its partial directories are
 replaced, so nothing is counted twice). The format is in docs/predictor.md.
@@ -29,14 +31,17 @@ def register(sub) -> None:
     p.add_argument("--out", type=Path, required=True, help="output directory")
     p.add_argument("--towns", nargs="+", default=None,
                    help="towns (default: every town); the --test-towns among them form test/")
+    p.add_argument("--net", nargs="+", default=None, metavar="PATH",
+                   help="record on these SUMO .net.xml[.gz] instead of the towns (held out: "
+                        "the test split unless --test-towns says otherwise)")
     p.add_argument("--densities", nargs="+", default=["regular", "dense"],
                    help="background densities (default regular dense)")
     p.add_argument("--seeds", nargs="+", type=seed_int, default=[0, 1, 2],
                    help="seeds per town and density (default 0 1 2)")
     p.add_argument("--steps", type=positive_int, default=3000,
                    help="world steps of 0.1 s per (town, density, seed) (default 3000 = 300 s)")
-    p.add_argument("--test-towns", nargs="+", default=["town02"],
-                   help="held-out towns: the test split (default town02)")
+    p.add_argument("--test-towns", nargs="+", default=None,
+                   help="held-out towns: the test split (default town02; with --net: the nets)")
     p.add_argument("--val-seeds", nargs="+", type=seed_int, default=None,
                    help="seeds of the validation split (default: the last of --seeds)")
     p.add_argument("--config", type=Path, default=None, help="world.yaml overrides")
@@ -115,13 +120,26 @@ def collect_unit(out: Path, part: str, town, density: str, seed: int, steps: int
 def run(args) -> int:
     from gp3_ros.core.errors import InputError
     from gp3_ros.world.demand import density_names
-    from gp3_ros.world.towns import TOWN_NAMES, get_town
+    from gp3_ros.world.towns import TOWN_NAMES, get_town, town_from_net
     from gp3_ros.world.world import load_world_config
 
-    towns = args.towns or list(TOWN_NAMES)
-    for t in towns + list(args.test_towns):
-        if t not in TOWN_NAMES:
-            raise InputError(f"--towns: unknown town {t!r} (known: {', '.join(TOWN_NAMES)})")
+    nets = getattr(args, "net", None)
+    if nets is not None and args.towns is not None:
+        raise InputError("--net and --towns exclude each other; give one")
+    if nets is not None:
+        by_name = {}
+        for path in nets:
+            town = town_from_net(path)
+            by_name[town.name] = town
+        towns = list(by_name)
+        test_towns = list(args.test_towns) if args.test_towns is not None else towns
+    else:
+        towns = args.towns or list(TOWN_NAMES)
+        test_towns = list(args.test_towns) if args.test_towns is not None else ["town02"]
+        for t in towns + test_towns:
+            if t not in TOWN_NAMES:
+                raise InputError(f"--towns: unknown town {t!r} (known: {', '.join(TOWN_NAMES)})")
+        by_name = {}
     for d in args.densities:
         if d not in density_names():
             raise InputError(f"--densities: unknown density {d!r} "
@@ -136,12 +154,13 @@ def run(args) -> int:
     units = [(t, d, s) for t in towns for d in args.densities for s in args.seeds]
     todo = []
     for t, d, s in units:
-        part = split_of(t, s, list(args.test_towns), val_seeds)
+        part = split_of(t, s, test_towns, val_seeds)
         if not (args.out / part / f"{unit_name(t, d, s)}.done").is_file():
             todo.append((part, t, d, s))
     log(f"{len(units)} units, {len(units) - len(todo)} already done, {len(todo)} to collect")
     manifest = {"towns": towns, "densities": args.densities, "seeds": args.seeds,
-                "test_towns": list(args.test_towns), "val_seeds": val_seeds,
+                "nets": {n: str(t.net_path) for n, t in by_name.items()},
+                "test_towns": test_towns, "val_seeds": val_seeds,
                 "steps": args.steps, "format": "gp3_ros trajectory log v1 (docs/predictor.md)"}
     (args.out / "collect.json").write_text(json.dumps(manifest, indent=2))
     results = []
@@ -149,7 +168,8 @@ def run(args) -> int:
     upd = getattr(bar, "update", None)
     try:
         for part, t, d, s in todo:
-            results.append(collect_unit(args.out, part, get_town(t), d, s, args.steps, cfg,
+            town = by_name[t] if t in by_name else get_town(t)
+            results.append(collect_unit(args.out, part, town, d, s, args.steps, cfg,
                                         args.max_frames, upd))
     finally:
         if hasattr(bar, "close"):

@@ -374,7 +374,7 @@ class _NetChecks:
             lid = ln.get("id", "")
             self.lane_ids.add(lid)
             pts = ln.get("shape", "").split()
-            if len(set(pts)) < 2 and el.get("function") not in ("walkingarea",):
+            if len(pts) < 2:
                 self.problems.append(f"lane {lid} has a broken shape ({len(pts)} point(s))")
 
     def connection(self, el: ET.Element) -> None:

@@ -14,12 +14,16 @@ This is the predictor's training data (the paper records the roaming agent's sur
 written to a hidden temporary name and renamed into place, so a reader never sees half of one.
 Long episodes are split every ``max_frames`` samples into ``<name>_partK`` directories, so an
 interrupted run loses at most that many frames; :meth:`TrajectoryLog.close` flushes what is held.
+Nothing recorded is ever replaced: a log opened on a folder that already holds episodes with its
+prefix numbers its episodes on after the last one there (a second ``gp3 drive --trajectories
+DIR`` run adds to the first), and writing onto an existing directory is an error.
 """
 
 from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import tempfile
 from pathlib import Path
@@ -89,7 +93,15 @@ class TrajectoryLog:
         self.prefix = prefix
         self.written: list[Path] = []
         self._open = False
-        self._episode = -1
+        #: the last episode number already in ``root`` under this prefix (-1: none); automatic
+        #: numbering continues after it, so a second run into the same folder replaces nothing
+        self._episode = self.last_episode_on_disk()
+
+    def last_episode_on_disk(self) -> int:
+        pat = re.compile(re.escape(self.prefix) + r"(\d{6})(_part\d{3})?$")
+        found = [int(m.group(1)) for d in self.root.iterdir()
+                 if d.is_dir() and (m := pat.match(d.name))]
+        return max(found, default=-1)
 
     # --- episode lifecycle -----------------------------------------------------------------
     def begin_episode(self, seed: int, episode: int | None = None) -> None:
@@ -165,16 +177,20 @@ class TrajectoryLog:
                 "format_version": FORMAT_VERSION, "episode": self._episode, "part": self._part,
                 "start_time": self._start_time}
         path = write_trajectory_dir(self.root / name,
-                                    {k: t.columns() for k, t in self._tracks.items()}, meta)
+                                    {k: t.columns() for k, t in self._tracks.items()}, meta,
+                                    replace=False)
         self.written.append(path)
         self._new_buffers()
         return path
 
 
 def write_trajectory_dir(path: Path, tables: dict[str, dict[str, np.ndarray]],
-                         meta: dict) -> Path:
-    """Write one episode directory atomically (temp dir in the same parent, then rename)."""
+                         meta: dict, replace: bool = True) -> Path:
+    """Write one episode directory atomically (temp dir in the same parent, then rename).
+    ``replace=False``: an existing directory there is an ``InputError`` (never overwritten)."""
     path = Path(path)
+    if not replace and path.exists():
+        raise InputError(f"{path}: a trajectory log is already there (not replaced)")
     tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
     try:
         for key in FILES:
