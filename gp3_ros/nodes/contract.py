@@ -63,7 +63,7 @@ PREDICTIONS = Topic("/gp3/prediction/trajectories", "sensor_msgs/msg/PointCloud2
                     "trajectory_prediction_node", FRAME_MAP, "2.5 Hz (prediction.every_steps)",
                     doc="predicted trajectories table (long format, with uncertainty)")
 FUTURE = Topic("/gp3/bev/future", "sensor_msgs/msg/Image", "future_mask_node", FRAME_BEV, "10 Hz",
-               depth=2, doc="O_f layers, 8UC<n> channels last (6 by default)")
+               doc="O_f layers, 8UC<n> channels last (6 by default)")
 COMMAND = Topic("/gp3/control/command", "geometry_msgs/msg/Vector3Stamped", "planner_node",
                 FRAME_EGO, "10 Hz", doc="x = acc in [-1, 1] (> 0 throttle, < 0 brake), "
                 "y = steer in [-1, 1] (+1 full right), z = 0")
@@ -79,7 +79,7 @@ VIZ_FUTURE = Topic("/gp3/viz/future_occupancy", "nav_msgs/msg/OccupancyGrid", "f
                    FRAME_MAP, "10 Hz",
                    doc="max over the O_f layers, 0..100, placed on the map under the crop")
 VIZ_BEV = Topic("/gp3/viz/bev", "sensor_msgs/msg/Image", "planner_node", FRAME_BEV, "10 Hz",
-                depth=2, doc="rgb8 colour composite of the observation the planner drove from")
+                doc="rgb8 colour composite of the observation the planner drove from")
 
 TOPICS: list[Topic] = [CLOCK, ODOMETRY, EGO_STATE, OBJECTS, ROUTE, STOP_LINES, CONTEXT_PAST,
                        ROUTE_METRICS, PREDICTIONS, FUTURE, COMMAND, DIAGNOSTICS, VIZ_OBJECTS,

@@ -24,7 +24,7 @@ from typing import Callable
 
 import yaml
 
-from gp3_ros.core.config import to_dict
+from gp3_ros.core.config import from_dict, to_dict
 from gp3_ros.core.errors import InputError
 from gp3_ros.core.paths import config_dir
 from gp3_ros.nodes import contract as C
@@ -151,14 +151,14 @@ def policy_inputs(policy: str, run_dir: Path) -> tuple[str, Path]:
     return lp.prediction, path
 
 
-def run_stack(run_dir: str | Path, *, policy: str = "gp3", town: str | None = None,
-              net: str | None = None, density: str = "regular", seed: int = 0, routes: int = 0,
-              max_steps: int = 0, mode: str = "lockstep", record: str | Path | None = None,
-              nodes_config: str | Path | None = None, overrides: dict | None = None,
-              env: dict | None = None, timeout_s: float | None = None,
-              on_route: Callable[[dict], None] | None = None,
-              sample_s: float = 0.5) -> StackResult:
-    """Drive ``routes`` routes (or ``max_steps`` steps) with the five nodes as processes."""
+def prepare_run(run_dir: str | Path, *, policy: str = "gp3", town: str | None = None,
+                net: str | None = None, density: str = "regular", seed: int = 0, routes: int = 0,
+                max_steps: int = 0, mode: str = "lockstep", record: str | Path | None = None,
+                nodes_config: str | Path | None = None, overrides: dict | None = None
+                ) -> tuple[Path, list[str]]:
+    """Write ``<run_dir>/nodes.yaml`` (one ROS parameter file for every node of the run) and
+    return it with the node names to start (the bridge last). ``gp3 stack`` and
+    launch/gp3_stack.launch.py both use it."""
     if routes <= 0 and max_steps <= 0:
         raise InputError("the stack needs routes >= 1 or max_steps >= 1 to know when to stop")
     run_dir = Path(run_dir)
@@ -169,29 +169,40 @@ def run_stack(run_dir: str | Path, *, policy: str = "gp3", town: str | None = No
     if record:
         names.insert(0, "recorder_node")
     subs, pubs = await_lists(names)
-    routes_out = run_dir / "routes.json"
     bridge = dict(town=town or cfg.sim_bridge_node.ros__parameters.town, net=net or "",
                   density=density, seed=int(seed), routes=int(routes), max_steps=int(max_steps),
-                  mode=mode, observation_config=str(obs_yaml), routes_out=str(routes_out),
-                  await_subscribers=subs, await_publishers=pubs)
+                  mode=mode, observation_config=str(obs_yaml),
+                  routes_out=str(run_dir / "routes.json"), await_subscribers=subs,
+                  await_publishers=pubs)
     values = {"sim_bridge_node": bridge,
               "trajectory_prediction_node": dict(predictor=prediction,
                                                  observation_config=str(obs_yaml)),
               "future_mask_node": dict(observation_config=str(obs_yaml),
                                        match="exact" if mode == "lockstep" else "latest"),
-              "planner_node": dict(policy=str(policy), observation_config=str(obs_yaml)),
-              "recorder_node": dict(output=str(record) if record else "")}
+              "planner_node": dict(policy=str(policy), observation_config=str(obs_yaml))}
+    if record:
+        values["recorder_node"] = dict(output=str(record))
     for node, extra in (overrides or {}).items():
         values.setdefault(node, {}).update(extra)
     for node, vals in values.items():
         section = getattr(cfg, node).ros__parameters
         setattr(getattr(cfg, node), "ros__parameters", dataclasses.replace(section, **vals))
-    params = write_run_config(run_dir, cfg)
+    cfg = from_dict(NodesConfig, to_dict(cfg))  # the run's values are validated here too
+    return write_run_config(run_dir, cfg), names + ["sim_bridge_node"]
+
+
+def run_stack(run_dir: str | Path, *, env: dict | None = None, timeout_s: float | None = None,
+              on_route: Callable[[dict], None] | None = None, sample_s: float = 0.5,
+              **run) -> StackResult:
+    """Drive ``routes`` routes (or ``max_steps`` steps) with the nodes as processes (``run``:
+    the keyword arguments of :func:`prepare_run`)."""
+    run_dir = Path(run_dir)
+    params, names = prepare_run(run_dir, **run)
+    routes_out = run_dir / "routes.json"
     if routes_out.exists():
         routes_out.unlink()
     env = stack_env(env)
     nodes = [start_node(n, params, run_dir, env) for n in names]
-    nodes.append(start_node("sim_bridge_node", params, run_dir, env))
     bridge_proc = nodes[-1]
     interrupted = False
     seen = 0
@@ -205,6 +216,9 @@ def run_stack(run_dir: str | Path, *, policy: str = "gp3", town: str | None = No
                 for r in got.get("routes", [])[seen:]:
                     on_route(r)
                 seen = len(got.get("routes", []))
+            for n in nodes[:-1]:
+                if n.proc.poll() == 2:  # a bad parameter or input: the run cannot work
+                    raise InputError(f"{n.name}: {tail(n.log, 1).strip() or 'exit code 2'}")
             if timeout_s is not None and time.monotonic() - t0 > timeout_s:
                 raise TimeoutError(f"the stack did not finish within {timeout_s} s")
             time.sleep(sample_s)

@@ -43,8 +43,9 @@ class PlannerNode(Gp3Node):
         self.policy = load_policy(p.policy)
         self.ocfg = c = load_observation_config(p.observation_config or None)
         if c != self.policy.observation_config:
-            raise ConfigError(f"planner_node: observation_config {p.observation_config or '(shipped)'}"
-                              f" differs from the one policy {p.policy} was trained with")
+            raise ConfigError(f"planner_node: observation_config "
+                              f"{p.observation_config or '(shipped)'} differs from the one "
+                              f"policy {p.policy} was trained with")
         self.geom = BevGeometry(c.bev)
         self.dt = c.prediction.stride_steps * 0.1
         self.gen = FutureMaskGenerator(c.future, c.bev, self.dt)

@@ -252,6 +252,7 @@ class McapBagWriter:
         self.flush()
         os.close(self._fd)
         self._closed = True
+
     def _metadata_yaml(self) -> str:
         start = self._first_ns or 0
         duration = max(0, self._last_ns - start)

@@ -1,0 +1,96 @@
+"""``gp3 stack``: drive mission routes with the ROS 2 node stack, every node its own process.
+
+Starts sim_bridge_node, trajectory_prediction_node, future_mask_node, planner_node (and
+recorder_node with ``--record``) as separate processes talking over DDS, drives ``--routes``
+routes with a shipped policy in lockstep (or ``--mode realtime``), stops every node cleanly
+(Ctrl-C too: the routes finished so far are kept and the recording is closed) and prints the
+per-route metrics table; ``--json`` prints the same object as ``gp3 drive``
+(``{"town", "agent", "density", "seed", "routes": [...], "aggregate": {...}}``) plus ``record``,
+``mode`` and ``run_dir`` (the nodes' logs and parameter file). Episode k uses seed ``--seed + k``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+from gp3_ros.cli.common import (add_json_flag, emit_json, log, non_negative_int, positive_int,
+                                seed_int)
+
+
+def register(sub) -> None:
+    from gp3_ros.agents import POLICY_AGENTS
+
+    p = sub.add_parser("stack", help="drive routes with the ROS 2 nodes as separate processes",
+                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--agent", default="gp3", choices=list(POLICY_AGENTS),
+                   help="the shipped policy the planner drives with (default gp3)")
+    p.add_argument("--checkpoint", type=Path, default=None,
+                   help="drive with this policy checkpoint instead of the shipped model")
+    p.add_argument("--town", default=None, help="town name (default: town01); see `gp3 towns`")
+    p.add_argument("--net", default=None, help="drive on this SUMO .net.xml instead of a town")
+    p.add_argument("--density", default="regular", choices=["empty", "regular", "dense"],
+                   help="background traffic (default regular)")
+    p.add_argument("--routes", type=positive_int, default=5,
+                   help="number of routes to drive (default 5)")
+    p.add_argument("--seed", type=seed_int, default=0, help="first episode seed (default 0)")
+    p.add_argument("--max-steps", type=non_negative_int, default=0,
+                   help="also stop after this many steps in all (default 0: no limit)")
+    p.add_argument("--mode", default="lockstep", choices=["lockstep", "realtime"],
+                   help="lockstep: the world waits for each command (reproducible, default); "
+                        "realtime: 10 Hz wall clock, latest command")
+    p.add_argument("--record", type=Path, default=None,
+                   help="record every topic of the contract to this .mcap file")
+    p.add_argument("--nodes-config", type=Path, default=None,
+                   help="nodes.yaml overrides (default: the shipped config/nodes.yaml)")
+    p.add_argument("--run-dir", type=Path, default=None,
+                   help="where the nodes' logs and parameter file go (default: a new folder "
+                        "under the gp3 cache)")
+    add_json_flag(p)
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from gp3_ros.core.errors import InputError
+    from gp3_ros.core.paths import cache_dir
+    from gp3_ros.metrics.driving import RouteRecord, aggregate, format_table, route_metrics
+    from gp3_ros.nodes.launcher import run_stack, tail
+    from gp3_ros.world.towns import resolve_town
+
+    if args.record is not None and args.record.suffix != ".mcap":
+        raise InputError(f"--record {args.record} must end in .mcap")
+    town = resolve_town(args.town, args.net)  # one-line error for an unknown town / bad net
+    policy = str(args.checkpoint) if args.checkpoint is not None else args.agent
+    run_dir = args.run_dir or (cache_dir() / "stack" / time.strftime("run-%Y%m%d-%H%M%S"))
+    log(f"gp3 stack: {town.name}, {args.routes} routes, policy {policy}, {args.mode}; "
+        f"logs in {run_dir}")
+
+    def on_route(r: dict) -> None:
+        log(f"route {r.get('end_reason', '')}: completion {r.get('completion', 0):.2f}")
+
+    result = run_stack(run_dir, policy=policy, town=town.name if args.net is None else None,
+                       net=str(town.net_path) if args.net is not None else None,
+                       density=args.density, seed=args.seed, routes=args.routes,
+                       max_steps=args.max_steps, mode=args.mode, record=args.record,
+                       nodes_config=args.nodes_config, on_route=on_route)
+    records = [RouteRecord.from_dict(r) for r in result.records]
+    if result.bridge_exit not in (0, None) and not result.interrupted:
+        last = tail(run_dir / "sim_bridge_node.log", 1) or "(no log)"
+        raise InputError(f"sim_bridge_node stopped with exit code {result.bridge_exit} after "
+                         f"{len(records)} routes: {last.strip()} (logs in {run_dir})")
+    agg = aggregate(records) if records else {}
+    if records:
+        log(format_table(records, agg))
+    if args.record is not None:
+        log(f"recording: {args.record}")
+    if args.json:
+        emit_json({"town": town.name, "agent": policy, "density": args.density,
+                   "seed": args.seed, "mode": args.mode,
+                   "routes": [route_metrics(r) for r in records], "aggregate": agg,
+                   "steps": result.steps,
+                   "record": str(args.record) if args.record is not None else None,
+                   "run_dir": str(run_dir)})
+    if result.interrupted:
+        raise KeyboardInterrupt
+    return 0

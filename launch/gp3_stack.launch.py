@@ -1,0 +1,52 @@
+"""The whole gp3_ros stack for a ROS 2 Jazzy install: ``ros2 launch gp3_ros gp3_stack.launch.py``.
+
+Arguments: ``town`` (town01), ``routes`` (5), ``policy`` (gp3, or a checkpoint path), ``seed``
+(0), ``density`` (regular), ``mode`` (lockstep | realtime), ``record`` (an .mcap path; empty: no
+recorder), ``run_dir`` (where the run's parameter file goes). The parameter file is made by the
+same code as ``gp3 stack`` (gp3_ros.nodes.launcher.prepare_run: config/nodes.yaml plus the run's
+values, the policy's observation config and O_f mode), and the Fast DDS profile with a large
+shared-memory segment is set for every node. The launch ends when the bridge has driven its
+routes.
+"""
+
+import os
+import tempfile
+
+from launch import LaunchDescription
+from launch.actions import (DeclareLaunchArgument, EmitEvent, OpaqueFunction, RegisterEventHandler,
+                            SetEnvironmentVariable)
+from launch.event_handlers import OnProcessExit
+from launch.events import Shutdown
+from launch.substitutions import LaunchConfiguration
+from launch_ros.actions import Node
+
+ARGUMENTS = {"town": "town01", "routes": "5", "policy": "gp3", "seed": "0", "density": "regular",
+             "mode": "lockstep", "record": "", "run_dir": ""}
+
+
+def _nodes(context):
+    from gp3_ros.core.paths import config_dir
+    from gp3_ros.nodes.launcher import prepare_run
+
+    arg = {k: LaunchConfiguration(k).perform(context) for k in ARGUMENTS}
+    run_dir = arg["run_dir"] or tempfile.mkdtemp(prefix="gp3_stack_")
+    params, names = prepare_run(run_dir, policy=arg["policy"], town=arg["town"],
+                                density=arg["density"], seed=int(arg["seed"]),
+                                routes=int(arg["routes"]), mode=arg["mode"],
+                                record=arg["record"] or None)
+    actions = [SetEnvironmentVariable("FASTRTPS_DEFAULT_PROFILES_FILE",
+                                      os.environ.get("FASTRTPS_DEFAULT_PROFILES_FILE",
+                                                     str(config_dir() / "fastdds_shm.xml")))]
+    nodes = {n: Node(package="gp3_ros", executable=n, name=n, parameters=[str(params)],
+                     output="screen") for n in names}
+    actions += list(nodes.values())
+    actions.append(RegisterEventHandler(OnProcessExit(
+        target_action=nodes["sim_bridge_node"],
+        on_exit=[EmitEvent(event=Shutdown(reason="the bridge drove its routes"))])))
+    return actions
+
+
+def generate_launch_description():
+    return LaunchDescription(
+        [DeclareLaunchArgument(k, default_value=v) for k, v in ARGUMENTS.items()]
+        + [OpaqueFunction(function=_nodes)])
