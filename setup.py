@@ -40,6 +40,11 @@ setup(
     entry_points={
         "console_scripts": [
             "gp3 = gp3_ros.cli.main:main",
+            "sim_bridge_node = gp3_ros.nodes.sim_bridge:main",
+            "trajectory_prediction_node = gp3_ros.nodes.trajectory_prediction:main",
+            "future_mask_node = gp3_ros.nodes.future_mask:main",
+            "planner_node = gp3_ros.nodes.planner:main",
+            "recorder_node = gp3_ros.nodes.recorder:main",
         ],
         # gymnasium 0.26-0.29 load this group; 1.x needs `import gp3_ros.env` (see gp3_ros/env)
         "gymnasium.envs": ["gp3_ros = gp3_ros.env:register_envs"],
