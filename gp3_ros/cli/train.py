@@ -13,24 +13,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from gp3_ros.cli.common import add_json_flag, emit_json, log
-
-
-def _nonneg(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"{v} must be >= 0")
-    return v
-
-
-def _pos(text: str) -> int:
-    v = _nonneg(text)
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"{v} must be >= 1")
-    return v
+from gp3_ros.cli.common import (add_json_flag, emit_json, log, non_negative_int, positive_int,
+                                seed_int)
 
 
 def register(sub) -> None:
@@ -46,18 +30,18 @@ def register(sub) -> None:
     p.add_argument("--prediction", choices=["graph", "cv", "none"], default=None,
                    help="O_f: graph (GP3Net, default), cv (ablation), none (ablation)")
     p.add_argument("--towns", nargs="+", default=None, help="training towns")
-    p.add_argument("--n-envs", type=_pos, default=None, help="worker processes")
+    p.add_argument("--n-envs", type=positive_int, default=None, help="worker processes")
     p.add_argument("--density", default=None, help="empty, regular or dense")
-    p.add_argument("--dagger-rounds", type=_nonneg, default=None, help="DAgger rounds (0 = PPO "
+    p.add_argument("--dagger-rounds", type=non_negative_int, default=None, help="DAgger rounds (0 = PPO "
                    "from scratch, as the paper)")
-    p.add_argument("--dagger-steps", type=_pos, default=None, help="labels per DAgger round")
-    p.add_argument("--ppo-updates", type=_nonneg, default=None, help="PPO updates in total")
-    p.add_argument("--rollout-steps", type=_pos, default=None, help="steps per worker per update")
+    p.add_argument("--dagger-steps", type=positive_int, default=None, help="labels per DAgger round")
+    p.add_argument("--ppo-updates", type=non_negative_int, default=None, help="PPO updates in total")
+    p.add_argument("--rollout-steps", type=positive_int, default=None, help="steps per worker per update")
     p.add_argument("--init", type=Path, default=None,
                    help="start PPO from this policy checkpoint (skips DAgger)")
-    p.add_argument("--seed", type=_nonneg, default=None, help="run seed")
+    p.add_argument("--seed", type=seed_int, default=None, help="run seed")
     p.add_argument("--device", default="cpu", help="cpu or cuda (when a GPU exists)")
-    p.add_argument("--threads", type=_pos, default=None, help="torch threads of the learner")
+    p.add_argument("--threads", type=positive_int, default=None, help="torch threads of the learner")
     p.add_argument("--backend", choices=["local", "ray"], default="local",
                    help="rollout workers: local processes (default) or Ray actors")
     p.add_argument("--ray-address", default=None,

@@ -194,6 +194,7 @@ class Trainer:
         if self.resume and not self._state_path().is_file():
             raise InputError(f"--resume: {self._state_path()} does not exist")
         bev_shape = self._bev_shape()
+        torch.manual_seed(_torch_seed(cfg.run.seed, 2, 0))  # the initial weights (phase id 2)
         model = GP3NetPolicy(self.policy_cfg, *bev_shape).to(self.device)
         saved = None
         if self.resume:
@@ -261,9 +262,17 @@ class Trainer:
             torch.manual_seed(_torch_seed(cfg.run.seed, PHASE_DAGGER, rnd))
             steps0, busy0 = collector.env_steps, collector.busy_s
             model.eval()
+            seen = [0]
+
+            def on_step(n: int, eps) -> None:
+                bar.update(n)
+                seen[0] += n
+                if not self.show_progress and seen[0] % 4000 < n:
+                    self.log(f"dagger round {rnd}: {seen[0]} env steps collected")
+
             episodes = collect_round(collector, model, store, rnd, s.steps_per_round, beta,
                                      cfg.ppo.gamma, _rng(cfg.run.seed, PHASE_DAGGER, rnd, 0),
-                                     self.device, on_step=lambda n, eps: bar.update(n))
+                                     self.device, on_step=on_step)
             t_collect = time.perf_counter() - t0
             n_env_steps = collector.env_steps - steps0
             store.save_round(self.run_dir / "labels" / f"round_{rnd:03d}.npz", rnd)

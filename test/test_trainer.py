@@ -1,0 +1,87 @@
+"""gp3 train end to end on a tiny configuration: checkpoints, exact resume, the Ray backend."""
+
+import subprocess
+import sys
+
+import pytest
+import torch
+
+from gp3_ros.policy import PolicyConfig, load_policy
+from gp3_ros.training.config import load_train_config
+from gp3_ros.training.runner import Trainer
+
+TINY_POLICY = PolicyConfig(conv_channels=[4, 8], conv_kernels=[5, 3], conv_strides=[4, 4],
+                           measurement_hidden=[16], state_hidden=32, state_dim=16,
+                           policy_hidden=16, value_hidden=16)
+
+
+def _cfg(ppo_updates, n_envs=1, **env):
+    return load_train_config(profile="cpu", overrides={
+        "env": {"towns": ["town02"], "n_envs": n_envs, "density": "empty", "prediction": "cv",
+                "max_episode_steps": 40, **env},
+        "dagger": {"rounds": 1, "steps_per_round": 24, "minibatch_size": 8},
+        "ppo": {"rollout_steps": 12, "minibatch_size": 6, "epochs": 2,
+                "value_warmup_updates": 1},
+        "run": {"ppo_updates": ppo_updates, "seed": 3, "torch_threads": 1}})
+
+
+def _state(run_dir):
+    return torch.load(run_dir / "state.pt", weights_only=True)
+
+
+def _same(a, b):
+    for k, v in a["state_dict"].items():
+        assert torch.equal(v, b["state_dict"][k]), k
+    oa, ob = a["optimizer"]["state"], b["optimizer"]["state"]
+    assert oa.keys() == ob.keys()
+    for k in oa:
+        for name in ("exp_avg", "exp_avg_sq", "step"):
+            assert torch.equal(torch.as_tensor(oa[k][name]), torch.as_tensor(ob[k][name]))
+
+
+def test_resume_is_exact_and_outputs_load(tmp_path):
+    full = tmp_path / "full"
+    r = Trainer(_cfg(2), full, TINY_POLICY, show_progress=False, log=lambda s: None).run()
+    assert r["dagger_rounds_done"] == 1 and r["ppo_updates_done"] == 2
+    assert (full / "imitation.pt").is_file() and (full / "policy.pt").is_file()
+    lp = load_policy(full / "policy.pt")
+    assert lp.prediction == "cv" and lp.model.input_shape == (21, 192, 192)
+    lines = (full / "progress.jsonl").read_text().splitlines()
+    assert len(lines) == 3  # one DAgger round, two PPO updates
+
+    part = tmp_path / "part"
+    Trainer(_cfg(1), part, TINY_POLICY, show_progress=False, log=lambda s: None).run()
+    with pytest.raises(Exception, match="already holds a run"):
+        Trainer(_cfg(2), part, TINY_POLICY, show_progress=False, log=lambda s: None).run()
+    Trainer(_cfg(2), part, TINY_POLICY, resume=True, show_progress=False,
+            log=lambda s: None).run()
+    _same(_state(full), _state(part))
+    assert len((part / "progress.jsonl").read_text().splitlines()) == 3
+    # another config cannot resume this run
+    with pytest.raises(Exception, match="differs"):
+        Trainer(_cfg(3, density="regular"), part, TINY_POLICY, resume=True,
+                show_progress=False, log=lambda s: None).run()
+
+
+def test_cli_errors_are_one_line(tmp_path):
+    def gp3(*args):
+        return subprocess.run([sys.executable, "-m", "gp3_ros.cli.main", *args],
+                              capture_output=True, text=True, timeout=120)
+
+    r = gp3("train", "--run-dir", str(tmp_path / "x"), "--resume")
+    assert r.returncode == 2 and "does not exist" in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
+    r = gp3("train", "--run-dir", str(tmp_path / "x"), "--profile", "nope")
+    assert r.returncode == 2 and "profile" in r.stderr
+    r = gp3("train", "--run-dir", str(tmp_path / "x"), "--towns", "atlantis")
+    assert r.returncode == 2 and "atlantis" in r.stderr
+    r = gp3("train", "--run-dir", str(tmp_path / "x"), "--seed", "-5")
+    assert r.returncode == 2
+
+
+def test_ray_backend_two_local_workers(tmp_path):
+    pytest.importorskip("ray")
+    r = Trainer(_cfg(1, n_envs=2), tmp_path / "ray", TINY_POLICY, backend="ray",
+                show_progress=False, log=lambda s: None).run()
+    assert r["ppo_updates_done"] == 1 and r["ppo_env_steps"] == 24
+    assert (tmp_path / "ray" / "policy.pt").is_file()
