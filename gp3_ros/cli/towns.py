@@ -101,8 +101,15 @@ def run(args: argparse.Namespace) -> int:
     if args.net is not None:
         if args.town is not None or args.build:
             raise InputError("--net describes one user network; it excludes --town and --build")
+        from gp3_ros.rules.road_index import RoadIndex
+        from gp3_ros.rules.route import planning_graph
+
         town = T.town_from_net(args.net)
         rows = [_row(town, cfg.demand)]
+        # Where routes go on a user network: its largest strongly connected component, or all.
+        graph = planning_graph(RoadIndex.from_net(town.net_path))
+        rows[0]["planning"] = graph.summary()
+        log(graph.note)
         towns = [town]
     else:
         names = list(cfg.towns)

@@ -25,6 +25,7 @@ only the one reset last may step (checked). Use the vector env for parallel worl
 
 from __future__ import annotations
 
+import logging
 import math
 from time import perf_counter
 from dataclasses import dataclass, field
@@ -41,6 +42,7 @@ from gp3_ros.world.sumo_session import (EGO_ID, EGO_TYPE, get_session, sumo_angl
                                         sumo_args, yaw_to_sumo_angle)
 
 EGO_DRIVERS = ("policy", "sumo")
+_SAID: set[str] = set()  # networks whose route planning note was logged
 TIMER_KEYS = ("ego", "sumo_step", "read", "rules", "bookkeeping")
 
 
@@ -158,6 +160,7 @@ class DrivingWorld:
         self._init_driver = ego_driver
         self.base_seed = int(seed)
         self.index = RoadIndex.from_net(town.net_path)
+        self._say_where_routes_go()
         self.rules = _Rules(self.index, rules_config)
         self.model = BicycleModel(self.cfg.ego, self.cfg.step_length)
         self.session = get_session()  # test hook: direct libsumo access via world.session.ts
@@ -404,6 +407,17 @@ class DrivingWorld:
             self.session.close()
             self.session.owner = None
         self._closed = True
+
+    def _say_where_routes_go(self) -> None:
+        """One line on stderr (once per network and process) when routes cannot use the whole
+        network: planned on its largest strongly connected component, or "open" (a tree)."""
+        from gp3_ros.rules.route import planning_graph
+
+        g = planning_graph(self.index)
+        key = str(self.town.net_path)
+        if (g.mode == "open" or len(g.planning) < len(g.edges)) and key not in _SAID:
+            _SAID.add(key)
+            logging.getLogger("gp3_ros.world").warning("%s: %s", self.town.name, g.note)
 
     # ------------------------------------------------------------------ ego placement
     def _define_ego_type(self) -> None:
