@@ -1,10 +1,12 @@
-"""``gp3 drive``: drive N mission routes (SUMO autopilot, random actions or the route follower);
-print the driving metrics.
+"""``gp3 drive``: drive N mission routes with one agent in one town; print the driving metrics.
 
 Episodes run back to back (episode k uses seed ``--seed + k``); each route that ends (arrived,
 an infraction, or its time limit) is one record of the CARLA Leaderboard / NoCrash metrics
 (``gp3_ros.metrics.driving``). The human table goes to stderr; ``--json`` prints one object
-``{"town", "agent", "density", "seed", "routes": [...], "aggregate": {...}}`` on stdout.
+``{"town", "agent", "density", "condition", "seed", "routes": [...], "aggregate": {...}}`` on
+stdout. Ctrl-C, or an error in a later route, keeps the routes that finished: they are still
+printed (with ``"interrupted": true`` or ``"error": "..."``). ``--condition`` drives under one of
+the evaluation conditions (config/evaluation.yaml); ``gp3 evaluate`` runs whole suites.
 """
 
 from __future__ import annotations
@@ -12,94 +14,93 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from gp3_ros.cli.common import add_json_flag, emit_json, log
+from gp3_ros.cli.common import (add_json_flag, add_quiet_flag, emit_json, int_range, log,
+                                positive_int, seed_int)
 
 
 def register(sub) -> None:
+    from gp3_ros.agents import AGENT_NAMES
+
     p = sub.add_parser("drive", help="drive mission routes and print the driving metrics",
                        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--agent", default="autopilot", choices=["autopilot", "random", "follower"],
-                   help="who drives: SUMO's driver model (autopilot), uniform random actions, or "
-                        "follower (pure pursuit on the route at v_assigned through our bicycle "
-                        "model)")
+    p.add_argument("--agent", default="autopilot", choices=AGENT_NAMES,
+                   help="who drives: SUMO's driver model (autopilot), the route follower at "
+                        "v_assigned (follower), uniform random actions (random), or a learned "
+                        "GP3Net policy (gp3, gp3-no-prediction, gp3-cv, imitation)")
+    p.add_argument("--checkpoint", type=Path, default=None,
+                   help="policy checkpoint for a learned agent (default: its shipped model)")
     p.add_argument("--town", default=None, help="town name (default: town01); see `gp3 towns`")
     p.add_argument("--net", default=None, help="drive on this SUMO .net.xml instead of a town")
     p.add_argument("--density", default="regular",
                    help="background traffic: empty, regular or dense (default regular)")
-    p.add_argument("--routes", type=int, default=5, help="number of routes to drive (default 5)")
-    p.add_argument("--seed", type=int, default=0, help="first episode seed (default 0)")
+    p.add_argument("--condition", default="nominal",
+                   help="driving condition from config/evaluation.yaml (default nominal)")
+    p.add_argument("--routes", type=int_range(1, 10**6), default=5,
+                   help="number of routes to drive (default 5)")
+    p.add_argument("--seed", type=seed_int, default=0, help="first episode seed (default 0)")
     p.add_argument("--config", type=Path, default=None,
                    help="world.yaml overrides (default: the shipped config/world.yaml)")
-    p.add_argument("--max-steps", type=int, default=None,
+    p.add_argument("--max-steps", type=positive_int, default=None,
                    help="episode step limit (default: none; each route has its own time limit)")
     p.add_argument("--trajectories", type=Path, default=None,
                    help="also record the trajectory log (agents in sensor range, 0.4 s) here")
     add_json_flag(p)
+    add_quiet_flag(p)
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
     import dataclasses
 
-    from gp3_ros.agents.autopilot import AGENT_DRIVERS, make_agent
-    from gp3_ros.cli.common import progress
-    from gp3_ros.core.errors import InputError
+    from gp3_ros.agents import agent_driver, make_agent
+    from gp3_ros.cli.common import progress, set_quiet
+    from gp3_ros.core.errors import Gp3Error, InputError
+    from gp3_ros.evaluation.conditions import ConditionLayer
+    from gp3_ros.evaluation.config import load_evaluation_config
     from gp3_ros.metrics.driving import aggregate, format_table, route_metrics
     from gp3_ros.world.demand import density_names
     from gp3_ros.world.towns import resolve_town
     from gp3_ros.world.world import DrivingWorld, load_world_config
 
-    if args.routes < 1:
-        raise InputError(f"--routes {args.routes} must be >= 1")
+    set_quiet(args.quiet)
     cfg = load_world_config(args.config)
-    if args.max_steps is not None and args.max_steps < 1:
-        raise InputError(f"--max-steps {args.max_steps} must be >= 1")
+    conditions = load_evaluation_config().condition_set
+    if args.condition not in conditions:
+        raise InputError(f"--condition {args.condition!r} is not known "
+                         f"(known: {', '.join(conditions)})")
+    layer = ConditionLayer(conditions[args.condition], args.condition)
     # Routes are judged one by one (each has its own time limit, route_timeout_*); the episode
     # length limit is a training device and does not cut routes here unless asked to.
-    cfg = dataclasses.replace(cfg, max_episode_steps=args.max_steps or 10**9)
+    cfg = layer.world_config(dataclasses.replace(cfg, max_episode_steps=args.max_steps or 10**9))
     town = resolve_town(args.town, args.net)
     if args.density not in density_names():
         raise InputError(f"--density {args.density!r} is not known "
                          f"(known: {', '.join(density_names())})")
     world = DrivingWorld(cfg, town, args.density, args.seed,
-                         ego_driver=AGENT_DRIVERS[args.agent])
-    agent = make_agent(args.agent, args.seed, world)
+                         ego_driver=agent_driver(args.agent))
+    records: list = []
+    error: Gp3Error | Exception | None = None
+    interrupted = False
     tlog = None
-    if args.trajectories is not None:
-        from gp3_ros.world.trajectory_log import TrajectoryLog
-
-        tlog = TrajectoryLog(args.trajectories, town.name, args.density, cfg.sensor_range_m,
-                             cfg.log_stride, cfg.step_length)
-    records = []
     bar = progress(range(args.routes), desc=f"drive {town.name} {args.agent}", total=args.routes)
-    pbar = getattr(bar, "update", None)
-    episode = 0
     try:
-        while len(records) < args.routes:
-            seed = args.seed + episode
-            episode += 1
-            state = world.reset(seed=seed)
-            agent.reset(state)
-            if tlog is not None:
-                tlog.begin_episode(seed)
-                tlog.record(state, world.ego_id)
-            info: dict = {}
-            taken = 0
-            while len(records) < args.routes:
-                r = world.step(agent.act(state, info))
-                state, info = r.state, r.info
-                if tlog is not None:
-                    tlog.record(state, world.ego_id)
-                for rl in world.route_logs[taken:]:
-                    if len(records) < args.routes:
-                        records.append(rl.to_record(town.name))
-                        if pbar:
-                            pbar(1)
-                taken = len(world.route_logs)
-                if r.terminated or r.truncated:
-                    break
-            if tlog is not None:
-                tlog.end_episode()
+        agent = make_agent(args.agent, args.seed, world, checkpoint=args.checkpoint)
+        if args.trajectories is not None:
+            from gp3_ros.world.trajectory_log import TrajectoryLog
+
+            tlog = TrajectoryLog(args.trajectories, town.name, args.density, cfg.sensor_range_m,
+                                 cfg.log_stride, cfg.step_length)
+        _drive(world, agent, layer, args, town.name, records, tlog, bar)
+    except KeyboardInterrupt:
+        interrupted = True
+    except Gp3Error as e:
+        if not records:
+            raise
+        error = e
+    except Exception as e:  # keep and print the finished routes, then fail
+        if not records:
+            raise
+        error = e
     finally:
         if hasattr(bar, "close"):
             bar.close()
@@ -108,8 +109,56 @@ def run(args) -> int:
         world.close()
     agg = aggregate(records)
     log(format_table(records, agg))
+    if error is not None:
+        log(f"gp3 drive: error after {len(records)} route(s): {type(error).__name__}: {error}")
     if args.json:
-        emit_json({"town": town.name, "agent": args.agent, "density": args.density,
-                   "seed": args.seed, "routes": [route_metrics(r) for r in records],
-                   "aggregate": agg})
+        out = {"town": town.name, "agent": args.agent, "density": args.density,
+               "condition": args.condition, "seed": args.seed,
+               "routes": [route_metrics(r) for r in records], "aggregate": agg}
+        if interrupted:
+            out["interrupted"] = True
+        if error is not None:
+            out["error"] = f"{type(error).__name__}: {error}"
+        emit_json(out)
+    if interrupted:
+        raise KeyboardInterrupt
+    if error is not None:
+        return 2 if isinstance(error, Gp3Error) else 1
     return 0
+
+
+def _drive(world, agent, layer, args, town: str, records: list, tlog, bar) -> None:
+    """Drive episodes back to back until ``args.routes`` routes have ended; ``records`` grows as
+    routes end, so whatever stops this loop leaves the finished ones there."""
+    pbar = getattr(bar, "update", None)
+    episode = 0
+    while len(records) < args.routes:
+        seed = args.seed + episode
+        episode += 1
+        state = world.reset(seed=seed)
+        perceived = layer.on_reset(world, state, seed)
+        agent.reset(perceived)
+        if tlog is not None:
+            tlog.begin_episode(seed)
+            tlog.record(state, world.ego_id)
+        info: dict = {}
+        taken = 0
+        try:
+            while len(records) < args.routes:
+                layer.before_step(world)
+                r = world.step(agent.act(perceived, info))
+                info = r.info
+                perceived = layer.perceive(r.state)
+                if tlog is not None:
+                    tlog.record(r.state, world.ego_id)
+                for rl in world.route_logs[taken:]:
+                    if len(records) < args.routes:
+                        records.append(rl.to_record(town))
+                        if pbar:
+                            pbar(1)
+                taken = len(world.route_logs)
+                if r.terminated or r.truncated:
+                    break
+        finally:
+            if tlog is not None:
+                tlog.end_episode()

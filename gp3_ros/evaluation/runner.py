@@ -12,7 +12,7 @@ condition and package version; a file from another configuration is driven again
 independent (one episode each, seeded by its episode seed), so the result is the same whatever
 the number of workers or the order in which they finish.
 
-Workers are spawned processes (one libsumo simulation each, torch limited to one thread); they
+Workers are spawned processes (one libsumo simulation each, ``OMP_NUM_THREADS=1`` for torch); they
 ignore SIGINT, and Ctrl-C in the main process terminates them: what finished is on disk.
 """
 
@@ -166,13 +166,7 @@ def _init_worker(settings: RunSettings) -> None:
     global _WORKER
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
-    try:
-        import torch
-
-        torch.set_num_threads(1)
-    except ImportError:  # pragma: no cover - torch is a dependency
-        pass
+    os.environ["OMP_NUM_THREADS"] = "1"  # read by torch when a policy agent imports it
     _WORKER = _Worker(settings)
 
 

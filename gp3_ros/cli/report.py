@@ -1,0 +1,37 @@
+"""``gp3 report RESULTS...``: the evaluation results as the paper's tables and bar plots.
+
+RESULTS are ``gp3 evaluate --out`` folders (or their ``--json`` outputs), of any suites; several of
+one suite are merged. Writes ``--out DIR/report.md`` (Markdown tables: SR and DS per town per
+agent, every metric per town, conditions per town, the NoCrash ablation; mean ± std over seeds)
+and one PNG per suite (success-rate bars with std error bars). ``--json`` prints the paths and
+the recomputed cells.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from gp3_ros.cli.common import add_json_flag, emit_json, log
+
+
+def register(sub) -> None:
+    p = sub.add_parser("report", help="Markdown tables and plots from evaluation results",
+                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("results", nargs="+", type=Path, metavar="RESULTS",
+                   help="gp3 evaluate results folders or summary JSON files")
+    p.add_argument("--out", type=Path, default=Path("reports/evaluation"),
+                   help="folder for report.md and the PNGs (default reports/evaluation)")
+    p.add_argument("--title", default="Evaluation results", help="the report's heading")
+    add_json_flag(p)
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from gp3_ros.evaluation.report import write_report
+
+    out = write_report(args.results, args.out, args.title)
+    log(f"report: {out['report']} ({', '.join(Path(f).name for f in out['figures'])})")
+    if args.json:
+        emit_json(out)
+    return 0

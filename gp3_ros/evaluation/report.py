@@ -1,0 +1,244 @@
+"""The results report: Markdown tables laid out like the paper's and bar plots with error bars.
+
+Input: evaluation summaries (``gp3 evaluate --out DIR`` folders or ``--json`` outputs). Figures are
+recomputed from the per-route records they hold (never from stored aggregates); several summaries
+of one suite are merged (one route counted once). Tables:
+
+- leaderboard: SR (%) and DS per town per agent (paper Table 1) and, per agent, every metric per
+  town (paper Table 5);
+- conditions: SR (%) per condition per town and agent (paper Table 2);
+- nocrash: per agent and density, every metric for the training / new town under training / new
+  conditions (paper Table 3).
+
+Entries are ``mean ± std`` over seeds. Plots: one PNG per suite, bars of the success rate with
+the std over seeds as error bars (matplotlib, Agg backend).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+
+from gp3_ros.core.errors import InputError
+from gp3_ros.evaluation.summary import cells_from_routes
+
+#: the paper's detailed rows: (label, aggregate key, scale, decimals)
+METRIC_ROWS = [
+    ("End Reach (%)", "end_reach", 100.0, 1),
+    ("Success Rate (%)", "success_rate", 100.0, 1),
+    ("Driving Score", "driving_score", 1.0, 3),
+    ("Penalty Factor", "penalty_factor", 1.0, 3),
+    ("Score Route", "route_completion", 1.0, 3),
+    ("Layout crash (/km)", "collision_layout_per_km", 1.0, 3),
+    ("Walker crash (/km)", "collision_pedestrian_per_km", 1.0, 3),
+    ("Vehicle crash (/km)", "collision_vehicle_per_km", 1.0, 3),
+    ("Red lights (/km)", "red_light_per_km", 1.0, 3),
+    ("Vehicle halt (per route)", "vehicle_halts", 1.0, 2),
+    ("Lights met (per route)", "lights_met", 1.0, 2),
+    ("Lights passed (per route)", "lights_passed", 1.0, 2),
+]
+_ROUTE_ID = ("agent", "town", "density", "condition", "episode_seed")
+
+
+def load_summaries(paths: list[str | Path]) -> dict[str, dict]:
+    """suite -> merged summary (``routes`` deduplicated, ``condition_set`` merged)."""
+    merged: dict[str, dict] = {}
+    for p in map(Path, paths):
+        f = p / "summary.json" if p.is_dir() else p
+        if not f.is_file():
+            raise InputError(f"{p}: no evaluation summary (expected a gp3 evaluate --out folder "
+                             f"or its --json output)")
+        try:
+            s = json.loads(f.read_text())
+        except (OSError, ValueError):
+            raise InputError(f"{f}: not a readable JSON evaluation summary") from None
+        if not isinstance(s, dict) or "suite" not in s or "routes" not in s:
+            raise InputError(f"{f}: not a gp3 evaluate summary (no 'suite' / 'routes')")
+        m = merged.setdefault(s["suite"], {"suite": s["suite"], "routes": {}, "conditions": {},
+                                           "sources": []})
+        m["sources"].append(str(f))
+        m["conditions"].update(s.get("conditions", {}))
+        for r in s["routes"]:
+            m["routes"][tuple(r[k] for k in _ROUTE_ID)] = r
+    for m in merged.values():
+        m["routes"] = list(m["routes"].values())
+        m["cells"] = cells_from_routes(m["suite"], m["routes"])
+    return merged
+
+
+def _fmt(cell: dict | None, key: str, scale: float = 1.0, nd: int = 1) -> str:
+    if cell is None:
+        return "-"
+    m, s = cell["aggregate"][key] * scale, cell["std"][key] * scale
+    return f"{m:.{nd}f} ± {s:.{nd}f}" if cell["n_seeds"] > 1 else f"{m:.{nd}f}"
+
+
+def _table(header: list[str], rows: list[list[str]]) -> str:
+    out = ["| " + " | ".join(header) + " |", "|" + "|".join(" --- " for _ in header) + "|"]
+    out += ["| " + " | ".join(r) + " |" for r in rows]
+    return "\n".join(out)
+
+
+def _uniq(values) -> list:
+    return list(dict.fromkeys(values))
+
+
+def _note(s: dict) -> str:
+    seeds = sorted({c["n_seeds"] for c in s["cells"]})
+    n = sorted({c["n_routes"] for c in s["cells"]})
+    return (f"{len(s['routes'])} routes; per cell {'/'.join(map(str, n))} routes over "
+            f"{'/'.join(map(str, seeds))} seed(s); entries mean ± std over seeds.")
+
+
+def leaderboard_tables(s: dict) -> str:
+    cells = {(c["agent"], c["town"]): c for c in s["cells"]}
+    agents, towns = _uniq(c["agent"] for c in s["cells"]), _uniq(c["town"] for c in s["cells"])
+    header = ["agent"] + [f"{t} {m}" for t in towns for m in ("SR %", "DS")]
+    rows = [[a] + [v for t in towns for v in (_fmt(cells.get((a, t)), "success_rate", 100, 1),
+                                              _fmt(cells.get((a, t)), "driving_score", 1, 2))]
+            for a in agents]
+    parts = ["### Leaderboard: success rate and driving score per town (paper Table 1)", "",
+             _note(s), "", _table(header, rows)]
+    for a in agents:
+        rows = [[label] + [_fmt(cells.get((a, t)), key, sc, nd) for t in towns]
+                for label, key, sc, nd in METRIC_ROWS]
+        parts += ["", f"#### {a}: every metric per town (paper Table 5)", "",
+                  _table(["metric"] + towns, rows)]
+    return "\n".join(parts)
+
+
+def conditions_table(s: dict) -> str:
+    cells = {(c["agent"], c["town"], c["condition"]): c for c in s["cells"]}
+    agents = _uniq(c["agent"] for c in s["cells"])
+    towns = _uniq(c["town"] for c in s["cells"])
+    conds = _uniq(c["condition"] for c in s["cells"])
+    groups = {c["condition"]: c["group"] for c in s["cells"]}
+    header = ["condition", "group"] + [f"{t} {a}" for a in agents for t in towns]
+    rows = [[k, groups[k]] + [_fmt(cells.get((a, t, k)), "success_rate", 100, 1)
+                              for a in agents for t in towns] for k in conds]
+    desc = [f"- `{k}` ({groups[k]}): {s['conditions'].get(k, {}).get('description', '')}"
+            for k in conds]
+    return "\n".join(["### Conditions: success rate (%) per condition and town (paper Table 2)",
+                      "", _note(s), "", _table(header, rows), ""] + desc)
+
+
+def nocrash_tables(s: dict) -> str:
+    cells = {(c["agent"], c["town_role"], c["density"], c["group"]): c for c in s["cells"]}
+    towns = {c["town_role"]: c["town"] for c in s["cells"]}
+    agents = _uniq(c["agent"] for c in s["cells"])
+    dens = _uniq(c["density"] for c in s["cells"])
+    cols = [(r, g) for r in ("train", "new") if r in towns for g in ("training", "new")]
+    header = ["metric"] + [f"{towns[r]} ({r} town), {g} conditions" for r, g in cols]
+    parts = ["### NoCrash ablation: training / new town x training / new conditions "
+             "(paper Table 3)", "", _note(s)]
+    for a in agents:
+        for d in dens:
+            if not any((a, r, d, g) in cells for r, g in cols):
+                continue
+            rows = [[label] + [_fmt(cells.get((a, r, d, g)), key, sc, nd) for r, g in cols]
+                    for label, key, sc, nd in METRIC_ROWS]
+            parts += ["", f"#### {a}, {d} traffic", "", _table(header, rows)]
+    return "\n".join(parts)
+
+
+def _bars(path: Path, categories: list[str], series: dict[str, tuple[list, list]],
+          ylabel: str, title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    n = max(1, len(series))
+    width = 0.8 / n
+    x = np.arange(len(categories))
+    fig, ax = plt.subplots(figsize=(max(6.0, 0.9 * len(categories) * max(1, n / 2) + 2), 4.0))
+    for i, (label, (means, stds)) in enumerate(series.items()):
+        ax.bar(x + (i - (n - 1) / 2) * width, means, width, yerr=stds, capsize=3, label=label)
+    ax.set_xticks(x)
+    ax.set_xticklabels(categories, rotation=30 if len(categories) > 6 else 0, ha="right"
+                       if len(categories) > 6 else "center")
+    ax.set_ylabel(ylabel)
+    ax.set_ylim(0, 105)
+    ax.set_title(title)
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.0, 1.0))
+    ax.grid(axis="y", alpha=0.3)
+    fig.tight_layout()
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".png", dir=path.parent)
+    os.close(fd)
+    try:
+        fig.savefig(tmp, dpi=110)
+        os.replace(tmp, path)
+    finally:
+        plt.close(fig)
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def _series(cells: dict, agents: list, cats: list, key_of) -> dict[str, tuple[list, list]]:
+    out = {}
+    for a in agents:
+        got = [cells.get(key_of(a, c)) for c in cats]
+        out[a] = ([100 * g["aggregate"]["success_rate"] if g else 0.0 for g in got],
+                  [100 * g["std"]["success_rate"] if g else 0.0 for g in got])
+    return out
+
+
+def plot_suite(s: dict, out_dir: Path) -> Path:
+    """One PNG per suite: success-rate bars with the std over seeds as error bars."""
+    suite, cs = s["suite"], s["cells"]
+    agents = _uniq(c["agent"] for c in cs)
+    path = out_dir / f"{suite}_success_rate.png"
+    if suite == "leaderboard":
+        towns = _uniq(c["town"] for c in cs)
+        cells = {(c["agent"], c["town"]): c for c in cs}
+        _bars(path, towns, _series(cells, agents, towns, lambda a, t: (a, t)),
+              "success rate (%)", "Leaderboard: success rate per town")
+    elif suite == "conditions":
+        cats = _uniq((c["town"], c["condition"]) for c in cs)
+        cells = {(c["agent"], c["town"], c["condition"]): c for c in cs}
+        _bars(path, [f"{t}\n{k}" for t, k in cats],
+              _series(cells, agents, cats, lambda a, c: (a, *c)),
+              "success rate (%)", "Conditions: success rate per town and condition")
+    else:
+        cats = _uniq((c["town"], c["town_role"], c["density"], c["group"]) for c in cs)
+        cells = {(c["agent"], c["town"], c["town_role"], c["density"], c["group"]): c
+                 for c in cs}
+        _bars(path, [f"{t} {d}\n{g} cond." for t, r, d, g in cats],
+              _series(cells, agents, cats, lambda a, c: (a, *c)),
+              "success rate (%)", "NoCrash: success rate")
+    return path
+
+
+def write_report(paths: list[str | Path], out_dir: str | Path, title: str = "Evaluation results"
+                 ) -> dict:
+    """Write ``out_dir/report.md`` and one PNG per suite; returns what was written and the cells."""
+    merged = load_summaries(paths)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    sections, figures = [f"# {title}", "",
+                         "Generated by `gp3 report` from: "
+                         + ", ".join(f"`{src}`" for m in merged.values()
+                                     for src in m["sources"]) + ".",
+                         "SR: success rate (route completed without a collision), DS: driving "
+                         "score (route completion x penalty factor); definitions in "
+                         "docs/evaluation.md."], []
+    writers = {"leaderboard": leaderboard_tables, "nocrash": nocrash_tables,
+               "conditions": conditions_table}
+    for suite in ("leaderboard", "nocrash", "conditions"):
+        s = merged.get(suite)
+        if s is None or not s["cells"]:
+            continue
+        fig = plot_suite(s, out)
+        figures.append(str(fig))
+        sections += ["", writers[suite](s), "", f"![{suite}]({fig.name})"]
+    report = out / "report.md"
+    fd, tmp = tempfile.mkstemp(prefix=".report.md.", dir=out)
+    with os.fdopen(fd, "w") as f:
+        f.write("\n".join(sections) + "\n")
+    os.replace(tmp, report)
+    return {"report": str(report), "figures": figures,
+            "suites": {k: {"n_routes": len(v["routes"]), "cells": v["cells"]}
+                       for k, v in merged.items()}}
