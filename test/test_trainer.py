@@ -85,3 +85,41 @@ def test_ray_backend_two_local_workers(tmp_path):
                 show_progress=False, log=lambda s: None).run()
     assert r["ppo_updates_done"] == 1 and r["ppo_env_steps"] == 24
     assert (tmp_path / "ray" / "policy.pt").is_file()
+
+
+def test_sigterm_keeps_the_last_update_and_resume_finishes(tmp_path):
+    """SIGTERM mid-run: exit 130, the state of the last finished update is intact, --resume
+    continues to the end."""
+    import json
+    import os
+    import signal
+    import time
+
+    import yaml
+
+    pol = tmp_path / "policy.yaml"
+    pol.write_text(yaml.safe_dump({k: getattr(TINY_POLICY, k) for k in (
+        "conv_channels", "conv_kernels", "conv_strides", "measurement_hidden", "state_hidden",
+        "state_dim", "policy_hidden", "value_hidden")}))
+    run = tmp_path / "run"
+    args = [sys.executable, "-m", "gp3_ros.cli.main", "train", "--run-dir", str(run),
+            "--policy-config", str(pol), "--towns", "town02", "--n-envs", "1", "--density",
+            "empty", "--prediction", "cv", "--dagger-rounds", "0", "--rollout-steps", "8",
+            "--threads", "1", "--quiet"]
+    p = subprocess.Popen(args + ["--ppo-updates", "1000"], stderr=subprocess.PIPE, text=True)
+    prog = run / "progress.jsonl"
+    deadline = time.time() + 240
+    while time.time() < deadline and (not prog.is_file() or
+                                      len(prog.read_text().splitlines()) < 2):
+        time.sleep(0.5)
+    os.kill(p.pid, signal.SIGTERM)
+    _, err = p.communicate(timeout=120)
+    assert p.returncode == 130, err[-500:]
+    done = _state(run)["train_state"]["ppo_updates_done"]
+    assert done >= 2
+    r = subprocess.run(args + ["--resume", "--ppo-updates", str(done + 1), "--json"],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-500:]
+    assert json.loads(r.stdout)["ppo_updates_done"] == done + 1
+    lines = [json.loads(x) for x in prog.read_text().splitlines()]
+    assert [x["index"] for x in lines] == list(range(done + 1))
