@@ -68,6 +68,28 @@ assigned_speed:
   yellow_is_hazard: true
   # v_assigned <= sqrt(v_lim_ahead^2 + 2 a d) before a lower speed limit ahead (turns), m/s^2 [0.1, 10.0]
   comfort_decel_mps2: 2.0
+  # yield to conflicting traffic at junctions (SUMO's foe links; gp3_ros/rules/junction_conflicts.py)
+  yield_enabled: true
+  # ego front to its wait point (stop line or before the conflict) where v_assigned is 0, m [0.0, 100.0]
+  yield_stop_m: 1.0
+  # distance where v_assigned starts to drop, m [0.1, 500.0]
+  yield_slow_m: 20.0
+  # a foe must reach the conflict area at least this long after the ego would have cleared it, s [0.0, 20.0]
+  yield_gap_s: 1.5
+  # ... or have left it this long before the ego arrives, s [0.0, 20.0]
+  yield_after_s: 0.5
+  # half length of the conflict area along each path, m [0.0, 10.0]
+  yield_clearance_m: 1.5
+  # the ego's assumed acceleration through the junction, m/s^2 [0.1, 10.0]
+  yield_ego_accel_mps2: 2.0
+  # the ego's assumed crossing speed (at least), m/s [0.5, 30.0]
+  yield_ego_pass_mps: 6.0
+  # the ego waits only where it can stop at this deceleration (else it is committed), m/s^2 [0.5, 15.0]
+  yield_ego_decel_mps2: 6.0
+  # a foe that cannot stop at its stop line at this deceleration is committed (let pass even if the ego has priority), m/s^2 [0.5, 15.0]
+  yield_foe_decel_mps2: 4.5
+  # foe lanes are watched up to this far before the conflict point, m [5.0, 500.0]
+  yield_lookback_m: 60.0
 
 # the paper's reward terms
 reward:

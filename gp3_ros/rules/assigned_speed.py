@@ -33,6 +33,7 @@ from __future__ import annotations
 import numpy as np
 
 from gp3_ros.core.state import LIGHT_RED, LIGHT_YELLOW, AgentArray, EgoState
+from gp3_ros.rules.junction_conflicts import JunctionConflicts, route_passages, yield_hazard
 from gp3_ros.rules.road_index import RoadIndex
 from gp3_ros.rules.route import MissionRoute, RouteProjection
 
@@ -135,6 +136,24 @@ def _corridor_gaps_multi(route: MissionRoute, proj: RouteProjection, ego: EgoSta
     return list(zip(out, rows)) if with_rows else out
 
 
+def _vehicle_circles(vehicles: AgentArray) -> AgentArray:
+    """Each vehicle as its box plus the two circles of its width at its front and rear ends, so
+    that a vehicle at an angle to the route (turning, merging) counts when an end of it reaches
+    into the corridor, not only when its centre does."""
+    n = len(vehicles)
+    if n == 0:
+        return vehicles
+    off = np.maximum(vehicles.length - vehicles.width, 0.0) / 2.0
+    dx, dy = off * np.cos(vehicles.yaw), off * np.sin(vehicles.yaw)
+    ends = np.concatenate([vehicles.xy + np.stack([dx, dy], 1), vehicles.xy - np.stack([dx, dy], 1)])
+    w2 = np.concatenate([vehicles.width, vehicles.width])
+    return AgentArray(np.concatenate([vehicles.ids, vehicles.ids, vehicles.ids]),
+                      np.concatenate([vehicles.xy, ends]),
+                      np.concatenate([vehicles.yaw, vehicles.yaw, vehicles.yaw]),
+                      np.concatenate([vehicles.speed, vehicles.speed, vehicles.speed]),
+                      np.concatenate([vehicles.length, w2]), np.concatenate([vehicles.width, w2]))
+
+
 def _pedestrians_in_the_way(index: RoadIndex | None, pedestrians: AgentArray, gaps: np.ndarray,
                             rows: np.ndarray) -> np.ndarray:
     """The corridor gaps of the pedestrians that can be hit: ahead of the front bumper (gap >= 0;
@@ -154,7 +173,7 @@ def assigned_speed_detail(index: RoadIndex, route: MissionRoute, projection: Rou
                           distance_since_stop: float = float("inf")
                           ) -> tuple[float, str, float]:
     """``(v_assigned, limiting cause, its distance)``; cause in limit (speed limit or v_max),
-    turn, vehicle, pedestrian, light, stop_sign."""
+    turn, vehicle, yield, pedestrian, light, stop_sign."""
     c = config.assigned_speed
     i = min(projection.index + 1, len(route.speed_limit) - 1)
     v_lim = float(min(route.speed_limit[i], c.v_max_mps))
@@ -181,10 +200,16 @@ def assigned_speed_detail(index: RoadIndex, route: MissionRoute, projection: Rou
             best, cause, cause_d = v, kind, dmin
 
     (gv, _), (gp, rp) = _corridor_gaps_multi(route, projection, ego, [
-        (vehicles, c.corridor_half_width_m, c.vehicle_slow_m),
+        (_vehicle_circles(vehicles), c.corridor_half_width_m, c.vehicle_slow_m),
         (pedestrians, c.pedestrian_corridor_half_width_m, c.pedestrian_slow_m)], index,
         with_rows=True)
     consider("vehicle", gv, c.vehicle_stop_m, c.vehicle_slow_m)
+    if c.yield_enabled and index is not None:
+        d = yield_hazard(route_passages(route, JunctionConflicts.of(index, c.yield_lookback_m)),
+                         s_front, ego.speed, ego.length, vehicles, light_states_by_line, c,
+                         c.horizon_m)
+        if d is not None:
+            consider("yield", np.array([d]), c.yield_stop_m, c.yield_slow_m)
     consider("pedestrian", _pedestrians_in_the_way(index, pedestrians, gp, rp),
              c.pedestrian_stop_m, c.pedestrian_slow_m)
 

@@ -1,0 +1,412 @@
+"""Conflicting traffic at junctions: which vehicles the ego must let pass before it crosses.
+
+SUMO's junction logic (the ``<request>`` rows of each junction in the ``.net.xml``) says, for
+every pair of links (connections) of a junction, whether they are *foes* (their paths conflict:
+they cross or merge) and whether one must *yield* to the other (``response``: a minor link 'm'
+to the major ones, a left turn 'g' to the oncoming straight traffic, right-before-left '=' to
+the right, ...). For the ego's link through a junction (its via-lane) this module builds, once
+per link and cached per network:
+
+- one conflict per foe vehicle link: the conflict point (where the two internal-lane paths first
+  cross or merge), its arc length along the ego's path from the junction entry, whether the ego
+  must yield (the response bit) and the foe's traffic-light line (or -1);
+- the *feeder lanes* of each conflict: the foe's internal lanes before the conflict point, its
+  approach lane and, walking upstream through the previous junctions, its predecessors until
+  ``lookback_m`` of road lies before the conflict, each with the path distance from its end to
+  the conflict point and to the foe's stop line.
+
+Per step (:func:`yield_hazard`) the vehicles near the junction are matched to feeder lanes
+(centre within half a lane width plus a margin, heading within 45 deg of the lane), which gives
+each its path distance to the conflict point. A matched vehicle is a hazard when
+
+- the ego must yield to its link and its light (if any) is not red, or it is *committed*: inside
+  the junction already, or too close to its stop line to stop at ``foe_decel_mps2``
+  (so a foe that runs through while the ego has priority is let pass too); and
+- the time windows overlap: the foe reaches the conflict area before the ego would have cleared
+  it plus ``gap_s`` and has not left it before the ego would arrive. The ego's times assume it
+  drives on from its current speed, accelerating at ``ego_accel_mps2`` up to ``ego_pass_mps``;
+  the foe's assume its current speed (a stopped foe is not coming: it waits, e.g. for the ego).
+
+The ego then waits at the junction entry (its stop line), or, when it is already too close to
+stop there at ``ego_decel_mps2``, before the conflict point; when it cannot stop before the
+conflict point either it is committed and drives on (no hazard). Everything is a function of the
+current state only, so the expert's label is the same whether or not its actions are applied.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from gp3_ros.core.state import LIGHT_RED, AgentArray
+from gp3_ros.rules.road_index import VEHICLE_CLASS, RoadIndex
+
+_HEADING_COS = math.cos(math.radians(45.0))  # a vehicle follows a feeder lane within 45 deg
+_LANE_MARGIN_M = 0.5  # plus this beyond half the lane width
+
+
+@dataclass
+class LinkConflicts:
+    """The foe links of one vehicle link (via-lane), see the module doc. K conflicts, Q
+    (feeder lane, conflict) rows, M feeder-lane segments."""
+
+    via: str
+    ego_s: np.ndarray  # (K,) arc length from the junction entry to the conflict point, m
+    must_yield: np.ndarray  # (K,) bool: SUMO's response bit (the ego's link yields to the foe)
+    light_line: np.ndarray  # (K,) int: the foe link's row in RoadIndex.light_lines, -1 if none
+    foe_via: list  # (K,) the foe's via-lane
+    # feeder-lane segments
+    seg_a: np.ndarray  # (M, 2) start point
+    seg_u: np.ndarray  # (M, 2) unit direction
+    seg_len: np.ndarray  # (M,)
+    seg_half: np.ndarray  # (M,) match half width (lane half width + margin)
+    seg_lane: np.ndarray  # (M,) int: feeder lane row
+    seg_to_end: np.ndarray  # (M,) lane length remaining after the segment start
+    # (feeder lane, conflict) rows
+    row_lane: np.ndarray  # (Q,) int
+    row_conflict: np.ndarray  # (Q,) int
+    row_end_to_conflict: np.ndarray  # (Q,) path distance from the lane's end to the conflict, m
+    row_end_to_entry: np.ndarray  # (Q,) ... to the foe's stop line (negative inside), m
+    bbox: np.ndarray  # (2, 2) min / max corner of all feeder segments
+
+    @property
+    def empty(self) -> bool:
+        return len(self.ego_s) == 0
+
+
+class JunctionConflicts:
+    """Per-network builder and cache of :class:`LinkConflicts` (lazily, per via-lane)."""
+
+    _cache: dict[tuple[str, int], "JunctionConflicts"] = {}
+
+    def __init__(self, index: RoadIndex, lookback_m: float = 60.0) -> None:
+        self.index = index
+        self.lookback_m = float(lookback_m)
+        self._links: dict[str, LinkConflicts] = {}
+        self._requests: dict[str, dict] = {}  # junction id -> {via: (request index, conn)}
+
+    @classmethod
+    def of(cls, index: RoadIndex, lookback_m: float = 60.0) -> "JunctionConflicts":
+        key = (str(index.net_path), id(index), float(lookback_m))
+        hit = cls._cache.get(key)
+        if hit is None or hit.index is not index:
+            hit = cls(index, lookback_m)
+            cls._cache[key] = hit
+        return hit
+
+    # ------------------------------------------------------------------ construction
+    def _chain(self, via: str) -> list[str]:
+        """The via-lane and the internal lanes chained after it (one connection)."""
+        net, lanes = self.index.net, self.index.lanes
+        chain, v = [], via
+        while v and v in lanes and lanes[v].internal and v not in chain:
+            chain.append(v)
+            outs = net.getLane(v).getOutgoing()
+            v = outs[0].getViaLaneID() if outs else ""
+            if not v and outs:
+                nxt = outs[0].getToLane().getID()
+                v = nxt if lanes.get(nxt) is not None and lanes[nxt].internal else ""
+        return chain
+
+    def _polyline(self, lane_ids: list[str]) -> np.ndarray:
+        pts = np.concatenate([self.index.lanes[i].shape for i in lane_ids])
+        keep = np.concatenate([[True], np.hypot(*np.diff(pts, axis=0).T) > 1e-6])
+        return pts[keep]
+
+    def _junction_links(self, node) -> dict:
+        """via-lane -> (request index, connection) of the node's vehicle links."""
+        hit = self._requests.get(node.getID())
+        if hit is not None:
+            return hit
+        out = {}
+        lanes = self.index.lanes
+        for conn in node.getConnections():
+            via = conn.getViaLaneID()
+            li = lanes.get(via)
+            if not via or li is None or not li.vehicle:
+                continue
+            if not conn.getToLane().allows(VEHICLE_CLASS):
+                continue
+            k = node.getLinkIndex(conn)
+            if k >= 0:
+                out[via] = (k, conn)
+        self._requests[node.getID()] = out
+        return out
+
+    def link(self, via: str) -> LinkConflicts:
+        hit = self._links.get(via)
+        if hit is None:
+            hit = self._build(via)
+            self._links[via] = hit
+        return hit
+
+    def _build(self, via: str) -> LinkConflicts:
+        from shapely.geometry import LineString, Point
+
+        index = self.index
+        net = index.net
+        from_lane = index.via_from.get(via)
+        rows_k: list[tuple] = []  # (ego_s, must_yield, light_line, foe_via)
+        feeders: dict[str, int] = {}  # lane id -> feeder row
+        q_rows: list[tuple] = []  # (feeder row, conflict, end_to_conflict, end_to_entry)
+        if from_lane is not None:
+            node = net.getLane(from_lane).getEdge().getToNode()
+            links = self._junction_links(node)
+            mine = links.get(via)
+            if mine is not None and node._foes:
+                k_me = mine[0]
+                foes = node._foes.get(k_me, "")
+                resp = node._prohibits.get(k_me, "")
+                ego_chain = self._chain(via)
+                ego_line = LineString(self._polyline(ego_chain))
+                for f_via, (k_f, conn) in links.items():
+                    if f_via == via or k_f >= len(foes) or foes[len(foes) - 1 - k_f] != "1":
+                        continue
+                    f_chain = self._chain(f_via)
+                    f_pts = self._polyline(f_chain)
+                    f_line = LineString(f_pts)
+                    inter = ego_line.intersection(f_line)
+                    if inter.is_empty:
+                        # Conflicting but not touching (e.g. merging lanes that meet only at
+                        # the far edge): the closest approach, if within about a lane width.
+                        if ego_line.distance(f_line) > 3.0:
+                            continue
+                        from shapely.ops import nearest_points
+
+                        pt = nearest_points(ego_line, f_line)[0]
+                    else:
+                        geoms = getattr(inter, "geoms", [inter])
+                        pts = [p for g in geoms for p in (
+                            [g] if g.geom_type == "Point" else [Point(c) for c in g.coords])]
+                        pt = min(pts, key=ego_line.project)
+                    s_ego = float(ego_line.project(pt))
+                    s_foe = float(f_line.project(pt))
+                    must_yield = k_f < len(resp) and resp[len(resp) - 1 - k_f] == "1"
+                    line = index.light_line_of_via.get(f_via, -1)
+                    ck = len(rows_k)
+                    rows_k.append((s_ego, must_yield, int(line), f_via))
+                    # Feeders: the foe's internal lanes before the conflict point ...
+                    acc = 0.0
+                    for lid in f_chain:
+                        ln = index.lanes[lid].length
+                        end_s = acc + ln
+                        if acc < s_foe:
+                            r = feeders.setdefault(lid, len(feeders))
+                            q_rows.append((r, ck, s_foe - end_s, -end_s))
+                        acc = end_s
+                    # ... then upstream from its approach lane.
+                    self._upstream(conn.getFromLane(), s_foe, 0.0, feeders, q_rows, ck, 0)
+        M = self._segments(feeders)
+        K = len(rows_k)
+        q = np.array(q_rows, dtype=np.float64).reshape(-1, 4)
+        return LinkConflicts(
+            via=via,
+            ego_s=np.array([r[0] for r in rows_k], dtype=np.float64),
+            must_yield=np.array([r[1] for r in rows_k], dtype=bool),
+            light_line=np.array([r[2] for r in rows_k], dtype=np.int64),
+            foe_via=[r[3] for r in rows_k],
+            seg_a=M[0], seg_u=M[1], seg_len=M[2], seg_half=M[3], seg_lane=M[4], seg_to_end=M[5],
+            row_lane=q[:, 0].astype(np.int64), row_conflict=q[:, 1].astype(np.int64),
+            row_end_to_conflict=q[:, 2], row_end_to_entry=q[:, 3],
+            bbox=M[6] if K else np.zeros((2, 2)))
+
+    def _upstream(self, lane, s_foe: float, entry_gap: float, feeders, q_rows, ck: int,
+                  depth: int) -> None:
+        """Add ``lane`` (a normal lane whose end lies ``entry_gap`` before the foe's stop line)
+        and its predecessors while less than ``lookback_m`` lies before the conflict point."""
+        index = self.index
+        lid = lane.getID()
+        li = index.lanes.get(lid)
+        if li is None or not li.vehicle:
+            return
+        end_to_conflict = s_foe + entry_gap
+        r = feeders.setdefault(lid, len(feeders))
+        q_rows.append((r, ck, end_to_conflict, entry_gap))
+        start_to_conflict = end_to_conflict + li.length
+        if start_to_conflict >= self.lookback_m or depth >= 3:
+            return
+        for conn in lane.getIncomingConnections():
+            prev = conn.getFromLane()
+            pli = index.lanes.get(prev.getID())
+            if pli is None or not pli.vehicle or pli.internal:
+                continue
+            gap = entry_gap + li.length
+            acc = 0.0
+            chain = self._chain(conn.getViaLaneID()) if conn.getViaLaneID() else []
+            total = sum(index.lanes[c].length for c in chain)
+            for c in chain:  # the previous junction's internal lanes into ``lane``
+                acc += index.lanes[c].length
+                rc = feeders.setdefault(c, len(feeders))
+                q_rows.append((rc, ck, s_foe + gap + (total - acc), gap + (total - acc)))
+            self._upstream(prev, s_foe, gap + total, feeders, q_rows, ck, depth + 1)
+
+    def _segments(self, feeders: dict[str, int]):
+        a, u, ln, half, lane, to_end = [], [], [], [], [], []
+        for lid, r in feeders.items():
+            li = self.index.lanes[lid]
+            pts = li.shape
+            if len(pts) < 2:
+                continue
+            d = np.diff(pts, axis=0)
+            seg_len = np.hypot(d[:, 0], d[:, 1])
+            ok = seg_len > 1e-6
+            if not ok.any():
+                continue
+            cum = np.concatenate([[0.0], np.cumsum(seg_len)])[:-1]
+            # SUMO's lane length may differ from the drawn shape: scale to the lane length.
+            scale = li.length / max(seg_len.sum(), 1e-9)
+            a.append(pts[:-1][ok])
+            u.append(d[ok] / seg_len[ok, None])
+            ln.append(seg_len[ok])
+            half.append(np.full(ok.sum(), li.width / 2.0 + _LANE_MARGIN_M))
+            lane.append(np.full(ok.sum(), r, np.int64))
+            to_end.append(li.length - cum[ok] * scale)
+        if not a:
+            z = np.zeros(0)
+            return (np.zeros((0, 2)), np.zeros((0, 2)), z, z, np.zeros(0, np.int64), z,
+                    np.zeros((2, 2)))
+        A = np.concatenate(a)
+        U = np.concatenate(u)
+        L = np.concatenate(ln)
+        B = A + U * L[:, None]
+        bbox = np.stack([np.minimum(A, B).min(axis=0), np.maximum(A, B).max(axis=0)])
+        return (A, U, L, np.concatenate(half), np.concatenate(lane), np.concatenate(to_end),
+                bbox)
+
+
+def route_passages(route, conflicts: JunctionConflicts) -> list[tuple[float, LinkConflicts]]:
+    """``[(s_entry, LinkConflicts)]`` of every junction link along ``route`` that has foes:
+    ``s_entry`` = route arc length where the route enters the via-lane. Cached on the route."""
+    key = ("_passages", id(conflicts))
+    cache = route.__dict__.setdefault("_junction_conflict_cache", {})
+    hit = cache.get(key)
+    if hit is not None:
+        return hit
+    out = []
+    lane_ids = route.lane_ids
+    index = conflicts.index
+    prev = None
+    for i, lid in enumerate(lane_ids):
+        if lid != prev and lid in index.via_from:
+            lc = conflicts.link(lid)
+            if not lc.empty:
+                out.append((float(route.s[max(i - 1, 0)]) if i and
+                            np.allclose(route.xy[i - 1], route.xy[i], atol=1e-3)
+                            else float(route.s[i]), lc))
+        prev = lid
+    cache[key] = out
+    return out
+
+
+def _time_to_cover(d: np.ndarray, v0: float, a: float, v_max: float) -> np.ndarray:
+    """Seconds to drive ``d`` m from speed ``v0``, accelerating at ``a`` up to ``v_max``."""
+    d = np.maximum(d, 0.0)
+    v0 = max(v0, 0.0)
+    if v0 >= v_max:
+        return d / max(v0, 1e-3)
+    d_acc = (v_max * v_max - v0 * v0) / (2.0 * a)
+    t_acc = (-v0 + np.sqrt(v0 * v0 + 2.0 * a * np.minimum(d, d_acc))) / a
+    return t_acc + np.maximum(d - d_acc, 0.0) / v_max
+
+
+def yield_hazard(passages, s_front: float, ego_speed: float, ego_length: float,
+                 vehicles: AgentArray, light_states_by_line: np.ndarray, c,
+                 horizon_m: float) -> float | None:
+    """Distance from the ego's front bumper to where it must stop for junction foes, or None.
+
+    ``c``: the AssignedSpeedConfig (``yield_*`` parameters). See the module doc."""
+    if not len(vehicles):
+        return None
+    for s_entry, lc in passages:
+        if s_entry - s_front > horizon_m:
+            return None
+        d_conf = s_entry + lc.ego_s - s_front  # ego front to each conflict point
+        live = d_conf > 0.0
+        if not live.any():
+            continue  # past every conflict of this junction: committed
+        d = _yield_at(lc, s_entry, s_front, d_conf, live, ego_speed, ego_length, vehicles,
+                      light_states_by_line, c)
+        if d is not None:
+            return d
+        # A later junction within the horizon is considered only once this one is clear.
+        if s_entry > s_front:
+            return None
+    return None
+
+
+def _yield_at(lc: LinkConflicts, s_entry, s_front, d_conf, live, v_e, L_e, vehicles,
+              light_states, c):
+    xy = vehicles.xy
+    lo, hi = lc.bbox[0] - 3.0, lc.bbox[1] + 3.0
+    near = np.flatnonzero((xy[:, 0] >= lo[0]) & (xy[:, 0] <= hi[0]) &
+                          (xy[:, 1] >= lo[1]) & (xy[:, 1] <= hi[1]))
+    if len(near) == 0:
+        return None
+    p = xy[near]
+    # Match vehicles to feeder segments: (n, m) within the lane and heading along it.
+    rx = p[:, 0:1] - lc.seg_a[:, 0]
+    ry = p[:, 1:2] - lc.seg_a[:, 1]
+    ux, uy = lc.seg_u[:, 0], lc.seg_u[:, 1]
+    along = rx * ux + ry * uy
+    t = np.clip(along, 0.0, lc.seg_len)
+    lat2 = (rx - t * ux) ** 2 + (ry - t * uy) ** 2
+    yaw = vehicles.yaw[near]
+    cos_h = np.cos(yaw)[:, None] * ux + np.sin(yaw)[:, None] * uy
+    match = (lat2 < lc.seg_half ** 2) & (cos_h > _HEADING_COS)
+    n_i, m_i = np.nonzero(match)
+    if len(n_i) == 0:
+        return None
+    # Expand (vehicle, segment) to (vehicle, conflict) through the feeder-lane rows.
+    lane = lc.seg_lane[m_i]
+    pair = lane[:, None] == lc.row_lane[None, :]
+    pi, qi = np.nonzero(pair)
+    if len(pi) == 0:
+        return None
+    n = n_i[pi]
+    k = lc.row_conflict[qi]
+    keep = live[k]
+    if not keep.any():
+        return None
+    n, k, pi, qi = n[keep], k[keep], pi[keep], qi[keep]
+    m = m_i[pi]
+    veh = near[n]
+    L_f = vehicles.length[veh]
+    v_f = np.maximum(vehicles.speed[veh], 0.0)
+    centre_to_end = lc.seg_to_end[m] - t[n_i[pi], m]
+    d_front = centre_to_end + lc.row_end_to_conflict[qi] - L_f / 2.0  # foe front to conflict
+    to_entry = centre_to_end + lc.row_end_to_entry[qi] - L_f / 2.0  # ... to its stop line
+    clear = c.yield_clearance_m
+    gone = d_front < -(L_f + clear)
+    inside = to_entry < 0.0
+    stopping = v_f * v_f / (2.0 * c.yield_foe_decel_mps2)
+    committed = inside | (to_entry < stopping)
+    ll = lc.light_line[k]
+    red = np.zeros(len(k), bool)
+    if len(light_states):
+        has = ll >= 0
+        red[has] = np.asarray(light_states)[ll[has]] == LIGHT_RED
+    relevant = ~gone & (committed | (lc.must_yield[k] & ~red))
+    if not relevant.any():
+        return None
+    d_front, v_f, L_f, k = d_front[relevant], v_f[relevant], L_f[relevant], k[relevant]
+    v_slow = np.maximum(v_f, 0.1)
+    t_f_in = np.maximum(d_front - clear, 0.0) / v_slow
+    t_f_out = np.maximum(d_front + L_f + clear, 0.0) / np.maximum(v_f, 0.5)
+    d_e = d_conf[k]
+    t_e = _time_to_cover(np.concatenate([d_e - clear, d_e + L_e + clear]), v_e,
+                         c.yield_ego_accel_mps2, max(c.yield_ego_pass_mps, v_e))
+    t_e_in, t_e_out = t_e[:len(d_e)], t_e[len(d_e):]
+    conflict = (t_f_in < t_e_out + c.yield_gap_s) & (t_f_out > t_e_in - c.yield_after_s)
+    if not conflict.any():
+        return None
+    # Where to wait: the stop line, else before the nearest conflicting point, else committed.
+    brake = v_e * v_e / (2.0 * c.yield_ego_decel_mps2)
+    d_line = s_entry - s_front
+    if d_line + c.yield_stop_m >= brake and d_line > -0.5:
+        return max(d_line, 0.0)
+    d_pt = float(d_e[conflict].min()) - clear
+    if d_pt >= brake and d_pt > 0.0:
+        return d_pt
+    return None
