@@ -135,7 +135,12 @@ def test_world_chains_routes_on_a_net_with_dead_ends_and_a_short_edge(nets):
 
     world = DrivingWorld(town=str(nets["stress"]), density="empty", seed=0, ego_driver="sumo")
     try:
-        r, starts = _autopilot_routes(world, 3, 6)
+        ends = []
+        orig = world._start_next_route
+        world._start_next_route = lambda ego, lane: (ends.append(world.route.edges[-1]),
+                                                     orig(ego, lane))[1]
+        r, starts = _autopilot_routes(world, 4, 6)
+        assert {"ST", "TS"} & set(ends)  # seed 4 ends routes on the 1.5 m edge
         logs = world.route_logs
         assert len(logs) >= 6 and all(l.ended_by == "arrived" for l in logs), \
             [(l.ended_by, l.infractions) for l in logs]

@@ -140,7 +140,7 @@ def run(args: argparse.Namespace) -> int:
             by_name[town.name].setdefault("generated", []).append({
                 "density": d.density, "seed": d.seed, "vehicles": d.n_vehicles,
                 "pedestrians": d.n_pedestrians, "measured_vehicles": d.measured_vehicles,
-                "measured_pedestrians": d.measured_pedestrians,
+                "measured_pedestrians": d.measured_pedestrians, "shortfalls": d.shortfalls(),
                 "vehicle_trips": d.n_vehicle_trips, "person_trips": d.n_person_trips,
                 "vehicle_routes": str(d.vehicle_routes),
                 "person_routes": str(d.person_routes) if d.person_routes else None})
