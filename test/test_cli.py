@@ -45,3 +45,42 @@ def test_bad_input_is_one_line_exit_2(args, fragment):
     lines = [ln for ln in out.stderr.splitlines() if ln.strip()]
     assert len(lines) == 1 and fragment in lines[0] and "Traceback" not in out.stderr
     assert out.stdout == ""
+
+
+def _numeric_actions():
+    """(command, flag, type) of every option of every subcommand that parses a number."""
+    import argparse
+
+    def walk(parser, prefix):
+        for a in parser._actions:
+            if isinstance(a, argparse._SubParsersAction):
+                for name, sp in a.choices.items():
+                    yield from walk(sp, prefix + [name])
+            elif a.option_strings and a.type is not None:
+                yield " ".join(prefix), a.option_strings[-1], a.type
+
+    return list(walk(build_parser(), []))
+
+
+def test_every_numeric_flag_is_range_checked():
+    """No bare ``type=int`` / ``type=float``: they accept -5 and hand it to numpy or SUMO."""
+    bare = [f"{cmd} {flag}" for cmd, flag, tp in _numeric_actions() if tp in (int, float)]
+    assert not bare, f"use the range-checked types of gp3_ros.cli.common for: {bare}"
+    assert any(flag == "--seed" for _, flag, _ in _numeric_actions())
+
+
+@pytest.mark.parametrize("cmd", ["drive", "render", "train-predictor --class vehicle --out x.pt",
+                                 "bench env", "bench observation", "bench predictor",
+                                 "evaluate --suite leaderboard"])
+def test_negative_seed_is_one_line_exit_2(cmd):
+    out = gp3(*cmd.split(), "--seed", "-5")
+    lines = [ln for ln in out.stderr.splitlines() if ln.strip()]
+    assert out.returncode == 2 and len(lines) == 1, out.stderr
+    assert "--seed: -5 must be >= 0" in lines[0] and "Traceback" not in out.stderr
+
+
+def test_collect_negative_seed_writes_nothing(tmp_path):
+    out = gp3("collect", "--out", str(tmp_path / "data"), "--seeds", "1", "-5")
+    assert out.returncode == 2 and "--seeds: -5 must be >= 0" in out.stderr
+    assert len(out.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "data").exists()

@@ -69,3 +69,79 @@ def test_malformed_net_and_bad_config(tmp_path):
     p = gp3("drive", "--config", str(cfg))
     assert p.returncode == 2 and "ego.max_speed = 500" in p.stderr
     assert len(p.stderr.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("args, fragment", [
+    (["--seed", "-5"], "--seed: -5 must be >= 0"),
+    (["--routes", "-1"], "--routes: -1 must be >= 1"),
+    (["--max-steps", "0"], "--max-steps: 0 must be >= 1"),
+    (["--routes", "two"], "'two' is not an integer"),
+    (["--agent", "pilot"], "--agent: invalid choice: 'pilot'"),
+    (["--condition", "fog"], "--condition 'fog' is not known"),
+    (["--agent", "follower", "--checkpoint", "x.pt"], "only for the learned agents"),
+    (["--agent", "gp3", "--checkpoint", "/nonexistent/p.pt"], "/nonexistent/p.pt"),
+])
+def test_flags_are_range_checked(args, fragment):
+    p = gp3("drive", *args)
+    lines = [ln for ln in p.stderr.splitlines() if ln.strip()]
+    assert p.returncode == 2 and len(lines) == 1 and fragment in lines[0], p.stderr
+    assert p.stdout == ""
+
+
+def test_ctrl_c_prints_the_finished_routes():
+    import signal
+    import time
+
+    proc = subprocess.Popen([sys.executable, "-m", "gp3_ros.cli.main", "drive", "--agent",
+                             "random", "--density", "empty", "--routes", "100000", "--json"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    time.sleep(8.0)  # start-up and a few hundred random routes
+    proc.send_signal(signal.SIGINT)
+    stdout, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 130, stderr
+    out = json.loads(stdout)
+    assert out["interrupted"] is True and len(out["routes"]) >= 1
+    assert out["aggregate"]["n_routes"] == len(out["routes"])
+    assert "Per-route driving metrics" in stderr and "interrupted" in stderr.splitlines()[-1]
+
+
+def test_an_error_in_a_later_route_keeps_the_finished_ones(monkeypatch, capsys):
+    """The agent fails during the second route: the first is still printed, exit code 1."""
+    import gp3_ros.agents as agents
+    from gp3_ros.cli.main import build_parser
+
+    real = agents.make_agent
+
+    class Failing:
+        def __init__(self, inner):
+            self.inner, self.ego_driver, self.name = inner, inner.ego_driver, "failing"
+
+        def reset(self, state):
+            self.inner.reset(state)
+
+        def act(self, state, info=None):
+            if (info or {}).get("route_index", 0) >= 1:
+                raise RuntimeError("planner crashed")
+            return self.inner.act(state, info)
+
+    monkeypatch.setattr(agents, "make_agent", lambda *a, **k: Failing(real(*a, **k)))
+    args = build_parser().parse_args(["drive", "--agent", "autopilot", "--density", "empty",
+                                      "--routes", "3", "--json", "--quiet"])
+    assert args.func(args) == 1
+    out = json.loads(capsys.readouterr().out)
+    assert len(out["routes"]) == 1 and out["routes"][0]["end_reason"] == "arrived"
+    assert out["error"] == "RuntimeError: planner crashed"
+
+
+def test_condition_changes_the_world_for_the_autopilot():
+    p = gp3("drive", "--agent", "autopilot", "--density", "regular", "--routes", "1",
+            "--seed", "1", "--condition", "jaywalkers", "--json")
+    assert p.returncode == 0, p.stderr
+    out = json.loads(p.stdout)
+    base = json.loads(gp3("drive", "--agent", "autopilot", "--density", "regular", "--routes",
+                          "1", "--seed", "1", "--json").stdout)
+    assert out["condition"] == "jaywalkers" and base["condition"] == "nominal"
+    # SUMO's driver does not expect people mid-block: the first route ends differently
+    assert [r["end_reason"] for r in out["routes"]] != [r["end_reason"] for r in base["routes"]] \
+        or out["routes"][0]["duration_s"] != base["routes"][0]["duration_s"]

@@ -278,6 +278,11 @@ def run_jobs(jobs: list[Job], settings: RunSettings, workers: int = 2,
                 pool.join()
     except KeyboardInterrupt:
         out.interrupted = True
+        # Workers may have written routes whose results had not reached us yet: the folder is
+        # the truth, so the summary printed now counts exactly what a resumed run will reuse.
+        on_disk, _ = load_existing(jobs, settings)
+        out.driven += len(set(on_disk) - set(out.results))
+        out.results.update(on_disk)
     out.wall_s = time.perf_counter() - t0
     return out
 
