@@ -69,9 +69,12 @@ user_demand:
   # routed trips drawn once per agent type besides the initial population, reused by the steady
   # flow (a calibration round then needs no new randomTrips / duarouter run)
   flow_pool: 300
-  # wall-clock budget of all calibration runs together (s); a run still going when it is spent
-  # is stopped and measured over what it simulated; 0 = no calibration (the first guess)
-  calibration_budget_s: 6.0
+  # simulated agent-seconds of all calibration runs together (a person counts 0.3 of a vehicle,
+  # what each costs SUMO): people get half, vehicles (calibrated alone) the rest; a run is
+  # shortened to fit and measured over the later half of its span when it cannot reach the
+  # steady state (a run under 60 s measures nothing: the first guess stands). Deterministic,
+  # unlike a wall-clock budget. 0 = no calibration.
+  calibration_agent_s: 100000.0
 
 # The town recipes, in listing order (`gp3 towns`). kind: urban | highway | mixed.
 # urban: netgenerate network (generator grid|spider|rand, options '--key=value', speed m/s,

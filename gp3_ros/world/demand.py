@@ -49,6 +49,8 @@ from gp3_ros.world.towns import (DemandSection, Town, _sumo_env, file_lock, load
 DEMAND_VERSION = 13
 _log = logging.getLogger("gp3_ros.demand")
 _MAX_CALIBRATION_ROUNDS = 5
+_PERSON_COST = 0.3  # SUMO's cost of a walking person relative to a driving vehicle (measured)
+_MIN_CALIBRATION_SPAN_S = 60.0  # a calibration run shorter than this measures nothing
 _CALIBRATION_TOLERANCE = 0.12  # relative error on the present count that is accepted
 
 
@@ -345,15 +347,12 @@ def _summary_rows(path: Path) -> list[dict[str, float]]:
 
 
 def _simulate(net: Path, work: Path, route_files: list[Path], seed: int, end_s: float,
-              step_s: float, abort_above: float = math.inf, timeout_s: float = 1800.0,
-              budget_s: float | None = None
+              step_s: float, abort_above: float = math.inf, timeout_s: float = 1800.0
               ) -> tuple[list[dict[str, float]], list[dict[str, float]], bool]:
     """SUMO summary rows (vehicles once a second; persons every step), binary ``sumo``.
 
     A run whose vehicle count passes ``abort_above`` is a hopeless gridlock: it is stopped early
-    (simulating a thousand standing cars is what makes such runs slow) and flagged. A run still
-    going after ``budget_s`` wall-clock seconds is stopped and its rows so far returned (the
-    caller measures over what was simulated).
+    (simulating a thousand standing cars is what makes such runs slow) and flagged.
     """
     summary, psummary = work / "summary.xml", work / "psummary.xml"
     args = [str(sumo_home() / "bin" / "sumo"), "-n", str(net),
@@ -363,7 +362,7 @@ def _simulate(net: Path, work: Path, route_files: list[Path], seed: int, end_s: 
             "--seed", str(seed), "--no-step-log", "--no-warnings", "--time-to-teleport", "-1",
             "--collision.action", "warn", "--summary-output", summary.name,
             "--person-summary-output", psummary.name, "--duration-log.disable"]
-    aborted = cut = False
+    aborted = False
     with open(work / "sumo.log", "w") as log:
         proc = subprocess.Popen(args, cwd=work, env=_sumo_env(), stdout=log, stderr=log)
         started = time.monotonic()
@@ -374,11 +373,6 @@ def _simulate(net: Path, work: Path, route_files: list[Path], seed: int, end_s: 
                     break
                 except subprocess.TimeoutExpired:
                     pass
-                if budget_s is not None and time.monotonic() - started > budget_s:
-                    proc.kill()
-                    proc.wait()
-                    cut = True
-                    break
                 if time.monotonic() - started > timeout_s:
                     proc.kill()
                     proc.wait()
@@ -397,7 +391,7 @@ def _simulate(net: Path, work: Path, route_files: list[Path], seed: int, end_s: 
             proc.kill()
             proc.wait()
             raise
-    if not (aborted or cut) and proc.returncode != 0:
+    if not aborted and proc.returncode != 0:
         lines = [l.strip() for l in (work / "sumo.log").read_text().splitlines() if l.strip()]
         raise InputError(f"demand calibration (sumo): {lines[-1] if lines else 'failed'}")
     result = (_summary_rows(summary), _summary_rows(psummary), aborted)
@@ -452,9 +446,10 @@ def _generate(town: Town, density: str, seed: int, cfg: DemandSection, out: Path
     nv, npd = target_counts(town, density, cfg)
     net = town.net_path
     # A user's network may be of any size: its flows reuse one pool of routed trips and the
-    # calibration runs within a wall-clock budget (config `user_demand`, docs/towns.md).
+    # calibration simulates a bounded number of agent-seconds (config `user_demand`,
+    # docs/towns.md): bounded in time, yet deterministic (no wall clock involved).
     user = load_towns_config().user_demand if town.kind == "custom" else None
-    budget_left = [user.calibration_budget_s if user is not None else math.inf]
+    budget_left = [user.calibration_agent_s if user is not None else math.inf]
     edges = _edge_times(net) if (nv or npd) else {}
     what = f"demand for {town.name} ({density}, seed {seed})"
     # Each part has its own seed stream; the same (town, density, seed) always gives the same files.
@@ -526,35 +521,36 @@ def _generate(town: Town, density: str, seed: int, cfg: DemandSection, out: Path
         for k in [key for key in ("ped", "veh") if key in parts]:
             p = parts[k]
             tried: list[tuple[float, float, bool, list]] = []
-            # Pedestrians first, then vehicles: each part gets its share of the budget left.
+            # Pedestrians first, then vehicles: each part gets its share of the budget left, in
+            # simulated agent-seconds (a person costs SUMO about a third of a vehicle). On a
+            # user network the vehicles are calibrated alone (people slow them only at
+            # crossings), so the budget buys them a span long enough to measure.
             part_budget = budget_left[0] / (2 if k == "ped" and "veh" in parts else 1)
+            with_people = k == "veh" and "ped" in parts and user is None
+            units = parts[k]["n"] * (_PERSON_COST if k == "ped" else 1.0)
             for round_ in range(_MAX_CALIBRATION_ROUNDS):
-                share = part_budget
-                if tried and share <= 0.5:
-                    break
+                span = part_budget / max(units, 1e-9)
+                if span < _MIN_CALIBRATION_SPAN_S:
+                    break  # too little left to measure anything
                 p["warmup"] = min(max(cfg.calibration_warmup_s,
                                       cfg.warmup_trip_times * p["trip_s"]),
                                   max(cfg.end_s - cfg.calibration_window_s, 0.0), 1800.0)
-                end = min(p["warmup"] + cfg.calibration_window_s, cfg.end_s)
+                end = min(p["warmup"] + cfg.calibration_window_s, cfg.end_s, span)
                 files = []
                 for key in ("ped", "veh"):
-                    if key == k or (key == "ped" and k == "veh" and "ped" in parts):
+                    if key == k or (key == "ped" and with_people):
                         files.append(out / f"calib_{key}.rou.xml")
                         _write_routes(files[-1], parts[key]["initial"] + parts[key]["flow"])
                 abort = 2.5 * p["n"] + 20.0 if k == "veh" else math.inf
-                started = time.monotonic()
-                rows_v, rows_p, aborted = _simulate(
-                    net, out, files, seed, end, cfg.calibration_step_s, abort,
-                    budget_s=share if math.isfinite(share) else None)
-                used = time.monotonic() - started
-                budget_left[0] -= used
-                part_budget -= used
+                rows_v, rows_p, aborted = _simulate(net, out, files, seed, end,
+                                                    cfg.calibration_step_s, abort)
+                budget_left[0] -= end * units
+                part_budget -= end * units
                 for f in files:
                     f.unlink()
                 rows = rows_v if k == "veh" else rows_p
-                t_last = rows[-1]["time"] if rows else 0.0
-                # A run stopped by the budget is measured over the later half of what it did.
-                t0 = p["warmup"] if t_last >= p["warmup"] + 60.0 else 0.5 * t_last
+                # A run shortened by the budget is measured over the later half of its span.
+                t0 = p["warmup"] if end >= p["warmup"] + 60.0 else 0.5 * end
                 m = _mean_after(rows, "running" if k == "veh" else "walking", t0)
                 jam = k == "veh" and (aborted or _jammed(rows, p["n"], t0))
                 tried.append((p["period"], m, jam, p["flow"]))
@@ -577,6 +573,8 @@ def _generate(town: Town, density: str, seed: int, cfg: DemandSection, out: Path
                     new = p["period"] * min(max(ratio, 0.2), 5.0)
                 p["period"] = max(new, 0.05)
                 build_flows([k])
+            if not tried:
+                continue  # nothing measured: the first guess stands, measured_* stay None
             ok = [t for t in tried if not t[2]]
             best = (min(ok, key=lambda t: (abs(t[1] / p["n"] - 1.0), -t[0])) if ok
                     else max(tried, key=lambda t: t[0]))  # all jammed: the lightest flow

@@ -228,10 +228,12 @@ class UserNetDemandSection:
     flow_pool: int = param(300, "routed trips drawn once per agent type (besides the initial "
                                 "population) and reused by the steady flow, so a calibration "
                                 "round needs no new randomTrips / duarouter run", lo=10, hi=100000)
-    calibration_budget_s: float = param(
-        6.0, "wall-clock budget of all calibration runs together, in s: a run still going when "
-             "it is spent is stopped and measured over what it simulated; 0 = no calibration",
-        lo=0.0, hi=36000.0)
+    calibration_agent_s: float = param(
+        100000.0, "simulated agent-seconds of all calibration runs together (a person counts "
+                  "0.3 of a vehicle; people get half, vehicles, calibrated alone, the rest): "
+                  "each run is shortened to fit and measured over the later half of its span "
+                  "when it cannot reach the steady state; 0 = no calibration",
+        lo=0.0, hi=1e9)
 
 
 @dataclass
