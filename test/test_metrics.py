@@ -80,3 +80,40 @@ def test_format_table_lists_every_route():
     assert "town01" in text and "town02" in text and "arrived" in text
     assert "pedx1" in text and "ped = collision_pedestrian" in text
     assert "success 0.50" in text
+
+
+def test_aggregate_seeds_mean_std_and_totals():
+    from gp3_ros.metrics.driving import aggregate_seeds
+
+    by_seed = {
+        0: [RouteRecord(1000.0, 1000.0, 1.0, []), RouteRecord(1000.0, 500.0, 0.5,
+                                                                [inf("collision_vehicle")])],
+        1: [RouteRecord(500.0, 500.0, 1.0, [inf("red_light")])],
+        2: [RouteRecord(500.0, 250.0, 0.5, [inf("collision_layout")])],
+    }
+    out = aggregate_seeds(by_seed)
+    sr = [0.5, 1.0, 0.0]
+    ds = [(1.0 + 0.3) / 2, 0.7, 0.5 * 0.65]
+    assert out["mean"]["success_rate"] == pytest.approx(sum(sr) / 3)
+    assert out["std"]["success_rate"] == pytest.approx(0.5)  # sample std of 0.5, 1, 0
+    assert out["mean"]["driving_score"] == pytest.approx(sum(ds) / 3)
+    m = sum(ds) / 3
+    assert out["std"]["driving_score"] == pytest.approx(
+        (sum((d - m) ** 2 for d in ds) / 2) ** 0.5)
+    # per-km rates are per seed first: 1 / 1.5 km, 0, 0 vehicle crashes
+    assert out["mean"]["collision_vehicle_per_km"] == pytest.approx((1 / 1.5) / 3)
+    assert out["mean"]["collision_layout_per_km"] == pytest.approx((1 / 0.25) / 3)
+    assert out["mean"]["n_routes"] == 4 and out["mean"]["km_driven"] == pytest.approx(2.25)
+    assert set(out["per_seed"]) == {0, 1, 2}
+    one = aggregate_seeds({5: by_seed[0]})
+    assert one["std"]["success_rate"] == 0.0 and one["mean"]["success_rate"] == 0.5
+    assert aggregate_seeds({})["mean"]["n_routes"] == 0
+
+
+def test_route_record_round_trips_through_json():
+    r = RouteRecord(800.0, 640.0, 0.8, [inf("collision_pedestrian"), inf("stop_sign")],
+                    lights_met=3, lights_passed=2, vehicle_halts=1, duration_s=91.5,
+                    end_reason="collision_pedestrian", town="town02", seed=12)
+    back = RouteRecord.from_dict(json.loads(json.dumps(r.to_dict())))
+    assert route_metrics(back) == route_metrics(r)
+    assert back.to_dict() == r.to_dict()

@@ -3,7 +3,7 @@
 Every route is the first mission route of one world episode; route i of evaluation seed k drives
 episode seed ``--seed + k * seed_stride + i``, so every agent and condition drives the same routes
 in the same traffic. Each finished route is written at once into ``--out DIR`` (default
-``results/<suite>``); a rerun with the same ``--out`` continues where the last one stopped, and
+``runs/evaluate/<suite>``); a rerun with the same ``--out`` continues where the last one stopped, and
 more agents or routes can be added to a folder later. Workers run in parallel (one SUMO each).
 ``--json`` prints one object (``cells``: per agent and table cell the mean and std over seeds of
 the driving metrics, ``routes``: every finished route); Ctrl-C keeps and prints what finished.
@@ -52,7 +52,7 @@ def register(sub) -> None:
     p.add_argument("--workers", type=positive_int, default=None,
                    help="worker processes, one SUMO each (default: config, 2)")
     p.add_argument("--out", type=Path, default=None,
-                   help="results folder (default results/<suite>); reused to resume")
+                   help="results folder (default runs/evaluate/<suite>); reused to resume")
     p.add_argument("--config", type=Path, default=None,
                    help="evaluation.yaml overrides (default: config/evaluation.yaml)")
     p.add_argument("--world-config", type=Path, default=None,
@@ -124,7 +124,7 @@ def run(args) -> int:
     jobs = build_jobs(args.suite, cfg, agents, base_seed=args.seed, towns=venues,
                       routes=args.routes, seeds=args.seeds, density=args.density,
                       conditions=args.conditions)
-    out_dir = args.out or Path("results") / args.suite
+    out_dir = args.out or Path("runs") / "evaluate" / args.suite
     settings = RunSettings(out_dir=str(out_dir.resolve()),
                            world_config=str(args.world_config.resolve()) if args.world_config
                            else None,
