@@ -133,7 +133,7 @@ def run(args) -> int:
     log(f"evaluate {args.suite}: {len(jobs)} routes ({', '.join(a[0] for a in agents)}), "
         f"results in {out_dir}, {workers} worker(s)")
 
-    display = _Progress(len(jobs), args.suite, progress_enabled())
+    display = _Progress(len(jobs), args.suite, progress_enabled(), lines=not args.quiet)
     t0 = time.perf_counter()
     outcome = run_jobs(jobs, settings, workers=workers, on_result=display.update)
     display.close()
@@ -151,22 +151,20 @@ def run(args) -> int:
 
 
 class _Progress:
-    """Routes done, running success rate and time left: a bar on a terminal, otherwise (unless
-    --quiet) a log line at every tenth of the run."""
+    """Routes done, running success rate and time left: a bar on a terminal; off a terminal
+    (unless --quiet) a log line at every tenth of the run."""
 
-    def __init__(self, total: int, suite: str, bar: bool) -> None:
+    def __init__(self, total: int, suite: str, bar: bool, lines: bool) -> None:
+        import sys
         import time
 
         self.total, self.t0, self.n, self.succ = total, time.perf_counter(), 0, 0
-        self.bar = None
+        self.started = False
         self.every = max(1, total // 10)
-        self.quiet = not bar
-        from gp3_ros.cli.common import _QUIET
-
-        self.lines = not bar and not _QUIET["on"]
+        self.lines = lines and not bar
+        self.bar = None
         if bar:
             from tqdm import tqdm
-            import sys
 
             self.bar = tqdm(total=total, desc=f"evaluate {suite}", file=sys.stderr,
                             dynamic_ncols=True, leave=False, unit="route")
@@ -174,21 +172,19 @@ class _Progress:
     def update(self, result: dict, outcome) -> None:
         import time
 
-        if self.n == 0 and outcome.reused:
+        if not self.started:  # routes found in the folder count as done
+            self.started = True
             self.n = outcome.reused
             if self.bar is not None:
                 self.bar.update(outcome.reused)
         self.n += 1
         self.succ += bool(result["metrics"]["success"])
         sr = self.succ / max(1, outcome.driven)
+        left = (time.perf_counter() - self.t0) / max(1, outcome.driven) * (self.total - self.n)
         if self.bar is not None:
             self.bar.update(1)
             self.bar.set_postfix_str(f"SR {sr:.2f}")
         elif self.lines and (self.n % self.every == 0 or self.n == self.total):
-            el = time.perf_counter() - self.t0
-            left = el / max(1, outcome.driven) * (self.total - self.n)
-            from gp3_ros.cli.common import log
-
             log(f"evaluate: {self.n}/{self.total} routes, SR {sr:.2f} (this run), "
                 f"{left / 60:.1f} min left")
 
