@@ -29,6 +29,7 @@ SUBCOMMANDS = [
     "train_predictor",
     "eval_predictor",
     "train",
+    "curves",
     "bench",
 ]
 
