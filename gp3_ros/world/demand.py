@@ -475,10 +475,14 @@ def _generate(town: Town, density: str, seed: int, cfg: DemandSection, out: Path
             random_departpos=True, what=what) for key, p in parts.items()}
         for key, p in parts.items():
             p["initial"] = draws[key].result()
-    for key, p in parts.items():
+    for key in list(parts):
+        p = parts[key]
         if not any(e.tag != "vType" for e in p["initial"]):
-            raise InputError(f"{what}: randomTrips found no routable "
-                             f"{'walks' if p['persons'] else 'trips'} on {net}")
+            if p["persons"]:  # e.g. sidewalks too sparse to walk anywhere: no people, said so
+                _log.warning("%s: no walk on sidewalks and crossings found; no pedestrians", what)
+                del parts[key]
+                continue
+            raise InputError(f"{what}: randomTrips found no routable trips on {net}")
         vtypes = [e for e in p["initial"] if e.tag == "vType"]
         agents = [e for e in p["initial"] if e.tag != "vType"]
         p["pool"] = vtypes + (agents[p["n"]:] or [copy.deepcopy(a) for a in agents])
@@ -595,7 +599,7 @@ def _generate(town: Town, density: str, seed: int, cfg: DemandSection, out: Path
         measured_vehicles=round(measured["veh"], 2) if "veh" in measured and "veh" in parts
         else None,
         measured_pedestrians=round(measured["ped"], 2) if "ped" in measured and "ped" in parts
-        else None)
+        else 0.0 if npd and "ped" not in parts else None)
 
 
 def make_demand(town: Town, density: str, seed: int, config: DemandSection | None = None) -> Demand:
