@@ -204,3 +204,18 @@ def test_conditions_act_in_sumo():
         assert 10.0 - m.v == pytest.approx(0.1 * (2.0 + e.drag * 100.0 + e.rolling))
     finally:
         world.close()
+
+
+def test_a_user_network_runs_the_same_protocol(tmp_path):
+    from netgen import signalised_grid
+
+    net = signalised_grid(tmp_path)
+    p = gp3("evaluate", "--suite", "leaderboard", "--net", str(net), "--agent", "autopilot",
+            "--density", "empty", "--routes", "2", "--seeds", "1", "--workers", "1",
+            "--out", str(tmp_path / "out"), "--json")
+    assert p.returncode == 0, p.stderr
+    s = json.loads(p.stdout)
+    assert len(s["cells"]) == 1 and s["n_routes_done"] == 2
+    cell = s["cells"][0]
+    assert cell["town"] not in ("town01", "town02") and s["routes"][0]["net"] == str(net)
+    assert cell["aggregate"]["route_completion"] > 0.0
