@@ -95,7 +95,7 @@ def run(args) -> int:
 
     set_quiet(args.quiet)
     cfg = load_evaluation_config(args.config)
-    load_world_config(args.world_config)  # a bad world.yaml fails here, not in a worker
+    load_world_config(args.world_config)  # a bad world.yaml fails before anything runs
     agents = resolve_agents(args.agents or ["autopilot"], args.checkpoint)
     if args.density is not None and args.density not in density_names():
         raise InputError(f"--density {args.density!r} is not known "
@@ -125,10 +125,8 @@ def run(args) -> int:
                       routes=args.routes, seeds=args.seeds, density=args.density,
                       conditions=args.conditions)
     out_dir = args.out or Path("runs") / "evaluate" / args.suite
-    settings = RunSettings(out_dir=str(out_dir.resolve()),
-                           world_config=str(args.world_config.resolve()) if args.world_config
-                           else None,
-                           evaluation_config=str(args.config.resolve()) if args.config else None)
+    settings = RunSettings.load(out_dir.resolve(), args.world_config, args.config,
+                                list(dict.fromkeys(j.condition for j in jobs)))
     workers = args.workers or cfg.workers
     log(f"evaluate {args.suite}: {len(jobs)} routes ({', '.join(a[0] for a in agents)}), "
         f"results in {out_dir}, {workers} worker(s)")

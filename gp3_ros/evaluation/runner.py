@@ -25,9 +25,9 @@ import signal
 import tempfile
 import time
 import traceback
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
+from typing import Any, Callable
 
 from gp3_ros.core.errors import Gp3Error, InputError
 from gp3_ros.evaluation.suites import Job
@@ -51,43 +51,53 @@ def write_json_atomic(path: Path, obj) -> None:
 
 @dataclass
 class RunSettings:
-    """What every worker needs besides the job (picklable)."""
+    """Everything the workers need besides the job, loaded ONCE in the main process (picklable):
+    config files edited while a long evaluation runs cannot change or break it midway."""
 
     out_dir: str
-    world_config: str | None = None  # world.yaml overrides (None: shipped)
-    evaluation_config: str | None = None  # evaluation.yaml (None: shipped)
+    world_config: Any  # WorldConfig
+    rules_config: Any  # RulesConfig
+    conditions: dict  # name -> Condition
+    hashes: dict = field(default_factory=dict)  # condition -> configuration hash
+
+    @classmethod
+    def load(cls, out_dir: str | Path, world_config: str | Path | None = None,
+             evaluation_config: str | Path | None = None,
+             conditions: list[str] | None = None) -> "RunSettings":
+        """Load the configs (None: the shipped files) and hash them per condition used."""
+        from gp3_ros.evaluation.config import load_evaluation_config
+        from gp3_ros.rules import load_rules_config
+        from gp3_ros.world.world import load_world_config
+
+        ecfg = load_evaluation_config(evaluation_config)
+        s = cls(str(out_dir), load_world_config(world_config), load_rules_config(),
+                ecfg.condition_set)
+        for name in conditions if conditions is not None else list(ecfg.condition_set):
+            s.hashes[name] = config_hash(s, name)
+        return s
 
 
 def config_hash(settings: RunSettings, condition: str) -> str:
-    """Hash of everything besides the job that decides a route's outcome."""
+    """Hash of everything besides the job that decides a route's outcome: world and rules
+    config, the condition, the package version."""
     from gp3_ros import __version__
     from gp3_ros.core.config import to_dict
-    from gp3_ros.evaluation.config import load_evaluation_config
-    from gp3_ros.rules import load_rules_config
-    from gp3_ros.world.world import load_world_config
 
-    ecfg = load_evaluation_config(settings.evaluation_config)
-    blob = json.dumps({"world": to_dict(load_world_config(settings.world_config)),
-                       "rules": to_dict(load_rules_config()),
-                       "condition": to_dict(ecfg.condition_set[condition]),
+    blob = json.dumps({"world": to_dict(settings.world_config),
+                       "rules": to_dict(settings.rules_config),
+                       "condition": to_dict(settings.conditions[condition]),
                        "version": __version__}, sort_keys=True, default=str)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
 # ---------------------------------------------------------------------------- one route
 class _Worker:
-    """Per-process caches: configs, one world per (venue, density, driver, grip), policies."""
+    """Per-process caches: one world per (venue, density, driver, grip), the policies."""
 
     def __init__(self, settings: RunSettings) -> None:
-        from gp3_ros.evaluation.config import load_evaluation_config
-        from gp3_ros.world.world import load_world_config
-
         self.settings = settings
-        self.world_cfg = load_world_config(settings.world_config)
-        self.eval_cfg = load_evaluation_config(settings.evaluation_config)
         self.worlds: dict = {}
         self.policies: dict = {}
-        self.hashes: dict[str, str] = {}
 
     def world(self, job: Job, layer):
         import dataclasses
@@ -96,13 +106,15 @@ class _Worker:
         from gp3_ros.world.world import DrivingWorld
 
         # Routes are judged by their own time limit; no episode cap cuts them.
-        cfg = layer.world_config(dataclasses.replace(self.world_cfg, max_episode_steps=10**9))
+        cfg = layer.world_config(dataclasses.replace(self.settings.world_config,
+                                                     max_episode_steps=10**9))
         driver = agent_driver(registry_name(job.agent))
         key = (job.net or job.town, job.density, driver, cfg.ego.max_accel, cfg.ego.max_decel)
         w = self.worlds.get(key)
         if w is None:
             w = self.worlds[key] = DrivingWorld(cfg, job.net or job.town, job.density,
-                                                job.episode_seed, ego_driver=driver)
+                                                job.episode_seed, ego_driver=driver,
+                                                rules_config=self.settings.rules_config)
         return w
 
     def agent(self, job: Job, world):
@@ -122,15 +134,12 @@ class _Worker:
         from gp3_ros.evaluation.conditions import ConditionLayer
         from gp3_ros.metrics.driving import route_metrics
 
-        layer = ConditionLayer(self.eval_cfg.condition_set[job.condition], job.condition)
+        layer = ConditionLayer(self.settings.conditions[job.condition], job.condition)
         world = self.world(job, layer)
         agent = self.agent(job, world)
         rec = drive_one_route(world, agent, layer, job.episode_seed, job.town)
-        h = self.hashes.get(job.condition)
-        if h is None:
-            h = self.hashes[job.condition] = config_hash(self.settings, job.condition)
         out = {"job": job.to_dict(), "record": rec.to_dict(), "metrics": route_metrics(rec),
-               "config_hash": h}
+               "config_hash": self.settings.hashes[job.condition]}
         write_json_atomic(Path(self.settings.out_dir) / ROUTES_DIR / job.key, out)
         return out
 
@@ -196,7 +205,7 @@ def load_existing(jobs: list[Job], settings: RunSettings) -> tuple[dict[str, dic
     """Finished results in the folder for ``jobs`` with the current configuration hash;
     also how many were skipped because another configuration made them."""
     root = Path(settings.out_dir) / ROUTES_DIR
-    done, stale, hashes = {}, 0, {}
+    done, stale = {}, 0
     for j in jobs:
         p = root / j.key
         if not p.is_file():
@@ -205,10 +214,7 @@ def load_existing(jobs: list[Job], settings: RunSettings) -> tuple[dict[str, dic
             res = json.loads(p.read_text())
         except (OSError, ValueError):
             continue  # unreadable: drive it again
-        h = hashes.get(j.condition)
-        if h is None:
-            h = hashes[j.condition] = config_hash(settings, j.condition)
-        if res.get("config_hash") != h:
+        if res.get("config_hash") != settings.hashes[j.condition]:
             stale += 1
             continue
         done[j.key] = res
@@ -285,7 +291,3 @@ def run_jobs(jobs: list[Job], settings: RunSettings, workers: int = 2,
         out.results.update(on_disk)
     out.wall_s = time.perf_counter() - t0
     return out
-
-
-def settings_dict(settings: RunSettings) -> dict:
-    return asdict(settings)
