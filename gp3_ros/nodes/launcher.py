@@ -192,10 +192,12 @@ def prepare_run(run_dir: str | Path, *, policy: str = "gp3", town: str | None = 
 
 
 def run_stack(run_dir: str | Path, *, env: dict | None = None, timeout_s: float | None = None,
-              on_route: Callable[[dict], None] | None = None, sample_s: float = 0.5,
-              **run) -> StackResult:
+              on_route: Callable[[dict], None] | None = None,
+              on_sample: Callable[[list[NodeProcess]], None] | None = None,
+              sample_s: float = 0.5, linger_s: float = 0.0, **run) -> StackResult:
     """Drive ``routes`` routes (or ``max_steps`` steps) with the nodes as processes (``run``:
-    the keyword arguments of :func:`prepare_run`)."""
+    the keyword arguments of :func:`prepare_run`). ``on_sample(nodes)`` is called every
+    ``sample_s`` while the bridge runs; the other nodes are stopped ``linger_s`` after it ended."""
     run_dir = Path(run_dir)
     params, names = prepare_run(run_dir, **run)
     routes_out = run_dir / "routes.json"
@@ -216,6 +218,8 @@ def run_stack(run_dir: str | Path, *, env: dict | None = None, timeout_s: float 
                 for r in got.get("routes", [])[seen:]:
                     on_route(r)
                 seen = len(got.get("routes", []))
+            if on_sample is not None:
+                on_sample(nodes)
             for n in nodes[:-1]:
                 if n.proc.poll() == 2:  # a bad parameter or input: the run cannot work
                     raise InputError(f"{n.name}: {tail(n.log, 1).strip() or 'exit code 2'}")
@@ -227,6 +231,11 @@ def run_stack(run_dir: str | Path, *, env: dict | None = None, timeout_s: float 
         interrupted = True
     finally:
         stop_nodes([bridge_proc])
+        end = time.monotonic() + (0.0 if interrupted else linger_s)
+        while time.monotonic() < end:
+            for n in nodes[:-1]:
+                n.sample()
+            time.sleep(min(sample_s, max(0.0, end - time.monotonic())))
         stop_nodes(nodes[:-1])
     got = _read_routes(routes_out)
     if on_route is not None:

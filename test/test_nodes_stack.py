@@ -1,0 +1,218 @@
+"""The stack as separate processes over real DDS (loopback, a domain per test): a route driven in
+lockstep to its end, recorded and read back by rosbags, parity with the offline environment,
+and the faults (prediction node killed, bridge stopped, malformed inputs, recorder SIGKILLed)."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gp3_ros.nodes import contract as C
+from gp3_ros.nodes.launcher import run_stack, stack_env, start_node, stop_nodes, tail
+from ros_helpers import make_policy, read_bag, ros_env, stamp
+
+HERE = Path(__file__).resolve().parent
+SEED = 3
+TIMEOUT = 400  # s, per stack run (generous: 2 busy cores)
+
+
+@pytest.fixture(scope="module")
+def policy(tmp_path_factory) -> Path:
+    return make_policy(tmp_path_factory.mktemp("policy") / "test_graph.pt", "graph")
+
+
+def layers(msg) -> np.ndarray:
+    return np.frombuffer(msg.data, np.uint8).reshape(msg.height, msg.width, -1).transpose(2, 0, 1)
+
+
+def by_stamp(bag: dict, topic: str) -> dict[int, object]:
+    return {stamp(m): m for _, m in bag[topic]}
+
+
+def test_stack_drives_a_route_to_its_end_with_the_offline_observation_and_actions(policy,
+                                                                                   tmp_path):
+    from gp3_ros.env.driving_env import DrivingEnv
+    from gp3_ros.policy import load_policy
+    from gp3_ros.policy.observation import make_policy_builder
+    from gp3_ros.world.world import load_world_config
+
+    rec = tmp_path / "run.mcap"
+    result = run_stack(tmp_path / "run", policy=str(policy), town="town01", seed=SEED, routes=1,
+                       record=rec, env=ros_env(), timeout_s=TIMEOUT)
+    assert result.bridge_exit == 0, tail(tmp_path / "run" / "sim_bridge_node.log")
+    assert len(result.records) == 1 and result.records[0]["end_reason"]
+    assert all(u["exit_code"] == 0 for u in result.usage.values()), result.usage
+
+    bag = read_bag(rec)  # every message decodes with rosbags
+    assert set(bag) == {t.name for t in C.TOPICS}
+    steps = len(bag[C.EGO_STATE.name])
+    assert steps == result.steps >= 10
+    for t in (C.CLOCK, C.ODOMETRY, C.OBJECTS, C.STOP_LINES, C.CONTEXT_PAST, C.FUTURE, C.COMMAND,
+              C.VIZ_OBJECTS, C.VIZ_FUTURE):
+        assert len(bag[t.name]) == steps, t.name
+    assert len(bag[C.PREDICTIONS.name]) == (steps + 3) // 4  # every_steps = 4
+    assert len(bag[C.ROUTE_METRICS.name]) == 1 and len(bag[C.ROUTE.name]) >= 1
+    assert not [m for _, m in bag[C.DIAGNOSTICS.name] if m.status[0].level > 0]
+    assert steps == result.steps
+
+    # Parity: the offline env with the same seed, builder and policy, step by step.
+    lp = load_policy(policy)
+    cfg = dataclasses.replace(load_world_config(), max_episode_steps=10 ** 9)
+    env = DrivingEnv("town01", "regular", SEED, config=cfg)
+    env.builder = make_policy_builder(env.world.town, lp.prediction, lp.observation_config)
+    ego = sorted(by_stamp(bag, C.EGO_STATE.name))
+    cp, fut, cmd = (by_stamp(bag, t.name) for t in (C.CONTEXT_PAST, C.FUTURE, C.COMMAND))
+    try:
+        obs, _ = env.reset(seed=SEED)
+        for i, ns in enumerate(ego):
+            ros_bev = np.concatenate([layers(cp[ns]), layers(fut[ns])])
+            assert ros_bev.tobytes() == obs["bev"].tobytes(), f"observation of step {i}"
+            action = lp.act(obs["bev"], obs["measurements"])
+            assert (cmd[ns].vector.x, cmd[ns].vector.y) == (action[0], action[1]), f"step {i}"
+            obs, *_ = env.step(action)
+    finally:
+        env.close()
+
+
+def test_killed_prediction_node_means_fallback_and_a_stopped_bridge_a_safe_stop(policy,
+                                                                                tmp_path):
+    rec = tmp_path / "fault.mcap"
+    killed = {}
+
+    def kill_prediction_when_driving(nodes):
+        if killed or not rec.exists():
+            return
+        try:
+            n = len(read_bag(rec).get(C.COMMAND.name, []))
+        except Exception:  # the first flush may not have happened yet
+            return
+        if n >= 12:
+            node = next(x for x in nodes if x.name == "trajectory_prediction_node")
+            node.proc.send_signal(signal.SIGKILL)
+            killed["after"] = n
+
+    steps = 70
+    result = run_stack(tmp_path / "run", policy=str(policy), town="town01", seed=SEED + 1,
+                       max_steps=steps, record=rec, env=ros_env(), timeout_s=TIMEOUT,
+                       on_sample=kill_prediction_when_driving, sample_s=0.2, linger_s=4.0,
+                       overrides={"recorder_node": {"flush_interval_s": 0.2},
+                                  "planner_node": {"input_timeout_s": 1.0,
+                                                   "prediction_wait_s": 0.3}})
+    assert killed, "the stack never got going"
+    assert result.bridge_exit == 0 and result.steps == steps  # the planner kept commanding
+    assert result.usage["trajectory_prediction_node"]["exit_code"] == -signal.SIGKILL
+    bag = read_bag(rec)
+    diags = [(m.status[0].level, m.status[0].name, m.status[0].message)
+             for _, m in bag[C.DIAGNOSTICS.name]]
+    fallback = [d for d in diags if "constant-velocity fallback" in d[2]]
+    assert fallback and fallback[0][0] == 1 and fallback[0][1] == "gp3/planner_node"
+    commands = bag[C.COMMAND.name]
+    last_state = max(stamp(m) for _, m in bag[C.EGO_STATE.name])
+    driven = [m for _, m in commands if stamp(m) <= last_state]
+    assert len({stamp(m) for m in driven}) == steps  # one command per step, fallback or not
+    # After the bridge stopped (max_steps), the planner's watchdog commands a safe stop.
+    stops = [m for _, m in commands if (m.vector.x, m.vector.y) == (-1.0, 0.0)]
+    assert stops, "no safe stop after the bridge stopped"
+    assert any(level == 2 and "safe stop: no ego state" in text for level, _, text in diags)
+
+
+def test_malformed_inputs_are_rejected_with_a_reason_and_nothing_crashes(policy, tmp_path):
+    env = stack_env(ros_env())
+    params = tmp_path / "nodes.yaml"
+    from gp3_ros.core.config import to_dict
+    from gp3_ros.nodes.settings import load_nodes_config
+
+    import yaml
+
+    cfg = to_dict(load_nodes_config())
+    cfg["planner_node"]["ros__parameters"]["policy"] = str(policy)
+    cfg["trajectory_prediction_node"]["ros__parameters"]["predictor"] = "cv"
+    params.write_text(yaml.safe_dump(cfg))
+    names = ["trajectory_prediction_node", "future_mask_node", "planner_node"]
+    nodes = [start_node(n, params, tmp_path, env) for n in names]
+    try:
+        out = subprocess.run([sys.executable, str(HERE / "ros_inject.py")], env=env,
+                             capture_output=True, text=True, timeout=240)
+        assert out.returncode == 0, out.stderr[-3000:]
+        seen = json.loads(out.stdout)
+        alive = {n.name: n.proc.poll() is None for n in nodes}
+    finally:
+        stop_nodes(nodes)
+    assert all(alive.values()), {n.name: tail(n.log) for n in nodes}
+    text = "\n".join(f"{d['name']}: {d['message']}" for d in seen)
+    for node, reason in (("trajectory_prediction_node", "non-finite"),
+                         ("trajectory_prediction_node", "unknown object class 9"),
+                         ("future_mask_node", "frame_id 'odom'"),
+                         ("planner_node", "expected 8UC15"),
+                         ("planner_node", "bytes with step")):
+        assert any(d["name"] == f"gp3/{node}" and reason in d["message"] for d in seen), \
+            f"{node}: {reason!r} not in\n{text}"
+    assert all(n.proc.returncode == 0 for n in nodes), [n.proc.returncode for n in nodes]
+
+
+def test_recorder_killed_leaves_a_file_rosbags_reads(tmp_path):
+    """The bridge alone in real time publishes; the recorder gets SIGKILL mid-run."""
+    from gp3_ros.core.config import to_dict
+    from gp3_ros.nodes.settings import load_nodes_config
+
+    import yaml
+
+    rec = tmp_path / "killed.mcap"
+    cfg = to_dict(load_nodes_config())
+    b = cfg["sim_bridge_node"]["ros__parameters"]
+    b.update(mode="realtime", rate_hz=20.0, max_steps=400, seed=SEED,
+             await_subscribers=["/clock=1", "/gp3/ego/state=1"], await_publishers=["/clock=1"])
+    r = cfg["recorder_node"]["ros__parameters"]
+    r.update(output=str(rec), flush_interval_s=0.2)
+    params = tmp_path / "nodes.yaml"
+    params.write_text(yaml.safe_dump(cfg))
+    env = stack_env(ros_env())
+    recorder = start_node("recorder_node", params, tmp_path, env)
+    bridge = start_node("sim_bridge_node", params, tmp_path, env)
+    import time
+
+    try:
+        count, deadline = 0, time.monotonic() + 240
+        while count < 20 and time.monotonic() < deadline and bridge.proc.poll() is None:
+            time.sleep(0.3)
+            try:
+                count = len(read_bag(rec).get(C.CLOCK.name, []))
+            except Exception:
+                continue
+        recorder.proc.send_signal(signal.SIGKILL)
+        recorder.proc.wait(30)
+    finally:
+        stop_nodes([bridge, recorder])
+    assert count >= 20, tail(bridge.log)
+    bag = read_bag(rec)  # no footer written by the recorder: still a complete MCAP
+    assert len(bag[C.CLOCK.name]) >= count
+    assert len(bag[C.EGO_STATE.name]) >= count - 1
+    assert recorder.proc.returncode == -signal.SIGKILL
+
+
+@pytest.mark.parametrize("node,arg,expected", [
+    ("sim_bridge", "density:=foggy", "density = 'foggy' must be one of"),
+    ("planner", "prediction_wait_s:=5.0", "prediction_wait_s = 5.0 must be below"),
+    ("future_mask", "match:=3", "parameter match"),
+])
+def test_a_bad_parameter_is_refused_at_start_in_one_line(node, arg, expected):
+    out = subprocess.run([sys.executable, "-m", f"gp3_ros.nodes.{node}", "--ros-args", "-p", arg],
+                         env=ros_env(), capture_output=True, text=True, timeout=120)
+    assert out.returncode == 2, out.stderr
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1 and expected in lines[0], out.stderr
+
+
+def test_every_node_answers_help_without_a_ros_graph():
+    for node in ("sim_bridge", "trajectory_prediction", "future_mask", "planner", "recorder"):
+        out = subprocess.run([sys.executable, "-m", f"gp3_ros.nodes.{node}", "--help"],
+                             env={**ros_env(), "ROS_DOMAIN_ID": "232"},  # invalid: no graph
+                             capture_output=True, text=True, timeout=60)
+        assert out.returncode == 0 and "usage:" in out.stdout and "ROS parameters" in out.stdout
