@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from gp3_ros.nodes import contract as C
+from gp3_ros.nodes import messages as M
 from gp3_ros.nodes.launcher import run_stack, stack_env, start_node, stop_nodes, tail
 from ros_helpers import make_policy, read_bag, ros_env, stamp
 
@@ -39,6 +40,7 @@ def by_stamp(bag: dict, topic: str) -> dict[int, object]:
 def test_stack_drives_a_route_to_its_end_with_the_offline_observation_and_actions(policy,
                                                                                    tmp_path):
     from gp3_ros.env.driving_env import DrivingEnv
+    from gp3_ros.observation.builder import make_observation_builder
     from gp3_ros.policy import load_policy
     from gp3_ros.policy.observation import make_policy_builder
     from gp3_ros.world.world import load_world_config
@@ -69,11 +71,19 @@ def test_stack_drives_a_route_to_its_end_with_the_offline_observation_and_action
     env.builder = make_policy_builder(env.world.town, lp.prediction, lp.observation_config)
     ego = sorted(by_stamp(bag, C.EGO_STATE.name))
     cp, fut, cmd = (by_stamp(bag, t.name) for t in (C.CONTEXT_PAST, C.FUTURE, C.COMMAND))
+    objects, lines = by_stamp(bag, C.OBJECTS.name), by_stamp(bag, C.STOP_LINES.name)
+    routes = [(stamp(m), m) for _, m in bag[C.ROUTE.name]]
+    replay = make_observation_builder(env.world.town, lp.observation_config)
+    ego_msgs = by_stamp(bag, C.EGO_STATE.name)
     try:
         obs, _ = env.reset(seed=SEED)
         for i, ns in enumerate(ego):
             ros_bev = np.concatenate([layers(cp[ns]), layers(fut[ns])])
             assert ros_bev.tobytes() == obs["bev"].tobytes(), f"observation of step {i}"
+            # the contract is complete: a WorldState rebuilt from the messages draws the same
+            route = max((r for r in routes if r[0] <= ns), key=lambda r: r[0])[1]
+            replay.update(M.world_state_from_msgs(ego_msgs[ns], objects[ns], lines[ns], route))
+            assert replay.context_past_layers().tobytes() == layers(cp[ns]).tobytes(), i
             action = lp.act(obs["bev"], obs["measurements"])
             assert (cmd[ns].vector.x, cmd[ns].vector.y) == (action[0], action[1]), f"step {i}"
             obs, *_ = env.step(action)

@@ -21,6 +21,33 @@ def test_package_xml_is_format_3_ament_python():
     assert (ROOT / "resource" / "gp3_ros").is_file()
 
 
+def test_every_package_xml_key_resolves_with_rosdep_on_jazzy():
+    """Keys checked against ros/rosdistro (test/data/rosdep_keys_jazzy.txt says which commit);
+    SUMO and mcap have no key and are a documented pip step (docs/ros.md)."""
+    known = {line.split("#")[0].strip() for line in
+             (ROOT / "test" / "data" / "rosdep_keys_jazzy.txt").read_text().splitlines()}
+    known.discard("")
+    root = ET.parse(ROOT / "package.xml").getroot()
+    keys = {e.text for tag in ("depend", "build_depend", "buildtool_depend", "exec_depend",
+                               "test_depend") for e in root.findall(tag)}
+    assert keys and keys <= known, sorted(keys - known)
+    assert not keys & {"sumo", "python3-mcap-pip", "python3-pytorch-pip", "ament_python"}
+    assert {"launch", "launch_ros", "diagnostic_msgs", "visualization_msgs"} <= keys
+    docs = (ROOT / "docs" / "ros.md").read_text()
+    assert "pip install" in docs and "eclipse-sumo" in docs and "mcap" in docs
+
+
+def test_launch_file_and_node_entry_points():
+    text = (ROOT / "setup.py").read_text()
+    from gp3_ros.nodes.contract import NODE_EXECUTABLES
+
+    for exe in NODE_EXECUTABLES:
+        assert f'"{exe} = gp3_ros.nodes.' in text, exe
+    launch = ROOT / "launch" / "gp3_stack.launch.py"
+    compile(launch.read_text(), str(launch), "exec")  # no launch package here to run it
+    assert "prepare_run" in launch.read_text()
+
+
 def test_setup_cfg_installs_scripts_to_lib_package():
     text = (ROOT / "setup.cfg").read_text()
     assert "script_dir=$base/lib/gp3_ros" in text
@@ -47,6 +74,10 @@ def test_colcon_build_installs_working_executables(tmp_path):
     assert (index / "gp3_ros").is_file()
     executables = sorted(p.name for p in lib.iterdir())
     assert "gp3" in executables
+    from gp3_ros.nodes.contract import NODE_EXECUTABLES
+
+    assert set(NODE_EXECUTABLES) <= set(executables)  # `ros2 run gp3_ros planner_node`
+    assert (share / "launch" / "gp3_stack.launch.py").is_file()
     setup = tmp_path / "install" / "setup.bash"
     for exe in executables:
         # what `ros2 run gp3_ros <exe> --help` executes, after sourcing the workspace

@@ -27,7 +27,8 @@ from std_msgs.msg import Header
 from visualization_msgs.msg import Marker, MarkerArray
 
 from gp3_ros.core.errors import InputError
-from gp3_ros.core.state import CLASS_NAMES, PEDESTRIAN, VEHICLE, AgentArray, EgoState, StopLines
+from gp3_ros.core.state import (CLASS_NAMES, PEDESTRIAN, VEHICLE, AgentArray, EgoState,
+                                StopLines, WorldState)
 from gp3_ros.nodes.contract import FRAME_BEV, FRAME_EGO, FRAME_MAP
 from gp3_ros.prediction.interface import PredictedTrajectories
 
@@ -384,6 +385,19 @@ def stop_lines_from_msg(msg: PointCloud2) -> tuple[StopLines, StopLines, int]:
     return (StopLines(seg[light], rows["state"][light].astype(np.int8)),
             StopLines(seg[~light], rows["state"][~light].astype(np.int8)),
             stamp_ns(msg.header.stamp))
+
+
+def world_state_from_msgs(ego_msg: PointCloud2, objects_msg: PointCloud2,
+                          stop_lines: PointCloud2, route: Path, town: str = "") -> WorldState:
+    """The WorldState of one step rebuilt from the bridge's messages: everything the
+    observation is drawn from (a bag replay or a node downstream gets the same O_c and O_p)."""
+    ego, _, _, ns = ego_from_msg(ego_msg)
+    vehicles, pedestrians, ns_o = objects_from_msg(objects_msg)
+    lights, stops, ns_l = stop_lines_from_msg(stop_lines)
+    if not ns == ns_o == ns_l:
+        raise InputError(f"world state: stamps {ns}, {ns_o}, {ns_l} of one step differ")
+    return WorldState(ns / 1e9, town, ego, vehicles, pedestrians, lights, stops,
+                      route_from_msg(route))
 
 
 # ----------------------------------------------------------------------------- diagnostics
