@@ -207,6 +207,42 @@ def test_recorder_killed_leaves_a_file_rosbags_reads(tmp_path):
     assert recorder.proc.returncode == -signal.SIGKILL
 
 
+def test_gp3_stack_ctrl_c_stops_every_node_and_closes_the_recording(policy, tmp_path):
+    import os
+    import time
+
+    from mcap.reader import make_reader
+
+    rec, run_dir = tmp_path / "ctrl_c.mcap", tmp_path / "run"
+    cmd = [str(Path(sys.executable).with_name("gp3")), "stack", "--checkpoint", str(policy),
+           "--routes", "50", "--seed", str(SEED), "--record", str(rec), "--run-dir",
+           str(run_dir), "--json"]
+    proc = subprocess.Popen(cmd, env=ros_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    try:
+        deadline, n = time.monotonic() + 300, 0
+        while n < 10 and time.monotonic() < deadline and proc.poll() is None:
+            time.sleep(0.5)
+            try:
+                n = len(read_bag(rec).get(C.COMMAND.name, []))
+            except Exception:
+                continue
+        proc.send_signal(signal.SIGINT)  # what Ctrl-C sends
+        out, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert n >= 10, err[-2000:]
+    assert proc.returncode == 130, err[-2000:]
+    assert json.loads(out)["routes"] is not None and "interrupted" in err
+    for name, pid in json.loads((run_dir / "pids.json").read_text()).items():
+        with pytest.raises(ProcessLookupError):
+            os.kill(pid, 0)
+    with open(rec, "rb") as f:  # closed by the recorder itself: the rosbag2 metadata is there
+        assert "rosbag2" in {m.name for m in make_reader(f).iter_metadata()}
+    assert len(read_bag(rec)[C.COMMAND.name]) >= n
+
+
 @pytest.mark.parametrize("node,arg,expected", [
     ("sim_bridge", "density:=foggy", "density = 'foggy' must be one of"),
     ("planner", "prediction_wait_s:=5.0", "prediction_wait_s = 5.0 must be below"),

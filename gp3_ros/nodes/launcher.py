@@ -206,6 +206,7 @@ def run_stack(run_dir: str | Path, *, env: dict | None = None, timeout_s: float 
     env = stack_env(env)
     nodes = [start_node(n, params, run_dir, env) for n in names]
     bridge_proc = nodes[-1]
+    (run_dir / "pids.json").write_text(json.dumps({n.name: n.proc.pid for n in nodes}))
     interrupted = False
     seen = 0
     t0 = time.monotonic()
