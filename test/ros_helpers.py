@@ -1,4 +1,4 @@
-"""Shared by the ROS tests: a small real policy checkpoint, an isolated DDS environment, bag reading.
+"""Shared by the ROS tests: a small real policy checkpoint, an isolated DDS environment, bags.
 
 The policy is an untrained GP3NetPolicy (small layers) whose head biases make it drive forward
 and drift right, so a route ends by itself within a few seconds; it is written by the test into

@@ -37,8 +37,8 @@ def by_stamp(bag: dict, topic: str) -> dict[int, object]:
     return {stamp(m): m for _, m in bag[topic]}
 
 
-def test_stack_drives_a_route_to_its_end_with_the_offline_observation_and_actions(policy,
-                                                                                   tmp_path):
+def test_stack_drives_a_route_to_its_end_with_the_offline_observation_and_actions(
+        policy, tmp_path):
     from gp3_ros.env.driving_env import DrivingEnv
     from gp3_ros.observation.builder import make_observation_builder
     from gp3_ros.policy import load_policy

@@ -1,9 +1,10 @@
 """The prediction interface between whoever predicts and the future-mask generator.
 
 Input: :class:`AgentHistories`, the last H positions of each agent sampled every ``dt`` seconds
-(0.4 s: every 4th simulation step), index -1 = now. Output: :class:`PredictedTrajectories`, per agent
-the most likely future positions for T steps of ``dt`` and an isotropic standard deviation per step,
-optionally several modes with probabilities. Positions are in the world frame (metres).
+(0.4 s: every 4th simulation step), index -1 = now. Output: :class:`PredictedTrajectories`, per
+agent the most likely future positions for T steps of ``dt`` and an isotropic standard deviation
+per step, optionally several modes with probabilities, and each agent's position at the
+prediction time (``origin_xy``). Positions are in the world frame (metres).
 
 Any predictor (constant velocity, the graph model, a ROS topic replayed from a bag) produces this;
 the future-mask generator consumes it and does not care who made it.
