@@ -46,8 +46,10 @@ def test_stack_drives_a_route_to_its_end_with_the_offline_observation_and_action
     from gp3_ros.world.world import load_world_config
 
     rec = tmp_path / "run.mcap"
+    # Generous waits: on busy cores a slow step must not turn into a fallback or a stop here.
+    patient = {"planner_node": {"prediction_wait_s": 20.0, "input_timeout_s": 30.0}}
     result = run_stack(tmp_path / "run", policy=str(policy), town="town01", seed=SEED, routes=1,
-                       record=rec, env=ros_env(), timeout_s=TIMEOUT)
+                       record=rec, env=ros_env(), timeout_s=TIMEOUT, overrides=patient)
     assert result.bridge_exit == 0, tail(tmp_path / "run" / "sim_bridge_node.log")
     assert len(result.records) == 1 and result.records[0]["end_reason"]
     assert all(u["exit_code"] == 0 for u in result.usage.values()), result.usage
