@@ -119,22 +119,24 @@ class SimBridgeNode(Gp3Node):
         ns = M.time_to_ns(state.time) + self._offset_ns
         self._last_ns = ns
         pub = self.pub
+        self._waiting_ns = ns
+        self._sent_at = time.monotonic()
+        # What the prediction node needs goes first, so that it predicts while the layers are
+        # drawn here: the objects, then the ego state (on which the nodes downstream complete a
+        # step), then the rest.
+        pub[C.OBJECTS.name].publish(M.objects_to_msg(state.vehicles, state.pedestrians, ns))
+        pub[C.EGO_STATE.name].publish(M.ego_to_msg(state.ego, step, self.episode, ns))
         pub[C.CLOCK.name].publish(M.clock_msg(ns))
+        pub[C.CONTEXT_PAST.name].publish(M.layers_to_image(self.builder.context_past_layers(), ns))
         route = np.asarray(state.route_xy, float)
         if self._route_sent is None or not np.array_equal(route, self._route_sent):
             self._route_sent = route.copy()
             pub[C.ROUTE.name].publish(M.route_msg(route, ns))
         pub[C.STOP_LINES.name].publish(M.stop_lines_to_msg(state.lights, state.stop_signs, ns))
         pub[C.ODOMETRY.name].publish(M.odometry_msg(state.ego, ns))
-        pub[C.OBJECTS.name].publish(M.objects_to_msg(state.vehicles, state.pedestrians, ns))
-        pub[C.CONTEXT_PAST.name].publish(M.layers_to_image(self.builder.context_past_layers(), ns))
         if self.params.publish_viz:
             pub[C.VIZ_OBJECTS.name].publish(M.object_markers(state.vehicles, state.pedestrians,
                                                              state.ego, ns))
-        self._waiting_ns = ns
-        self._sent_at = time.monotonic()
-        # the ego state last: the nodes downstream complete a step on it
-        pub[C.EGO_STATE.name].publish(M.ego_to_msg(state.ego, step, self.episode, ns))
 
     # ------------------------------------------------------------------ commands
     def _on_command(self, msg) -> None:
