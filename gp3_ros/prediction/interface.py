@@ -85,8 +85,6 @@ class PredictedTrajectories:
                              f"expected {self.xy.shape[:2]}")
         if np.any(~np.isfinite(self.sigma)) or np.any(self.sigma < 0):
             raise InputError("PredictedTrajectories.sigma must be finite and >= 0")
-        if not np.all(np.isfinite(self.xy)):
-            raise InputError("PredictedTrajectories.xy must be finite")
         if self.origin_xy is not None and self.origin_xy.shape != (n, 2):
             raise InputError(f"PredictedTrajectories.origin_xy has shape {self.origin_xy.shape}, "
                              f"expected ({n}, 2)")
