@@ -135,13 +135,13 @@ def test_an_error_in_a_later_route_keeps_the_finished_ones(monkeypatch, capsys):
 
 
 def test_condition_changes_the_world_for_the_autopilot():
-    p = gp3("drive", "--agent", "autopilot", "--density", "regular", "--routes", "1",
+    p = gp3("drive", "--agent", "autopilot", "--density", "empty", "--routes", "1",
             "--seed", "1", "--condition", "jaywalkers", "--json")
     assert p.returncode == 0, p.stderr
     out = json.loads(p.stdout)
-    base = json.loads(gp3("drive", "--agent", "autopilot", "--density", "regular", "--routes",
+    base = json.loads(gp3("drive", "--agent", "autopilot", "--density", "empty", "--routes",
                           "1", "--seed", "1", "--json").stdout)
     assert out["condition"] == "jaywalkers" and base["condition"] == "nominal"
-    # SUMO's driver does not expect people mid-block: the first route ends differently
-    assert [r["end_reason"] for r in out["routes"]] != [r["end_reason"] for r in base["routes"]] \
-        or out["routes"][0]["duration_s"] != base["routes"][0]["duration_s"]
+    # SUMO's driver does not expect people mid-block: it hits one
+    assert base["routes"][0]["end_reason"] == "arrived"
+    assert out["routes"][0]["end_reason"] == "collision_pedestrian"

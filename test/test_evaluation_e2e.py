@@ -35,7 +35,7 @@ def tiny(tmp_path_factory):
 
 def evaluate(tiny, out, *extra, timeout=300):
     return gp3("evaluate", "--suite", "leaderboard", "--config", str(tiny / "evaluation.yaml"),
-               "--agent", "autopilot", "--agent", "random", "--density", "regular",
+               "--agent", "autopilot", "--agent", "random", "--density", "empty",
                "--out", str(out), "--json", *extra, timeout=timeout)
 
 
@@ -92,7 +92,7 @@ def test_killed_midway_and_restarted_equals_one_run(tiny, one_run):
     out = tiny / "killed"
     proc = subprocess.Popen([sys.executable, "-m", "gp3_ros.cli.main", "evaluate", "--suite",
                              "leaderboard", "--config", str(tiny / "evaluation.yaml"), "--agent",
-                             "autopilot", "--agent", "random", "--density", "regular", "--out",
+                             "autopilot", "--agent", "random", "--density", "empty", "--out",
                              str(out), "--workers", "1", "--quiet"],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.monotonic() + 240
