@@ -227,3 +227,31 @@ def test_shipped_conditions_match_the_yaml_and_split_four_four(cfg):
 
     assert cfg.condition_set == DEFAULT_CONDITIONS
     assert len(cfg.group("training")) == 4 and len(cfg.group("new")) == 4
+
+
+def test_report_lays_out_nocrash_and_conditions_like_the_paper(cfg, tmp_path):
+    from gp3_ros.evaluation.report import write_report
+    from gp3_ros.evaluation.runner import write_json_atomic
+
+    jobs = build_jobs("nocrash", cfg, AGENTS, routes=2, seeds=2, density="regular")
+    recs = [rec(1.0, lights_met=4, lights_passed=4) if j.town_role == "train"
+            else rec(0.5, ["collision_vehicle"]) for j in jobs]
+    write_json_atomic(tmp_path / "nc" / "summary.json",
+                      summarize("nocrash", jobs, results_for(jobs, recs), cfg.condition_set))
+    jobs = build_jobs("conditions", cfg, AGENTS, routes=1, seeds=1)
+    recs = [rec(1.0) if cfg.condition_set[j.condition].group == "training" else rec(0.2)
+            for j in jobs]
+    cond = summarize("conditions", jobs, results_for(jobs, recs), cfg.condition_set)
+    (tmp_path / "cond.json").write_text(__import__("json").dumps(cond))
+    out = write_report([tmp_path / "nc", tmp_path / "cond.json"], tmp_path / "rep")
+    text = (tmp_path / "rep" / "report.md").read_text()
+    assert ("| metric | town01 (train town), training conditions | town01 (train town), new "
+            "conditions | town02 (new town), training conditions | town02 (new town), new "
+            "conditions |") in text
+    assert "| Success Rate (%) | 100.0 ± 0.0 | 100.0 ± 0.0 | 0.0 ± 0.0 | 0.0 ± 0.0 |" in text
+    assert "| Lights met (per route) | 4.00 ± 0.00 | 4.00 ± 0.00 | 0.00 ± 0.00 |" in text
+    assert "| Vehicle crash (/km) | 0.000 ± 0.000 | 0.000 ± 0.000 | 2.000 ± 0.000 |" in text
+    assert "| condition | group | town01 autopilot | town02 autopilot |" in text
+    assert "| jaywalkers | new | 0.0 | 0.0 |" in text and "| wet_road | training | 100.0 |" in text
+    assert [p.rsplit("/", 1)[-1] for p in out["figures"]] == ["nocrash_success_rate.png",
+                                                               "conditions_success_rate.png"]
