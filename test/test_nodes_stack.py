@@ -69,13 +69,13 @@ def test_stack_drives_a_route_to_its_end_with_the_offline_observation_and_action
     # Parity: the offline env with the same seed, builder and policy, step by step.
     lp = load_policy(policy)
     cfg = dataclasses.replace(load_world_config(), max_episode_steps=10 ** 9)
-    env = DrivingEnv("town01", "regular", SEED, config=cfg)
-    env.builder = make_policy_builder(env.world.town, lp.prediction, lp.observation_config)
+    env = DrivingEnv("town01", "regular", SEED, config=cfg, observation_builder=make_policy_builder(
+        "town01", lp.prediction, lp.observation_config))
     ego = sorted(by_stamp(bag, C.EGO_STATE.name))
     cp, fut, cmd = (by_stamp(bag, t.name) for t in (C.CONTEXT_PAST, C.FUTURE, C.COMMAND))
     objects, lines = by_stamp(bag, C.OBJECTS.name), by_stamp(bag, C.STOP_LINES.name)
     routes = [(stamp(m), m) for _, m in bag[C.ROUTE.name]]
-    replay = make_observation_builder(env.world.town, lp.observation_config)
+    replay = make_observation_builder("town01", lp.observation_config)
     ego_msgs = by_stamp(bag, C.EGO_STATE.name)
     try:
         obs, _ = env.reset(seed=SEED)

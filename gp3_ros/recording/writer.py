@@ -94,6 +94,7 @@ class McapBagWriter:
         os.pwrite(self._fd, data, 0)
         self._data_end = len(data)  # the data section ends here (the tail follows)
         self._last_flush = time.monotonic()
+        self._tail_written = False
         self.flush()
 
     def _new_chunk(self) -> None:
@@ -162,6 +163,9 @@ class McapBagWriter:
 
     def flush(self) -> None:
         """Append the chunk in progress and rewrite the tail: the file is complete after this."""
+        if self._chunk_messages == 0 and self._pending.count == 0 and self._tail_written:
+            self._last_flush = time.monotonic()
+            return  # nothing new: the file on disk is complete already
         body = RecordBuilder()
         body.write(self._pending.end())
         if self._chunk_messages:
@@ -189,6 +193,7 @@ class McapBagWriter:
         end = self._data_end + len(tail)
         if os.fstat(self._fd).st_size > end:
             os.ftruncate(self._fd, end)
+        self._tail_written = True
         self._last_flush = time.monotonic()
 
     def _tail(self, data_end: int) -> bytes:
