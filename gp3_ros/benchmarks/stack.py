@@ -1,6 +1,7 @@
 """``gp3 bench stack``: command latency and resources of the node stack, all nodes as processes.
 
-Runs ``gp3 stack`` in lockstep for ``--steps`` steps (no recorder unless ``--record``) and reports
+Runs ``gp3 stack`` in lockstep for ``--steps`` steps, the recorder included (every topic to
+``bench.mcap`` in the run folder; ``--no-record`` leaves it out), and reports
 the latency from the bridge publishing step t to it receiving the command for step t
 (``p50_ms``, ``p99_ms``, ``mean_ms``, ``max_ms``; the first ``--warmup`` steps, which include the
 nodes' first-call set-up, are left out), wall-clock ``steps_per_s`` (lockstep: the whole loop of
@@ -38,7 +39,9 @@ def register(sub) -> None:
     p.add_argument("--agent", default="gp3", choices=list(POLICY_AGENTS),
                    help="shipped policy (default gp3)")
     p.add_argument("--checkpoint", type=Path, default=None, help="a policy checkpoint instead")
-    p.add_argument("--record", type=Path, default=None, help="also run the recorder to this file")
+    p.add_argument("--record", type=Path, default=None,
+                   help="record to this file (default: bench.mcap in the run folder)")
+    p.add_argument("--no-record", action="store_true", help="run without the recorder node")
     add_seed(p)
     add_report_args(p)
     p.set_defaults(func=run)
@@ -60,7 +63,7 @@ def run(args) -> int:
     result = run_stack(run_dir, policy=policy, town=town.name if args.net is None else None,
                        net=str(town.net_path) if args.net is not None else None,
                        density=args.density, seed=args.seed, max_steps=args.steps,
-                       record=args.record)
+                       record=None if args.no_record else (args.record or run_dir / "bench.mcap"))
     wall = time.monotonic() - t0
     if result.bridge_exit != 0 or result.interrupted:
         raise InputError(f"the stack stopped early (bridge exit {result.bridge_exit}): "
@@ -73,6 +76,7 @@ def run(args) -> int:
     rss_total = float(sum(u["rss_mb"] for u in nodes.values()))
     driving_s = float(np.sum(result.latency_ms)) / 1e3
     figures = {"town": town.name, "policy": policy, "density": args.density,
+               "recorder": not args.no_record,
                "steps": result.steps, "warmup_steps": args.warmup,
                "p50_ms": float(np.percentile(lat, 50)), "p99_ms": float(np.percentile(lat, 99)),
                "mean_ms": float(lat.mean()), "max_ms": float(lat.max()),
