@@ -52,6 +52,10 @@ assigned_speed:
   vehicle_stop_m: 4.0
   # free gap where v_assigned starts to drop, m [0.1, 500.0]
   vehicle_slow_m: 20.0
+  # pedestrians also count where they will be after this long at their current velocity (stepping onto a crossing), s [0.0, 10.0]
+  pedestrian_predict_s: 1.5
+  # a pedestrian at the kerb (sidewalk, walking area) counts only this close to the route centre line (the ego's own width plus a margin), m [0.1, 10.0]
+  pedestrian_kerb_half_width_m: 0.8
   # free gap to a pedestrian where v_assigned is 0, m [0.0, 100.0]
   pedestrian_stop_m: 5.0
   # free gap where v_assigned starts to drop, m [0.1, 500.0]
@@ -88,6 +92,10 @@ assigned_speed:
   yield_ego_decel_mps2: 6.0
   # a foe that cannot stop at its stop line at this deceleration is committed (let pass even if the ego has priority), m/s^2 [0.5, 15.0]
   yield_foe_decel_mps2: 4.5
+  # the ego enters a junction only when a slow vehicle ahead leaves its length plus this after it, m [0.0, 50.0]
+  yield_box_room_m: 2.0
+  # a vehicle ahead slower than this does not make room (junction-blocking rule), m/s [0.0, 30.0]
+  yield_box_speed_mps: 5.0
   # foe lanes are watched up to this far before the conflict point, m [5.0, 500.0]
   yield_lookback_m: 60.0
 

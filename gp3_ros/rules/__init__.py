@@ -83,6 +83,13 @@ class AssignedSpeedConfig:
     vehicle_stop_m: float = param(4.0, "free gap to a leading vehicle where v_assigned is 0, m",
                                   0.0, 100.0)
     vehicle_slow_m: float = param(20.0, "free gap where v_assigned starts to drop, m", 0.1, 500.0)
+    pedestrian_predict_s: float = param(1.5, "pedestrians also count where they will be after "
+                                        "this long at their current velocity (stepping onto "
+                                        "a crossing), s", 0.0, 10.0)
+    pedestrian_kerb_half_width_m: float = param(0.8, "a pedestrian at the kerb (sidewalk, "
+                                                "walking area) counts only this close to the "
+                                                "route centre line (the ego's own width plus a "
+                                                "margin), m", 0.1, 10.0)
     pedestrian_stop_m: float = param(5.0, "free gap to a pedestrian where v_assigned is 0, m",
                                      0.0, 100.0)
     pedestrian_slow_m: float = param(20.0, "free gap where v_assigned starts to drop, m",
@@ -117,6 +124,10 @@ class AssignedSpeedConfig:
     yield_foe_decel_mps2: float = param(4.5, "a foe that cannot stop at its stop line at this "
                                         "deceleration is committed (let pass even if the ego "
                                         "has priority), m/s^2", 0.5, 15.0)
+    yield_box_room_m: float = param(2.0, "the ego enters a junction only when a slow vehicle "
+                                    "ahead leaves its length plus this after it, m", 0.0, 50.0)
+    yield_box_speed_mps: float = param(5.0, "a vehicle ahead slower than this does not make "
+                                       "room (junction-blocking rule), m/s", 0.0, 30.0)
     yield_lookback_m: float = param(60.0, "foe lanes are watched up to this far before the "
                                     "conflict point, m", 5.0, 500.0)
 

@@ -33,7 +33,8 @@ from __future__ import annotations
 import numpy as np
 
 from gp3_ros.core.state import LIGHT_RED, LIGHT_YELLOW, AgentArray, EgoState
-from gp3_ros.rules.junction_conflicts import JunctionConflicts, route_passages, yield_hazard
+from gp3_ros.rules.junction_conflicts import (JunctionConflicts, box_blocked, route_passages,
+                                              yield_hazard)
 from gp3_ros.rules.road_index import RoadIndex
 from gp3_ros.rules.route import MissionRoute, RouteProjection
 
@@ -82,13 +83,15 @@ def _corridor_gaps_multi(route: MissionRoute, proj: RouteProjection, ego: EgoSta
                          index: RoadIndex | None = None, with_rows: bool = False):
     """corridor_gaps for several (agents, half_width, horizon) groups in one pass (numpy call
     overhead dominates at these sizes, so all groups are culled and projected together).
-    ``with_rows``: per group ``(gaps, rows)``, ``rows`` the agents' indices in their array."""
+    ``with_rows``: per group ``(gaps, rows, dist)``, ``rows`` the agents' indices in their
+    array, ``dist`` their distances to the route centre line."""
     groups = [g for g in groups]
     out = [np.zeros(0) for _ in groups]
     rows = [np.zeros(0, np.int64) for _ in groups]
+    dists = [np.zeros(0) for _ in groups]
     live = [i for i, g in enumerate(groups) if len(g[0])]
     if not live:
-        return list(zip(out, rows)) if with_rows else out
+        return list(zip(out, rows, dists)) if with_rows else out
     if len(live) == 1:
         a = groups[live[0]][0]
         xy, yaw, length, width = a.xy, a.yaw, a.length, a.width
@@ -118,7 +121,7 @@ def _corridor_gaps_multi(route: MissionRoute, proj: RouteProjection, ego: EgoSta
             (xy[:, 1] >= bmin[1]) & (xy[:, 1] <= bmax[1]))
     k = np.flatnonzero(keep)
     if len(k) == 0:
-        return list(zip(out, rows)) if with_rows else out
+        return list(zip(out, rows, dists)) if with_rows else out
     s, _, seg, dist = route.project_many(xy[k], lo, hi)
     w = np.maximum(width[k], 0.0)
     ok = (s > proj.s) & (dist < half[k] + w / 2.0)
@@ -129,11 +132,13 @@ def _corridor_gaps_multi(route: MissionRoute, proj: RouteProjection, ego: EgoSta
     g_ok = gid[k][ok]
     gap = gap[ok]
     r_ok = row[k][ok]
+    d_ok = dist[ok]
     for i in live:
         sel = g_ok == i
         out[i] = gap[sel]
         rows[i] = r_ok[sel]
-    return list(zip(out, rows)) if with_rows else out
+        dists[i] = d_ok[sel]
+    return list(zip(out, rows, dists)) if with_rows else out
 
 
 def _vehicle_circles(vehicles: AgentArray) -> AgentArray:
@@ -154,17 +159,43 @@ def _vehicle_circles(vehicles: AgentArray) -> AgentArray:
                       np.concatenate([vehicles.length, w2]), np.concatenate([vehicles.width, w2]))
 
 
-def _pedestrians_in_the_way(index: RoadIndex | None, pedestrians: AgentArray, gaps: np.ndarray,
-                            rows: np.ndarray) -> np.ndarray:
-    """The corridor gaps of the pedestrians that can be hit: ahead of the front bumper (gap >= 0;
-    one beside or behind the ego is passed, not run into) and on the carriageway or a crossing
-    (``RoadIndex.pedestrian_exposed``; people on a sidewalk or walking area stay at the kerb,
-    as the infraction monitor also judges them)."""
+def _predicted(pedestrians: AgentArray, horizon_s: float) -> AgentArray:
+    """The pedestrians moved ``horizon_s`` ahead at their current velocity."""
+    return AgentArray(pedestrians.ids, pedestrians.xy + horizon_s * pedestrians.velocity(),
+                      pedestrians.yaw, pedestrians.speed, pedestrians.length, pedestrians.width)
+
+
+def _pedestrians_in_the_way(index: RoadIndex | None, pedestrians: AgentArray, wide, kerb,
+                            ego: EgoState, at_bumper: bool) -> np.ndarray:
+    """Free distances to the pedestrians (one sample of their positions) that can be hit.
+
+    ``wide``, ``kerb``: ``(gaps, rows, dist)`` of the pedestrian corridor and of the narrow kerb
+    corridor. On the carriageway or a crossing (``RoadIndex.pedestrian_exposed``) the wide
+    corridor applies; people on a sidewalk or walking area are at the kerb, as the infraction
+    monitor also judges them, and count only inside the narrow one (the ego's own width: e.g.
+    a junction corner that the route's turn cuts across). Only people ahead count: one beside or
+    behind the ego (negative gap) is passed, not run into, except (``at_bumper``) one at the
+    front bumper within the ego's width (distance 0: the ego does not move off into them)."""
+    gaps, rows, dist = wide
+    if len(gaps) == 0:
+        return gaps
+    exposed = index.pedestrian_exposed(pedestrians.xy[rows]) if index is not None else \
+        np.ones(len(rows), bool)
     ahead = gaps >= 0.0
-    gaps, rows = gaps[ahead], rows[ahead]
-    if len(gaps) and index is not None:
-        gaps = gaps[index.pedestrian_exposed(pedestrians.xy[rows])]
-    return gaps
+    out = [gaps[exposed & ahead]]
+    kg, kr, kd = kerb
+    if len(kg) and not exposed.all():
+        at_kerb = np.zeros(len(pedestrians), bool)
+        at_kerb[rows[~exposed]] = True
+        sel = at_kerb[kr]
+        out.append(kg[sel & (kg >= 0.0)])
+    if at_bumper:
+        # gap in [-(person's length), 0): the person overlaps the bumper line.
+        reach = np.maximum(pedestrians.length[rows], 0.5)
+        touching = (~ahead) & (gaps >= -reach) & (dist < ego.width / 2.0 + 0.3)
+        if touching.any():
+            out.append(np.zeros(1))
+    return np.concatenate(out)
 
 
 def assigned_speed_detail(index: RoadIndex, route: MissionRoute, projection: RouteProjection,
@@ -199,19 +230,34 @@ def assigned_speed_detail(index: RoadIndex, route: MissionRoute, projection: Rou
         if v < best:
             best, cause, cause_d = v, kind, dmin
 
-    (gv, _), (gp, rp) = _corridor_gaps_multi(route, projection, ego, [
-        (_vehicle_circles(vehicles), c.corridor_half_width_m, c.vehicle_slow_m),
-        (pedestrians, c.pedestrian_corridor_half_width_m, c.pedestrian_slow_m)], index,
+    ahead_peds = _predicted(pedestrians, c.pedestrian_predict_s)
+    (gv, rv, _), ped_wide, ped_kerb, pred_wide, pred_kerb = _corridor_gaps_multi(
+        route, projection, ego, [
+            # (to the look-ahead horizon: the junction-blocking rule looks past the junction;
+            # beyond vehicle_slow_m the ramp is 1 anyway)
+            (_vehicle_circles(vehicles), c.corridor_half_width_m,
+             max(c.vehicle_slow_m, c.horizon_m)),
+            (pedestrians, c.pedestrian_corridor_half_width_m, c.pedestrian_slow_m),
+            (pedestrians, c.pedestrian_kerb_half_width_m, c.pedestrian_slow_m),
+            (ahead_peds, c.pedestrian_corridor_half_width_m, c.pedestrian_slow_m),
+            (ahead_peds, c.pedestrian_kerb_half_width_m, c.pedestrian_slow_m)], index,
         with_rows=True)
     consider("vehicle", gv, c.vehicle_stop_m, c.vehicle_slow_m)
     if c.yield_enabled and index is not None:
-        d = yield_hazard(route_passages(route, JunctionConflicts.of(index, c.yield_lookback_m)),
-                         s_front, ego.speed, ego.length, vehicles, light_states_by_line, c,
-                         c.horizon_m)
-        if d is not None:
-            consider("yield", np.array([d]), c.yield_stop_m, c.yield_slow_m)
-    consider("pedestrian", _pedestrians_in_the_way(index, pedestrians, gp, rp),
-             c.pedestrian_stop_m, c.pedestrian_slow_m)
+        passages = route_passages(route, JunctionConflicts.of(index, c.yield_lookback_m))
+        if passages:
+            d = yield_hazard(passages, s_front, ego.speed, ego.length, vehicles,
+                             light_states_by_line, c, c.horizon_m)
+            if d is not None:
+                consider("yield", np.array([d]), c.yield_stop_m, c.yield_slow_m)
+            d = box_blocked(passages, s_front, ego.speed, ego.length, gv,
+                            vehicles.speed[rv % max(len(vehicles), 1)], c, c.horizon_m)
+            if d is not None:
+                consider("box", np.array([d]), c.yield_stop_m, c.yield_slow_m)
+    consider("pedestrian", np.concatenate([
+        _pedestrians_in_the_way(index, pedestrians, ped_wide, ped_kerb, ego, True),
+        _pedestrians_in_the_way(index, ahead_peds, pred_wide, pred_kerb, ego, False)]),
+        c.pedestrian_stop_m, c.pedestrian_slow_m)
 
     if len(route.light_s):
         d = route.light_s - s_front

@@ -276,9 +276,11 @@ class JunctionConflicts:
                 bbox)
 
 
-def route_passages(route, conflicts: JunctionConflicts) -> list[tuple[float, LinkConflicts]]:
-    """``[(s_entry, LinkConflicts)]`` of every junction link along ``route`` that has foes:
-    ``s_entry`` = route arc length where the route enters the via-lane. Cached on the route."""
+def route_passages(route, conflicts: JunctionConflicts
+                   ) -> list[tuple[float, float, LinkConflicts]]:
+    """``[(s_entry, s_exit, LinkConflicts)]`` of every junction link along ``route`` that has
+    foes: the route arc lengths where it enters the via-lane and leaves the junction's internal
+    lanes. Cached on the route."""
     key = ("_passages", id(conflicts))
     cache = route.__dict__.setdefault("_junction_conflict_cache", {})
     hit = cache.get(key)
@@ -287,17 +289,49 @@ def route_passages(route, conflicts: JunctionConflicts) -> list[tuple[float, Lin
     out = []
     lane_ids = route.lane_ids
     index = conflicts.index
-    prev = None
-    for i, lid in enumerate(lane_ids):
-        if lid != prev and lid in index.via_from:
+    lanes = index.lanes
+    n = len(lane_ids)
+    i = 0
+    while i < n:
+        lid = lane_ids[i]
+        if lid in index.via_from:
+            j = i
+            while j < n and lanes.get(lane_ids[j]) is not None and lanes[lane_ids[j]].internal:
+                j += 1
             lc = conflicts.link(lid)
             if not lc.empty:
-                out.append((float(route.s[max(i - 1, 0)]) if i and
-                            np.allclose(route.xy[i - 1], route.xy[i], atol=1e-3)
-                            else float(route.s[i]), lc))
-        prev = lid
+                s_in = float(route.s[i - 1]) if i else float(route.s[0])
+                out.append((s_in, float(route.s[min(j, n - 1)]), lc))
+            i = max(j, i + 1)
+        else:
+            i += 1
     cache[key] = out
     return out
+
+
+def box_blocked(passages, s_front: float, ego_speed: float, ego_length: float,
+                gaps: np.ndarray, speeds: np.ndarray, c, horizon_m: float) -> float | None:
+    """Distance to the stop line of the next junction with foes when the ego must not enter it
+    yet: a vehicle ahead in its corridor (free ``gaps``, ``speeds``) slower than
+    ``yield_box_speed_mps`` leaves less than the ego's length plus ``yield_box_room_m`` after
+    the junction, so the ego would stop inside it and block the cross traffic. Only where the
+    ego can still stop before the line at ``yield_ego_decel_mps2``."""
+    if not len(gaps):
+        return None
+    for s_in, s_out, _ in passages:
+        d_line = s_in - s_front
+        if d_line > horizon_m:
+            return None
+        if d_line < 0.0:
+            continue
+        if ego_speed * ego_speed / (2.0 * c.yield_ego_decel_mps2) > d_line + c.yield_stop_m:
+            return None  # too close to stop: committed
+        rear = s_front + gaps  # rear bumpers of the vehicles ahead
+        slow = speeds < c.yield_box_speed_mps
+        if np.any(slow & (rear < s_out + ego_length + c.yield_box_room_m)):
+            return d_line
+        return None
+    return None
 
 
 def _time_to_cover(d: np.ndarray, v0: float, a: float, v_max: float) -> np.ndarray:
@@ -319,7 +353,7 @@ def yield_hazard(passages, s_front: float, ego_speed: float, ego_length: float,
     ``c``: the AssignedSpeedConfig (``yield_*`` parameters). See the module doc."""
     if not len(vehicles):
         return None
-    for s_entry, lc in passages:
+    for s_entry, _, lc in passages:
         if s_entry - s_front > horizon_m:
             return None
         d_conf = s_entry + lc.ego_s - s_front  # ego front to each conflict point
