@@ -386,3 +386,14 @@ def test_collect_render_and_env_on_a_user_network(nets, tmp_path, cache):
         assert np.isfinite(r)
     finally:
         e.close()
+
+
+def test_towns_cli_says_where_routes_go(nets, cache, capsys):
+    from gp3_ros.cli.main import build_parser
+
+    args = build_parser().parse_args(["towns", "--net", str(nets["stress"]), "--json"])
+    assert args.func(args) == 0
+    captured = capsys.readouterr()
+    (row,) = json.loads(captured.out)["towns"]
+    assert row["planning"]["mode"] == "scc" and row["planning"]["planning_edges"] == 14
+    assert row["planning"]["vehicle_edges"] == 19 and "strongly connected" in captured.err
