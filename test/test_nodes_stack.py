@@ -29,6 +29,20 @@ def policy(tmp_path_factory) -> Path:
     return make_policy(tmp_path_factory.mktemp("policy") / "test_graph.pt", "graph")
 
 
+def commands_recorded(path: Path) -> int:
+    """Commands in the recording so far, from its summary (the file is complete after every
+    flush), without decoding the messages."""
+    from mcap.reader import make_reader
+
+    try:
+        with open(path, "rb") as f:
+            summary = make_reader(f).get_summary()
+        ids = [c.id for c in summary.channels.values() if c.topic == C.COMMAND.name]
+        return summary.statistics.channel_message_counts.get(ids[0], 0) if ids else 0
+    except Exception:  # not there yet, or being rewritten just now
+        return 0
+
+
 def layers(msg) -> np.ndarray:
     return np.frombuffer(msg.data, np.uint8).reshape(msg.height, msg.width, -1).transpose(2, 0, 1)
 
@@ -99,18 +113,15 @@ def test_killed_prediction_node_means_fallback_and_a_stopped_bridge_a_safe_stop(
     killed = {}
 
     def kill_prediction_when_driving(nodes):
-        if killed or not rec.exists():
+        if killed:
             return
-        try:
-            n = len(read_bag(rec).get(C.COMMAND.name, []))
-        except Exception:  # the first flush may not have happened yet
-            return
+        n = commands_recorded(rec)
         if n >= 12:
             node = next(x for x in nodes if x.name == "trajectory_prediction_node")
             node.proc.send_signal(signal.SIGKILL)
             killed["after"] = n
 
-    steps = 70
+    steps = 120
     result = run_stack(tmp_path / "run", policy=str(policy), town="town01", seed=SEED + 1,
                        max_steps=steps, record=rec, env=ros_env(), timeout_s=TIMEOUT,
                        on_sample=kill_prediction_when_driving, sample_s=0.2, linger_s=4.0,
@@ -118,6 +129,7 @@ def test_killed_prediction_node_means_fallback_and_a_stopped_bridge_a_safe_stop(
                                   "planner_node": {"input_timeout_s": 1.0,
                                                    "prediction_wait_s": 0.3}})
     assert killed, "the stack never got going"
+    assert killed["after"] < steps - 40, f"killed too late to see the fallback: {killed}"
     assert result.bridge_exit == 0 and result.steps == steps  # the planner kept commanding
     assert result.usage["trajectory_prediction_node"]["exit_code"] == -signal.SIGKILL
     bag = read_bag(rec)
@@ -225,10 +237,7 @@ def test_gp3_stack_ctrl_c_stops_every_node_and_closes_the_recording(policy, tmp_
         deadline, n = time.monotonic() + 300, 0
         while n < 10 and time.monotonic() < deadline and proc.poll() is None:
             time.sleep(0.5)
-            try:
-                n = len(read_bag(rec).get(C.COMMAND.name, []))
-            except Exception:
-                continue
+            n = commands_recorded(rec)
         proc.send_signal(signal.SIGINT)  # what Ctrl-C sends
         out, err = proc.communicate(timeout=120)
     finally:

@@ -76,6 +76,7 @@ class PlannerNode(Gp3Node):
         self.subscribe(C.FUTURE, self._on_future)
         self.subscribe(C.OBJECTS, self._on_objects)
         self.create_timer(1.0 / p.watchdog_hz, self._watchdog)
+        self.create_timer(1.0, self._heartbeat)
         self.get_logger().info(f"policy {p.policy} (O_f: {self.policy.prediction})")
 
     # ------------------------------------------------------------------ inputs
@@ -219,6 +220,17 @@ class PlannerNode(Gp3Node):
         if not p.stop_signs_channel:
             values["stop_sign"] = p.stop_sign_value
         self.viz.publish(M.rgb_image(composite(bev, self.channel_names, self.geom, values), ns))
+
+    def _heartbeat(self) -> None:
+        """1 Hz summary on /diagnostics (OK, or WARN while on the fallback / stopped)."""
+        if self.last_input is None:
+            return
+        level = "warn" if (self.on_fallback or self.stopped_for is not None) else "ok"
+        state = ("constant-velocity fallback" if self.on_fallback else
+                 "safe stop" if self.stopped_for is not None else "driving")
+        self.diagnose(level, f"planner: {state}", max(self.commanded, 0),
+                      commands=self.commands, fallback_steps=self.fallback_steps,
+                      stops=self.stops, rejected=self.rejected)
 
     # ------------------------------------------------------------------ watchdog
     def _watchdog(self) -> None:
