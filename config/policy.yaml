@@ -8,6 +8,7 @@ state_hidden: 512  # FC after the concatenation (paper)
 state_dim: 256  # the state (paper)
 policy_hidden: 256  # policy head FC (paper)
 value_hidden: 256  # value head FC (not in the paper)
+value_scale: 50.0  # the value head predicts returns / this (keeps the value gradient at the policy's scale)
 min_concentration: 1.0  # alpha, beta = softplus(x) + this (1: unimodal Betas, as Roach)
 max_concentration: 500.0  # numerical guard for the imitation likelihood
 speed_scale: 10.0  # vx, vy divided by this before the O_m MLP (m/s)

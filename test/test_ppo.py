@@ -97,3 +97,24 @@ def test_tiny_ppo_run_improves_return():
         stats = ppo_update(model, opt, buf, s, torch.device("cpu"), rng)
         assert np.isfinite(stats["loss"]) and stats["epochs"] == 4
     assert np.mean(means[-3:]) > np.mean(means[:3]) + 0.15, means
+
+
+def test_value_only_update_keeps_the_policy():
+    torch.manual_seed(0)
+    rng = np.random.default_rng(0)
+    cfg = PolicyConfig(conv_channels=[4], conv_kernels=[3], conv_strides=[2],
+                       measurement_hidden=[8], state_hidden=8, state_dim=8, policy_hidden=8,
+                       value_hidden=8, bf16_autocast=False)
+    model = GP3NetPolicy(cfg, 1, 8, 8)
+    buf = RolloutBuffer(16, 2, (1, 8, 8))
+    buf.bev[:] = rng.integers(0, 256, buf.bev.shape)
+    buf.actions[:] = rng.uniform(-0.9, 0.9, buf.actions.shape)
+    buf.returns[:] = 80.0
+    buf.advantages[:] = rng.normal(size=buf.advantages.shape)
+    before = {k: v.clone() for k, v in model.state_dict().items()}
+    opt = torch.optim.Adam(model.parameters(), lr=1e-2)
+    s = PPOSettings(rollout_steps=16, epochs=3, minibatch_size=8)
+    ppo_update(model, opt, buf, s, torch.device("cpu"), rng, value_only=True)
+    after = model.state_dict()
+    changed = {k for k in before if not torch.equal(before[k], after[k])}
+    assert changed and all(k.startswith("value_head.") for k in changed)

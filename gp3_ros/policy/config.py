@@ -24,6 +24,10 @@ class PolicyConfig:
     policy_hidden: int = param(256, "policy head FC (paper: 256 -> 256)", lo=8, hi=8192)
     value_hidden: int = param(256, "value head FC (the paper gives none; same as the policy)",
                               lo=8, hi=8192)
+    value_scale: float = param(50.0, "the value head predicts returns divided by this (the "
+                               "losses compare in those units): returns reach ~100 here, and "
+                               "unscaled their gradient swamps the policy's on the shared "
+                               "encoder", lo=1e-3, hi=1e6)
     min_concentration: float = param(1.0, "alpha, beta = softplus(x) + this. 1.0 keeps each Beta "
                                      "unimodal (Roach); 0 allows U-shaped Betas", lo=0.0, hi=10.0)
     max_concentration: float = param(500.0, "alpha and beta are clamped below this (a "

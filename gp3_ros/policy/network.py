@@ -97,7 +97,7 @@ class GP3NetPolicy(nn.Module):
         lo, hi = c.min_concentration + 1e-3, c.max_concentration
         alpha = (nn.functional.softplus(self.alpha_head(h)) + lo).clamp(max=hi)
         beta = (nn.functional.softplus(self.beta_head(h)) + lo).clamp(max=hi)
-        value = self.value_head(state).squeeze(-1)
+        value = self.value_head(state).squeeze(-1) * c.value_scale  # in reward units
         return BetaActions(alpha, beta), value
 
     @torch.no_grad()

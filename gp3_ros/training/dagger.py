@@ -202,7 +202,8 @@ def bc_update(policy, optimizer, store: LabelStore, s: DaggerSettings, rng: np.r
                              autocast=True)
         target = torch.from_numpy(act).to(device).clamp(-lim, lim)
         nll = -dist.log_prob(target).mean()
-        vloss = 0.5 * (value - torch.from_numpy(val).to(device)).pow(2).mean()
+        vloss = 0.5 * ((value - torch.from_numpy(val).to(device))
+                       / policy.cfg.value_scale).pow(2).mean()
         loss = nll + s.value_coef * vloss
         optimizer.zero_grad(set_to_none=True)
         loss.backward()

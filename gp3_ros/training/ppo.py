@@ -14,15 +14,18 @@ from gp3_ros.training.config import PPOSettings
 
 def ppo_losses(new_log_prob: torch.Tensor, old_log_prob: torch.Tensor, advantages: torch.Tensor,
                new_value: torch.Tensor, returns: torch.Tensor, entropy: torch.Tensor,
-               clip_ratio: float, value_coef: float, entropy_coef: float
-               ) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
-    """The paper's L = -(clipped surrogate) + c1 * value loss - c2 * entropy (to minimise)."""
+               clip_ratio: float, value_coef: float, entropy_coef: float,
+               value_scale: float = 1.0) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+    """The paper's L = -(clipped surrogate) + c1 * value loss - c2 * entropy (to minimise).
+
+    The value loss compares values and returns in units of ``value_scale`` (the policy
+    config's: what the value head predicts)."""
     log_ratio = new_log_prob - old_log_prob
     ratio = log_ratio.exp()
     pg1 = -advantages * ratio
     pg2 = -advantages * ratio.clamp(1.0 - clip_ratio, 1.0 + clip_ratio)
     policy_loss = torch.max(pg1, pg2).mean()
-    value_loss = 0.5 * (new_value - returns).pow(2).mean()
+    value_loss = 0.5 * ((new_value - returns) / value_scale).pow(2).mean()
     entropy_mean = entropy.mean()
     loss = policy_loss + value_coef * value_loss - entropy_coef * entropy_mean
     with torch.no_grad():
@@ -36,7 +39,7 @@ def ppo_losses(new_log_prob: torch.Tensor, old_log_prob: torch.Tensor, advantage
 def ppo_update(policy, optimizer, buf: RolloutBuffer, s: PPOSettings, device: torch.device,
                generator: np.random.Generator, value_only: bool = False) -> dict[str, float]:
     """Epochs of minibatch updates over ``buf``; stops early when the mean approximate KL of an
-    epoch exceeds ``target_kl``. ``value_only``: only the value loss (critic warm-up)."""
+    epoch exceeds ``target_kl``. ``value_only``: only the value head learns (critic warm-up)."""
     n = buf.steps * buf.n_envs
     bev, meas = buf.flat("bev"), buf.flat("measurements")
     actions = torch.from_numpy(buf.flat("actions"))
@@ -62,11 +65,16 @@ def ppo_update(policy, optimizer, buf: RolloutBuffer, s: PPOSettings, device: to
             new_lp = dist.log_prob(actions[idx].to(device))
             returns = ret_all[idx].to(device)
             loss, d = ppo_losses(new_lp, old_lp[idx].to(device), adv, value, returns,
-                                 dist.entropy(), s.clip_ratio, s.value_coef, s.entropy_coef)
-            if value_only:  # critic warm-up: the policy's terms are reported, not optimised
-                loss = 0.5 * (value - returns).pow(2).mean()
+                                 dist.entropy(), s.clip_ratio, s.value_coef, s.entropy_coef,
+                                 policy.cfg.value_scale)
+            if value_only:  # critic warm-up: only the value head learns; the policy is kept
+                loss = 0.5 * ((value - returns) / policy.cfg.value_scale).pow(2).mean()
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
+            if value_only:
+                for name, p in policy.named_parameters():
+                    if not name.startswith("value_head."):
+                        p.grad = None  # Adam skips parameters without a gradient
             grad_norm = torch.nn.utils.clip_grad_norm_(policy.parameters(), s.max_grad_norm
                                                        if s.max_grad_norm > 0 else float("inf"))
             optimizer.step()
