@@ -38,7 +38,11 @@ def register(sub) -> None:
     p.add_argument("--ppo-updates", type=non_negative_int, default=None, help="PPO updates in total")
     p.add_argument("--rollout-steps", type=positive_int, default=None, help="steps per worker per update")
     p.add_argument("--init", type=Path, default=None,
-                   help="start PPO from this policy checkpoint (skips DAgger)")
+                   help="initial weights from this policy checkpoint (with --dagger-rounds 0: "
+                        "PPO starts from it)")
+    p.add_argument("--warm-labels", type=Path, default=None,
+                   help="an earlier run's labels/ folder: its DAgger labels join the data "
+                        "before round 0 (continuing a warm start)")
     p.add_argument("--seed", type=seed_int, default=None, help="run seed")
     p.add_argument("--device", default="cpu", help="cpu or cuda (when a GPU exists)")
     p.add_argument("--threads", type=positive_int, default=None, help="torch threads of the learner")
@@ -78,6 +82,7 @@ def run(args) -> int:
     cfg = load_train_config(args.config, args.profile, over)
     trainer = Trainer(cfg, args.run_dir, load_policy_config(args.policy_config),
                       device=args.device, resume=args.resume, init_checkpoint=args.init,
+                      warm_labels=args.warm_labels,
                       backend=args.backend, ray_address=args.ray_address, log=log,
                       show_progress=not args.quiet and sys.stderr.isatty())
     result = trainer.run()

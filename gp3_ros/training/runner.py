@@ -73,7 +73,8 @@ class TrainState:
 class Trainer:
     def __init__(self, cfg: TrainConfig, run_dir: str | Path, policy_cfg: PolicyConfig | None = None,
                  observation_config: Any = None, device: str = "cpu", resume: bool = False,
-                 init_checkpoint: str | Path | None = None, backend: str = "local",
+                 init_checkpoint: str | Path | None = None,
+                 warm_labels: str | Path | None = None, backend: str = "local",
                  ray_address: str | None = None, log: Callable[[str], None] = print,
                  show_progress: bool = True) -> None:
         from gp3_ros.observation.builder import load_observation_config
@@ -87,6 +88,9 @@ class Trainer:
         self.device = torch.device(device)
         self.resume = resume
         self.init_checkpoint = init_checkpoint
+        self.warm_labels = Path(warm_labels) if warm_labels is not None else None
+        if self.warm_labels is not None and not sorted(self.warm_labels.glob("round_*.npz")):
+            raise InputError(f"--warm-labels {self.warm_labels}: no round_*.npz label files")
         self.backend = backend
         self.ray_address = ray_address
         self.log = log
@@ -214,8 +218,7 @@ class Trainer:
             check_state_dict(model, init_model.state_dict(), self.init_checkpoint,
                              "policy checkpoint")
             model.load_state_dict(init_model.state_dict())
-            self.state.dagger_rounds_done = cfg.dagger.rounds  # the warm start is given
-            self.log(f"initialised from {self.init_checkpoint}; DAgger skipped")
+            self.log(f"initialised from {self.init_checkpoint}")
         self._truncate_progress()
         from torch.utils.tensorboard import SummaryWriter
 
@@ -229,8 +232,7 @@ class Trainer:
                 self._run_dagger(model, collector, bev_shape, saved)
                 saved = None
             if cfg.dagger.rounds > 0 and not (self.run_dir / "imitation.pt").is_file() \
-                    and self.state.dagger_rounds_done >= cfg.dagger.rounds \
-                    and self.init_checkpoint is None:
+                    and self.state.dagger_rounds_done >= cfg.dagger.rounds:
                 self._export(model, "imitation.pt", {"phase": "dagger"})
             if self.state.ppo_updates_done < cfg.run.ppo_updates:
                 self._run_ppo(model, collector, bev_shape, saved)
@@ -246,6 +248,11 @@ class Trainer:
         if saved is not None and saved.get("optimizer_phase") == "dagger":
             optimizer.load_state_dict(saved["optimizer"])
         store = LabelStore(bev_shape, s.max_labels)
+        if self.warm_labels is not None:  # an earlier run's labels: data before round 0
+            for p in sorted(self.warm_labels.glob("round_*.npz")):
+                n = store.load_round(p)
+                store.round_of[-n:] = [-1] * n
+            self.log(f"{len(store)} labels from {self.warm_labels}")
         for rnd in range(self.state.dagger_rounds_done):
             p = self.run_dir / "labels" / f"round_{rnd:03d}.npz"
             if p.is_file():
