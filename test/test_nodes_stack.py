@@ -147,6 +147,20 @@ def test_killed_prediction_node_means_fallback_and_a_stopped_bridge_a_safe_stop(
     assert any(level == 2 and "safe stop: no ego state" in text for level, _, text in diags)
 
 
+def test_realtime_mode_steps_on_the_wall_clock_with_the_latest_command(policy, tmp_path):
+    rec = tmp_path / "rt.mcap"
+    result = run_stack(tmp_path / "run", policy=str(policy), town="town01", seed=SEED,
+                       max_steps=40, mode="realtime", record=rec, env=ros_env(),
+                       timeout_s=TIMEOUT)
+    assert result.bridge_exit == 0 and result.steps == 40
+    bag = read_bag(rec)
+    states = sorted(stamp(m) for _, m in bag[C.EGO_STATE.name])
+    assert len(states) == 40 and states == sorted(set(states))
+    commands = {stamp(m) for _, m in bag[C.COMMAND.name]}
+    assert len(commands & set(states)) >= 20  # the planner keeps up with most steps
+    assert len(bag[C.FUTURE.name]) >= 20  # O_f from the newest prediction (match: latest)
+
+
 def test_malformed_inputs_are_rejected_with_a_reason_and_nothing_crashes(policy, tmp_path):
     env = stack_env(ros_env())
     params = tmp_path / "nodes.yaml"
