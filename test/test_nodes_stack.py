@@ -268,13 +268,20 @@ def test_gp3_stack_ctrl_c_stops_every_node_and_closes_the_recording(policy, tmp_
     assert len(read_bag(rec)[C.COMMAND.name]) >= n
 
 
-@pytest.mark.parametrize("node,arg,expected", [
-    ("sim_bridge", "density:=foggy", "density = 'foggy' must be one of"),
-    ("planner", "prediction_wait_s:=5.0", "prediction_wait_s = 5.0 must be below"),
-    ("future_mask", "match:=3", "parameter match"),
+SHIPPED_PARAMS = str(HERE.parent / "config" / "nodes.yaml")
+
+
+@pytest.mark.parametrize("node,args,expected", [
+    # the shipped config/nodes.yaml is a ROS parameter file: it parses, the override is refused
+    ("sim_bridge", ["--params-file", SHIPPED_PARAMS, "-p", "density:=foggy"],
+     "density = 'foggy' must be one of"),
+    ("planner", ["-p", "prediction_wait_s:=5.0"], "prediction_wait_s = 5.0 must be below"),
+    ("future_mask", ["-p", "match:=3"], "parameter match"),
+    ("recorder", ["--params-file", SHIPPED_PARAMS, "-p", "flush_interval_s:=0.0"],
+     "flush_interval_s = 0.0 is out of range"),
 ])
-def test_a_bad_parameter_is_refused_at_start_in_one_line(node, arg, expected):
-    out = subprocess.run([sys.executable, "-m", f"gp3_ros.nodes.{node}", "--ros-args", "-p", arg],
+def test_a_bad_parameter_is_refused_at_start_in_one_line(node, args, expected):
+    out = subprocess.run([sys.executable, "-m", f"gp3_ros.nodes.{node}", "--ros-args"] + args,
                          env=ros_env(), capture_output=True, text=True, timeout=120)
     assert out.returncode == 2, out.stderr
     lines = out.stderr.strip().splitlines()

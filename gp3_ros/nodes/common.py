@@ -128,7 +128,12 @@ def node_main(factory: Callable[[], Gp3Node], name: str, description: str
                                          epilog=parameter_help(name),
                                          formatter_class=argparse.RawDescriptionHelpFormatter)
         parser.parse_args(ours)  # --help answers here, before any ROS graph exists
-        rclpy.init(args=argv)
+        try:
+            rclpy.init(args=argv)
+        except Exception as e:  # malformed --ros-args: rcl says why, deep inside its message
+            reason = str(e).split("Error:")[-1].split(", at ")[0].strip() or str(e)
+            print(f"{name}: error: --ros-args: {reason}", file=sys.stderr)
+            return 2
         node = None
         executor = SingleThreadedExecutor()
         try:
