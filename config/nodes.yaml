@@ -39,7 +39,7 @@ future_mask_node:
 planner_node:
   ros__parameters:
     policy: gp3  # shipped policy name (gp3, gp3-no-prediction, gp3-cv, imitation) or a policy checkpoint path
-    observation_config: ""  # observation.yaml the inputs are made with (empty: the shipped one); must equal the policy's
+    observation_config: ""  # observation.yaml the inputs are made with, checked against the policy's (empty: the policy's own)
     input_timeout_s: 1.0  # watchdog: an ego state or layers message older than this (or missing for a pending step) -> safe stop (s)
     prediction_wait_s: 0.3  # wait this long for O_f of a step before the fallback (s); must be below input_timeout_s
     prediction_fallback: true  # missing O_f -> constant-velocity O_f from the tracked objects (said on /diagnostics); false: safe stop

@@ -41,11 +41,12 @@ class PlannerNode(Gp3Node):
         p = self.params
         torch.set_num_threads(p.torch_threads)
         self.policy = load_policy(p.policy)
-        self.ocfg = c = load_observation_config(p.observation_config or None)
-        if c != self.policy.observation_config:
+        c = self.policy.observation_config
+        if p.observation_config and load_observation_config(p.observation_config) != c:
             raise ConfigError(f"planner_node: observation_config "
-                              f"{p.observation_config or '(shipped)'} differs from the one "
-                              f"policy {p.policy} was trained with")
+                              f"{p.observation_config} differs from the one policy {p.policy} "
+                              "was trained with")
+        self.ocfg = c
         self.geom = BevGeometry(c.bev)
         self.dt = c.prediction.stride_steps * 0.1
         self.gen = FutureMaskGenerator(c.future, c.bev, self.dt)

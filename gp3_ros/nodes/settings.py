@@ -77,8 +77,8 @@ class FutureMaskConfig:
 class PlannerConfig:
     policy: str = param("gp3", "shipped policy name (gp3, gp3-no-prediction, gp3-cv, imitation) "
                         "or a policy checkpoint path")
-    observation_config: str = param("", "observation.yaml the inputs are made with (empty: the "
-                                    "shipped one); must equal the policy's")
+    observation_config: str = param("", "observation.yaml the inputs are made with, checked "
+                                    "against the policy's (empty: the policy's own)")
     input_timeout_s: float = param(1.0, "watchdog: an ego state or layers message older than "
                                    "this (or missing for a pending step) -> safe stop (s)",
                                    lo=0.01, hi=3600.0)
