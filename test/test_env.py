@@ -11,7 +11,7 @@ from gp3_ros.env import DrivingEnv, make_vector_env  # noqa: E402
 
 @pytest.fixture(scope="module")
 def env():
-    e = DrivingEnv(town="town01", density="regular", seed=0)
+    e = DrivingEnv(town="town01", density="regular", seed=0, state_in_info=True)
     yield e
     e.close()
 
