@@ -79,10 +79,25 @@ def corridor_gaps(route: MissionRoute, proj: RouteProjection, ego: EgoState, age
     return _corridor_gaps_multi(route, proj, ego, [(agents, half_width, horizon)], index)[0]
 
 
+class _Samples:
+    """Points standing in for agents in the corridor test (box centres, box ends, predicted
+    positions): the AgentArray fields the test reads."""
+
+    __slots__ = ("xy", "yaw", "length", "width", "rows")
+
+    def __init__(self, xy, yaw, length, width):
+        self.xy, self.yaw, self.length, self.width = xy, yaw, length, width
+
+    def __len__(self) -> int:
+        return len(self.xy)
+
+
 def _corridor_gaps_multi(route: MissionRoute, proj: RouteProjection, ego: EgoState, groups,
                          index: RoadIndex | None = None, with_rows: bool = False):
-    """corridor_gaps for several (agents, half_width, horizon) groups in one pass (numpy call
-    overhead dominates at these sizes, so all groups are culled and projected together).
+    """corridor_gaps for several (agents, half_width, horizon[, oriented]) groups in one pass
+    (numpy call overhead dominates at these sizes, so all groups are culled and projected
+    together). ``oriented``: the agents' boxes are taken at their angle to the route (their
+    extent across and along it), not as aligned with it.
     ``with_rows``: per group ``(gaps, rows, dist)``, ``rows`` the agents' indices in their
     array, ``dist`` their distances to the route centre line."""
     groups = [g for g in groups]
@@ -102,10 +117,13 @@ def _corridor_gaps_multi(route: MissionRoute, proj: RouteProjection, ego: EgoSta
         yaw = np.concatenate([groups[i][0].yaw for i in live])
         length = np.concatenate([groups[i][0].length for i in live])
         width = np.concatenate([groups[i][0].width for i in live])
-        gid = np.repeat(live, [len(groups[i][0]) for i in live])
-        row = np.concatenate([np.arange(len(groups[i][0])) for i in live])
+        sizes = [len(groups[i][0]) for i in live]
+        gid = np.repeat(live, sizes)
+        row = np.arange(len(xy)) - np.repeat(np.cumsum([0] + sizes[:-1]), sizes)
     half = np.array([g[1] for g in groups])[gid]
     horizon = np.array([g[2] for g in groups])[gid]
+    oriented = np.array([len(g) > 3 and bool(g[3]) for g in groups])
+    oriented = oriented if oriented.any() else None
     reach = horizon + ego.length + 10.0
     reach_max = float(max(groups[i][2] for i in live)) + ego.length + 10.0
     lo, hi = proj.index, route.index_at(proj.s + reach_max) + 1
@@ -123,11 +141,20 @@ def _corridor_gaps_multi(route: MissionRoute, proj: RouteProjection, ego: EgoSta
     if len(k) == 0:
         return list(zip(out, rows, dists)) if with_rows else out
     s, _, seg, dist = route.project_many(xy[k], lo, hi)
-    w = np.maximum(width[k], 0.0)
-    ok = (s > proj.s) & (dist < half[k] + w / 2.0)
+    half_w = np.maximum(width[k], 0.0) / 2.0
+    half_l = np.maximum(length[k], 0.0) / 2.0
+    if oriented is not None:
+        # Boxes at an angle to the route reach further across it and less far along it.
+        o = oriented[gid[k]]
+        if o.any():
+            rel = yaw[k] - route._seg_yaw[seg]
+            cs, sn = np.abs(np.cos(rel)), np.abs(np.sin(rel))
+            half_w, half_l = (np.where(o, half_l * sn + half_w * cs, half_w),
+                              np.where(o, half_l * cs + half_w * sn, half_l))
+    ok = (s > proj.s) & (dist < half[k] + half_w)
     if index is not None and len(index.grade_crossings):
         ok &= ~index.grade_separated(xy[k], yaw[k], route._seg_yaw[seg])
-    gap = s - np.maximum(length[k], 0.0) / 2.0 - (proj.s + ego.length / 2.0)
+    gap = s - half_l - (proj.s + ego.length / 2.0)
     ok &= gap < horizon[k]
     g_ok = gid[k][ok]
     gap = gap[ok]
@@ -141,61 +168,53 @@ def _corridor_gaps_multi(route: MissionRoute, proj: RouteProjection, ego: EgoSta
     return list(zip(out, rows, dists)) if with_rows else out
 
 
-def _vehicle_circles(vehicles: AgentArray) -> AgentArray:
-    """Each vehicle as its box plus the two circles of its width at its front and rear ends, so
-    that a vehicle at an angle to the route (turning, merging) counts when an end of it reaches
-    into the corridor, not only when its centre does."""
-    n = len(vehicles)
-    if n == 0:
-        return vehicles
-    off = np.maximum(vehicles.length - vehicles.width, 0.0) / 2.0
-    dx, dy = off * np.cos(vehicles.yaw), off * np.sin(vehicles.yaw)
-    ends = np.concatenate([vehicles.xy + np.stack([dx, dy], 1), vehicles.xy - np.stack([dx, dy], 1)])
-    w2 = np.concatenate([vehicles.width, vehicles.width])
-    return AgentArray(np.concatenate([vehicles.ids, vehicles.ids, vehicles.ids]),
-                      np.concatenate([vehicles.xy, ends]),
-                      np.concatenate([vehicles.yaw, vehicles.yaw, vehicles.yaw]),
-                      np.concatenate([vehicles.speed, vehicles.speed, vehicles.speed]),
-                      np.concatenate([vehicles.length, w2]), np.concatenate([vehicles.width, w2]))
+_X, _Y = np.array([1.0, 0.0]), np.array([0.0, 1.0])
 
 
-def _predicted(pedestrians: AgentArray, horizon_s: float) -> AgentArray:
-    """The pedestrians moved ``horizon_s`` ahead at their current velocity."""
-    return AgentArray(pedestrians.ids, pedestrians.xy + horizon_s * pedestrians.velocity(),
-                      pedestrians.yaw, pedestrians.speed, pedestrians.length, pedestrians.width)
+def _now_and_ahead(pedestrians: AgentArray, horizon_s: float) -> _Samples:
+    """The pedestrians now (rows 0..N-1) followed by the walking ones moved ``horizon_s``
+    ahead at their current velocity (stepping onto a crossing, into the road); ``rows`` maps
+    every sample to its pedestrian."""
+    moving = np.flatnonzero(pedestrians.speed > 0.2)
+    step = horizon_s * pedestrians.speed[moving]
+    yaw = pedestrians.yaw[moving]
+    ahead = pedestrians.xy[moving] + (step * np.cos(yaw))[:, None] * _X + \
+        (step * np.sin(yaw))[:, None] * _Y
+    rows = np.concatenate([np.arange(len(pedestrians)), moving])
+    out = _Samples(np.concatenate([pedestrians.xy, ahead]), pedestrians.yaw[rows],
+                   pedestrians.length[rows], pedestrians.width[rows])
+    out.rows = rows
+    return out
 
 
-def _pedestrians_in_the_way(index: RoadIndex | None, pedestrians: AgentArray, wide, kerb,
-                            ego: EgoState, at_bumper: bool) -> np.ndarray:
-    """Free distances to the pedestrians (one sample of their positions) that can be hit.
+def _pedestrians_in_the_way(index: RoadIndex | None, samples: _Samples, n_now: int, found,
+                            kerb_half: float, ego: EgoState) -> np.ndarray:
+    """Free distances to the pedestrians that can be hit, now or ``pedestrian_predict_s``
+    ahead (``samples`` from :func:`_now_and_ahead`, the first ``n_now`` of them now; ``found``
+    their ``(gaps, rows, dist)`` in the wide pedestrian corridor).
 
-    ``wide``, ``kerb``: ``(gaps, rows, dist)`` of the pedestrian corridor and of the narrow kerb
-    corridor. On the carriageway or a crossing (``RoadIndex.pedestrian_exposed``) the wide
-    corridor applies; people on a sidewalk or walking area are at the kerb, as the infraction
-    monitor also judges them, and count only inside the narrow one (the ego's own width: e.g.
-    a junction corner that the route's turn cuts across). Only people ahead count: one beside or
-    behind the ego (negative gap) is passed, not run into, except (``at_bumper``) one at the
-    front bumper within the ego's width (distance 0: the ego does not move off into them)."""
-    gaps, rows, dist = wide
+    On the carriageway or a crossing (``RoadIndex.pedestrian_exposed``) the wide corridor
+    applies; people on a sidewalk or walking area are at the kerb, as the infraction monitor
+    also judges them, and count only within ``kerb_half`` (plus half their width) of the route
+    centre line, i.e. inside the ego's own width (a junction corner the route's turn cuts
+    across). Only people ahead count: one beside or behind the ego (negative gap) is passed,
+    not run into, except one now at the front bumper within the ego's width (distance 0: the
+    ego does not move off into them)."""
+    gaps, rows, dist = found
     if len(gaps) == 0:
         return gaps
-    exposed = index.pedestrian_exposed(pedestrians.xy[rows]) if index is not None else \
+    reach = np.maximum(samples.length[rows], 0.5)
+    cand = gaps >= -reach
+    if not cand.any():
+        return gaps[:0]
+    gaps, rows, dist, reach = gaps[cand], rows[cand], dist[cand], reach[cand]
+    exposed = index.pedestrian_exposed(samples.xy[rows]) if index is not None else \
         np.ones(len(rows), bool)
-    ahead = gaps >= 0.0
-    out = [gaps[exposed & ahead]]
-    kg, kr, kd = kerb
-    if len(kg) and not exposed.all():
-        at_kerb = np.zeros(len(pedestrians), bool)
-        at_kerb[rows[~exposed]] = True
-        sel = at_kerb[kr]
-        out.append(kg[sel & (kg >= 0.0)])
-    if at_bumper:
-        # gap in [-(person's length), 0): the person overlaps the bumper line.
-        reach = np.maximum(pedestrians.length[rows], 0.5)
-        touching = (~ahead) & (gaps >= -reach) & (dist < ego.width / 2.0 + 0.3)
-        if touching.any():
-            out.append(np.zeros(1))
-    return np.concatenate(out)
+    in_way = exposed | (dist < kerb_half + np.maximum(samples.width[rows], 0.0) / 2.0)
+    out = gaps[in_way & (gaps >= 0.0)]
+    # Now at the bumper: gap in [-(person's length), 0) and within the ego's width.
+    touching = in_way & (gaps < 0.0) & (rows < n_now) & (dist < ego.width / 2.0 + 0.3)
+    return np.concatenate([out, np.zeros(1)]) if touching.any() else out
 
 
 def assigned_speed_detail(index: RoadIndex, route: MissionRoute, projection: RouteProjection,
@@ -226,39 +245,12 @@ def assigned_speed_detail(index: RoadIndex, route: MissionRoute, projection: Rou
         if len(d) == 0:
             return
         dmin = float(d.min())
-        v = float(v_lim * _ramp(np.array(dmin), d_stop, d_slow))
+        v = v_lim * min(max((dmin - d_stop) / (d_slow - d_stop), 0.0), 1.0)
         if v < best:
             best, cause, cause_d = v, kind, dmin
 
-    ahead_peds = _predicted(pedestrians, c.pedestrian_predict_s)
-    (gv, rv, _), ped_wide, ped_kerb, pred_wide, pred_kerb = _corridor_gaps_multi(
-        route, projection, ego, [
-            # (to the look-ahead horizon: the junction-blocking rule looks past the junction;
-            # beyond vehicle_slow_m the ramp is 1 anyway)
-            (_vehicle_circles(vehicles), c.corridor_half_width_m,
-             max(c.vehicle_slow_m, c.horizon_m)),
-            (pedestrians, c.pedestrian_corridor_half_width_m, c.pedestrian_slow_m),
-            (pedestrians, c.pedestrian_kerb_half_width_m, c.pedestrian_slow_m),
-            (ahead_peds, c.pedestrian_corridor_half_width_m, c.pedestrian_slow_m),
-            (ahead_peds, c.pedestrian_kerb_half_width_m, c.pedestrian_slow_m)], index,
-        with_rows=True)
-    consider("vehicle", gv, c.vehicle_stop_m, c.vehicle_slow_m)
-    if c.yield_enabled and index is not None:
-        passages = route_passages(route, JunctionConflicts.of(index, c.yield_lookback_m))
-        if passages:
-            d = yield_hazard(passages, s_front, ego.speed, ego.length, vehicles,
-                             light_states_by_line, c, c.horizon_m)
-            if d is not None:
-                consider("yield", np.array([d]), c.yield_stop_m, c.yield_slow_m)
-            d = box_blocked(passages, s_front, ego.speed, ego.length, gv,
-                            vehicles.speed[rv % max(len(vehicles), 1)], c, c.horizon_m)
-            if d is not None:
-                consider("box", np.array([d]), c.yield_stop_m, c.yield_slow_m)
-    consider("pedestrian", np.concatenate([
-        _pedestrians_in_the_way(index, pedestrians, ped_wide, ped_kerb, ego, True),
-        _pedestrians_in_the_way(index, ahead_peds, pred_wide, pred_kerb, ego, False)]),
-        c.pedestrian_stop_m, c.pedestrian_slow_m)
-
+    # Lights and stop signs first: when one of them already holds the ego at 0 (waiting at a
+    # red light, much of the time in town), the agents cannot lower v_assigned further.
     if len(route.light_s):
         d = route.light_s - s_front
         states = np.asarray(light_states_by_line)[route.light_line] if len(
@@ -274,6 +266,35 @@ def assigned_speed_detail(index: RoadIndex, route: MissionRoute, projection: Rou
         obeyed = distance_since_stop + d <= config.infractions.stop_approach_m
         sel = (d >= 0.0) & (d < c.stop_sign_slow_m) & ~obeyed
         consider("stop_sign", d[sel], c.stop_sign_stop_m, c.stop_sign_slow_m)
+    if best <= 0.0:
+        return 0.0, cause, cause_d
+
+    peds = _now_and_ahead(pedestrians, c.pedestrian_predict_s)
+    (gv, rv, _), peds_found = _corridor_gaps_multi(route, projection, ego, [
+        # Vehicles as oriented boxes (one turning or merging at an angle counts when its end
+        # reaches into the corridor), to the look-ahead horizon (the junction-blocking rule
+        # looks past the junction; beyond vehicle_slow_m the ramp is 1 anyway).
+        (vehicles, c.corridor_half_width_m, max(c.vehicle_slow_m, c.horizon_m), True),
+        (peds, c.pedestrian_corridor_half_width_m, c.pedestrian_slow_m)], index,
+        with_rows=True)
+    consider("vehicle", gv, c.vehicle_stop_m, c.vehicle_slow_m)
+    # (each stage only while v_assigned is not already 0, e.g. waiting in a queue)
+    if best > 0.0 and c.yield_enabled and index is not None:
+        passages = route_passages(route, JunctionConflicts.of(index, c.yield_lookback_m))
+        if passages:
+            d = box_blocked(passages, s_front, ego.speed, ego.length, gv,
+                            vehicles.speed[rv], c, c.horizon_m)
+            if d is not None:
+                consider("box", np.array([d]), c.yield_stop_m, c.yield_slow_m)
+            if best > 0.0:
+                d = yield_hazard(passages, s_front, ego.speed, ego.length, vehicles,
+                                 light_states_by_line, c, c.horizon_m)
+                if d is not None:
+                    consider("yield", np.array([d]), c.yield_stop_m, c.yield_slow_m)
+    if best > 0.0:
+        consider("pedestrian", _pedestrians_in_the_way(
+            index, peds, len(pedestrians), peds_found, c.pedestrian_kerb_half_width_m, ego),
+            c.pedestrian_stop_m, c.pedestrian_slow_m)
     return max(best, 0.0), cause, cause_d
 
 

@@ -35,6 +35,7 @@ current state only, so the expert's label is the same whether or not its actions
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass
 
@@ -276,8 +277,25 @@ class JunctionConflicts:
                 bbox)
 
 
-def route_passages(route, conflicts: JunctionConflicts
-                   ) -> list[tuple[float, float, LinkConflicts]]:
+class RoutePassages(list):
+    """``[(s_entry, s_exit, LinkConflicts)]`` along a route (see :func:`route_passages`), with
+    sorted python lists for bisecting to the next one."""
+
+    def __init__(self, items):
+        super().__init__(items)
+        self.s_in = [p[0] for p in items]
+        self.s_last = [p[0] + float(p[2].ego_s.max()) for p in items]  # last conflict point
+
+    def next_conflict(self, s_front: float) -> int:
+        """First passage with a conflict point still ahead of ``s_front``."""
+        return bisect.bisect_right(self.s_last, s_front)
+
+    def next_entry(self, s_front: float) -> int:
+        """First passage whose entry (stop line) is not yet passed."""
+        return bisect.bisect_left(self.s_in, s_front)
+
+
+def route_passages(route, conflicts: JunctionConflicts) -> RoutePassages:
     """``[(s_entry, s_exit, LinkConflicts)]`` of every junction link along ``route`` that has
     foes: the route arc lengths where it enters the via-lane and leaves the junction's internal
     lanes. Cached on the route."""
@@ -305,8 +323,8 @@ def route_passages(route, conflicts: JunctionConflicts
             i = max(j, i + 1)
         else:
             i += 1
-    cache[key] = out
-    return out
+    hit = cache[key] = RoutePassages(out)
+    return hit
 
 
 def box_blocked(passages, s_front: float, ego_speed: float, ego_length: float,
@@ -318,10 +336,10 @@ def box_blocked(passages, s_front: float, ego_speed: float, ego_length: float,
     ego can still stop before the line at ``yield_ego_decel_mps2``."""
     if not len(gaps):
         return None
-    for s_in, s_out, _ in passages:
+    for s_in, s_out, _ in passages[passages.next_entry(s_front):]:
         d_line = s_in - s_front
-        if d_line > horizon_m:
-            return None
+        if d_line >= min(horizon_m, c.yield_slow_m):
+            return None  # beyond the ramp: no effect on v_assigned yet
         if d_line < 0.0:
             continue
         if ego_speed * ego_speed / (2.0 * c.yield_ego_decel_mps2) > d_line + c.yield_stop_m:
@@ -353,9 +371,9 @@ def yield_hazard(passages, s_front: float, ego_speed: float, ego_length: float,
     ``c``: the AssignedSpeedConfig (``yield_*`` parameters). See the module doc."""
     if not len(vehicles):
         return None
-    for s_entry, _, lc in passages:
-        if s_entry - s_front > horizon_m:
-            return None
+    for s_entry, _, lc in passages[passages.next_conflict(s_front):]:
+        if s_entry - s_front >= min(horizon_m, c.yield_slow_m):
+            return None  # the wait points lie beyond the ramp: no effect on v_assigned yet
         d_conf = s_entry + lc.ego_s - s_front  # ego front to each conflict point
         live = d_conf > 0.0
         if not live.any():
