@@ -302,6 +302,8 @@ def test_two_maps_with_one_file_name_are_two_towns(nets, tmp_path, cache):
     ta, tb = T.town_from_net(a), T.town_from_net(b)
     assert ta.name != tb.name and ta.name.startswith("osm-") and tb.name.startswith("osm-")
     assert T.town_from_net(a).name == ta.name  # stable
+    # A path where a town name is expected (the vector env's towns=[...]) is a user network.
+    assert T.resolve_town(str(a), None).name == ta.name
 
 
 # ------------------------------------------------------------------ quiet degradations

@@ -949,9 +949,13 @@ def get_town(name: str, config: TownsConfig | None = None) -> Town:
 
 
 def resolve_town(town: str | None, net: str | None) -> Town:
-    """The town a CLI asked for: ``--net PATH`` (a user network) or ``--town NAME``."""
+    """The town a CLI asked for: ``--net PATH`` (a user network) or ``--town NAME`` (a name
+    that is the path of a network file counts as ``--net``)."""
     if town is not None and net is not None:
         raise InputError(f"--town {town!r} and --net {net!r} exclude each other; give one")
     if net is not None:
         return town_from_net(net)
+    if town is not None and town not in TOWN_NAMES and (
+            str(town).endswith((".xml", ".xml.gz")) or Path(town).is_file()):
+        return town_from_net(town)  # a path where a town name was expected (vector env, ...)
     return get_town(town if town is not None else DEFAULT_TOWN)
