@@ -58,7 +58,7 @@ def test_a_closed_file_reads_back_in_rosbags_and_mcap(tmp_path):
         assert ch["/img"].message_encoding == "cdr"
         assert summary.schemas[ch["/img"].schema_id].encoding == "ros2msg"
         qos = yaml.safe_load(ch["/img"].metadata["offered_qos_profiles"])
-        assert qos[0]["durability"] == 1 and qos[0]["reliability"] == 1
+        assert qos[0]["durability"] == "transient_local" and qos[0]["reliability"] == "reliable"
         assert ch["/img"].metadata["topic_type_hash"] == type_hash("sensor_msgs/msg/Image")
         meta = {m.name: m.metadata for m in reader.iter_metadata()}
         info = yaml.safe_load(meta["rosbag2"]["serialized_metadata"])["rosbag2_bagfile_information"]

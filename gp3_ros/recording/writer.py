@@ -31,10 +31,10 @@ from gp3_ros.recording.msgdefs import message_definition, type_hash
 
 MAGIC = b"\x89MCAP0\r\n"
 
-#: rclpy QoS enum values as rosbag2 serialises them (rmw_qos_*_policy_e)
-_HISTORY = {"keep_last": 1, "keep_all": 2}
-_RELIABILITY = {"reliable": 1, "best_effort": 2}
-_DURABILITY = {"transient_local": 1, "volatile": 2}
+#: QoS policies as rosbag2 (metadata version 9, Jazzy) writes them: rmw's policy names
+_HISTORY = ("keep_last", "keep_all")
+_RELIABILITY = ("reliable", "best_effort")
+_DURABILITY = ("transient_local", "volatile")
 _INFINITE = {"sec": 2147483647, "nsec": 4294967295}
 
 
@@ -46,9 +46,9 @@ def qos_yaml(reliability: str = "reliable", durability: str = "volatile", depth:
                                (history, _HISTORY, "history")):
         if value not in table:
             raise InputError(f"qos {what} = {value!r} must be one of {sorted(table)}")
-    profile = {"history": _HISTORY[history], "depth": int(depth),
-               "reliability": _RELIABILITY[reliability], "durability": _DURABILITY[durability],
-               "deadline": dict(_INFINITE), "lifespan": dict(_INFINITE), "liveliness": 1,
+    profile = {"history": history, "depth": int(depth), "reliability": reliability,
+               "durability": durability, "deadline": dict(_INFINITE),
+               "lifespan": dict(_INFINITE), "liveliness": "automatic",
                "liveliness_lease_duration": dict(_INFINITE),
                "avoid_ros_namespace_conventions": False}
     return yaml.safe_dump([profile], sort_keys=False)
