@@ -82,8 +82,8 @@ assigned_speed:
   yield_gap_s: 1.5
   # ... or have left it this long before the ego arrives, s [0.0, 20.0]
   yield_after_s: 0.5
-  # half length of the conflict area along each path, m [0.0, 10.0]
-  yield_clearance_m: 1.5
+  # margin before and after the conflict area (where cars on the two paths would touch) along each path, m [0.0, 10.0]
+  yield_clearance_m: 1.0
   # the ego's assumed acceleration through the junction, m/s^2 [0.1, 10.0]
   yield_ego_accel_mps2: 2.0
   # the ego's assumed crossing speed (at least), m/s [0.5, 30.0]

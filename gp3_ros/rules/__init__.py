@@ -113,7 +113,8 @@ class AssignedSpeedConfig:
                                "the ego would have cleared it, s", 0.0, 20.0)
     yield_after_s: float = param(0.5, "... or have left it this long before the ego arrives, s",
                                  0.0, 20.0)
-    yield_clearance_m: float = param(1.5, "half length of the conflict area along each path, m",
+    yield_clearance_m: float = param(1.0, "margin before and after the conflict area (where "
+                                     "cars on the two paths would touch) along each path, m",
                                      0.0, 10.0)
     yield_ego_accel_mps2: float = param(2.0, "the ego's assumed acceleration through the "
                                         "junction, m/s^2", 0.1, 10.0)

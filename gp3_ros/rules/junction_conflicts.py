@@ -46,6 +46,8 @@ from gp3_ros.rules.road_index import VEHICLE_CLASS, RoadIndex
 
 _HEADING_COS = math.cos(math.radians(45.0))  # a vehicle follows a feeder lane within 45 deg
 _LANE_MARGIN_M = 0.5  # plus this beyond half the lane width
+#: the conflict area: where the two paths are closer than two half car widths (1.8 m cars)
+_AREA_HALF_M = 1.8
 
 
 @dataclass
@@ -54,7 +56,10 @@ class LinkConflicts:
     (feeder lane, conflict) rows, M feeder-lane segments."""
 
     via: str
-    ego_s: np.ndarray  # (K,) arc length from the junction entry to the conflict point, m
+    ego_in: np.ndarray  # (K,) arc length from the junction entry to where the ego's path
+    #                     enters the conflict area, m
+    ego_out: np.ndarray  # (K,) ... and where it leaves it, m
+    foe_len: np.ndarray  # (K,) length of the conflict area along the foe's path, m
     must_yield: np.ndarray  # (K,) bool: SUMO's response bit (the ego's link yields to the foe)
     light_line: np.ndarray  # (K,) int: the foe link's row in RoadIndex.light_lines, -1 if none
     foe_via: list  # (K,) the foe's via-lane
@@ -68,13 +73,14 @@ class LinkConflicts:
     # (feeder lane, conflict) rows
     row_lane: np.ndarray  # (Q,) int
     row_conflict: np.ndarray  # (Q,) int
-    row_end_to_conflict: np.ndarray  # (Q,) path distance from the lane's end to the conflict, m
+    row_end_to_conflict: np.ndarray  # (Q,) path distance from the lane's end to the foe's
+    #                                  entry into the conflict area, m
     row_end_to_entry: np.ndarray  # (Q,) ... to the foe's stop line (negative inside), m
     bbox: np.ndarray  # (2, 2) min / max corner of all feeder segments
 
     @property
     def empty(self) -> bool:
-        return len(self.ego_s) == 0
+        return len(self.ego_in) == 0
 
 
 class JunctionConflicts:
@@ -149,7 +155,7 @@ class JunctionConflicts:
         index = self.index
         net = index.net
         from_lane = index.via_from.get(via)
-        rows_k: list[tuple] = []  # (ego_s, must_yield, light_line, foe_via)
+        rows_k: list[tuple] = []  # (ego_in, ego_out, foe_len, must_yield, light_line, foe_via)
         feeders: dict[str, int] = {}  # lane id -> feeder row
         q_rows: list[tuple] = []  # (feeder row, conflict, end_to_conflict, end_to_entry)
         if from_lane is not None:
@@ -182,18 +188,19 @@ class JunctionConflicts:
                         pts = [p for g in geoms for p in (
                             [g] if g.geom_type == "Point" else [Point(c) for c in g.coords])]
                         pt = min(pts, key=ego_line.project)
-                    s_ego = float(ego_line.project(pt))
-                    s_foe = float(f_line.project(pt))
+                    ego_in, ego_out = _area(ego_line, f_line, float(ego_line.project(pt)))
+                    s_foe, foe_out = _area(f_line, ego_line, float(f_line.project(pt)))
                     must_yield = k_f < len(resp) and resp[len(resp) - 1 - k_f] == "1"
                     line = index.light_line_of_via.get(f_via, -1)
                     ck = len(rows_k)
-                    rows_k.append((s_ego, must_yield, int(line), f_via))
-                    # Feeders: the foe's internal lanes before the conflict point ...
+                    rows_k.append((ego_in, ego_out, foe_out - s_foe, must_yield, int(line),
+                                   f_via))
+                    # Feeders: the foe's internal lanes up to the conflict area ...
                     acc = 0.0
                     for lid in f_chain:
                         ln = index.lanes[lid].length
                         end_s = acc + ln
-                        if acc < s_foe:
+                        if acc < foe_out:
                             r = feeders.setdefault(lid, len(feeders))
                             q_rows.append((r, ck, s_foe - end_s, -end_s))
                         acc = end_s
@@ -204,10 +211,12 @@ class JunctionConflicts:
         q = np.array(q_rows, dtype=np.float64).reshape(-1, 4)
         return LinkConflicts(
             via=via,
-            ego_s=np.array([r[0] for r in rows_k], dtype=np.float64),
-            must_yield=np.array([r[1] for r in rows_k], dtype=bool),
-            light_line=np.array([r[2] for r in rows_k], dtype=np.int64),
-            foe_via=[r[3] for r in rows_k],
+            ego_in=np.array([r[0] for r in rows_k], dtype=np.float64),
+            ego_out=np.array([r[1] for r in rows_k], dtype=np.float64),
+            foe_len=np.array([r[2] for r in rows_k], dtype=np.float64),
+            must_yield=np.array([r[3] for r in rows_k], dtype=bool),
+            light_line=np.array([r[4] for r in rows_k], dtype=np.int64),
+            foe_via=[r[5] for r in rows_k],
             seg_a=M[0], seg_u=M[1], seg_len=M[2], seg_half=M[3], seg_lane=M[4], seg_to_end=M[5],
             row_lane=q[:, 0].astype(np.int64), row_conflict=q[:, 1].astype(np.int64),
             row_end_to_conflict=q[:, 2], row_end_to_entry=q[:, 3],
@@ -284,7 +293,7 @@ class RoutePassages(list):
     def __init__(self, items):
         super().__init__(items)
         self.s_in = [p[0] for p in items]
-        self.s_last = [p[0] + float(p[2].ego_s.max()) for p in items]  # last conflict point
+        self.s_last = [p[0] + float(p[2].ego_in.max()) for p in items]  # last area entry
 
     def next_conflict(self, s_front: float) -> int:
         """First passage with a conflict point still ahead of ``s_front``."""
@@ -293,6 +302,25 @@ class RoutePassages(list):
     def next_entry(self, s_front: float) -> int:
         """First passage whose entry (stop line) is not yet passed."""
         return bisect.bisect_left(self.s_in, s_front)
+
+
+def _area(line, other, s0: float, half: float = _AREA_HALF_M, step: float = 0.25
+          ) -> tuple[float, float]:
+    """``(s_in, s_out)`` along ``line``: the stretch around ``s0`` (the conflict point) that
+    lies within ``half`` of ``other``, i.e. where two cars on the two paths would touch."""
+    import shapely
+
+    n = max(int(line.length / step), 1)
+    s = np.linspace(0.0, line.length, n + 1)
+    d = shapely.distance(shapely.line_interpolate_point(line, s), other)
+    i0 = int(np.clip(np.searchsorted(s, s0), 0, n))
+    lo = i0
+    while lo > 0 and d[lo - 1] < half:
+        lo -= 1
+    hi = i0
+    while hi < n and d[hi + 1] < half:
+        hi += 1
+    return float(min(s[lo], s0)), float(max(s[hi], s0))
 
 
 def route_passages(route, conflicts: JunctionConflicts) -> RoutePassages:
@@ -374,8 +402,8 @@ def yield_hazard(passages, s_front: float, ego_speed: float, ego_length: float,
     for s_entry, _, lc in passages[passages.next_conflict(s_front):]:
         if s_entry - s_front >= min(horizon_m, c.yield_slow_m):
             return None  # the wait points lie beyond the ramp: no effect on v_assigned yet
-        d_conf = s_entry + lc.ego_s - s_front  # ego front to each conflict point
-        live = d_conf > 0.0
+        d_conf = s_entry + lc.ego_in - s_front  # ego front to each conflict area
+        live = d_conf > 0.0  # (the front inside an area: committed)
         if not live.any():
             continue  # past every conflict of this junction: committed
         d = _yield_at(lc, s_entry, s_front, d_conf, live, ego_speed, ego_length, vehicles,
@@ -427,10 +455,11 @@ def _yield_at(lc: LinkConflicts, s_entry, s_front, d_conf, live, v_e, L_e, vehic
     L_f = vehicles.length[veh]
     v_f = np.maximum(vehicles.speed[veh], 0.0)
     centre_to_end = lc.seg_to_end[m] - t[n_i[pi], m]
-    d_front = centre_to_end + lc.row_end_to_conflict[qi] - L_f / 2.0  # foe front to conflict
+    d_front = centre_to_end + lc.row_end_to_conflict[qi] - L_f / 2.0  # foe front to the area
     to_entry = centre_to_end + lc.row_end_to_entry[qi] - L_f / 2.0  # ... to its stop line
     clear = c.yield_clearance_m
-    gone = d_front < -(L_f + clear)
+    d_gone = d_front + lc.foe_len[k] + L_f  # until its rear has left the area
+    gone = d_gone < -clear
     inside = to_entry < 0.0
     stopping = v_f * v_f / (2.0 * c.yield_foe_decel_mps2)
     committed = inside | (to_entry < stopping)
@@ -442,12 +471,12 @@ def _yield_at(lc: LinkConflicts, s_entry, s_front, d_conf, live, v_e, L_e, vehic
     relevant = ~gone & (committed | (lc.must_yield[k] & ~red))
     if not relevant.any():
         return None
-    d_front, v_f, L_f, k = d_front[relevant], v_f[relevant], L_f[relevant], k[relevant]
-    v_slow = np.maximum(v_f, 0.1)
-    t_f_in = np.maximum(d_front - clear, 0.0) / v_slow
-    t_f_out = np.maximum(d_front + L_f + clear, 0.0) / np.maximum(v_f, 0.5)
+    d_front, v_f, d_gone, k = d_front[relevant], v_f[relevant], d_gone[relevant], k[relevant]
+    t_f_in = np.maximum(d_front - clear, 0.0) / np.maximum(v_f, 0.1)
+    t_f_out = np.maximum(d_gone + clear, 0.0) / np.maximum(v_f, 0.5)
     d_e = d_conf[k]
-    t_e = _time_to_cover(np.concatenate([d_e - clear, d_e + L_e + clear]), v_e,
+    d_e_out = d_e + (lc.ego_out[k] - lc.ego_in[k]) + L_e
+    t_e = _time_to_cover(np.concatenate([d_e - clear, d_e_out + clear]), v_e,
                          c.yield_ego_accel_mps2, max(c.yield_ego_pass_mps, v_e))
     t_e_in, t_e_out = t_e[:len(d_e)], t_e[len(d_e):]
     conflict = (t_f_in < t_e_out + c.yield_gap_s) & (t_f_out > t_e_in - c.yield_after_s)
