@@ -348,9 +348,9 @@ class DrivingWorld:
                 new_route = not truncated
         elif terminated or truncated:
             # A cut by the episode step limit is not the route's own time limit: the metrics
-            # leave such routes out (metrics.driving.aggregate).
+            # leave such routes out (metrics.driving.aggregate). Both at once: the route's.
             log.ended_by = (infractions[0].kind if terminated
-                            else "timeout" if timed_out and not at_limit else "episode_limit")
+                            else "timeout" if timed_out else "episode_limit")
             self.route_logs.append(log)
         self._refresh_sumo_route(ts)
         state.route_xy = self.route.xy
