@@ -9,11 +9,22 @@
     v_assigned = min(v_lim, v_turn, min_h v_h)
 
 (the Roach-style linear ramp). Hazards, all taken along the route ahead of the ego, d_h = free
-distance from the ego's front bumper (route arc length s_ego + length/2):
+distance from the ego's front bumper (route arc length s_ego + length/2); the parameters and the
+measured effect are in docs/reward_and_infractions.md:
 
-- vehicle: centre ahead of the ego centre along the route and within
-  ``corridor_half_width_m + width/2`` of the route centre line; d = s_agent - length/2 - s_front.
-- pedestrian: same with ``pedestrian_corridor_half_width_m``.
+- vehicle: box ahead of the ego centre along the route whose extent across the route (taken at
+  its angle to the route: a turning or merging car counts when its end reaches in) comes within
+  ``corridor_half_width_m`` of the route centre line; d = its rear along the route - s_front.
+- box (junction blocking): the ego must not enter a junction with foe links while a slow vehicle
+  ahead leaves less than its length + ``yield_box_room_m`` after it; d = stop line - s_front.
+- yield: a vehicle on a conflicting link of the next junction would reach the conflict area
+  while the ego crosses it (:mod:`gp3_ros.rules.junction_conflicts`); d = stop line - s_front
+  (or, once past the line, to the conflict area).
+- pedestrian: ahead of the front bumper (people beside or behind the ego do not count), on the
+  carriageway or a crossing within ``pedestrian_corridor_half_width_m`` of the route, or at the
+  kerb (sidewalk, walking area: ``RoadIndex.pedestrian_exposed`` is false) only within
+  ``pedestrian_kerb_half_width_m`` (the ego's own width); where they are now and where they will
+  be after ``pedestrian_predict_s`` at their velocity. One at the front bumper gives d = 0.
 - light: a route stop line (``route.light_events``) whose current colour is red (or yellow, with
   ``yellow_is_hazard``), not yet passed by the ego front; d = s_line - s_front.
 - stop sign: a route stop-sign line not yet passed and not yet obeyed; it counts as obeyed when
@@ -22,7 +33,8 @@ distance from the ego's front bumper (route arc length s_ego + length/2):
   being :attr:`InfractionMonitor.distance_since_stop`.
 
 Agents on the other level of a grade crossing (``RoadIndex.grade_separated``: near a bridge
-point, crossing the route heading at more than 30 deg) are no hazard.
+point, crossing the route heading at more than 30 deg) are no hazard. Every hazard is a
+function of the current state only (the DAgger expert's labels depend on it).
 
 Vectorised: agents are pre-filtered by Euclidean distance, then projected on the route window
 ahead in one numpy broadcast.
