@@ -219,3 +219,31 @@ def test_a_user_network_runs_the_same_protocol(tmp_path):
     cell = s["cells"][0]
     assert cell["town"] not in ("town01", "town02") and s["routes"][0]["net"] == str(net)
     assert cell["aggregate"]["route_completion"] > 0.0
+
+
+def test_a_dead_worker_fails_only_its_route(tiny):
+    """libsumo can segfault: a worker killed mid-run costs at most the route it drove."""
+    out = tiny / "dead_worker"
+    cfg = tiny / "many.yaml"
+    cfg.write_text(TINY.replace("routes: 2", "routes: 30").replace("seeds: 2", "seeds: 1"))
+    args = [sys.executable, "-m", "gp3_ros.cli.main", "evaluate", "--suite", "leaderboard",
+            "--config", str(cfg), "--agent", "random", "--density", "empty", "--out", str(out),
+            "--workers", "2", "--json"]
+    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 240
+    children = []
+    while time.monotonic() < deadline and proc.poll() is None and not children:
+        if len(list((out / "routes").rglob("*.json"))) >= 2:
+            with open(f"/proc/{proc.pid}/task/{proc.pid}/children") as f:
+                children = [int(c) for c in f.read().split()]
+        time.sleep(0.05)
+    assert children, "no worker to kill"
+    os.kill(children[0], signal.SIGKILL)
+    stdout, stderr = proc.communicate(timeout=240)
+    s = json.loads(stdout)
+    assert proc.returncode in (0, 1) and len(s["failed"]) == (proc.returncode == 1)
+    assert s["n_routes_done"] + len(s["failed"]) == 30
+    if s["failed"]:
+        assert "worker process died (exit code -9" in s["failed"][0]["error"]
+    p = subprocess.run(args, capture_output=True, text=True, timeout=240)
+    assert p.returncode == 0 and json.loads(p.stdout)["complete"], p.stderr

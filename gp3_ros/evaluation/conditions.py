@@ -41,6 +41,24 @@ JAYWALKER_PREFIX = "gp3_jaywalker_"
 _PERSON_TYPE = "DEFAULT_PEDTYPE"
 
 
+_JUNCTIONS: dict[str, np.ndarray] = {}
+
+
+def _junction_xy(index) -> np.ndarray:
+    """(J, 2) positions of the network's junctions (nodes joining 3 or more neighbours), per net."""
+    key = str(index.net_path)
+    xy = _JUNCTIONS.get(key)
+    if xy is None:
+        pts = []
+        for n in index.net.getNodes():
+            near = ({e.getFromNode().getID() for e in n.getIncoming()}
+                    | {e.getToNode().getID() for e in n.getOutgoing()}) - {n.getID()}
+            if len(near) >= 3:
+                pts.append(n.getCoord()[:2])
+        xy = _JUNCTIONS[key] = np.array(pts, dtype=np.float64).reshape(-1, 2)
+    return xy
+
+
 class ConditionLayer:
     """Applies one :class:`Condition` to episodes of a world (module docstring)."""
 
@@ -134,8 +152,14 @@ class ConditionLayer:
             p = a + d * (walked / length)
             angle = (90.0 - math.degrees(math.atan2(d[1], d[0]))) % 360.0
             try:
+                if ts.person.getLaneID(pid).startswith(":"):
+                    raise ts.TraCIException("mapped into a junction")  # crossings crash SUMO
                 ts.person.moveToXY(pid, "", float(p[0]), float(p[1]), angle, keepRoute=2)
             except ts.TraCIException:
+                try:
+                    ts.person.remove(pid)
+                except ts.TraCIException:
+                    pass
                 del self._walkers[pid]
         if t >= self._next_walker_t:
             self._next_walker_t = t + self.condition.jaywalker_interval_s
@@ -151,6 +175,9 @@ class ConditionLayer:
         if s >= route.length:
             return
         p = np.asarray(route.point_at(s), dtype=np.float64)
+        nodes = _junction_xy(world.index)
+        if len(nodes) and np.min(np.hypot(*(nodes - p).T)) < c.jaywalker_junction_clearance_m:
+            return  # not mid-block: try again at the next interval
         h = float(route.heading_at(s))
         normal = np.array([-math.sin(h), math.cos(h)])
         a, b = p + side * c.jaywalker_offset_m * normal, p - side * c.jaywalker_offset_m * normal

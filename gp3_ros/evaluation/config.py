@@ -61,6 +61,10 @@ class Condition:
     jaywalker_offset_m: float = param(6.0, "a jaywalker starts and ends this far to the side of "
                                            "the route centre line (m)", 1.0, 30.0)
     jaywalker_speed_mps: float = param(1.3, "jaywalker walking speed (m/s)", 0.2, 5.0)
+    jaywalker_junction_clearance_m: float = param(20.0, "jaywalkers cross only this far from "
+                                                        "every junction (mid-block; SUMO 1.28 "
+                                                        "crashes on people moved onto crossings)",
+                                                  0.0, 500.0)
 
     def validate(self) -> None:
         if self.jaywalker_min_ahead_m > self.jaywalker_max_ahead_m:

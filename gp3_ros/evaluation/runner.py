@@ -12,8 +12,10 @@ condition and package version; a file from another configuration is driven again
 independent (one episode each, seeded by its episode seed), so the result is the same whatever
 the number of workers or the order in which they finish.
 
-Workers are spawned processes (one libsumo simulation each, ``OMP_NUM_THREADS=1`` for torch); they
-ignore SIGINT, and Ctrl-C in the main process terminates them: what finished is on disk.
+Workers are spawned processes (one libsumo simulation each, ``OMP_NUM_THREADS=1`` for torch), one
+job at a time each; they ignore SIGINT, and Ctrl-C in the main process terminates them: what
+finished is on disk. A worker that dies (libsumo can segfault) fails only its job (listed, driven
+again by the next run) and is replaced.
 """
 
 from __future__ import annotations
@@ -190,6 +192,85 @@ def _run_in_worker(job: Job) -> tuple[str, Job, object]:
         return "error", job, f"{type(e).__name__}: {e}{where}"
 
 
+def _worker_main(settings: RunSettings, conn) -> None:
+    """A worker process: drive the jobs that arrive on ``conn`` until it sends None."""
+    _init_worker(settings)
+    while True:
+        job = conn.recv()
+        if job is None:
+            return
+        conn.send(_run_in_worker(job))
+
+
+def _run_parallel(todo: list[Job], settings: RunSettings, workers: int, handle) -> None:
+    """Drive ``todo`` on ``workers`` spawned processes, one job each at a time. A worker that dies
+    (libsumo can segfault) fails only the job it was driving and is replaced; Ctrl-C or an error
+    terminates every worker (what finished is on disk)."""
+    import collections
+    import multiprocessing as mp
+    from multiprocessing.connection import wait
+
+    ctx = mp.get_context("spawn")
+
+    def start() -> dict:
+        parent, child = ctx.Pipe()
+        proc = ctx.Process(target=_worker_main, args=(settings, child), daemon=True)
+        proc.start()
+        child.close()
+        return {"proc": proc, "conn": parent, "job": None}
+
+    queue = collections.deque(todo)
+    pool = [start() for _ in range(min(workers, len(todo)))]
+    try:
+        while True:
+            for i, w in enumerate(pool):
+                if w["job"] is None and queue:
+                    if not w["proc"].is_alive():  # died while idle
+                        pool[i] = w = start()
+                    job = queue.popleft()
+                    try:
+                        w["conn"].send(job)
+                    except OSError:  # it died just now: the job goes back to the queue
+                        queue.appendleft(job)
+                        pool[i] = start()
+                        continue
+                    w["job"] = job
+            busy = [w for w in pool if w["job"] is not None]
+            if not busy:
+                if queue:
+                    continue
+                break
+            wait([w["conn"] for w in busy] + [w["proc"].sentinel for w in busy])
+            for i, w in enumerate(pool):
+                if w["job"] is None:
+                    continue
+                res = None
+                if w["conn"].poll():
+                    try:
+                        res = w["conn"].recv()
+                    except EOFError:
+                        res = None
+                if res is not None:
+                    w["job"] = None
+                    handle(*res)
+                elif not w["proc"].is_alive():
+                    job, code = w["job"], w["proc"].exitcode
+                    w["conn"].close()
+                    pool[i] = start()
+                    handle("error", job, f"the worker process died (exit code {code}; a "
+                                         f"negative code is the signal, e.g. -11 a segfault)")
+        for w in pool:
+            w["conn"].send(None)
+        for w in pool:
+            w["proc"].join(timeout=30)
+    finally:
+        for w in pool:
+            if w["proc"].is_alive():
+                w["proc"].terminate()
+        for w in pool:
+            w["proc"].join(timeout=10)
+
+
 # ---------------------------------------------------------------------------- many routes
 @dataclass
 class RunOutcome:
@@ -269,19 +350,7 @@ def run_jobs(jobs: list[Job], settings: RunSettings, workers: int = 2,
                     w.close()
                 _WORKER = prev
         else:
-            import multiprocessing as mp
-
-            pool = mp.get_context("spawn").Pool(min(workers, len(todo)), _init_worker,
-                                                (settings,))
-            try:
-                for res in pool.imap_unordered(_run_in_worker, todo, chunksize=1):
-                    handle(*res)
-                pool.close()
-            except BaseException:
-                pool.terminate()
-                raise
-            finally:
-                pool.join()
+            _run_parallel(todo, settings, workers, handle)
     except KeyboardInterrupt:
         out.interrupted = True
         # Workers may have written routes whose results had not reached us yet: the folder is
