@@ -34,7 +34,7 @@ def test_sigterm_saves_training_state_and_resume_continues(tmp_path):
     proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True, env=dict(os.environ))
     try:
         for line in proc.stderr:  # wait until the training loop runs
-            if "training windows" in line:
+            if "training from step" in line:
                 break
         time.sleep(3.0)
         proc.send_signal(signal.SIGTERM)

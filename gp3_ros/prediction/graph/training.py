@@ -150,6 +150,7 @@ def train(agent_class: str, mc: ModelConfig, tc: TrainConfig, train_ws: WindowSe
                    disable=not show_progress)
     step = start
     try:
+        log(f"training from step {start}")  # the loop is running: an interrupt now saves
         for step in bar:
             rng = np.random.default_rng([seed, step])
             torch.manual_seed(seed * 1_000_003 + step)
