@@ -1,10 +1,10 @@
-"""``gp3 evaluate``: run a benchmark suite (leaderboard, nocrash, conditions) for one or more agents.
+"""``gp3 evaluate``: run a benchmark suite (leaderboard, nocrash, conditions) for some agents.
 
 Every route is the first mission route of one world episode; route i of evaluation seed k drives
 episode seed ``--seed + k * seed_stride + i``, so every agent and condition drives the same routes
 in the same traffic. Each finished route is written at once into ``--out DIR`` (default
-``runs/evaluate/<suite>``); a rerun with the same ``--out`` continues where the last one stopped, and
-more agents or routes can be added to a folder later. Workers run in parallel (one SUMO each).
+``runs/evaluate/<suite>``); a rerun with the same ``--out`` continues where the last one stopped,
+and more agents or routes can be added to a folder later. Workers run in parallel (one SUMO each).
 ``--json`` prints one object (``cells``: per agent and table cell the mean and std over seeds of
 the driving metrics, ``routes``: every finished route); Ctrl-C keeps and prints what finished.
 ``gp3 report DIR`` turns the folder into the paper's tables and plots. Suites and conditions:

@@ -206,7 +206,6 @@ class ConditionLayer:
         """What the agent perceives of the true ``state`` under this condition."""
         if not self.perturbs_perception:
             return state
-        c = self.condition
         self._history.append((state.vehicles, state.pedestrians, state.lights))
         vehicles, pedestrians, lights = self._history[0]  # latency_steps old (or the oldest)
         return dataclasses.replace(state, vehicles=self._noisy(vehicles),

@@ -29,8 +29,8 @@ class Condition:
     description: str = param("", "one line: what this condition changes")
     position_noise_m: float = param(0.0, "std of Gaussian noise on each tracked object's x and y "
                                          "every step (m)", 0.0, 10.0)
-    yaw_noise_deg: float = param(0.0, "std of Gaussian noise on each tracked object's heading (deg)",
-                                 0.0, 180.0)
+    yaw_noise_deg: float = param(0.0, "std of Gaussian noise on each tracked object's heading "
+                                      "(deg)", 0.0, 180.0)
     speed_noise_mps: float = param(0.0, "std of Gaussian noise on each tracked object's speed "
                                         "(m/s; perceived speed clipped at 0)", 0.0, 20.0)
     dropout_prob: float = param(0.0, "probability that a tracked object is missing from one "
