@@ -50,6 +50,8 @@ from gp3_ros.rules.junction_conflicts import (JunctionConflicts, box_blocked, ro
 from gp3_ros.rules.road_index import RoadIndex
 from gp3_ros.rules.route import MissionRoute, RouteProjection
 
+_X, _Y = np.array([1.0, 0.0]), np.array([0.0, 1.0])
+
 
 def _turn_envelope(route: MissionRoute, horizon: float, decel: float, v_max: float):
     """Per route point i: min over points j ahead within ``horizon`` of
@@ -78,10 +80,6 @@ def _turn_envelope(route: MissionRoute, horizon: float, decel: float, v_max: flo
     return env, env_d
 
 
-def _ramp(d: np.ndarray, d_stop: float, d_slow: float) -> np.ndarray:
-    return np.clip((d - d_stop) / (d_slow - d_stop), 0.0, 1.0)
-
-
 def corridor_gaps(route: MissionRoute, proj: RouteProjection, ego: EgoState, agents: AgentArray,
                   half_width: float, horizon: float, index: RoadIndex | None = None
                   ) -> np.ndarray:
@@ -92,8 +90,8 @@ def corridor_gaps(route: MissionRoute, proj: RouteProjection, ego: EgoState, age
 
 
 class _Samples:
-    """Points standing in for agents in the corridor test (box centres, box ends, predicted
-    positions): the AgentArray fields the test reads."""
+    """Points standing in for agents in the corridor test (e.g. pedestrians now and predicted):
+    the AgentArray fields the test reads, plus ``rows`` (the agent of each point)."""
 
     __slots__ = ("xy", "yaw", "length", "width", "rows")
 
@@ -178,9 +176,6 @@ def _corridor_gaps_multi(route: MissionRoute, proj: RouteProjection, ego: EgoSta
         rows[i] = r_ok[sel]
         dists[i] = d_ok[sel]
     return list(zip(out, rows, dists)) if with_rows else out
-
-
-_X, _Y = np.array([1.0, 0.0]), np.array([0.0, 1.0])
 
 
 def _now_and_ahead(pedestrians: AgentArray, horizon_s: float) -> _Samples:
