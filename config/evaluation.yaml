@@ -16,8 +16,8 @@ nocrash:              # paper Table 3: training town vs new town x densities x c
   train_town: town01  # NoCrash's Town01
   new_town: town02    # NoCrash's Town02 (a policy evaluated here must not be trained on it)
   densities: [empty, regular, dense]
-  routes: 25          # per (town, density, condition group) per seed; route i of a group drives
-                      # the group's conditions in turn (condition i mod 4)
+  routes: 25          # per (town, density, condition group) per seed; route i of seed k drives
+                      # the group's condition (k * routes + i) mod 4
 
 conditions:           # paper Table 2: the eight "weathers" in Town 1 and Town 2
   towns: [town01, town02]

@@ -50,15 +50,17 @@ def test_jobs_share_routes_across_agents_and_conditions(cfg):
 
 
 def test_nocrash_cycles_the_group_conditions(cfg):
-    jobs = build_jobs("nocrash", cfg, AGENTS, routes=6, seeds=1)
+    jobs = build_jobs("nocrash", cfg, AGENTS, routes=3, seeds=2)
     train = cfg.group("training")
     new = cfg.group("new")
     cell = [j for j in jobs if j.town_role == "new" and j.density == "dense" and j.group == "new"]
-    assert [j.condition for j in cell] == [new[i % len(new)] for i in range(6)]
+    # counted over the seeds: 2 seeds x 3 routes reach all four conditions of the group
+    assert [j.condition for j in cell] == [new[i % 4] for i in range(6)]
+    assert [(j.seed_index, j.route_index) for j in cell][3] == (1, 0)
     assert cell[0].town == cfg.nocrash.new_town
     cell = [j for j in jobs if j.town_role == "train" and j.density == "empty"
             and j.group == "training"]
-    assert [j.condition for j in cell] == [train[i % len(train)] for i in range(6)]
+    assert [j.condition for j in cell] == [train[i % 4] for i in range(6)]
     assert len(jobs) == 2 * 3 * 2 * 6
     with pytest.raises(InputError, match="training and a new town"):
         build_jobs("nocrash", cfg, AGENTS, towns=[Venue("town01")])

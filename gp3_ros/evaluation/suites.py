@@ -11,7 +11,8 @@ Suites (config/evaluation.yaml; docs/evaluation.md):
 
 - ``leaderboard``: every town x ``routes`` routes, one density and condition (paper Tables 1, 5).
 - ``nocrash``: a training town and a new town x densities x condition groups ``training`` /
-  ``new`` (route ``i`` of a group drives its ``i mod n``-th condition) (paper Table 3).
+  ``new``; route ``i`` of seed ``k`` drives the group's ``(k x routes + i) mod n``-th condition,
+  so every condition of the group is driven (paper Table 3).
 - ``conditions``: towns x the eight conditions (paper Table 2).
 
 A cell is what one table entry aggregates: the routes of one agent (and checkpoint) in one
@@ -140,8 +141,10 @@ def build_jobs(suite: str, cfg: EvaluationConfig, agents: list[tuple[str, str, s
             for venue, dens_name, cond, group, role in cells:
                 members = cfg.group(group) if suite == "nocrash" else [cond]
                 for i in range(n_routes):
+                    # a group's conditions in turn, counted over all seeds: every condition is
+                    # driven even when a cell has fewer routes per seed than conditions
                     jobs.append(Job(agent=label, town=venue.town, density=dens_name,
-                                    condition=members[i % len(members)],
+                                    condition=members[(k * n_routes + i) % len(members)],
                                     episode_seed=base_seed + k * cfg.seed_stride + i,
                                     seed_index=k, route_index=i, net=venue.net, group=group,
                                     town_role=role, checkpoint=ckpt))
