@@ -182,6 +182,10 @@ def _now_and_ahead(pedestrians: AgentArray, horizon_s: float) -> _Samples:
     """The pedestrians now (rows 0..N-1) followed by the walking ones moved ``horizon_s``
     ahead at their current velocity (stepping onto a crossing, into the road); ``rows`` maps
     every sample to its pedestrian."""
+    if len(pedestrians) == 0:
+        out = _Samples(pedestrians.xy, pedestrians.yaw, pedestrians.length, pedestrians.width)
+        out.rows = np.zeros(0, np.int64)
+        return out
     moving = np.flatnonzero(pedestrians.speed > 0.2)
     step = horizon_s * pedestrians.speed[moving]
     yaw = pedestrians.yaw[moving]
@@ -276,28 +280,35 @@ def assigned_speed_detail(index: RoadIndex, route: MissionRoute, projection: Rou
     if best <= 0.0:
         return 0.0, cause, cause_d
 
+    passages = route_passages(route, JunctionConflicts.of(index, c.yield_lookback_m)) \
+        if c.yield_enabled and index is not None else None
+    # Vehicles to vehicle_slow_m (beyond it the ramp is 1), or past the next junction's exit
+    # when its stop line is near (the junction-blocking rule looks there).
+    reach_v = c.vehicle_slow_m
+    if passages:
+        i = passages.next_entry(s_front)
+        if i < len(passages) and passages.s_in[i] - s_front < c.yield_slow_m:
+            reach_v = max(reach_v, min(passages[i][1] - s_front + ego.length
+                                       + c.yield_box_room_m, c.horizon_m))
     peds = _now_and_ahead(pedestrians, c.pedestrian_predict_s)
     (gv, rv, _), peds_found = _corridor_gaps_multi(route, projection, ego, [
-        # Vehicles as oriented boxes (one turning or merging at an angle counts when its end
-        # reaches into the corridor), to the look-ahead horizon (the junction-blocking rule
-        # looks past the junction; beyond vehicle_slow_m the ramp is 1 anyway).
-        (vehicles, c.corridor_half_width_m, max(c.vehicle_slow_m, c.horizon_m), True),
+        # Vehicles as oriented boxes: one turning or merging at an angle counts when its end
+        # reaches into the corridor.
+        (vehicles, c.corridor_half_width_m, reach_v, True),
         (peds, c.pedestrian_corridor_half_width_m, c.pedestrian_slow_m)], index,
         with_rows=True)
     consider("vehicle", gv, c.vehicle_stop_m, c.vehicle_slow_m)
     # (each stage only while v_assigned is not already 0, e.g. waiting in a queue)
-    if best > 0.0 and c.yield_enabled and index is not None:
-        passages = route_passages(route, JunctionConflicts.of(index, c.yield_lookback_m))
-        if passages:
-            d = box_blocked(passages, s_front, ego.speed, ego.length, gv,
-                            vehicles.speed[rv], c, c.horizon_m)
+    if best > 0.0 and passages:
+        d = box_blocked(passages, s_front, ego.speed, ego.length, gv, vehicles.speed[rv], c,
+                        c.horizon_m)
+        if d is not None:
+            consider("box", np.array([d]), c.yield_stop_m, c.yield_slow_m)
+        if best > 0.0:
+            d = yield_hazard(passages, s_front, ego.speed, ego.length, vehicles,
+                             light_states_by_line, c, c.horizon_m)
             if d is not None:
-                consider("box", np.array([d]), c.yield_stop_m, c.yield_slow_m)
-            if best > 0.0:
-                d = yield_hazard(passages, s_front, ego.speed, ego.length, vehicles,
-                                 light_states_by_line, c, c.horizon_m)
-                if d is not None:
-                    consider("yield", np.array([d]), c.yield_stop_m, c.yield_slow_m)
+                consider("yield", np.array([d]), c.yield_stop_m, c.yield_slow_m)
     if best > 0.0:
         consider("pedestrian", _pedestrians_in_the_way(
             index, peds, len(pedestrians), peds_found, c.pedestrian_kerb_half_width_m, ego),
