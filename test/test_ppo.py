@@ -118,3 +118,10 @@ def test_value_only_update_keeps_the_policy():
     after = model.state_dict()
     changed = {k for k in before if not torch.equal(before[k], after[k])}
     assert changed and all(k.startswith("value_head.") for k in changed)
+
+
+def test_extreme_log_ratios_do_not_poison_the_update():
+    loss, d = ppo_losses(torch.tensor([500.0, 0.0]), torch.tensor([0.0, 0.0]),
+                         torch.tensor([-1.0, 1.0]), torch.zeros(2), torch.zeros(2),
+                         torch.zeros(2), 0.2, 0.5, 0.0)
+    assert torch.isfinite(loss) and torch.isfinite(d["approx_kl"])

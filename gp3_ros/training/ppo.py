@@ -20,7 +20,9 @@ def ppo_losses(new_log_prob: torch.Tensor, old_log_prob: torch.Tensor, advantage
 
     The value loss compares values and returns in units of ``value_scale`` (the policy
     config's: what the value head predicts)."""
-    log_ratio = new_log_prob - old_log_prob
+    # A concentrated Beta makes log-probabilities steep: bound the log-ratio so that one extreme
+    # sample cannot overflow exp() (the clipped objective ignores such ratios anyway).
+    log_ratio = (new_log_prob - old_log_prob).clamp(-20.0, 20.0)
     ratio = log_ratio.exp()
     pg1 = -advantages * ratio
     pg2 = -advantages * ratio.clamp(1.0 - clip_ratio, 1.0 + clip_ratio)
@@ -51,6 +53,7 @@ def ppo_update(policy, optimizer, buf: RolloutBuffer, s: PPOSettings, device: to
     sums: dict[str, float] = {}
     count = 0
     epochs_done = 0
+    skipped = 0
     stopped_early = False
     for epoch in range(s.epochs):
         order = generator.permutation(n)
@@ -69,6 +72,9 @@ def ppo_update(policy, optimizer, buf: RolloutBuffer, s: PPOSettings, device: to
                                  policy.cfg.value_scale)
             if value_only:  # critic warm-up: only the value head learns; the policy is kept
                 loss = 0.5 * ((value - returns) / policy.cfg.value_scale).pow(2).mean()
+            if not torch.isfinite(loss):  # never let one bad minibatch poison the weights
+                skipped += 1
+                continue
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
             if value_only:
@@ -77,6 +83,10 @@ def ppo_update(policy, optimizer, buf: RolloutBuffer, s: PPOSettings, device: to
                         p.grad = None  # Adam skips parameters without a gradient
             grad_norm = torch.nn.utils.clip_grad_norm_(policy.parameters(), s.max_grad_norm
                                                        if s.max_grad_norm > 0 else float("inf"))
+            if not torch.isfinite(grad_norm):
+                optimizer.zero_grad(set_to_none=True)
+                skipped += 1
+                continue
             optimizer.step()
             d["grad_norm"] = grad_norm.detach()
             d["loss"] = loss.detach()
@@ -85,7 +95,7 @@ def ppo_update(policy, optimizer, buf: RolloutBuffer, s: PPOSettings, device: to
             count += 1
             kls.append(float(d["approx_kl"]))
         epochs_done = epoch + 1
-        if not value_only and s.target_kl > 0 and np.mean(kls) > s.target_kl:
+        if not value_only and s.target_kl > 0 and kls and np.mean(kls) > s.target_kl:
             stopped_early = True
             break
     out = {k: v / max(count, 1) for k, v in sums.items()}
@@ -95,4 +105,5 @@ def ppo_update(policy, optimizer, buf: RolloutBuffer, s: PPOSettings, device: to
     out["epochs"] = float(epochs_done)
     out["stopped_early"] = float(stopped_early)
     out["minibatches"] = float(count)
+    out["skipped_minibatches"] = float(skipped)
     return out
