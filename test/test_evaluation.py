@@ -257,3 +257,22 @@ def test_report_lays_out_nocrash_and_conditions_like_the_paper(cfg, tmp_path):
     assert "| jaywalkers | new | 0.0 | 0.0 |" in text and "| wet_road | training | 100.0 |" in text
     assert [p.rsplit("/", 1)[-1] for p in out["figures"]] == ["nocrash_success_rate.png",
                                                                "conditions_success_rate.png"]
+
+
+@pytest.mark.parametrize("text, fragment", [
+    ("condition_set:\n  fog: {group: sunny}\n", "condition_set.fog.group = 'sunny'"),
+    ("condition_set:\n  fog: {group: new, dropout_prob: 1.5}\n",
+     "condition_set.fog.dropout_prob = 1.5 is out of range"),
+    ("condition_set:\n  fog: {group: new}\n", "no condition of group 'training'"),
+    ("seed_stride: 10\nnocrash: {routes: 11}\n", "exceeds seed_stride"),
+    ("leaderboard: {condition: fog}\n", "leaderboard.condition = 'fog'"),
+    ("conditions: {rutes: 3}\n", "conditions.rutes is not a known parameter"),
+])
+def test_bad_evaluation_config_is_one_line(tmp_path, text, fragment):
+    from gp3_ros.core.errors import ConfigError
+
+    f = tmp_path / "evaluation.yaml"
+    f.write_text(text)
+    with pytest.raises(ConfigError) as e:
+        load_evaluation_config(f)
+    assert fragment in str(e.value) and "\n" not in str(e.value)
