@@ -93,7 +93,7 @@ class _Samples:
     """Points standing in for agents in the corridor test (e.g. pedestrians now and predicted):
     the AgentArray fields the test reads, plus ``rows`` (the agent of each point)."""
 
-    __slots__ = ("xy", "yaw", "length", "width", "rows")
+    __slots__ = ("xy", "yaw", "length", "width", "rows", "n_now")
 
     def __init__(self, xy, yaw, length, width):
         self.xy, self.yaw, self.length, self.width = xy, yaw, length, width
@@ -178,31 +178,30 @@ def _corridor_gaps_multi(route: MissionRoute, proj: RouteProjection, ego: EgoSta
     return list(zip(out, rows, dists)) if with_rows else out
 
 
-def _now_and_ahead(pedestrians: AgentArray, horizon_s: float) -> _Samples:
-    """The pedestrians now (rows 0..N-1) followed by the walking ones moved ``horizon_s``
-    ahead at their current velocity (stepping onto a crossing, into the road); ``rows`` maps
-    every sample to its pedestrian."""
-    if len(pedestrians) == 0:
-        out = _Samples(pedestrians.xy, pedestrians.yaw, pedestrians.length, pedestrians.width)
-        out.rows = np.zeros(0, np.int64)
-        return out
-    moving = np.flatnonzero(pedestrians.speed > 0.2)
+def _now_and_ahead(pedestrians: AgentArray, horizon_s: float, ego: EgoState, reach: float
+                   ) -> _Samples:
+    """The pedestrians within ``reach`` of the ego now, followed by the walking ones among them
+    moved ``horizon_s`` ahead at their current velocity (stepping onto a crossing, into the
+    road); ``rows`` maps every sample to its pedestrian, ``n_now`` counts the first part."""
+    xy = pedestrians.xy
+    dx, dy = xy[:, 0] - ego.x, xy[:, 1] - ego.y
+    near = np.flatnonzero(dx * dx + dy * dy < reach * reach)
+    moving = near[pedestrians.speed[near] > 0.2]
     step = horizon_s * pedestrians.speed[moving]
     yaw = pedestrians.yaw[moving]
-    ahead = pedestrians.xy[moving] + (step * np.cos(yaw))[:, None] * _X + \
-        (step * np.sin(yaw))[:, None] * _Y
-    rows = np.concatenate([np.arange(len(pedestrians)), moving])
-    out = _Samples(np.concatenate([pedestrians.xy, ahead]), pedestrians.yaw[rows],
+    ahead = xy[moving] + (step * np.cos(yaw))[:, None] * _X + (step * np.sin(yaw))[:, None] * _Y
+    rows = np.concatenate([near, moving])
+    out = _Samples(np.concatenate([xy[near], ahead]), pedestrians.yaw[rows],
                    pedestrians.length[rows], pedestrians.width[rows])
-    out.rows = rows
+    out.rows, out.n_now = rows, len(near)
     return out
 
 
-def _pedestrians_in_the_way(index: RoadIndex | None, samples: _Samples, n_now: int, found,
+def _pedestrians_in_the_way(index: RoadIndex | None, samples: _Samples, found,
                             kerb_half: float, ego: EgoState) -> np.ndarray:
     """Free distances to the pedestrians that can be hit, now or ``pedestrian_predict_s``
-    ahead (``samples`` from :func:`_now_and_ahead`, the first ``n_now`` of them now; ``found``
-    their ``(gaps, rows, dist)`` in the wide pedestrian corridor).
+    ahead (``samples`` from :func:`_now_and_ahead`; ``found`` their ``(gaps, rows, dist)`` in
+    the wide pedestrian corridor, ``rows`` indexing the samples).
 
     On the carriageway or a crossing (``RoadIndex.pedestrian_exposed``) the wide corridor
     applies; people on a sidewalk or walking area are at the kerb, as the infraction monitor
@@ -224,7 +223,7 @@ def _pedestrians_in_the_way(index: RoadIndex | None, samples: _Samples, n_now: i
     in_way = exposed | (dist < kerb_half + np.maximum(samples.width[rows], 0.0) / 2.0)
     out = gaps[in_way & (gaps >= 0.0)]
     # Now at the bumper: gap in [-(person's length), 0) and within the ego's width.
-    touching = in_way & (gaps < 0.0) & (rows < n_now) & (dist < ego.width / 2.0 + 0.3)
+    touching = in_way & (gaps < 0.0) & (rows < samples.n_now) & (dist < ego.width / 2.0 + 0.3)
     return np.concatenate([out, np.zeros(1)]) if touching.any() else out
 
 
@@ -290,7 +289,8 @@ def assigned_speed_detail(index: RoadIndex, route: MissionRoute, projection: Rou
         if i < len(passages) and passages.s_in[i] - s_front < c.yield_slow_m:
             reach_v = max(reach_v, min(passages[i][1] - s_front + ego.length
                                        + c.yield_box_room_m, c.horizon_m))
-    peds = _now_and_ahead(pedestrians, c.pedestrian_predict_s)
+    peds = _now_and_ahead(pedestrians, c.pedestrian_predict_s, ego,
+                          c.pedestrian_slow_m + ego.length + 10.0 + 4.0 * c.pedestrian_predict_s)
     (gv, rv, _), peds_found = _corridor_gaps_multi(route, projection, ego, [
         # Vehicles as oriented boxes: one turning or merging at an angle counts when its end
         # reaches into the corridor.
@@ -311,7 +311,7 @@ def assigned_speed_detail(index: RoadIndex, route: MissionRoute, projection: Rou
                 consider("yield", np.array([d]), c.yield_stop_m, c.yield_slow_m)
     if best > 0.0:
         consider("pedestrian", _pedestrians_in_the_way(
-            index, peds, len(pedestrians), peds_found, c.pedestrian_kerb_half_width_m, ego),
+            index, peds, peds_found, c.pedestrian_kerb_half_width_m, ego),
             c.pedestrian_stop_m, c.pedestrian_slow_m)
     return max(best, 0.0), cause, cause_d
 
