@@ -69,6 +69,13 @@ class TrainState:
     ppo_wall_s: float = 0.0
     labels: int = 0
 
+    def count(self, phase: str, env_steps: int, wall_s: float) -> None:
+        """Add one finished round / update of ``phase`` ("dagger" or "ppo") to the totals."""
+        self.env_steps += env_steps
+        self.wall_s += wall_s
+        setattr(self, f"{phase}_env_steps", getattr(self, f"{phase}_env_steps") + env_steps)
+        setattr(self, f"{phase}_wall_s", getattr(self, f"{phase}_wall_s") + wall_s)
+
 
 class Trainer:
     def __init__(self, cfg: TrainConfig, run_dir: str | Path, policy_cfg: PolicyConfig | None = None,
@@ -290,11 +297,7 @@ class Trainer:
                               self.device)
             t_update = time.perf_counter() - t1
             self.state.dagger_rounds_done = rnd + 1
-            self.state.env_steps += n_env_steps
-            self.state.dagger_env_steps += n_env_steps
-            dt = time.perf_counter() - t0
-            self.state.wall_s += dt
-            self.state.dagger_wall_s += dt
+            self.state.count("dagger", n_env_steps, time.perf_counter() - t0)
             self.state.labels = len(store)
             self._save_state(model, optimizer, "dagger")
             ep = summarize_episodes(episodes)
@@ -377,11 +380,7 @@ class Trainer:
             model.eval()
             t_update = time.perf_counter() - t1
             self.state.ppo_updates_done = upd + 1
-            self.state.env_steps += n_env_steps
-            self.state.ppo_env_steps += n_env_steps
-            dt = time.perf_counter() - t0
-            self.state.wall_s += dt
-            self.state.ppo_wall_s += dt
+            self.state.count("ppo", n_env_steps, time.perf_counter() - t0)
             ep = summarize_episodes(episodes)
             rec = {"phase": "ppo", "index": upd, "env_steps": self.state.env_steps,
                    "ppo_env_steps": self.state.ppo_env_steps, "wall_s": self.state.wall_s,
