@@ -245,8 +245,17 @@ class Trainer:
                 self._run_ppo(model, collector, bev_shape, saved)
         finally:
             self.writer.close()
-            self.envs.close()
+            self._close_envs()
         return {"run_dir": str(self.run_dir), **dataclasses.asdict(self.state)}
+
+    def _close_envs(self) -> None:
+        """Close the workers without masking what ended the run: an interrupt that arrives
+        while the vector env waits on its pipes leaves it mid-step, and its close can then fail
+        (EOFError from a worker that already left); the state on disk is complete either way."""
+        try:
+            self.envs.close()
+        except Exception as e:  # noqa: BLE001 - cleanup only
+            self.log(f"closing the environment workers: {type(e).__name__} (ignored)")
 
     # ------------------------------------------------------------------ DAgger
     def _run_dagger(self, model, collector, bev_shape, saved) -> None:
