@@ -15,18 +15,17 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import sys
-from typing import Any, Callable, Iterable, TypeVar
+from typing import Any, Callable
 
 import numpy as np
 
-T = TypeVar("T")
+from gp3_ros.core.console import log, progress, progress_enabled, set_quiet  # noqa: F401
+
 
 #: largest accepted seed: SUMO's ``--seed`` is a 32-bit int and episode seeds add offsets to it
 MAX_SEED = 2_000_000_000
 
-_QUIET = {"on": os.environ.get("GP3_QUIET", "") not in ("", "0")}
 
 
 class Gp3ArgumentParser(argparse.ArgumentParser):
@@ -55,29 +54,6 @@ def emit_json(obj: dict) -> None:
     """Print one JSON object on stdout (numpy values converted, NaN/inf as null)."""
     sys.stdout.write(json.dumps(_plain(obj), indent=2, sort_keys=False) + "\n")
     sys.stdout.flush()
-
-
-def log(*parts: Any) -> None:
-    print(*parts, file=sys.stderr, flush=True)
-
-
-def set_quiet(quiet: bool) -> None:
-    """Silence every progress bar of this process (``--quiet``; also env ``GP3_QUIET=1``)."""
-    _QUIET["on"] = bool(quiet)
-
-
-def progress_enabled() -> bool:
-    """Progress bars are drawn only on a terminal, and never with ``--quiet``."""
-    return not _QUIET["on"] and sys.stderr.isatty()
-
-
-def progress(iterable: Iterable[T], desc: str, total: int | None = None,
-             disable: bool = False) -> Iterable[T]:
-    """A tqdm progress bar on stderr; a plain pass-through off a terminal or with ``--quiet``."""
-    from tqdm import tqdm
-
-    return tqdm(iterable, desc=desc, total=total, file=sys.stderr,
-                disable=disable or not progress_enabled(), dynamic_ncols=True, leave=False)
 
 
 def add_json_flag(parser) -> None:

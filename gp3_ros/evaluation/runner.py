@@ -311,7 +311,7 @@ def run_jobs(jobs: list[Job], settings: RunSettings, workers: int = 2,
     raised as InputError; any other exception fails that route only (``outcome.failed``; a rerun
     tries it again). Ctrl-C stops the run with ``outcome.interrupted`` set.
     """
-    from gp3_ros.cli.common import log
+    from gp3_ros.core.console import log
 
     t0 = time.perf_counter()
     out = RunOutcome()

@@ -71,7 +71,7 @@ def train(agent_class: str, mc: ModelConfig, tc: TrainConfig, train_ws: WindowSe
           resume: bool = False, meta: dict | None = None, show_progress: bool = True,
           tensorboard: bool = True, log=print) -> dict:
     """Train and write the checkpoints; returns a summary dict (steps, best validation...)."""
-    from gp3_ros.cli.common import progress
+    from gp3_ros.core.console import progress
 
     out = Path(out)
     steps = int(steps if steps is not None else tc.steps)
