@@ -417,20 +417,11 @@ class Trainer:
         bar.close()
 
 
-class _NoBar:
-    def update(self, n: int) -> None:
-        pass
-
-    def set_postfix_str(self, s: str) -> None:
-        pass
-
-    def close(self) -> None:
-        pass
-
-
 def _bar(show: bool, total: int, desc: str):
-    if not show:
-        return _NoBar()
+    """A tqdm bar on stderr (a no-op object when not shown: tqdm's own ``disable``)."""
+    import sys
+
     from tqdm import tqdm
 
-    return tqdm(total=total, desc=desc, unit="step", dynamic_ncols=True, smoothing=0.05)
+    return tqdm(total=total, desc=desc, unit="step", dynamic_ncols=True, smoothing=0.05,
+                file=sys.stderr, disable=not show)
