@@ -11,6 +11,7 @@ value_hidden: 256  # value head FC (not in the paper)
 value_scale: 50.0  # the value head predicts returns / this (keeps the value gradient at the policy's scale)
 min_concentration: 1.0  # alpha, beta = softplus(x) + this (1: unimodal Betas, as Roach)
 max_concentration: 500.0  # numerical guard for the imitation likelihood
+previous_action_input: false  # feed the previous action (O_m throttle, brake, steer) to the network (paper: yes; off: imitation copies it, docs/deviations.md)
 speed_scale: 10.0  # vx, vy divided by this before the O_m MLP (m/s)
 channels_last: true  # CNN memory format (3x faster on this CPU)
 bf16_autocast: true  # bf16 CNN in training updates (AMX)

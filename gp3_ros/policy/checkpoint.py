@@ -74,8 +74,11 @@ def build_policy(obj: dict[str, Any], path: str | Path):
     from gp3_ros.observation.builder import ObservationConfig
     from gp3_ros.policy.network import GP3NetPolicy
 
+    raw = dict(obj["config"]) if isinstance(obj.get("config"), dict) else obj.get("config")
+    if isinstance(raw, dict):  # checkpoints from before the option saw the previous action
+        raw.setdefault("previous_action_input", True)
     try:
-        cfg = from_dict(PolicyConfig, obj["config"], "config")
+        cfg = from_dict(PolicyConfig, raw, "config")
         ocfg = from_dict(ObservationConfig, obj["observation_config"], "observation_config")
     except ConfigError as e:
         raise InputError(f"{WHAT} {path}: bad config: {e}") from None

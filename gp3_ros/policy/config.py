@@ -33,7 +33,12 @@ class PolicyConfig:
     max_concentration: float = param(500.0, "alpha and beta are clamped below this (a "
                                      "numerical guard for imitation by likelihood)", lo=2.0,
                                      hi=1e6)
-    # Input scaling of O_m = [throttle, brake, steer, vx, vy]
+    # O_m = [throttle, brake, steer, vx, vy]
+    previous_action_input: bool = param(False, "feed O_m's throttle, brake and steer (the "
+                                        "previous action) to the network (paper: yes). Off: "
+                                        "they enter as zeros, because imitation with them learns "
+                                        "to repeat its last action (the copycat / inertia "
+                                        "problem; docs/deviations.md)")
     speed_scale: float = param(10.0, "vx and vy are divided by this before the O_m MLP (m/s)",
                                lo=0.1, hi=100.0)
     # Compute

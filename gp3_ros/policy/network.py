@@ -3,7 +3,7 @@ head and value head, trained end to end (paper, "State Encoder" and "Policy Netw
 
 Input: ``bev`` uint8 (B, C, H, W) as the observation builder makes it (scaled to [0, 1] here) and
 ``measurements`` float32 (B, 5) = [throttle, brake, steer, vx, vy] (velocities divided by
-``speed_scale``). The CNN runs in ``channels_last`` (3x faster on this CPU's oneDNN) and, in
+``speed_scale``; the previous action zeroed unless ``previous_action_input``). The CNN runs in ``channels_last`` (3x faster on this CPU's oneDNN) and, in
 training updates, under bf16 autocast (AMX; another 3x): the heads and the distribution stay fp32.
 """
 
@@ -44,8 +44,9 @@ class StateEncoder(nn.Module):
         self.fuse = nn.Sequential(nn.Linear(self.n_flatten + d, cfg.state_hidden),
                                   nn.ReLU(inplace=True),
                                   nn.Linear(cfg.state_hidden, cfg.state_dim), nn.ReLU(inplace=True))
+        a = 1.0 if cfg.previous_action_input else 0.0  # 0: the previous action is not seen
         self.register_buffer("measurement_scale", torch.tensor(
-            [1.0, 1.0, 1.0, 1.0 / cfg.speed_scale, 1.0 / cfg.speed_scale]), persistent=False)
+            [a, a, a, 1.0 / cfg.speed_scale, 1.0 / cfg.speed_scale]), persistent=False)
 
     def forward(self, bev: torch.Tensor, measurements: torch.Tensor) -> torch.Tensor:
         x = self.cnn(bev)

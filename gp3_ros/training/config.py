@@ -76,6 +76,13 @@ class DaggerSettings:
                               "(warm-starts the critic too)", lo=0.0, hi=100.0)
     action_eps: float = param(0.02, "expert actions are pulled this far inside [-1, 1] for the "
                               "Beta likelihood", lo=1e-4, hi=0.5)
+    stopped_fraction: float = param(0.25, "at most this share of an imitation minibatch are "
+                                    "standing-still states (speed < 0.1 m/s; 1 = no balancing): "
+                                    "the expert waits in ~60 % of its own states, and a student "
+                                    "fed mostly waiting learns to wait (docs/policy.md)",
+                                    lo=0.0, hi=1.0)
+    warm_epochs: float = param(0.0, "passes over the --warm-labels before round 0 collects "
+                               "(so that round's student already drives)", lo=0.0, hi=1000.0)
     max_labels: int = param(400000, "labels kept in memory (lz4-compressed, ~13 KB each); the "
                             "oldest are dropped beyond", lo=100, hi=10**8)
 

@@ -186,17 +186,38 @@ def collect_round(collector: VectorCollector, policy, store: LabelStore, rnd: in
     return episodes
 
 
+STOPPED_SPEED = 0.1  # m/s: below this a label counts as standing still
+
+
+def sampling_weights(store: LabelStore, stopped_fraction: float) -> np.ndarray | None:
+    """Probabilities that cap the share of standing-still labels in a minibatch at
+    ``stopped_fraction`` (None: uniform is already within the cap)."""
+    speed = np.hypot(*np.stack(store.measurements)[:, 3:5].T)
+    stopped = speed < STOPPED_SPEED
+    k = int(stopped.sum())
+    n = len(stopped)
+    if k == 0 or k == n or k / n <= stopped_fraction:
+        return None
+    w = np.ones(n)
+    w[stopped] = stopped_fraction / (1.0 - stopped_fraction) * (n - k) / k
+    return w / w.sum()
+
+
 def bc_update(policy, optimizer, store: LabelStore, s: DaggerSettings, rng: np.random.Generator,
-              device: torch.device, on_batch=None) -> dict[str, float]:
-    """``epochs_per_round`` passes over all labels: -log Beta(expert action) + c * value MSE."""
+              device: torch.device, on_batch=None, epochs: float | None = None
+              ) -> dict[str, float]:
+    """``epochs`` (default ``epochs_per_round``) passes over all labels: -log Beta(expert
+    action) + c * value MSE, standing-still labels capped at ``stopped_fraction`` a batch."""
     n = len(store)
     mb = min(s.minibatch_size, n)
-    n_batches = max(1, int(round(s.epochs_per_round * n / mb)))
+    epochs = s.epochs_per_round if epochs is None else epochs
+    n_batches = max(1, int(round(epochs * n / mb)))
+    p = sampling_weights(store, s.stopped_fraction)
     lim = 1.0 - s.action_eps
     sums = {"bc_nll": 0.0, "bc_value_loss": 0.0, "bc_action_mae": 0.0, "bc_grad_norm": 0.0}
     policy.train()
     for b in range(n_batches):
-        idx = np.sort(rng.choice(n, size=mb, replace=False))
+        idx = np.sort(rng.choice(n, size=mb, replace=False, p=p))
         bev, meas, act, val = store.batch(idx)
         dist, value = policy(torch.from_numpy(bev).to(device), torch.from_numpy(meas).to(device),
                              autocast=True)

@@ -44,7 +44,7 @@ from gp3_ros.training.rollout import VectorCollector, derived_seeds, summarize_e
 
 STATE_KIND = "gp3_ros.train_state"
 STATE_VERSION = 1
-PHASE_DAGGER, PHASE_PPO = 0, 1
+PHASE_DAGGER, PHASE_PPO, PHASE_WARM = 0, 1, 3
 
 
 def _rng(seed: int, phase: int, index: int, stream: int) -> np.random.Generator:
@@ -68,6 +68,7 @@ class TrainState:
     dagger_wall_s: float = 0.0
     ppo_wall_s: float = 0.0
     labels: int = 0
+    warm_passes_done: int = 0
 
     def count(self, phase: str, env_steps: int, wall_s: float) -> None:
         """Add one finished round / update of ``phase`` ("dagger" or "ppo") to the totals."""
@@ -184,6 +185,8 @@ class Trainer:
                 keep.append(line)
             elif r["phase"] == "ppo" and r["index"] < self.state.ppo_updates_done:
                 keep.append(line)
+            elif r["phase"] == "warm" and r["index"] < self.state.warm_passes_done:
+                keep.append(line)
         p.write_text("".join(x + "\n" for x in keep))
 
     def _scalars(self, prefix_values: dict[str, float], step: int) -> None:
@@ -276,6 +279,8 @@ class Trainer:
             else:
                 self.log(f"labels of round {rnd} are not in {p.parent}: continuing without them")
         store.trim()
+        if self.warm_labels is not None:
+            self._warm_passes(model, optimizer, store)
         bar = _bar(self.show_progress, s.rounds * s.steps_per_round, "dagger")
         bar.update(self.state.dagger_rounds_done * s.steps_per_round)
         for rnd in range(self.state.dagger_rounds_done, s.rounds):
@@ -327,6 +332,35 @@ class Trainer:
                      f"{n_env_steps / max(t_collect, 1e-9):.0f} env steps/s, "
                      f"{rec['update_samples_per_s']:.0f} samples/s")
         bar.close()
+
+    def _warm_passes(self, model, optimizer, store: LabelStore) -> None:
+        """``warm_epochs`` passes over the warm labels before round 0 collects, one pass per
+        checkpoint (a fractional rest last), so round 0's student already drives."""
+        cfg, s = self.cfg, self.cfg.dagger
+        if self.state.dagger_rounds_done > 0:
+            return
+        chunks = [1.0] * int(s.warm_epochs)
+        if s.warm_epochs - int(s.warm_epochs) > 1e-9:
+            chunks.append(s.warm_epochs - int(s.warm_epochs))
+        for k in range(self.state.warm_passes_done, len(chunks)):
+            t0 = time.perf_counter()
+            bar = _bar(self.show_progress, 1, f"warm pass {k}")
+            stats = bc_update(model, optimizer, store, s, _rng(cfg.run.seed, PHASE_WARM, k, 1),
+                              self.device, epochs=chunks[k],
+                              on_batch=lambda b, nb, nll: (setattr(bar, "total", nb),
+                                                           bar.update(1)))
+            bar.close()
+            dt = time.perf_counter() - t0
+            self.state.warm_passes_done = k + 1
+            self.state.count("dagger", 0, dt)
+            self._save_state(model, optimizer, "dagger")
+            rec = {"phase": "warm", "index": k, "env_steps": self.state.env_steps,
+                   "wall_s": self.state.wall_s, **stats,
+                   "update_samples_per_s": stats["bc_batches"] * s.minibatch_size / max(dt, 1e-9)}
+            self._progress_line(rec)
+            self._scalars({f"warm/{k2}": v for k2, v in rec.items() if k2 != "phase"}, k)
+            self.log(f"warm pass {k}: {len(store)} labels, nll {stats['bc_nll']:.3f}, action mae "
+                     f"{stats['bc_action_mae']:.3f}, {rec['update_samples_per_s']:.0f} samples/s")
 
     # ------------------------------------------------------------------ PPO
     def _run_ppo(self, model, collector, bev_shape, saved) -> None:
