@@ -151,6 +151,11 @@ def test_interrupt_prints_the_finished_routes(tiny):
     (["--suite", "leaderboard", "--agent", "follower", "--checkpoint", "/nonexistent/x.pt"],
      "exactly one learned agent"),
     (["--suite", "nocrash", "--condition", "nominal"], "condition groups"),
+    (["--suite", "nocrash", "--routes-file", "/nonexistent/u.rou.xml"], "nocrash"),
+    (["--suite", "leaderboard", "--towns", "town01", "--routes-file", "/nonexistent/u.rou.xml"],
+     "--routes-file /nonexistent/u.rou.xml: no such file"),
+    (["--suite", "leaderboard", "--routes-file", "/nonexistent/u.rou.xml", "--density", "dense"],
+     "exclude each other"),
 ])
 def test_bad_input_is_one_line_exit_2(tmp_path, args, fragment):
     p = gp3("evaluate", *args, "--out", str(tmp_path / "out"))
@@ -219,6 +224,35 @@ def test_a_user_network_runs_the_same_protocol(tmp_path):
     cell = s["cells"][0]
     assert cell["town"] not in ("town01", "town02") and s["routes"][0]["net"] == str(net)
     assert cell["aggregate"]["route_completion"] > 0.0
+
+
+def test_a_routes_file_replaces_the_demand_and_a_changed_file_drives_again(tmp_path):
+    from netgen import signalised_grid
+    from test_world_route_files import GOOD
+
+    net = signalised_grid(tmp_path)
+    rou = tmp_path / "user.rou.xml"
+    rou.write_text(GOOD)
+
+    def run():
+        p = gp3("evaluate", "--suite", "leaderboard", "--net", str(net), "--routes-file",
+                str(rou), "--agent", "autopilot", "--routes", "2", "--seeds", "1",
+                "--workers", "1", "--out", str(tmp_path / "out"), "--json")
+        assert p.returncode == 0, p.stderr
+        return json.loads(p.stdout)
+
+    s = run()
+    assert s["n_routes_done"] == 2 and s["routes_driven"] == 2
+    assert s["route_files"] == [str(rou.resolve())] and s["route_files_hash"]
+    assert {r["density"] for r in s["routes"]} == {"routes-file"}
+    assert s["cells"][0]["aggregate"]["route_completion"] > 0.0
+    again = run()
+    assert again["routes_driven"] == 0 and again["routes_reused"] == 2
+    assert routes_of(again) == routes_of(s)
+    rou.write_text(GOOD.replace('period="6"', 'period="4"'))  # another demand: drive again
+    changed = run()
+    assert changed["routes_driven"] == 2 and changed["routes_reused"] == 0
+    assert changed["route_files_hash"] != s["route_files_hash"]
 
 
 def test_a_dead_worker_fails_only_its_route(tiny):

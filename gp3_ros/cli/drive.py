@@ -6,7 +6,8 @@ an infraction, or its time limit) is one record of the CARLA Leaderboard / NoCra
 ``{"town", "agent", "density", "condition", "seed", "routes": [...], "aggregate": {...}}`` on
 stdout. Ctrl-C, or an error in a later route, keeps the routes that finished: they are still
 printed (with ``"interrupted": true`` or ``"error": "..."``). ``--condition`` drives under one of
-the evaluation conditions (config/evaluation.yaml); ``gp3 evaluate`` runs whole suites.
+the evaluation conditions (config/evaluation.yaml); ``--routes-file`` replaces the generated
+background traffic by the user's own SUMO route files; ``gp3 evaluate`` runs whole suites.
 """
 
 from __future__ import annotations
@@ -31,8 +32,12 @@ def register(sub) -> None:
                    help="policy checkpoint for a learned agent (default: its shipped model)")
     p.add_argument("--town", default=None, help="town name (default: town01); see `gp3 towns`")
     p.add_argument("--net", default=None, help="drive on this SUMO .net.xml instead of a town")
-    p.add_argument("--density", default="regular",
+    p.add_argument("--density", default=None,
                    help="background traffic: empty, regular or dense (default regular)")
+    p.add_argument("--routes-file", dest="routes_files", action="append", default=None,
+                   metavar="PATH", help="your own SUMO demand file (.rou.xml: vehicles, trips, "
+                   "flows, persons) instead of the generated background traffic (repeatable; "
+                   "checked against the network)")
     p.add_argument("--condition", default="nominal",
                    help="driving condition from config/evaluation.yaml (default nominal)")
     p.add_argument("--routes", type=int_range(1, 10**6), default=5,
@@ -60,6 +65,7 @@ def run(args) -> int:
     from gp3_ros.metrics.driving import aggregate, format_table, route_metrics
     from gp3_ros.world.demand import density_names
     from gp3_ros.world.towns import resolve_town
+    from gp3_ros.world.user_demand import USER_DEMAND_LABEL, check_route_files
     from gp3_ros.world.world import DrivingWorld, load_world_config
 
     set_quiet(args.quiet)
@@ -73,11 +79,20 @@ def run(args) -> int:
     # length limit is a training device and does not cut routes here unless asked to.
     cfg = layer.world_config(dataclasses.replace(cfg, max_episode_steps=args.max_steps or 10**9))
     town = resolve_town(args.town, args.net)
-    if args.density not in density_names():
+    route_files: tuple = ()
+    if args.routes_files:
+        if args.density is not None:
+            raise InputError(f"--density {args.density!r} and --routes-file exclude each other "
+                             f"(the file is the demand)")
+        route_files = check_route_files(args.routes_files, town.net_path)
+        args.density = USER_DEMAND_LABEL
+    elif args.density is None:
+        args.density = "regular"
+    elif args.density not in density_names():
         raise InputError(f"--density {args.density!r} is not known "
                          f"(known: {', '.join(density_names())})")
     world = DrivingWorld(cfg, town, args.density, args.seed,
-                         ego_driver=agent_driver(args.agent))
+                         ego_driver=agent_driver(args.agent), route_files=route_files or None)
     records: list = []
     error: Gp3Error | Exception | None = None
     interrupted = False
@@ -115,6 +130,8 @@ def run(args) -> int:
         out = {"town": town.name, "agent": args.agent, "density": args.density,
                "condition": args.condition, "seed": args.seed,
                "routes": [route_metrics(r) for r in records], "aggregate": agg}
+        if route_files:
+            out["route_files"] = [str(f) for f in route_files]
         if interrupted:
             out["interrupted"] = True
         if error is not None:

@@ -7,6 +7,8 @@ in the same traffic. Each finished route is written at once into ``--out DIR`` (
 and more agents or routes can be added to a folder later. Workers run in parallel (one SUMO each).
 ``--json`` prints one object (``cells``: per agent and table cell the mean and std over seeds of
 the driving metrics, ``routes``: every finished route); Ctrl-C keeps and prints what finished.
+``--routes-file`` replaces the generated background demand by the user's own SUMO route files
+(checked against every network driven; a changed file re-drives the routes made with it).
 ``gp3 report DIR`` turns the folder into the paper's tables and plots. Suites and conditions:
 config/evaluation.yaml and docs/evaluation.md.
 """
@@ -39,6 +41,11 @@ def register(sub) -> None:
     p.add_argument("--net", action="append", default=None, metavar="PATH",
                    help="a SUMO .net.xml to drive instead of the towns (repeatable; nocrash: "
                         "the new town), demand generated for it")
+    p.add_argument("--routes-file", dest="routes_files", action="append", default=None,
+                   metavar="PATH", help="your own SUMO demand file (.rou.xml: vehicles, trips, "
+                   "flows, persons) instead of the generated background demand, on every network "
+                   "driven (repeatable; leaderboard and conditions suites; density label "
+                   "'routes-file')")
     p.add_argument("--density", default=None,
                    help="one density instead of the suite's (empty, regular, dense)")
     p.add_argument("--condition", dest="conditions", action="append", default=None,
@@ -91,6 +98,7 @@ def run(args) -> int:
     from gp3_ros.evaluation.summary import summarize
     from gp3_ros.world.demand import density_names
     from gp3_ros.world.towns import TOWN_NAMES, town_from_net
+    from gp3_ros.world.user_demand import USER_DEMAND_LABEL
     from gp3_ros.world.world import load_world_config
 
     set_quiet(args.quiet)
@@ -121,12 +129,17 @@ def run(args) -> int:
             venues = [train, nets[0]]
         else:
             venues = (venues or []) + nets
+    route_files: tuple = ()
+    density = args.density
+    if args.routes_files:
+        route_files = check_routes_files(args, cfg, venues)
+        density = USER_DEMAND_LABEL
     jobs = build_jobs(args.suite, cfg, agents, base_seed=args.seed, towns=venues,
-                      routes=args.routes, seeds=args.seeds, density=args.density,
+                      routes=args.routes, seeds=args.seeds, density=density,
                       conditions=args.conditions)
     out_dir = args.out or Path("runs") / "evaluate" / args.suite
     settings = RunSettings.load(out_dir.resolve(), args.world_config, args.config,
-                                list(dict.fromkeys(j.condition for j in jobs)))
+                                list(dict.fromkeys(j.condition for j in jobs)), route_files)
     workers = args.workers or cfg.workers
     log(f"evaluate {args.suite}: {len(jobs)} routes ({', '.join(a[0] for a in agents)}), "
         f"results in {out_dir}, {workers} worker(s)")
@@ -138,7 +151,10 @@ def run(args) -> int:
     summary = summarize(args.suite, jobs, outcome.results, cfg.condition_set,
                         results_dir=str(out_dir), interrupted=outcome.interrupted,
                         routes_reused=outcome.reused, routes_driven=outcome.driven,
-                        failed=outcome.failed, wall_s=round(time.perf_counter() - t0, 1))
+                        failed=outcome.failed, wall_s=round(time.perf_counter() - t0, 1),
+                        **({"route_files": list(settings.route_files),
+                            "route_files_hash": settings.route_files_hash}
+                           if settings.route_files else {}))
     write_json_atomic(out_dir / "summary.json", summary)
     log(format_cells(summary))
     if args.json:
@@ -146,6 +162,37 @@ def run(args) -> int:
     if outcome.interrupted:
         raise KeyboardInterrupt
     return 1 if outcome.failed else 0
+
+
+def check_routes_files(args, cfg, venues) -> tuple:
+    """The ``--routes-file`` paths, checked against every network the suite drives (a one-line
+    InputError naming the file and the value otherwise)."""
+    from gp3_ros.core.errors import InputError
+    from gp3_ros.world.towns import get_town
+    from gp3_ros.world.user_demand import check_route_files
+
+    if args.suite == "nocrash":
+        raise InputError("--routes-file: the nocrash suite compares its own densities; use "
+                         "the leaderboard or conditions suite with a demand file")
+    if args.density is not None:
+        raise InputError(f"--density {args.density!r} and --routes-file exclude each other "
+                         f"(the file is the demand)")
+    if venues is None:
+        names = (cfg.leaderboard.towns or _all_towns()) if args.suite == "leaderboard" \
+            else cfg.conditions.towns
+        venues_nets = [get_town(t).net_path for t in names]
+    else:
+        venues_nets = [v.net or get_town(v.town).net_path for v in venues]
+    files: tuple = ()
+    for net in venues_nets:
+        files = check_route_files(args.routes_files, net)
+    return files
+
+
+def _all_towns() -> list[str]:
+    from gp3_ros.world.towns import TOWN_NAMES
+
+    return list(TOWN_NAMES)
 
 
 class _Progress:

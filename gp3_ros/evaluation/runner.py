@@ -8,7 +8,8 @@ Layout of a results folder (``gp3 evaluate --out DIR``)::
 Each route file is written atomically by the worker that drove it (temp file + ``os.replace``)
 the moment the route ends, so a killed evaluation loses at most the routes in flight, and a
 restarted one skips every job whose file exists with the same configuration hash (world, rules,
-condition and package version; a file from another configuration is driven again). Jobs are
+condition, package version and the content of the user's route files; a file from another
+configuration is driven again). Jobs are
 independent (one episode each, seeded by its episode seed), so the result is the same whatever
 the number of workers or the order in which they finish.
 
@@ -61,19 +62,27 @@ class RunSettings:
     rules_config: Any  # RulesConfig
     conditions: dict  # name -> Condition
     hashes: dict = field(default_factory=dict)  # condition -> configuration hash
+    #: the user's SUMO demand files replacing the generated demand (``--routes-file``), checked
+    route_files: tuple = ()
+    route_files_hash: str = ""  # their content hash (part of the configuration hash)
 
     @classmethod
     def load(cls, out_dir: str | Path, world_config: str | Path | None = None,
              evaluation_config: str | Path | None = None,
-             conditions: list[str] | None = None) -> "RunSettings":
-        """Load the configs (None: the shipped files) and hash them per condition used."""
+             conditions: list[str] | None = None,
+             route_files: tuple | list = ()) -> "RunSettings":
+        """Load the configs (None: the shipped files) and hash them per condition used.
+        ``route_files``: user demand files (already checked against every network driven)."""
         from gp3_ros.evaluation.config import load_evaluation_config
         from gp3_ros.rules import load_rules_config
+        from gp3_ros.world.user_demand import route_files_hash
         from gp3_ros.world.world import load_world_config
 
         ecfg = load_evaluation_config(evaluation_config)
+        files = tuple(str(Path(f).resolve()) for f in route_files)
         s = cls(str(out_dir), load_world_config(world_config), load_rules_config(),
-                ecfg.condition_set)
+                ecfg.condition_set, route_files=files,
+                route_files_hash=route_files_hash(files) if files else "")
         for name in conditions if conditions is not None else list(ecfg.condition_set):
             s.hashes[name] = config_hash(s, name)
         return s
@@ -81,14 +90,18 @@ class RunSettings:
 
 def config_hash(settings: RunSettings, condition: str) -> str:
     """Hash of everything besides the job that decides a route's outcome: world and rules
-    config, the condition, the package version."""
+    config, the condition, the package version, and the content of the user's route files
+    when there are any (without them the hash is what it was before route files existed)."""
     from gp3_ros import __version__
     from gp3_ros.core.config import to_dict
 
-    blob = json.dumps({"world": to_dict(settings.world_config),
-                       "rules": to_dict(settings.rules_config),
-                       "condition": to_dict(settings.conditions[condition]),
-                       "version": __version__}, sort_keys=True, default=str)
+    parts = {"world": to_dict(settings.world_config),
+             "rules": to_dict(settings.rules_config),
+             "condition": to_dict(settings.conditions[condition]),
+             "version": __version__}
+    if settings.route_files:
+        parts["route_files"] = settings.route_files_hash
+    blob = json.dumps(parts, sort_keys=True, default=str)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
@@ -116,7 +129,8 @@ class _Worker:
         if w is None:
             w = self.worlds[key] = DrivingWorld(cfg, job.net or job.town, job.density,
                                                 job.episode_seed, ego_driver=driver,
-                                                rules_config=self.settings.rules_config)
+                                                rules_config=self.settings.rules_config,
+                                                route_files=self.settings.route_files or None)
         return w
 
     def agent(self, job: Job, world):

@@ -139,11 +139,13 @@ class RouteLog:
 
 class DrivingWorld:
     """See the module docstring. ``town``: a Town (gp3_ros.world.towns), a town name or the path
-    of a SUMO ``.net.xml``."""
+    of a SUMO ``.net.xml``. ``route_files``: the user's own SUMO demand files (``.rou.xml``),
+    loaded at every reset instead of the generated background demand (``density`` is then only
+    a label); checked against the network here (gp3_ros.world.user_demand)."""
 
     def __init__(self, config: WorldConfig | None = None, town: Any = None,
                  density: str = "regular", seed: int = 0, ego_driver: str = "policy",
-                 rules_config: Any = None) -> None:
+                 rules_config: Any = None, route_files: Any = None) -> None:
         if ego_driver not in EGO_DRIVERS:
             raise ConfigError(f"ego_driver = {ego_driver!r} must be one of {list(EGO_DRIVERS)}")
         from gp3_ros.rules.road_index import RoadIndex
@@ -156,6 +158,11 @@ class DrivingWorld:
             town = towns.resolve_town(None, t) if is_net else towns.resolve_town(t, None)
         self.town = town
         self.density = density
+        self.route_files: tuple[Path, ...] = ()
+        if route_files:
+            from gp3_ros.world.user_demand import check_route_files
+
+            self.route_files = check_route_files(route_files, town.net_path)
         self.ego_driver = ego_driver
         self._init_driver = ego_driver
         self.base_seed = int(seed)
@@ -204,7 +211,8 @@ class DrivingWorld:
         return sum(1 for r in self.route_logs if r.completed)
 
     def reset(self, seed: int | None = None) -> WorldState:
-        """Start a new episode: fresh demand and SUMO run, warm-up, a mission route, the ego."""
+        """Start a new episode: fresh demand (or the user's route files) and SUMO run, warm-up, a
+        mission route, the ego."""
         from gp3_ros.world.demand import make_demand
 
         self.episode += 1
@@ -216,11 +224,20 @@ class DrivingWorld:
         s = self.episode_seed
         cfg = self.cfg
         self.rng = np.random.default_rng(s)
-        demand = make_demand(self.town, self.density, s % cfg.demand_variants)
-        self.demand = demand  # achieved vs target: demand.report()
-        routes = [demand.vehicle_routes, demand.person_routes]
+        extra: list[str] = []
+        if self.route_files:  # the user's demand (the ego's mission route is still ours)
+            self.demand = None
+            routes = list(self.route_files)
+            # load the files whole: SUMO otherwise drops (with a warning we silence) every
+            # element that departs before the one preceding it in a file
+            extra = ["--route-steps", "0"]
+        else:
+            demand = make_demand(self.town, self.density, s % cfg.demand_variants)
+            self.demand = demand  # achieved vs target: demand.report()
+            routes = [demand.vehicle_routes, demand.person_routes]
         args = sumo_args(self.town.net_path, [r for r in routes if r], s, cfg.step_length,
-                         cfg.lateral_resolution if self.ego_driver == "sumo" else None)
+                         cfg.lateral_resolution if self.ego_driver == "sumo" else None,
+                         extra)
         ses = self.session
         try:
             ses.start(args)
