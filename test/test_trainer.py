@@ -1,12 +1,15 @@
 """gp3 train end to end on a tiny configuration: checkpoints, exact resume, the Ray backend."""
 
+import json
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 import torch
 
 from gp3_ros.policy import PolicyConfig, load_policy
+from gp3_ros.policy.network import GP3NetPolicy
 from gp3_ros.training.config import load_train_config
 from gp3_ros.training.runner import Trainer
 
@@ -123,3 +126,67 @@ def test_sigterm_keeps_the_last_update_and_resume_finishes(tmp_path):
     assert json.loads(r.stdout)["ppo_updates_done"] == done + 1
     lines = [json.loads(x) for x in prog.read_text().splitlines()]
     assert [x["index"] for x in lines] == list(range(done + 1))
+
+
+def _warm_cfg(rounds):
+    cfg = _cfg(0)
+    cfg.dagger.rounds = rounds
+    cfg.dagger.warm_epochs = 1.5  # two checkpointed chunks: a pass and a half pass
+    return cfg
+
+
+def test_warm_passes_train_on_earlier_labels_and_resume_exactly(tmp_path):
+    src = tmp_path / "src"
+    Trainer(_cfg(0), src, TINY_POLICY, show_progress=False, log=lambda s: None).run()
+    labels = src / "labels"
+    full = tmp_path / "full"
+    Trainer(_warm_cfg(1), full, TINY_POLICY, warm_labels=labels, show_progress=False,
+            log=lambda s: None).run()
+    phases = [json.loads(x)["phase"] for x in (full / "progress.jsonl").read_text().splitlines()]
+    assert phases == ["warm", "warm", "dagger"]
+    st = _state(full)["train_state"]
+    assert st["warm_passes_done"] == 2 and st["labels"] == 2 * 24
+    # interrupted right after the first warm pass was saved, then resumed: the same run
+    part = tmp_path / "part"
+
+    def stop_after_first_pass(line):
+        if line.startswith("warm pass 0"):
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        Trainer(_warm_cfg(1), part, TINY_POLICY, warm_labels=labels, show_progress=False,
+                log=stop_after_first_pass).run()
+    assert _state(part)["train_state"]["warm_passes_done"] == 1
+    Trainer(_warm_cfg(1), part, TINY_POLICY, warm_labels=labels, resume=True,
+            show_progress=False, log=lambda s: None).run()
+    _same(_state(full), _state(part))
+    assert (part / "progress.jsonl").read_text().count('"warm"') == 2
+
+
+def test_stopped_labels_are_capped_per_minibatch():
+    from gp3_ros.training.dagger import LabelStore, sampling_weights
+
+    store = LabelStore((1, 2, 2), 1000)
+    for i in range(100):  # 80 standing still, 20 moving
+        v = 0.0 if i < 80 else 5.0
+        store.add(np.zeros((1, 2, 2), np.uint8), np.array([0, 0, 0, v, 0]), np.zeros(2), 0)
+    p = sampling_weights(store, 0.25)
+    assert p is not None and abs(p.sum() - 1) < 1e-9
+    assert abs(p[:80].sum() - 0.25) < 1e-9  # the stopped share of a draw
+    assert sampling_weights(store, 0.9) is None  # 80 % is under a 90 % cap: uniform
+
+
+def test_previous_action_input_off_ignores_the_previous_action():
+    import dataclasses
+
+    torch.manual_seed(0)
+    bev = torch.randint(0, 255, (2, 21, 192, 192), dtype=torch.uint8)
+    m1 = torch.tensor([[0.0, 0.0, 0.0, 3.0, 0.1]] * 2)
+    m2 = torch.tensor([[1.0, 0.7, -0.5, 3.0, 0.1]] * 2)
+    off = GP3NetPolicy(TINY_POLICY, 21, 192, 192).eval()
+    on = GP3NetPolicy(dataclasses.replace(TINY_POLICY, previous_action_input=True),
+                      21, 192, 192).eval()
+    on.load_state_dict(off.state_dict())
+    with torch.no_grad():
+        assert torch.equal(off(bev, m1)[0].alpha, off(bev, m2)[0].alpha)
+        assert not torch.equal(on(bev, m1)[0].alpha, on(bev, m2)[0].alpha)

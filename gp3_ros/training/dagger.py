@@ -236,7 +236,7 @@ def bc_update(policy, optimizer, store: LabelStore, s: DaggerSettings, rng: np.r
                      ("bc_grad_norm", gn)):
             sums[k] += float(v.detach())
         if on_batch is not None:
-            on_batch(b + 1, n_batches, float(nll))
+            on_batch(b + 1, n_batches, float(nll.detach()))
     policy.eval()
     return {k: v / n_batches for k, v in sums.items()} | {"bc_batches": float(n_batches),
                                                           "labels": float(n)}
