@@ -168,6 +168,33 @@ def test_partial_results_and_report_tables(cfg, tmp_path):
         write_report([tmp_path / "nothing"], tmp_path / "rep2")
 
 
+def test_other_traffic_never_mixes_into_a_cell_and_gets_its_own_column(cfg, tmp_path):
+    """A user network driven in generated and in the user's own demand (--routes-file): two
+    cells, two report columns, merged from two summaries."""
+    from gp3_ros.evaluation.report import write_report
+    from gp3_ros.evaluation.runner import write_json_atomic
+
+    net = [Venue("grid-1", "/x/grid.net.xml")]
+    gen = build_jobs("leaderboard", cfg, AGENTS, towns=net, routes=2, seeds=2)
+    own = build_jobs("leaderboard", cfg, AGENTS, towns=net, routes=2, seeds=2,
+                     density="routes-file")
+    assert {j.key for j in gen}.isdisjoint(j.key for j in own)
+    for name, jobs, recs in (("gen", gen, [rec(1.0)] * 4),
+                             ("own", own, [rec(0.5, ["collision_vehicle"])] * 4)):
+        write_json_atomic(tmp_path / name / "summary.json",
+                          summarize("leaderboard", jobs, results_for(jobs, recs),
+                                    cfg.condition_set))
+    both = summarize("leaderboard", gen + own, {**results_for(gen, [rec(1.0)] * 4),
+                                                **results_for(own, [rec(0.5)] * 4)},
+                     cfg.condition_set)
+    assert sorted((c["density"], c["n_routes"]) for c in both["cells"]) == [
+        ("regular", 4), ("routes-file", 4)]
+    write_report([tmp_path / "gen", tmp_path / "own"], tmp_path / "rep")
+    text = (tmp_path / "rep" / "report.md").read_text()
+    assert "| agent | grid-1 SR % | grid-1 DS | grid-1 (routes-file) SR % |" in text
+    assert "| autopilot | 100.0 ± 0.0 | 1.00 ± 0.00 | 0.0 ± 0.0 | 0.30 ± 0.00 |" in text
+
+
 # ---------------------------------------------------------------------------- conditions
 def state_with(n_veh: int, x0: float = 0.0, t: float = 0.0) -> WorldState:
     ids = np.arange(n_veh, dtype=np.int64)

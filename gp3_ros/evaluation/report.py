@@ -92,9 +92,20 @@ def _note(s: dict) -> str:
             f"{'/'.join(map(str, seeds))} seed(s); entries mean ± std over seeds.")
 
 
+def _venues(cells: list[dict]) -> dict[tuple, str]:
+    """(town, density) -> column label: the town, with the density in brackets where it is not
+    the traffic most of the suite's routes drove in (another --density, a user's demand file)."""
+    from collections import Counter
+
+    usual = Counter(c["density"] for c in cells).most_common(1)[0][0] if cells else ""
+    return {v: (v[0] if v[1] == usual else f"{v[0]} ({v[1]})")
+            for v in _uniq((c["town"], c["density"]) for c in cells)}
+
+
 def leaderboard_tables(s: dict) -> str:
-    cells = {(c["agent"], c["town"]): c for c in s["cells"]}
-    agents, towns = _uniq(c["agent"] for c in s["cells"]), _uniq(c["town"] for c in s["cells"])
+    labels = _venues(s["cells"])
+    cells = {(c["agent"], labels[c["town"], c["density"]]): c for c in s["cells"]}
+    agents, towns = _uniq(c["agent"] for c in s["cells"]), list(labels.values())
     header = ["agent"] + [f"{t} {m}" for t in towns for m in ("SR %", "DS")]
     rows = [[a] + [v for t in towns for v in (_fmt(cells.get((a, t)), "success_rate", 100, 1),
                                               _fmt(cells.get((a, t)), "driving_score", 1, 2))]
@@ -110,9 +121,11 @@ def leaderboard_tables(s: dict) -> str:
 
 
 def conditions_table(s: dict) -> str:
-    cells = {(c["agent"], c["town"], c["condition"]): c for c in s["cells"]}
+    labels = _venues(s["cells"])
+    cells = {(c["agent"], labels[c["town"], c["density"]], c["condition"]): c
+             for c in s["cells"]}
     agents = _uniq(c["agent"] for c in s["cells"])
-    towns = _uniq(c["town"] for c in s["cells"])
+    towns = list(labels.values())
     conds = _uniq(c["condition"] for c in s["cells"])
     groups = {c["condition"]: c["group"] for c in s["cells"]}
     header = ["condition", "group"] + [f"{t} {a}" for a in agents for t in towns]
@@ -191,14 +204,15 @@ def plot_suite(s: dict, out_dir: Path) -> Path:
     suite, cs = s["suite"], s["cells"]
     agents = _uniq(c["agent"] for c in cs)
     path = out_dir / f"{suite}_success_rate.png"
+    labels = _venues(cs)
     if suite == "leaderboard":
-        towns = _uniq(c["town"] for c in cs)
-        cells = {(c["agent"], c["town"]): c for c in cs}
+        towns = list(labels.values())
+        cells = {(c["agent"], labels[c["town"], c["density"]]): c for c in cs}
         _bars(path, towns, _series(cells, agents, towns, lambda a, t: (a, t)),
               "success rate (%)", "Leaderboard: success rate per town")
     elif suite == "conditions":
-        cats = _uniq((c["town"], c["condition"]) for c in cs)
-        cells = {(c["agent"], c["town"], c["condition"]): c for c in cs}
+        cats = _uniq((labels[c["town"], c["density"]], c["condition"]) for c in cs)
+        cells = {(c["agent"], labels[c["town"], c["density"]], c["condition"]): c for c in cs}
         _bars(path, [f"{t}\n{k}" for t, k in cats],
               _series(cells, agents, cats, lambda a, c: (a, *c)),
               "success rate (%)", "Conditions: success rate per town and condition")

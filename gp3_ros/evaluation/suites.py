@@ -29,11 +29,12 @@ from pathlib import Path
 from gp3_ros.core.errors import InputError
 from gp3_ros.evaluation.config import SUITE_NAMES, EvaluationConfig
 
-#: job fields that define a table cell, per suite
+#: job fields that define a table cell, per suite (the density too, so routes driven in other
+#: traffic, e.g. a user's demand file, never mix into a cell of the suite's own traffic)
 CELL_KEYS = {
-    "leaderboard": ("agent", "town"),
+    "leaderboard": ("agent", "town", "density"),
     "nocrash": ("agent", "town_role", "town", "density", "group"),
-    "conditions": ("agent", "town", "group", "condition"),
+    "conditions": ("agent", "town", "density", "group", "condition"),
 }
 
 
