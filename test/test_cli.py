@@ -1,5 +1,6 @@
 """The gp3 command line: every subcommand documents itself; bad input is one line and exit 2."""
 
+import shutil
 import subprocess
 import sys
 
@@ -84,3 +85,66 @@ def test_collect_negative_seed_writes_nothing(tmp_path):
     assert out.returncode == 2 and "--seeds: -5 must be >= 0" in out.stderr
     assert len(out.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "data").exists()
+
+
+def _on_a_terminal(*args, timeout=300):
+    """Run gp3 with stderr on a pseudo-terminal: (exit code, what the terminal received)."""
+    import fcntl
+    import os
+    import pty
+    import struct
+    import termios
+
+    master, slave = pty.openpty()
+    fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 40, 160, 0, 0))  # a real size
+    proc = subprocess.Popen([sys.executable, "-m", "gp3_ros.cli.main", *args],
+                            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=slave)
+    os.close(slave)
+    chunks = []
+    try:
+        while True:
+            try:
+                data = os.read(master, 65536)
+            except OSError:  # EIO: every writer closed the terminal
+                break
+            if not data:
+                break
+            chunks.append(data)
+        proc.wait(timeout=timeout)
+    finally:
+        os.close(master)
+        if proc.poll() is None:
+            proc.kill()
+    return proc.returncode, b"".join(chunks).decode(errors="replace")
+
+
+def _progress_commands(tmp_path):
+    """Every command that shows progress, each as (args, the bar's label), on a tiny job."""
+    return [
+        (["drive", "--agent", "random", "--density", "empty", "--routes", "2"],
+         "drive town01 random"),
+        (["evaluate", "--suite", "leaderboard", "--towns", "town01", "--agent", "random",
+          "--density", "empty", "--routes", "2", "--seeds", "1", "--workers", "1", "--out",
+          str(tmp_path / "ev")], "evaluate leaderboard"),
+        (["collect", "--towns", "town01", "--test-towns", "town01", "--densities", "empty",
+          "--seeds", "0", "--steps", "30", "--out", str(tmp_path / "col")], "collect"),
+        (["render", "--density", "empty", "--steps", "20", "--out", str(tmp_path / "o.png")],
+         "driving"),
+        (["towns", "--build", "--town", "town01"], "building towns"),
+    ]
+
+
+def test_progress_only_on_a_terminal_and_quiet_silences_it(tmp_path):
+    for args, label in _progress_commands(tmp_path):
+        for sub in ("ev", "col"):
+            shutil.rmtree(tmp_path / sub, ignore_errors=True)
+        rc, seen = _on_a_terminal(*args)
+        assert rc == 0 and f"{label}:" in seen and "%|" in seen, (args, seen[-2000:])
+        shutil.rmtree(tmp_path / "ev", ignore_errors=True)
+        shutil.rmtree(tmp_path / "col", ignore_errors=True)
+        rc, seen = _on_a_terminal(*args, "--quiet")
+        assert rc == 0 and "%|" not in seen, (args, seen[-2000:])
+        shutil.rmtree(tmp_path / "ev", ignore_errors=True)
+        shutil.rmtree(tmp_path / "col", ignore_errors=True)
+        p = gp3(*args, timeout=300)  # stderr a pipe: no bar
+        assert p.returncode == 0 and "%|" not in p.stderr, (args, p.stderr[-2000:])

@@ -114,13 +114,15 @@ def test_killed_midway_and_restarted_equals_one_run(tiny, one_run):
     assert routes_of(s) == routes_of(one_run)
 
 
-def test_interrupt_prints_the_finished_routes(tiny):
-    out = tiny / "interrupted"
+@pytest.mark.parametrize("workers", ["1", "2"])
+def test_interrupt_prints_the_finished_routes(tiny, workers):
+    out = tiny / f"interrupted{workers}"
     cfg = tiny / "long.yaml"
     cfg.write_text(TINY.replace("routes: 2", "routes: 400"))
     proc = subprocess.Popen([sys.executable, "-m", "gp3_ros.cli.main", "evaluate", "--suite",
                              "leaderboard", "--config", str(cfg), "--agent", "random",
-                             "--density", "empty", "--out", str(out), "--json", "--workers", "2"],
+                             "--density", "empty", "--out", str(out), "--json", "--workers",
+                             workers],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.monotonic() + 240
@@ -144,6 +146,10 @@ def test_interrupt_prints_the_finished_routes(tiny):
     (["--suite", "leaderboard", "--routes", "0"], "--routes: 0 must be >= 1"),
     (["--suite", "leaderboard", "--seed", "-5"], "--seed: -5 must be >= 0"),
     (["--suite", "leaderboard", "--workers", "0"], "--workers: 0 must be >= 1"),
+    (["--suite", "leaderboard", "--workers", "100000"], "--workers: 100000 must be <= 256"),
+    (["--suite", "leaderboard", "--seeds", "-5"], "--seeds: -5 must be >= 1"),
+    (["--suite", "leaderboard", "--seed", "3000000000"],
+     "--seed: 3000000000 must be <= 2000000000"),
     (["--suite", "leaderboard", "--condition", "fog"], "'fog'"),
     (["--suite", "leaderboard", "--towns", "atlantis"], "'atlantis'"),
     (["--suite", "leaderboard", "--agent", "gp3", "--checkpoint", "/nonexistent/x.pt"],

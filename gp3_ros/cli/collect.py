@@ -21,8 +21,8 @@ import json
 import shutil
 from pathlib import Path
 
-from gp3_ros.cli.common import (add_json_flag, emit_json, log, positive_int, progress,
-                                seed_int)
+from gp3_ros.cli.common import (add_json_flag, add_quiet_flag, emit_json, log, positive_int,
+                                progress, seed_int)
 
 
 def register(sub) -> None:
@@ -48,6 +48,7 @@ def register(sub) -> None:
     p.add_argument("--max-frames", type=positive_int, default=250,
                    help="flush an episode directory every this many 0.4 s samples (default 250)")
     add_json_flag(p)
+    add_quiet_flag(p)
     p.set_defaults(func=run)
 
 
@@ -118,6 +119,9 @@ def collect_unit(out: Path, part: str, town, density: str, seed: int, steps: int
 
 
 def run(args) -> int:
+    from gp3_ros.cli.common import set_quiet
+
+    set_quiet(args.quiet)
     from gp3_ros.core.errors import InputError
     from gp3_ros.world.demand import density_names
     from gp3_ros.world.towns import TOWN_NAMES, get_town, town_from_net

@@ -72,6 +72,9 @@ def _number(kind: type, lo: float | None, hi: float | None, name: str,
     """An argparse ``type=`` that parses ``kind`` and checks ``lo <= value <= hi`` (``lo <
     value`` with ``lo_open``)."""
 
+    def show(v) -> str:
+        return str(v) if kind is int else f"{v:g}"
+
     def parse(text: str):
         try:
             value = kind(text)
@@ -81,11 +84,11 @@ def _number(kind: type, lo: float | None, hi: float | None, name: str,
         if kind is float and not math.isfinite(value):
             raise argparse.ArgumentTypeError(f"{text} must be a finite number")
         if lo is not None and lo_open and value <= lo:
-            raise argparse.ArgumentTypeError(f"{text} must be > {lo:g}")
+            raise argparse.ArgumentTypeError(f"{text} must be > {show(lo)}")
         if lo is not None and value < lo:
-            raise argparse.ArgumentTypeError(f"{text} must be >= {lo:g}")
+            raise argparse.ArgumentTypeError(f"{text} must be >= {show(lo)}")
         if hi is not None and value > hi:
-            raise argparse.ArgumentTypeError(f"{text} must be <= {hi:g}")
+            raise argparse.ArgumentTypeError(f"{text} must be <= {show(hi)}")
         return value
 
     parse.__name__ = name

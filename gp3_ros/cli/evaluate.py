@@ -19,7 +19,7 @@ import argparse
 from pathlib import Path
 
 from gp3_ros.cli.common import (add_json_flag, add_quiet_flag, emit_json, int_range, log,
-                                positive_int, seed_int)
+                                seed_int)
 
 SUITES = ("leaderboard", "nocrash", "conditions")
 
@@ -56,8 +56,8 @@ def register(sub) -> None:
     p.add_argument("--seeds", type=int_range(1, 100), default=None,
                    help="evaluation seeds (default: config, 5)")
     p.add_argument("--seed", type=seed_int, default=0, help="base episode seed (default 0)")
-    p.add_argument("--workers", type=positive_int, default=None,
-                   help="worker processes, one SUMO each (default: config, 2)")
+    p.add_argument("--workers", type=int_range(1, 256), default=None,
+                   help="worker processes, one SUMO each, 1..256 (default: config, 2)")
     p.add_argument("--out", type=Path, default=None,
                    help="results folder (default runs/evaluate/<suite>); reused to resume")
     p.add_argument("--config", type=Path, default=None,

@@ -8,8 +8,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from gp3_ros.cli.common import (add_json_flag, add_seed, emit_json, log, non_negative_int,
-                                progress)
+from gp3_ros.cli.common import (add_json_flag, add_quiet_flag, add_seed, emit_json, log,
+                                non_negative_int, progress)
 
 
 def register(sub) -> None:
@@ -38,10 +38,14 @@ def register(sub) -> None:
     p.add_argument("--out", type=Path, default=Path("observation.png"),
                    help="output PNG (default observation.png)")
     add_json_flag(p)
+    add_quiet_flag(p)
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
+    from gp3_ros.cli.common import set_quiet
+
+    set_quiet(args.quiet)
     import numpy as np
 
     from gp3_ros.core.errors import InputError

@@ -9,7 +9,8 @@ from __future__ import annotations
 
 import argparse
 
-from gp3_ros.cli.common import add_json_flag, emit_json, log, positive_int, progress
+from gp3_ros.cli.common import (add_json_flag, add_quiet_flag, emit_json, log, positive_int,
+                                progress)
 
 
 def register(sub) -> None:
@@ -33,6 +34,7 @@ def register(sub) -> None:
     parser.add_argument("--config", metavar="PATH", default=None,
                         help="town recipes to use instead of the shipped config/towns.yaml")
     add_json_flag(parser)
+    add_quiet_flag(parser)
     parser.set_defaults(func=run)
 
 
@@ -88,6 +90,9 @@ def _table(rows: list[dict]) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    from gp3_ros.cli.common import set_quiet
+
+    set_quiet(args.quiet)
     from gp3_ros.core.errors import InputError
     from gp3_ros.world import towns as T
 
