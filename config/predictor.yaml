@@ -116,8 +116,10 @@ eval:
   samples: 20  # samples for best-of-N minADE/minFDE
   seed: 0  # seed of the sampling
   batch_size: 1024  # windows per evaluation batch
+  kde_samples: 2000  # samples per window of the KDE NLL (Trajectron++: 2000); 0 = not computed
 # GraphPredictor
 inference:
   vehicle_weights: "models/predictor/vehicle.pt"  # vehicle model (relative to the share dir, or absolute)
   pedestrian_weights: "models/predictor/pedestrian.pt"  # pedestrian model (relative to the share dir, or absolute)
   min_history: 2  # agents with fewer valid past points get constant velocity
+  decoder_precision: "auto"  # decoder recurrent product: 'fp32'; 'bf16' (bfloat16, AMX / AVX-512 bf16: measured ADE / FDE unchanged, docs/predictor.md); 'auto' = bf16 where the CPU has it

@@ -170,7 +170,7 @@ def test_collect_skips_finished_units_and_replaces_partial_ones(tmp_path, monkey
     monkeypatch.setattr(towns, "get_town", lambda name: T(name))
     args = argparse.Namespace(out=tmp_path, towns=["town01", "town02"], densities=["regular"],
                               seeds=[0, 1, 2], steps=10, test_towns=["town02"], val_seeds=None,
-                              config=None, max_frames=10, json=False)
+                              config=None, max_frames=10, json=False, quiet=True)
     assert C.run(args) == 0
     assert ("train", "town01", "regular", 0) not in calls  # finished: skipped
     assert ("train", "town01", "regular", 1) in calls

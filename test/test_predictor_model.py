@@ -196,13 +196,30 @@ def test_fast_inference_equals_the_reference_path(classes, n):
                       inference_modes=2, edge_radius=3.0)
     veh, ped = ModelRunner(_perturbed(vc, 1), "vehicle"), ModelRunner(_perturbed(pc, 2),
                                                                       "pedestrian")
-    fast = GraphPredictor(vehicle=veh, pedestrian=ped)
+    fast = GraphPredictor(vehicle=veh, pedestrian=ped, config=precision_config("fp32"))
     ref = GraphPredictor(vehicle=veh, pedestrian=ped, reference=True)
     h = _crowd(n, seed=n)
     a, b = fast.predict(h), ref.predict(h)
     for k in ("xy", "sigma", "mode_xy", "mode_sigma", "mode_prob"):
         assert np.allclose(getattr(a, k), getattr(b, k), rtol=1e-5, atol=1e-5), k
     assert not np.allclose(a.xy, fast.fallback.predict(h).xy, atol=1e-3)  # the models ran
+    # the bf16 recurrent product: the same function to bf16 rounding (p(z|x) is float32), except
+    # where the heaviest GMM component is a near-tie that the rounding flips (these random,
+    # perturbed models have far-apart components: one agent of 40 moves by metres)
+    c = GraphPredictor(vehicle=veh, pedestrian=ped, config=precision_config("bf16")).predict(h)
+    err = np.abs(c.xy - b.xy).max(-1).max(-1)
+    assert np.median(err) < 0.01 and np.mean(err < 0.05) >= 0.9
+    assert np.allclose(c.mode_prob, b.mode_prob, rtol=1e-5, atol=1e-5)
+
+
+def precision_config(precision: str):
+    """The shipped predictor config with ``inference.decoder_precision`` set."""
+    from dataclasses import replace
+
+    from gp3_ros.prediction.graph import load_predictor_config
+
+    cfg = load_predictor_config()
+    return replace(cfg, inference=replace(cfg.inference, decoder_precision=precision))
 
 
 def test_fast_prepare_and_decoder_equal_the_reference_on_windows():

@@ -97,7 +97,7 @@ def test_joint_fast_predictor_equals_the_reference_on_shipped_weights(n_veh, n_p
     veh = ModelRunner.from_file(PRED / "vehicle.pt")
     ped = ModelRunner.from_file(PRED / "pedestrian.pt")
     scene = make_scene(n_veh, n_ped, seed=3)
-    fast = GraphPredictor(veh, ped)
+    fast = GraphPredictor(veh, ped, config=_precision("fp32"))
     ref = GraphPredictor(veh, ped, reference=True)
     a = fast.predict(scene)
     fast.predict(make_scene(n_ped, n_veh, seed=4))  # other shapes in between (reused buffers)
@@ -106,3 +106,21 @@ def test_joint_fast_predictor_equals_the_reference_on_shipped_weights(n_veh, n_p
         assert np.allclose(getattr(a, k), getattr(b, k), rtol=1e-5, atol=1e-5), k
         assert np.array_equal(getattr(a, k), getattr(a2, k)), k
     assert not np.allclose(a.xy, fast.fallback.predict(scene).xy, atol=1e-2)  # the models ran
+    # bf16 recurrent product (what `auto` picks on AMX / AVX-512 bf16 CPUs): within a few mm on
+    # these scenes (measured max 7 mm), deterministic across calls
+    bf = GraphPredictor(veh, ped, config=_precision("bf16"))
+    c = bf.predict(scene)
+    bf.predict(make_scene(n_ped, n_veh, seed=4))
+    assert np.array_equal(c.xy, bf.predict(scene).xy)
+    assert np.abs(c.xy - b.xy).max() < 0.03 and np.abs(c.mode_xy - b.mode_xy).max() < 0.05
+    assert np.abs(c.sigma - b.sigma).max() < 0.03
+    assert np.allclose(c.mode_prob, b.mode_prob, rtol=1e-5, atol=1e-5)
+
+
+def _precision(precision: str):
+    from dataclasses import replace
+
+    from gp3_ros.prediction.graph import load_predictor_config
+
+    cfg = load_predictor_config()
+    return replace(cfg, inference=replace(cfg.inference, decoder_precision=precision))

@@ -30,6 +30,9 @@ def register(sub) -> None:
                    help="directory of <split>.pt for --benchmark (default the shipped ones)")
     p.add_argument("--config", type=Path, default=None, help="predictor YAML (default shipped)")
     p.add_argument("--samples", type=positive_int, default=None, help="best-of-N samples (default 20)")
+    p.add_argument("--kde-samples", type=int, default=None,
+                   help="samples per window of the KDE NLL (default config eval.kde_samples, "
+                        "2000; 0 = skip it)")
     add_json_flag(p)
     p.set_defaults(func=run)
 
@@ -60,11 +63,14 @@ def run(args) -> int:
     samples = args.samples if args.samples is not None else cfg.eval.samples
     if samples < 1:
         raise InputError(f"--samples = {samples} must be >= 1")
+    kde = args.kde_samples if args.kde_samples is not None else cfg.eval.kde_samples
+    if kde == 1 or kde < 0:
+        raise InputError(f"--kde-samples = {kde} must be 0 (off) or >= 2")
 
     def eval_on(model, mc, ws, title):
         rep = evaluate(model, ws, samples=samples, seed=cfg.eval.seed,
                        batch_size=cfg.eval.batch_size, baseline_config=cfg.baseline,
-                       progress=lambda it: progress(it, desc=title))
+                       progress=lambda it: progress(it, desc=title), kde_samples=kde)
         for line in table(rep, f"{title}: {rep['n_windows']} windows"):
             log(line)
         return rep

@@ -156,6 +156,8 @@ class EvalConfig:
     samples: int = param(20, "samples for best-of-N minADE/minFDE", lo=1, hi=10000)
     seed: int = param(0, "seed of the sampling", lo=0, hi=2**31 - 1)
     batch_size: int = param(1024, "windows per evaluation batch", lo=1, hi=10**6)
+    kde_samples: int = param(2000, "samples per window of the KDE NLL (Trajectron++: 2000); "
+                             "0 = not computed", lo=0, hi=100000)
 
 
 @dataclass
@@ -166,6 +168,10 @@ class InferenceConfig:
                                     "pedestrian model (relative to the share dir, or absolute)")
     min_history: int = param(2, "agents with fewer valid past points get constant velocity",
                              lo=1, hi=50)
+    decoder_precision: str = param("auto", "decoder recurrent product: 'fp32'; 'bf16' "
+                                   "(bfloat16, AMX / AVX-512 bf16: measured ADE / FDE unchanged, "
+                                   "docs/predictor.md); 'auto' = bf16 where the CPU has it",
+                                   choices=["auto", "bf16", "fp32"])
 
 
 @dataclass

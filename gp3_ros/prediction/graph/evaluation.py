@@ -11,6 +11,11 @@ On the same windows (targets with a full history and a full future), for every p
 - ``nll``: negative log-likelihood (nats) of the ground-truth position per step, averaged over
   the horizon: the model's integrated GMM marginalised over all z values with p(z|x); a baseline's
   isotropic Gaussian with its sigma.
+- ``kde_nll``: Trajectron++'s KDE NLL (nats): per step a Gaussian kernel density estimate
+  (Scott's bandwidth, as ``scipy.stats.gaussian_kde``) over ``kde_samples`` (2000) samples of the
+  predictor's distribution, evaluated at the ground-truth position, the log-density clipped below
+  at -20; the model's samples as for best-of-N (z from p(z|x), component, velocity), a baseline's
+  from its isotropic Gaussian (the same sigma model as its ``nll``). Only when ``kde_samples`` > 0.
 - ``mse``: the paper's MSE, the mean squared L2 error (m^2) of the most likely prediction.
 
 Top-level values are over the full horizon (2.8 s); ``per_step`` gives each metric with the
@@ -28,9 +33,55 @@ import torch
 from gp3_ros.prediction.baselines import (ConstantAccelerationPredictor,
                                           ConstantVelocityPredictor, KinematicBaselineConfig)
 from gp3_ros.prediction.datasets import WindowSet
+from gp3_ros.prediction.graph.model import VelocityGMM
 from gp3_ros.prediction.interface import AgentHistories
 
-METRICS = ["ade", "fde", "min_ade_20", "min_fde_20", "nll", "mse"]
+METRICS = ["ade", "fde", "min_ade_20", "min_fde_20", "nll", "kde_nll", "mse"]
+KDE_LOG_PDF_MIN = -20.0  # Trajectron++'s lower bound of the KDE log-density
+KDE_CHUNK = 64  # windows per KDE block (memory: chunk x samples x horizon x 2 doubles)
+
+
+def kde_nll(samples: np.ndarray, gt: np.ndarray,
+            log_pdf_min: float = KDE_LOG_PDF_MIN) -> np.ndarray:
+    """Trajectron++'s KDE NLL per window and step: ``samples`` (B, N, T, 2), ``gt`` (B, T, 2).
+
+    Per (window, step) a 2-D Gaussian KDE of the N samples with Scott's rule (the kernel
+    covariance is the samples' unbiased covariance times ``N ** (-2 / 6)``: scipy's
+    ``gaussian_kde`` default), log-density at ``gt`` clipped below at ``log_pdf_min``; returns
+    ``-log p`` (B, T). A degenerate sample set (singular covariance, where scipy raises) gets the
+    bound (NLL ``-log_pdf_min``).
+    """
+    s = np.asarray(samples, np.float64)
+    g = np.asarray(gt, np.float64)
+    n = s.shape[1]
+    if n < 2:
+        raise ValueError(f"kde_nll needs at least 2 samples, got {n}")
+    c = s - s.mean(1, keepdims=True)
+    f2 = n ** (-1.0 / 3.0)  # Scott's factor n^(-1/(d+4)), squared, d = 2
+    vxx = (c[..., 0] ** 2).sum(1) / (n - 1) * f2  # (B, T)
+    vyy = (c[..., 1] ** 2).sum(1) / (n - 1) * f2
+    vxy = (c[..., 0] * c[..., 1]).sum(1) / (n - 1) * f2
+    det = vxx * vyy - vxy ** 2
+    ok = np.isfinite(det) & (det > 1e-300 * np.maximum(vxx * vyy, 1e-300))
+    safe = np.where(ok, det, 1.0)
+    d = g[:, None] - s  # (B, N, T, 2)
+    maha = (vyy[:, None] * d[..., 0] ** 2 - 2 * vxy[:, None] * d[..., 0] * d[..., 1]
+            + vxx[:, None] * d[..., 1] ** 2) / safe[:, None]
+    e = -0.5 * maha
+    m = e.max(1)
+    lse = m + np.log(np.exp(e - m[:, None]).sum(1))
+    logp = lse - math.log(n) - math.log(2 * math.pi) - 0.5 * np.log(safe)
+    logp = np.where(ok, logp, log_pdf_min)
+    return -np.maximum(logp, log_pdf_min)
+
+
+def kde_nll_chunked(samples_fn, gt: np.ndarray, chunk: int = KDE_CHUNK) -> np.ndarray:
+    """:func:`kde_nll` over blocks of windows; ``samples_fn(lo, hi)`` gives their samples."""
+    out = np.empty(gt.shape[:2])
+    for lo in range(0, gt.shape[0], chunk):
+        hi = min(lo + chunk, gt.shape[0])
+        out[lo:hi] = kde_nll(samples_fn(lo, hi), gt[lo:hi])
+    return out
 
 
 def window_tensors(ws: WindowSet) -> dict[str, torch.Tensor]:
@@ -44,8 +95,10 @@ def window_tensors(ws: WindowSet) -> dict[str, torch.Tensor]:
 
 @torch.inference_mode()
 def model_outputs(model, ws: WindowSet, n_samples: int, generator: torch.Generator,
-                  with_nll: bool = True, with_samples: bool = True) -> dict[str, np.ndarray]:
-    """Most likely prediction, per-step NLL and samples of the model on windows (world frame)."""
+                  with_nll: bool = True, with_samples: bool = True,
+                  kde_samples: int = 0) -> dict[str, np.ndarray]:
+    """Most likely prediction, per-step NLL and samples of the model on windows (world frame);
+    with ``kde_samples`` > 0 also the per-step KDE NLL of that many samples."""
     t = window_tensors(ws)
     inp = model.prepare(t["node_xy"], t["node_valid"], t["nb_xy"], t["nb_valid"], t["nb_class"])
     x = model.encode(inp)
@@ -54,11 +107,32 @@ def model_outputs(model, ws: WindowSet, n_samples: int, generator: torch.Generat
     mu, sig, lp_modes = model.top_modes(x, log_pz, inp.v_now, model.cfg.inference_modes)
     ml, ml_sig = model.combine_modes(mu, sig, lp_modes)
     out = {"xy": model.to_world(inp, ml).double().numpy(), "sigma": ml_sig.double().numpy()}
+    g_all = None
+    if with_nll or kde_samples > 0:
+        g_all = model.decode(x, model.all_latents(b), inp.v_now)  # every z: (B, Z, T, K)
     if with_nll:
         y = model.local_future(inp, t["fut_xy"])
-        pg = model.integrate(model.decode(x, model.all_latents(b), inp.v_now))
+        pg = model.integrate(g_all)
         lp = model.log_prob(pg, y)  # (B, Z, T)
         out["nll"] = (-torch.logsumexp(log_pz[..., None] + lp, 1)).double().numpy()
+    if kde_samples > 0:
+        zk = torch.multinomial(log_pz.exp(), kde_samples, replacement=True, generator=generator)
+
+        def kde_block(lo: int, hi: int) -> np.ndarray:
+            idx = zk[lo:hi]  # (b, N) z of each sample
+
+            def pick(a: torch.Tensor) -> torch.Tensor:  # (b, Z, ...) -> (b, N, ...)
+                ar = torch.arange(hi - lo)[:, None]
+                return a[lo:hi][ar, idx]
+
+            g = VelocityGMM(pick(g_all.log_pi), pick(g_all.mu), pick(g_all.log_sigma),
+                            pick(g_all.corr))
+            s = model.sample(g, generator)  # local (b, N, T, 2)
+            rot, org = inp.rot[lo:hi], inp.origin[lo:hi]
+            w = torch.einsum("bij,bntj->bnti", rot, s) + org[:, None, None]
+            return w.double().numpy()
+
+        out["kde_nll"] = kde_nll_chunked(kde_block, t["fut_xy"].double().numpy())
     if with_samples:
         zi = torch.multinomial(log_pz.exp(), n_samples, replacement=True, generator=generator)
         g = model.decode(x, model.latent_onehot(zi), inp.v_now)
@@ -67,8 +141,8 @@ def model_outputs(model, ws: WindowSet, n_samples: int, generator: torch.Generat
     return out
 
 
-def baseline_outputs(predictor, ws: WindowSet, n_samples: int,
-                     rng: np.random.Generator) -> dict[str, np.ndarray]:
+def baseline_outputs(predictor, ws: WindowSet, n_samples: int, rng: np.random.Generator,
+                     kde_samples: int = 0) -> dict[str, np.ndarray]:
     h = ws.history
     m = len(ws)
     hist = AgentHistories(ws.agent.astype(np.int64), ws.node_class.copy(),
@@ -81,7 +155,14 @@ def baseline_outputs(predictor, ws: WindowSet, n_samples: int,
     nll = np.log(2 * math.pi * sig ** 2) + d2 / (2 * sig ** 2)
     e = rng.standard_normal((m, n_samples, 1, 2))
     samples = p.xy[:, None] + e * sig[:, None, :, None]
-    return {"xy": p.xy, "sigma": p.sigma, "nll": nll, "samples": samples}
+    out = {"xy": p.xy, "sigma": p.sigma, "nll": nll, "samples": samples}
+    if kde_samples > 0:
+        def kde_block(lo: int, hi: int) -> np.ndarray:
+            ek = rng.standard_normal((hi - lo, kde_samples, 1, 2))
+            return p.xy[lo:hi, None] + ek * sig[lo:hi, None, :, None]
+
+        out["kde_nll"] = kde_nll_chunked(kde_block, fut)
+    return out
 
 
 class MetricAccumulator:
@@ -93,6 +174,8 @@ class MetricAccumulator:
         self.disp = np.zeros(horizon)  # sum of L2 error per step
         self.sq = np.zeros(horizon)
         self.nll = np.zeros(horizon)
+        self.kde = np.zeros(horizon)
+        self.has_kde = False
         self.min_ade = np.zeros(horizon)  # sum of min over samples of ADE cut at step t
         self.min_fde = np.zeros(horizon)
         self.has_nll = False
@@ -106,6 +189,9 @@ class MetricAccumulator:
         if "nll" in out:
             self.has_nll = True
             self.nll += out["nll"].sum(0)
+        if "kde_nll" in out:
+            self.has_kde = True
+            self.kde += out["kde_nll"].sum(0)
         if "samples" in out:
             self.has_samples = True
             se = np.linalg.norm(out["samples"] - fut[:, None], axis=-1)  # (B, S, T)
@@ -130,6 +216,9 @@ class MetricAccumulator:
         if self.has_nll:
             per["nll"] = (self.nll / n).tolist()
             res["nll"] = float(np.mean(self.nll / n))
+        if self.has_kde:
+            per["kde_nll"] = (self.kde / n).tolist()
+            res["kde_nll"] = float(np.mean(self.kde / n))
         res["mse"] = float(mse[-1])
         res["per_step"] = per
         return res
@@ -137,8 +226,10 @@ class MetricAccumulator:
 
 def evaluate(model, ws: WindowSet, samples: int = 20, seed: int = 0, batch_size: int = 1024,
              baselines: bool = True, baseline_config: KinematicBaselineConfig | None = None,
-             with_nll: bool = True, with_samples: bool = True, progress=None) -> dict:
-    """The full report on ``ws``: ``{"model": ..., "constant_velocity": ..., ...}``."""
+             with_nll: bool = True, with_samples: bool = True, progress=None,
+             kde_samples: int = 0) -> dict:
+    """The full report on ``ws``: ``{"model": ..., "constant_velocity": ..., ...}``;
+    ``kde_samples`` > 0 adds ``kde_nll`` (Trajectron++'s KDE NLL of that many samples)."""
     horizon = ws.horizon
     dt = model.cfg.dt if model is not None else 0.4
     gen = torch.Generator().manual_seed(seed)
@@ -159,9 +250,9 @@ def evaluate(model, ws: WindowSet, samples: int = 20, seed: int = 0, batch_size:
         fut = b.node_xy[:, ws.history:].astype(np.float64)
         for name, p in preds.items():
             if p is None:
-                out = model_outputs(model, b, samples, gen, with_nll, with_samples)
+                out = model_outputs(model, b, samples, gen, with_nll, with_samples, kde_samples)
             else:
-                out = baseline_outputs(p, b, samples, rng)
+                out = baseline_outputs(p, b, samples, rng, kde_samples)
             acc[name].add(out, fut)
     report = {k: a.result() for k, a in acc.items()}
     report["n_windows"] = len(ws)

@@ -41,6 +41,7 @@ import threading
 
 import torch
 
+from gp3_ros.prediction.graph import native
 from gp3_ros.prediction.graph.model import GraphInputs, backward_states, heading_frame
 from gp3_ros.prediction.graph.scene_graph import modulating_filter
 
@@ -48,7 +49,7 @@ LUT_MAX_HISTORY = 12  # the filter lookup table has 2^H rows; longer histories u
 _BUFFERS = threading.local()  # per-thread scratch tensors, reused across calls
 
 
-def _scratch(name: str, shape: tuple[int, ...]) -> torch.Tensor:
+def _scratch(name: str, shape: tuple[int, ...], dtype: torch.dtype = torch.float32) -> torch.Tensor:
     """A reused scratch tensor (contents undefined). Fresh large allocations cost page faults
     on every call (measured: a third of the decoder's element-wise time); internal temporaries
     only, never returned to the caller."""
@@ -57,8 +58,8 @@ def _scratch(name: str, shape: tuple[int, ...]) -> torch.Tensor:
         cache = _BUFFERS.cache = {}
     t = cache.get(name)
     n = math.prod(shape)
-    if t is None or t.numel() < n:
-        t = cache[name] = torch.empty(n)
+    if t is None or t.numel() < n or t.dtype != dtype:
+        t = cache[name] = torch.empty(n, dtype=dtype)
     return t[:n].view(shape)
 
 
@@ -340,7 +341,51 @@ def _stacked(fis: list) -> tuple:
     return hit
 
 
-def decode_joint(items: list) -> list[tuple[torch.Tensor, torch.Tensor]]:
+def _torch_cell(g: torch.Tensor, c: torch.Tensor, hid: int, h_out: torch.Tensor) -> None:
+    """The LSTM cell by PyTorch's in-place element-wise operations (gates (i, f, o, g) in
+    ``g``, overwritten; ``c`` updated; h written to ``h_out``): the fallback of the native
+    cell."""
+    g[..., :3 * hid].sigmoid_()
+    g[..., 3 * hid:].tanh_()
+    c.mul_(g[..., hid:2 * hid]).addcmul_(g[..., :hid], g[..., 3 * hid:])
+    tc = _scratch("j_tanh_c", tuple(c.shape))
+    torch.tanh(c, out=tc)
+    torch.mul(g[..., 2 * hid:3 * hid], tc, out=h_out)
+
+
+_STACKED_BF16: dict = {}  # id of a stacked fp32 W_hh -> (it, its bfloat16 copy)
+
+
+def _stacked_bf16(w_hh: torch.Tensor) -> torch.Tensor:
+    """The bfloat16 copy of the stacked recurrent weights (made once per stack)."""
+    hit = _STACKED_BF16.get(id(w_hh))
+    if hit is None or hit[0] is not w_hh:
+        if len(_STACKED_BF16) > 16:
+            _STACKED_BF16.clear()
+        hit = _STACKED_BF16[id(w_hh)] = (w_hh, w_hh.to(torch.bfloat16).contiguous())
+    return hit[1]
+
+
+def bf16_supported() -> bool:
+    """True where bfloat16 matrix products run natively (AMX or AVX-512 bf16) in oneDNN: what
+    ``decoder_precision: auto`` picks bf16 on. Elsewhere bf16 would be emulated (slower)."""
+    flags = native._cpu_flags().split()
+    if not ({"amx_bf16", "avx512_bf16"} & set(flags)):
+        return False
+    try:
+        return bool(torch.ops.mkldnn._is_mkldnn_bf16_supported())
+    except (AttributeError, RuntimeError):
+        return False
+
+
+def resolve_precision(name: str) -> str:
+    """``auto`` -> ``bf16`` where :func:`bf16_supported`, else ``fp32``."""
+    if name == "auto":
+        return "bf16" if bf16_supported() else "fp32"
+    return name
+
+
+def decode_joint(items: list, precision: str = "fp32") -> list[tuple[torch.Tensor, torch.Tensor]]:
     """Decoder recurrence, output head and integration of several models in one batched pass:
     ``items`` = ``(FastInference, gates_in (n, 4h), h0 (n, h), c0 (n, h), v_now (B, 2), B, k)``
     with ``n = B k`` and the same :func:`joint_key`. The models' rows are padded to the largest
@@ -349,6 +394,14 @@ def decode_joint(items: list) -> list[tuple[torch.Tensor, torch.Tensor]]:
     (padded rows start from zero gates and state and stay finite; they are dropped). Returns per
     item the local mu (B, k, T, 2) and sigma (B, k, T) of the ``mode`` point estimate (as
     :meth:`GraphTrajectron.point_estimate` of the integrated mixture).
+
+    The LSTM cell is the native fused one (:mod:`.native`) where it could be built, PyTorch's
+    element-wise operations otherwise (the same function to float32 rounding).
+    ``precision="bf16"``: the recurrent product ``h W_hh`` in bfloat16 (h and ``W_hh`` rounded
+    to bf16, the product rounded to bf16, then added to the float32 input gates; cell, head,
+    mixture and integration in float32): a few 1e-3 relative error in the gates, measured not
+    to change the benchmark ADE / FDE (docs/predictor.md "Speed"). (The head's product in bf16
+    as well was measured: 2 % faster, errors up to 2.7 cm from flipped component choices.)
     """
     fis = [it[0] for it in items]
     f0 = fis[0]
@@ -373,16 +426,36 @@ def decode_joint(items: list) -> list[tuple[torch.Tensor, torch.Tensor]]:
             h[i, r:] = 0.0
             c[i, r:] = 0.0
             v0[i, r:] = 0.0
-    g = _scratch("j_gates", (g_n, n, 4 * hid))
-    tc = _scratch("j_tanh_c", (g_n, n, hid))
     outs = _scratch("j_outputs", (g_n, n, t_len, hid))
-    for step in range(t_len):
-        torch.baddbmm(gin, h, w_hh, out=g)
-        g[..., :3 * hid].sigmoid_()
-        g[..., 3 * hid:].tanh_()
-        c.mul_(g[..., hid:2 * hid]).addcmul_(g[..., :hid], g[..., 3 * hid:])
-        torch.tanh(c, out=tc)
-        h = torch.mul(g[..., 2 * hid:3 * hid], tc, out=outs[:, :, step])
+    lib = native.library()
+    rows_all = g_n * n
+    outs2 = outs.view(rows_all, t_len * hid)
+    if precision == "bf16":  # recurrent product in bfloat16 (AMX / AVX-512 bf16)
+        w_hh_b = _stacked_bf16(w_hh)
+        h_b = _scratch("j_h_bf16", (g_n, n, hid), torch.bfloat16)
+        h_b.copy_(h)
+        g_b = _scratch("j_gates_bf16", (g_n, n, 4 * hid), torch.bfloat16)
+        g = None if lib is not None else _scratch("j_gates", (g_n, n, 4 * hid))
+        for step in range(t_len):
+            torch.bmm(h_b, w_hh_b, out=g_b)
+            if lib is not None:
+                native.lstm_cell(lib, gin.view(rows_all, 4 * hid), c.view(rows_all, hid),
+                                 outs2[:, step * hid:(step + 1) * hid],
+                                 h_b.view(rows_all, hid), g_b.view(rows_all, 4 * hid))
+            else:
+                torch.add(gin, g_b, out=g)
+                _torch_cell(g, c, hid, outs[:, :, step])
+                h_b.copy_(outs[:, :, step])
+    else:
+        g = _scratch("j_gates", (g_n, n, 4 * hid))
+        for step in range(t_len):
+            torch.baddbmm(gin, h, w_hh, out=g)
+            if lib is not None:
+                native.lstm_cell(lib, g.view(rows_all, 4 * hid), c.view(rows_all, hid),
+                                 outs2[:, step * hid:(step + 1) * hid])
+            else:
+                _torch_cell(g, c, hid, outs[:, :, step])
+            h = outs[:, :, step]
     p = torch.baddbmm(head_b, outs.view(g_n, n * t_len, hid), head_w,
                       out=_scratch("j_head", (g_n, n * t_len, 5 * kk)))
     p = p.view(g_n, n, t_len, 5, kk)

@@ -98,7 +98,7 @@ class ModelRunner:
                 torch.from_numpy(nb_class.astype(np.int64)), torch.from_numpy(mask))
 
 
-def _run_joint(jobs: list) -> list[tuple[np.ndarray, ...]]:
+def _run_joint(jobs: list, precision: str = "fp32") -> list[tuple[np.ndarray, ...]]:
     """Fast inference of several (runner, prepare-args, modes) jobs, with the decoders of the
     models that can share them (same :func:`.fast.joint_key`) run as one batched pass
     (:func:`.fast.decode_joint`: stacked weights, one ``baddbmm`` per step for all models).
@@ -122,7 +122,7 @@ def _run_joint(jobs: list) -> list[tuple[np.ndarray, ...]]:
     for st in states:
         groups.setdefault(joint_key(st[1]), []).append(st)
     for group in groups.values():
-        decoded = decode_joint([st[4] for st in group])
+        decoded = decode_joint([st[4] for st in group], precision)
         for (j, fi, inp, top, _), (mu, sig) in zip(group, decoded):
             results[j] = fi.finish(inp, mu, sig, top.values)
     return results
@@ -166,6 +166,11 @@ class GraphPredictor:
 
         self.fallback = ConstantVelocityPredictor(replace(self.config.baseline,
                                                           horizon=self.horizon))
+        from gp3_ros.prediction.graph.fast import resolve_precision
+
+        # decoder precision of the fast path (``inference.decoder_precision``; auto: bf16 where
+        # the CPU multiplies bf16 natively)
+        self.precision = resolve_precision(inf.decoder_precision)
 
     @staticmethod
     def _fit_history(xy: np.ndarray, valid: np.ndarray, h: int) -> tuple[np.ndarray, np.ndarray]:
@@ -220,7 +225,7 @@ class GraphPredictor:
         else:
             with torch.inference_mode():
                 results = _run_joint([(runner, runner.inputs(*call[:6]), call[6])
-                                      for runner, call in jobs])
+                                      for runner, call in jobs], self.precision)
         for tgt, (mlxy, mlsig, mxy, msig, mprob) in zip(targets, results):
             k = mxy.shape[1]
             xy[tgt], sigma[tgt] = mlxy, mlsig

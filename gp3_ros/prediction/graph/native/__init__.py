@@ -1,0 +1,269 @@
+"""The decoder's fused LSTM cell as a small C library, built by gcc on first use.
+
+The C source (``SOURCE`` below, kept in this module so that every install has it) has no
+PyTorch headers, so it compiles in about a second with the system's C
+compiler (``cc`` / ``gcc``, or ``$CC``) into ``<cache_dir>/native/<hash>/libgp3cell.so``, where
+the hash covers the source, the flags, the compiler's version and this CPU's flags (so a cache
+shared between machines never loads a library built for another CPU). It is called through
+``ctypes`` on the tensors' data pointers (float32, contiguous rows). Where it cannot be built or
+loaded (no compiler, a read-only cache, ``GP3_NATIVE=0``), :func:`library` returns None and the
+fast path keeps PyTorch's element-wise operations: the same function (checked to 1e-5 by
+``test_predictor_native``), a little slower.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+import threading
+from pathlib import Path
+
+import torch
+
+SOURCE = r"""/* Fused LSTM cell step of the decoder (gp3_ros.prediction.graph.native).
+ *
+ * One pass over the rows instead of PyTorch's five element-wise kernels per step. Gates are in
+ * the fast path's order (i, f, o, g): per row `gates` holds 4 * hid pre-activations (the input
+ * projection and the recurrent product already summed), `c` the cell state (updated in place).
+ * `gates_bf16`, when not NULL, holds bfloat16 values added to `gates` (the recurrent product in
+ * bf16). Writes h = o * tanh(c) to `h_out` (row stride `h_stride` floats) unless it is NULL,
+ * and, when `h_bf16` is not NULL, the same h rounded to bfloat16 (round to nearest even; row
+ * stride `hb_stride`) for the next step's bf16 product and the head.
+ * Plain C, no PyTorch headers: built by gcc in about a second; AVX-512 intrinsics where the
+ * compiler targets them (-march=native), a scalar loop otherwise.
+ */
+#include <math.h>
+#include <stdint.h>
+#include <string.h>
+
+/* exp(x) as Cephes' expf (about 1 ulp), inline so that the loops vectorise without calls */
+static inline float fexp(float x) {
+    x = fminf(fmaxf(x, -87.0f), 88.0f);
+    float n = rintf(x * 1.44269504088896341f);
+    float r = fmaf(n, -0.693359375f, x);
+    r = fmaf(n, 2.12194440e-4f, r);
+    float p = 1.9875691500e-4f;
+    p = fmaf(p, r, 1.3981999507e-3f);
+    p = fmaf(p, r, 8.3334519073e-3f);
+    p = fmaf(p, r, 4.1665795894e-2f);
+    p = fmaf(p, r, 1.6666665459e-1f);
+    p = fmaf(p, r, 5.0000001201e-1f);
+    p = fmaf(p, r * r, r) + 1.0f;
+    int32_t e = (int32_t)n;
+    uint32_t u;
+    memcpy(&u, &p, 4);
+    u += (uint32_t)e << 23;
+    memcpy(&p, &u, 4);
+    return p;
+}
+static inline float sigm(float x) { return 1.0f / (1.0f + fexp(-x)); }
+static inline float tanh_(float x) { return 2.0f / (1.0f + fexp(-2.0f * x)) - 1.0f; }
+
+static inline uint16_t to_bf16(float x) {
+    uint32_t u;
+    memcpy(&u, &x, 4);
+    u += 0x7fffu + ((u >> 16) & 1u);
+    return (uint16_t)(u >> 16);
+}
+
+#if defined(__AVX512F__)
+#include <immintrin.h>
+/* 16 lanes: exp by the same polynomial with scalef for 2^n, 1/y by rcp14 and one Newton step */
+static inline __m512 vexp(__m512 x) {
+    x = _mm512_min_ps(_mm512_max_ps(x, _mm512_set1_ps(-87.0f)), _mm512_set1_ps(88.0f));
+    __m512 n = _mm512_roundscale_ps(_mm512_mul_ps(x, _mm512_set1_ps(1.44269504088896341f)),
+                                    _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
+    __m512 r = _mm512_fmadd_ps(n, _mm512_set1_ps(-0.693359375f), x);
+    r = _mm512_fmadd_ps(n, _mm512_set1_ps(2.12194440e-4f), r);
+    __m512 p = _mm512_set1_ps(1.9875691500e-4f);
+    p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(1.3981999507e-3f));
+    p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(8.3334519073e-3f));
+    p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(4.1665795894e-2f));
+    p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(1.6666665459e-1f));
+    p = _mm512_fmadd_ps(p, r, _mm512_set1_ps(5.0000001201e-1f));
+    p = _mm512_add_ps(_mm512_fmadd_ps(p, _mm512_mul_ps(r, r), r), _mm512_set1_ps(1.0f));
+    return _mm512_scalef_ps(p, n);
+}
+static inline __m512 vrcp(__m512 y) {
+    __m512 r = _mm512_rcp14_ps(y);
+    return _mm512_mul_ps(r, _mm512_fnmadd_ps(y, r, _mm512_set1_ps(2.0f)));
+}
+static inline __m512 vsigm(__m512 x) {
+    return vrcp(_mm512_add_ps(_mm512_set1_ps(1.0f), vexp(_mm512_sub_ps(_mm512_setzero_ps(), x))));
+}
+static inline __m512 vtanh(__m512 x) {
+    __m512 s = vrcp(_mm512_add_ps(_mm512_set1_ps(1.0f), vexp(_mm512_mul_ps(_mm512_set1_ps(-2.0f), x))));
+    return _mm512_fmsub_ps(_mm512_set1_ps(2.0f), s, _mm512_set1_ps(1.0f));
+}
+#endif
+
+static inline float from_bf16(uint16_t b) {
+    uint32_t u = (uint32_t)b << 16;
+    float x;
+    memcpy(&x, &u, 4);
+    return x;
+}
+
+#if defined(__AVX512F__)
+/* 16 gate pre-activations: float32 `a`, plus the bfloat16 `b` when given */
+static inline __m512 vpre(const float *a, const uint16_t *b) {
+    __m512 x = _mm512_loadu_ps(a);
+    if (b) {
+        __m256i v = _mm256_loadu_si256((const __m256i *)b);
+        x = _mm512_add_ps(x, _mm512_castsi512_ps(_mm512_slli_epi32(_mm512_cvtepu16_epi32(v), 16)));
+    }
+    return x;
+}
+#endif
+
+void gp3_lstm_cell(long rows, long hid, const float *gates, const uint16_t *gates_bf16,
+                   float *c, float *h_out, long h_stride, uint16_t *h_bf16, long hb_stride) {
+    float tmp[hid];
+    for (long r = 0; r < rows; ++r) {
+        const float *g = gates + r * 4 * hid;
+        const uint16_t *gb = gates_bf16 ? gates_bf16 + r * 4 * hid : 0;
+        float *cr = c + r * hid;
+        float *hr = h_out ? h_out + r * h_stride : tmp;
+        long j = 0;
+#if defined(__AVX512F__)
+        for (; j + 16 <= hid; j += 16) {
+            __m512 i = vsigm(vpre(g + j, gb ? gb + j : 0));
+            __m512 f = vsigm(vpre(g + hid + j, gb ? gb + hid + j : 0));
+            __m512 o = vsigm(vpre(g + 2 * hid + j, gb ? gb + 2 * hid + j : 0));
+            __m512 gg = vtanh(vpre(g + 3 * hid + j, gb ? gb + 3 * hid + j : 0));
+            __m512 cn = _mm512_fmadd_ps(f, _mm512_loadu_ps(cr + j), _mm512_mul_ps(i, gg));
+            _mm512_storeu_ps(cr + j, cn);
+            _mm512_storeu_ps(hr + j, _mm512_mul_ps(o, vtanh(cn)));
+        }
+#endif
+        for (; j < hid; ++j) {
+            float pre[4];
+            for (int q = 0; q < 4; ++q)
+                pre[q] = g[q * hid + j] + (gb ? from_bf16(gb[q * hid + j]) : 0.0f);
+            float i = sigm(pre[0]);
+            float f = sigm(pre[1]);
+            float o = sigm(pre[2]);
+            float gg = tanh_(pre[3]);
+            float cn = f * cr[j] + i * gg;
+            cr[j] = cn;
+            hr[j] = o * tanh_(cn);
+        }
+        if (h_bf16) {
+            uint16_t *b = h_bf16 + r * hb_stride;
+            for (long k = 0; k < hid; ++k) b[k] = to_bf16(hr[k]);
+        }
+    }
+}
+
+"""
+# no -ffast-math: gcc 12 links crtfastmath.o into shared objects too, which would switch the whole
+# process to flush-to-zero on load
+FLAGS = ["-O3", "-march=native", "-mprefer-vector-width=512", "-fno-math-errno", "-fPIC",
+         "-shared"]
+_LOCK = threading.Lock()
+_STATE: dict = {}  # "lib": the loaded library or None, "error": why not
+
+
+def _compiler() -> str | None:
+    for name in (os.environ.get("CC"), "cc", "gcc"):
+        if name and shutil.which(name):
+            return shutil.which(name)
+    return None
+
+
+def _cpu_flags() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("flags"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    import platform
+
+    return platform.processor() or platform.machine()
+
+
+def _build(cc: str) -> Path:
+    from gp3_ros.core.paths import cache_dir
+
+    src = SOURCE.encode()
+    ver = subprocess.run([cc, "--version"], capture_output=True, text=True, timeout=30).stdout
+    key = hashlib.sha256(src + " ".join(FLAGS).encode() + ver.encode()
+                         + _cpu_flags().encode()).hexdigest()[:16]
+    out_dir = cache_dir() / "native" / key
+    lib = out_dir / "libgp3cell.so"
+    if lib.is_file():
+        return lib
+    out_dir.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(suffix=".so", dir=out_dir)
+    os.close(fd)
+    c_file = out_dir / f"lstm_cell.{os.getpid()}.c"
+    c_file.write_text(SOURCE)
+    try:
+        r = subprocess.run([cc, *FLAGS, "-o", tmp, str(c_file), "-lm"], capture_output=True,
+                           text=True, timeout=120)
+        if r.returncode != 0:
+            raise OSError(f"{cc} failed: {r.stderr.strip()[-500:]}")
+        os.replace(tmp, lib)  # atomic: concurrent builders each write their own temp file
+    finally:
+        for f in (tmp, c_file):
+            if os.path.exists(f):
+                os.unlink(f)
+    return lib
+
+
+def library():
+    """The loaded ``ctypes`` library, or None (then the caller uses PyTorch's operations)."""
+    with _LOCK:
+        if "lib" in _STATE:
+            return _STATE["lib"]
+        lib, err = None, None
+        if os.environ.get("GP3_NATIVE", "1") == "0":
+            err = "disabled by GP3_NATIVE=0"
+        else:
+            cc = _compiler()
+            if cc is None:
+                err = "no C compiler (cc, gcc or $CC) on PATH"
+            else:
+                try:
+                    lib = ctypes.CDLL(str(_build(cc)))
+                    f = lib.gp3_lstm_cell
+                    f.restype = None
+                    f.argtypes = [ctypes.c_long, ctypes.c_long, ctypes.c_void_p,
+                                  ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p,
+                                  ctypes.c_long, ctypes.c_void_p, ctypes.c_long]
+                except (OSError, subprocess.SubprocessError, AttributeError) as e:
+                    lib, err = None, f"{type(e).__name__}: {e}"
+        _STATE["lib"], _STATE["error"] = lib, err
+        return lib
+
+
+def status() -> str:
+    """'native' or why the fallback is used (for the benchmark report)."""
+    return "native" if library() is not None else f"fallback ({_STATE.get('error')})"
+
+
+def lstm_cell(lib, gates, c, h_out=None, h_bf16=None, gates_bf16=None) -> None:
+    """One fused cell step over ``rows`` rows (see ``SOURCE``). ``gates`` (rows, 4h) and ``c``
+    (rows, h) contiguous float32, gates in the order (i, f, o, g); ``gates_bf16`` None or a
+    contiguous bfloat16 (rows, 4h) added to ``gates``; ``h_out`` None or a float32 (rows, h) and
+    ``h_bf16`` None or a bfloat16 (rows, h), each with unit column stride and a uniform row
+    stride, receive h."""
+    rows, hid = c.shape[0], c.shape[1]
+    for t, dt in ((gates, torch.float32), (c, torch.float32), (h_out, torch.float32),
+                  (h_bf16, torch.bfloat16), (gates_bf16, torch.bfloat16)):
+        if t is not None and (t.dtype != dt or t.shape[0] != rows or t.stride(-1) != 1):
+            raise ValueError(f"lstm_cell: bad tensor {tuple(t.shape)} {t.dtype}")
+    if not (gates.is_contiguous() and c.is_contiguous()
+            and (gates_bf16 is None or gates_bf16.is_contiguous())):
+        raise ValueError("lstm_cell: gates, c and gates_bf16 must be contiguous")
+    lib.gp3_lstm_cell(rows, hid, gates.data_ptr(),
+                      0 if gates_bf16 is None else gates_bf16.data_ptr(), c.data_ptr(),
+                      0 if h_out is None else h_out.data_ptr(),
+                      0 if h_out is None else h_out.stride(0),
+                      0 if h_bf16 is None else h_bf16.data_ptr(),
+                      0 if h_bf16 is None else h_bf16.stride(0))
