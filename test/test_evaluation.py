@@ -195,6 +195,35 @@ def test_other_traffic_never_mixes_into_a_cell_and_gets_its_own_column(cfg, tmp_
     assert "| autopilot | 100.0 ± 0.0 | 1.00 ± 0.00 | 0.0 ± 0.0 | 0.30 ± 0.00 |" in text
 
 
+def test_a_route_of_another_model_or_demand_file_is_driven_again(cfg, tmp_path):
+    """A finished route is reused only under the same configuration hash and, for a learned
+    agent, the same model file (a new shipped gp3.pt must re-drive the routes of gp3)."""
+    from gp3_ros.evaluation.runner import ROUTES_DIR, RunSettings, load_existing, \
+        write_json_atomic
+
+    jobs = build_jobs("leaderboard", cfg, [("gp3", "gp3", ""), ("follower", "follower", "")],
+                      towns=[Venue("town01")], routes=1, seeds=1)
+
+    def settings(models, route_files=()):
+        return RunSettings.load(tmp_path, conditions=["nominal"], model_hashes=models,
+                                route_files=route_files)
+
+    old = settings({"gp3": "aaaa"})
+    for j, r in results_for(jobs, [rec(1.0), rec(1.0)]).items():
+        agent = r["job"]["agent"]
+        write_json_atomic(tmp_path / ROUTES_DIR / j,
+                          {**r, "config_hash": old.hashes["nominal"],
+                           "model_hash": old.model_hashes.get(agent, "")})
+    assert len(load_existing(jobs, old)[0]) == 2
+    done, stale = load_existing(jobs, settings({"gp3": "bbbb"}))
+    assert [d["job"]["agent"] for d in done.values()] == ["follower"] and stale == 1
+    rou = tmp_path / "u.rou.xml"
+    rou.write_text("<routes/>")
+    other = settings({"gp3": "aaaa"}, [rou])
+    assert other.hashes["nominal"] != old.hashes["nominal"]
+    assert load_existing(jobs, other) == ({}, 2)
+
+
 # ---------------------------------------------------------------------------- conditions
 def state_with(n_veh: int, x0: float = 0.0, t: float = 0.0) -> WorldState:
     ids = np.arange(n_veh, dtype=np.int64)

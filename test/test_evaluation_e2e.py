@@ -157,6 +157,8 @@ def test_interrupt_prints_the_finished_routes(tiny, workers):
     (["--suite", "leaderboard", "--agent", "follower", "--checkpoint", "/nonexistent/x.pt"],
      "exactly one learned agent"),
     (["--suite", "nocrash", "--condition", "nominal"], "condition groups"),
+    (["--suite", "leaderboard", "--agent", "follower", "--agent", "gp3-cv"],
+     "the shipped model 'gp3-cv' is not installed"),
     (["--suite", "nocrash", "--routes-file", "/nonexistent/u.rou.xml"], "nocrash"),
     (["--suite", "leaderboard", "--towns", "town01", "--routes-file", "/nonexistent/u.rou.xml"],
      "--routes-file /nonexistent/u.rou.xml: no such file"),

@@ -9,7 +9,9 @@ and more agents or routes can be added to a folder later. Workers run in paralle
 the driving metrics, ``routes``: every finished route); Ctrl-C keeps and prints what finished.
 ``--routes-file`` replaces the generated background demand by the user's own SUMO route files
 (checked against every network driven; a changed file re-drives the routes made with it).
-``gp3 report DIR`` turns the folder into the paper's tables and plots. Suites and conditions:
+A learned agent's results carry the content hash of its model file: after a new shipped model
+(or another checkpoint) its routes are driven again. ``gp3 report DIR`` turns the folder into
+the paper's tables and plots. Suites and conditions:
 config/evaluation.yaml and docs/evaluation.md.
 """
 
@@ -74,8 +76,13 @@ def resolve_agents(names: list[str], checkpoint: Path | None) -> list[tuple[str,
     from gp3_ros.agents import POLICY_AGENTS
     from gp3_ros.core.errors import InputError
     from gp3_ros.evaluation.suites import checkpoint_tag
+    from gp3_ros.policy.checkpoint import SHIPPED_POLICIES, policy_path
 
     names = list(dict.fromkeys(names))
+    for n in names if checkpoint is None else []:  # a missing shipped model: before anything
+        if n in SHIPPED_POLICIES and not policy_path(n).is_file():
+            raise InputError(f"the shipped model {n!r} is not installed ({policy_path(n)} does "
+                             f"not exist); give --checkpoint PATH or train it (docs/policy.md)")
     if checkpoint is None:
         return [(n, n, "") for n in names]
     learned = [n for n in names if n in POLICY_AGENTS]
@@ -139,7 +146,8 @@ def run(args) -> int:
                       conditions=args.conditions)
     out_dir = args.out or Path("runs") / "evaluate" / args.suite
     settings = RunSettings.load(out_dir.resolve(), args.world_config, args.config,
-                                list(dict.fromkeys(j.condition for j in jobs)), route_files)
+                                list(dict.fromkeys(j.condition for j in jobs)), route_files,
+                                model_hashes(agents))
     workers = args.workers or cfg.workers
     log(f"evaluate {args.suite}: {len(jobs)} routes ({', '.join(a[0] for a in agents)}), "
         f"results in {out_dir}, {workers} worker(s)")
@@ -152,6 +160,7 @@ def run(args) -> int:
                         results_dir=str(out_dir), interrupted=outcome.interrupted,
                         routes_reused=outcome.reused, routes_driven=outcome.driven,
                         failed=outcome.failed, wall_s=round(time.perf_counter() - t0, 1),
+                        models=settings.model_hashes,
                         **({"route_files": list(settings.route_files),
                             "route_files_hash": settings.route_files_hash}
                            if settings.route_files else {}))
@@ -162,6 +171,17 @@ def run(args) -> int:
     if outcome.interrupted:
         raise KeyboardInterrupt
     return 1 if outcome.failed else 0
+
+
+def model_hashes(agents: list[tuple[str, str, str]]) -> dict[str, str]:
+    """Label -> content hash of the policy file of every learned agent (its checkpoint or its
+    shipped model): results of another model are never reused."""
+    from gp3_ros.agents import POLICY_AGENTS
+    from gp3_ros.evaluation.suites import checkpoint_tag
+    from gp3_ros.policy.checkpoint import policy_path
+
+    return {label: checkpoint_tag(ckpt or policy_path(name)) for label, name, ckpt in agents
+            if name in POLICY_AGENTS}
 
 
 def check_routes_files(args, cfg, venues) -> tuple:

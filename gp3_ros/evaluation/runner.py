@@ -8,8 +8,8 @@ Layout of a results folder (``gp3 evaluate --out DIR``)::
 Each route file is written atomically by the worker that drove it (temp file + ``os.replace``)
 the moment the route ends, so a killed evaluation loses at most the routes in flight, and a
 restarted one skips every job whose file exists with the same configuration hash (world, rules,
-condition, package version and the content of the user's route files; a file from another
-configuration is driven again). Jobs are
+condition, package version and the content of the user's route files; for a learned agent also
+the content hash of its model file; a file from another configuration or model is driven again). Jobs are
 independent (one episode each, seeded by its episode seed), so the result is the same whatever
 the number of workers or the order in which they finish.
 
@@ -65,12 +65,16 @@ class RunSettings:
     #: the user's SUMO demand files replacing the generated demand (``--routes-file``), checked
     route_files: tuple = ()
     route_files_hash: str = ""  # their content hash (part of the configuration hash)
+    #: agent label -> content hash of the policy file it drives with (learned agents only): a
+    #: route driven by another model (a new shipped gp3.pt) is driven again
+    model_hashes: dict = field(default_factory=dict)
 
     @classmethod
     def load(cls, out_dir: str | Path, world_config: str | Path | None = None,
              evaluation_config: str | Path | None = None,
              conditions: list[str] | None = None,
-             route_files: tuple | list = ()) -> "RunSettings":
+             route_files: tuple | list = (),
+             model_hashes: dict | None = None) -> "RunSettings":
         """Load the configs (None: the shipped files) and hash them per condition used.
         ``route_files``: user demand files (already checked against every network driven)."""
         from gp3_ros.evaluation.config import load_evaluation_config
@@ -82,7 +86,8 @@ class RunSettings:
         files = tuple(str(Path(f).resolve()) for f in route_files)
         s = cls(str(out_dir), load_world_config(world_config), load_rules_config(),
                 ecfg.condition_set, route_files=files,
-                route_files_hash=route_files_hash(files) if files else "")
+                route_files_hash=route_files_hash(files) if files else "",
+                model_hashes=dict(model_hashes or {}))
         for name in conditions if conditions is not None else list(ecfg.condition_set):
             s.hashes[name] = config_hash(s, name)
         return s
@@ -155,7 +160,8 @@ class _Worker:
         agent = self.agent(job, world)
         rec = drive_one_route(world, agent, layer, job.episode_seed, job.town)
         out = {"job": job.to_dict(), "record": rec.to_dict(), "metrics": route_metrics(rec),
-               "config_hash": self.settings.hashes[job.condition]}
+               "config_hash": self.settings.hashes[job.condition],
+               "model_hash": self.settings.model_hashes.get(job.agent, "")}
         write_json_atomic(Path(self.settings.out_dir) / ROUTES_DIR / job.key, out)
         return out
 
@@ -309,7 +315,8 @@ def load_existing(jobs: list[Job], settings: RunSettings) -> tuple[dict[str, dic
             res = json.loads(p.read_text())
         except (OSError, ValueError):
             continue  # unreadable: drive it again
-        if res.get("config_hash") != settings.hashes[j.condition]:
+        if (res.get("config_hash") != settings.hashes[j.condition]
+                or res.get("model_hash", "") != settings.model_hashes.get(j.agent, "")):
             stale += 1
             continue
         done[j.key] = res
@@ -332,7 +339,7 @@ def run_jobs(jobs: list[Job], settings: RunSettings, workers: int = 2,
     done, stale = load_existing(jobs, settings)
     if stale:
         log(f"evaluate: {stale} route results in {settings.out_dir} were made with another "
-            f"configuration; driving them again")
+            f"configuration or model; driving them again")
     out.results.update(done)
     out.reused = len(done)
     todo = [j for j in jobs if j.key not in done]
