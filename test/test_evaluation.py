@@ -164,6 +164,10 @@ def test_partial_results_and_report_tables(cfg, tmp_path):
     assert "| Score Route | 0.100 |" in text
     png = tmp_path / "rep" / "leaderboard_success_rate.png"
     assert out["figures"] == [str(png)] and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    from gp3_ros.evaluation.runner import file_mode
+
+    for f in (png, tmp_path / "rep" / "report.md", tmp_path / "lb" / "summary.json"):
+        assert f.stat().st_mode & 0o777 == file_mode(), f  # as open() makes them, not 0600
     with pytest.raises(InputError, match="no evaluation summary"):
         write_report([tmp_path / "nothing"], tmp_path / "rep2")
 

@@ -179,8 +179,11 @@ def _bars(path: Path, categories: list[str], series: dict[str, tuple[list, list]
     ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.0, 1.0))
     ax.grid(axis="y", alpha=0.3)
     fig.tight_layout()
+    from gp3_ros.evaluation.runner import file_mode
+
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".png", dir=path.parent)
     os.close(fd)
+    os.chmod(tmp, file_mode())
     try:
         fig.savefig(tmp, dpi=110)
         os.replace(tmp, path)
@@ -249,7 +252,10 @@ def write_report(paths: list[str | Path], out_dir: str | Path, title: str = "Eva
         figures.append(str(fig))
         sections += ["", writers[suite](s), "", f"![{suite}]({fig.name})"]
     report = out / "report.md"
+    from gp3_ros.evaluation.runner import file_mode
+
     fd, tmp = tempfile.mkstemp(prefix=".report.md.", dir=out)
+    os.chmod(tmp, file_mode())
     with os.fdopen(fd, "w") as f:
         f.write("\n".join(sections) + "\n")
     os.replace(tmp, report)
