@@ -201,7 +201,9 @@ class FastInference:
     # ------------------------------------------------------------------------ encoder
     def encode(self, inp: GraphInputs) -> torch.Tensor:
         """Same result as :meth:`GraphTrajectron.encode`, with the node and edge LSTMs run as one
-        block-diagonal LSTM (one call instead of two; the zero blocks add exact zeros)."""
+        block-diagonal LSTM (one call instead of two; the zero blocks add exact zeros). (A
+        native C LSTM for these small encoders was measured slower than oneDNN's: 0.36 vs
+        0.29 ms for 50 x 8 x 19 -> 40.)"""
         m = self.model
         b, h = inp.node.shape[0], inp.node.shape[1]
         e = inp.edges.permute(0, 2, 1, 3).reshape(b, h, -1)

@@ -8,6 +8,13 @@ of the most likely trajectory for each inference-time choice of the existing mod
 most likely z, or the p(z|x)-weighted average of the top 3, 5, 10, 25 z), and a blend
 ``a * model + (1 - a) * constant velocity``; constant velocity alone for reference. Used to
 check whether a cheaper or better point estimate exists (docs/predictor.md, "ETH/UCY").
+
+``python -m gp3_ros.prediction.graph.studies --precision --eth-ucy ROOT`` (the five splits'
+test windows with their shipped models) or ``--precision --data DIR [--model vehicle]`` (a
+``gp3 collect`` output's test part): the most likely trajectory of ``GraphPredictor``'s fast
+path in float32 and with the bf16 decoder recurrence, beside the reference path of model.py
+(what ``gp3 eval-predictor`` measures): ADE / FDE of each, and the bf16 - fp32 difference per
+window with its standard error (docs/predictor.md "Speed").
 """
 
 from __future__ import annotations
@@ -66,6 +73,102 @@ def point_estimate_study(model, ws, batch_size: int = 1024) -> dict:
     return out
 
 
+def along_track_study(model, ws, batch_size: int = 1024) -> dict:
+    """Point estimates that combine the model with constant velocity's direction: the model's
+    displacement split into its part along the last velocity (the speed profile, where the
+    model is better than constant velocity: people slow down) and the part across it (where
+    it is worse on held-out scenes), ``along + b * across``, for agents faster than
+    ``v_min``; slower agents get ``a * model + (1 - a) * CV``. ADE / FDE per (b, v_min, a)."""
+    import torch
+
+    from gp3_ros.prediction.baselines import ConstantVelocityPredictor, KinematicBaselineConfig
+    from gp3_ros.prediction.graph.evaluation import baseline_outputs, model_outputs
+
+    fut = ws.node_xy[:, ws.history:].astype(np.float64)
+    with torch.no_grad():
+        ml = np.concatenate([
+            model_outputs(model, ws.subset(np.arange(s, min(s + batch_size, len(ws)))), 1,
+                          torch.Generator(), with_nll=False, with_samples=False)["xy"]
+            for s in range(0, len(ws), batch_size)])
+    cv = baseline_outputs(ConstantVelocityPredictor(KinematicBaselineConfig(horizon=ws.horizon)),
+                          ws, 1, np.random.default_rng(0))["xy"]
+    h = ws.history
+    now = ws.node_xy[:, h - 1].astype(np.float64)
+    v = (ws.node_xy[:, h - 1] - ws.node_xy[:, h - 2]).astype(np.float64) / model.cfg.dt
+    speed = np.linalg.norm(v, axis=-1)
+    u = v / np.maximum(speed, 1e-9)[:, None]
+    d = ml - now[:, None]
+    along = (d * u[:, None]).sum(-1, keepdims=True) * u[:, None]
+    across = d - along
+    out = {"n_windows": len(ws), "constant_velocity": _errors(cv, fut),
+           "model": _errors(ml, fut), "variants": {}}
+    for b in (0.0, 0.25, 0.5, 0.75, 1.0):
+        for v_min in (0.0, 0.3, 0.6):
+            for a in (0.0, 0.5, 1.0):
+                fast = now[:, None] + along + b * across
+                slow = a * ml + (1 - a) * cv
+                xy = np.where((speed >= max(v_min, 1e-6))[:, None, None], fast, slow)
+                out["variants"][f"b={b:.2f} v_min={v_min:.1f} a={a:.1f}"] = _errors(xy, fut)
+    return out
+
+
+def fast_path_xy(model, ws, precision: str, batch_size: int = 1024) -> np.ndarray:
+    """World-frame most likely trajectories (N, T, 2) of GraphPredictor's fast path
+    (:mod:`.fast`, joint decoder at ``precision``) on windows ``ws``."""
+    import torch
+
+    from gp3_ros.prediction.graph.evaluation import window_tensors
+    from gp3_ros.prediction.graph.fast import FastInference, decode_joint
+
+    fi = FastInference(model)
+    out = []
+    with torch.inference_mode():
+        for s in range(0, len(ws), batch_size):
+            t = window_tensors(ws.subset(np.arange(s, min(s + batch_size, len(ws)))))
+            inp = fi.prepare(t["node_xy"], t["node_valid"], t["nb_xy"], t["nb_valid"],
+                             t["nb_class"])
+            x = fi.encode(inp)
+            log_pz = torch.log_softmax(model.p_z(x), -1)
+            top, gin, h0, c0 = fi.decoder_start(x, log_pz, model.cfg.inference_modes)
+            b, k = x.shape[0], top.indices.shape[1]
+            mu, sig = decode_joint([(fi, gin, h0, c0, inp.v_now, b, k)], precision)[0]
+            out.append(fi.finish(inp, mu, sig, top.values)[0].astype(np.float64))
+    return np.concatenate(out)
+
+
+def precision_study(model, ws, batch_size: int = 1024) -> dict:
+    """ADE / FDE of the reference path, the fp32 fast path and the bf16 fast path on ``ws``,
+    and the per-window bf16 - fp32 differences (mean and standard error)."""
+    import torch
+
+    from gp3_ros.prediction.graph.evaluation import model_outputs
+
+    fut = ws.node_xy[:, ws.history:].astype(np.float64)
+    with torch.no_grad():
+        ref = np.concatenate([
+            model_outputs(model, ws.subset(np.arange(s, min(s + batch_size, len(ws)))), 1,
+                          torch.Generator(), with_nll=False, with_samples=False)["xy"]
+            for s in range(0, len(ws), batch_size)])
+    res = {"n_windows": len(ws), "reference": _errors(ref, fut)}
+    per = {}
+    for prec in ("fp32", "bf16"):
+        xy = fast_path_xy(model, ws, prec, batch_size)
+        res[prec] = _errors(xy, fut)
+        dev = np.abs(xy - ref).max(-1).max(-1)  # per window, metres
+        res[prec]["max_abs_vs_reference_m"] = float(dev.max())
+        res[prec]["share_over_0.1m"] = float((dev > 0.1).mean())
+        res[prec]["share_over_0.01m"] = float((dev > 0.01).mean())
+        e = np.linalg.norm(xy - fut, axis=-1)
+        per[prec] = (e.mean(-1), e[:, -1])
+    n = len(ws)
+    for i, key in enumerate(("ade", "fde")):
+        d = per["bf16"][i] - per["fp32"][i]
+        res[f"{key}_bf16_minus_fp32"] = float(d.mean())
+        res[f"{key}_bf16_minus_fp32_se"] = float(d.std(ddof=1) / np.sqrt(max(n, 2)))
+        res[f"{key}_se"] = float(per["fp32"][i].std(ddof=1) / np.sqrt(max(n, 2)))
+    return res
+
+
 def main(argv: list[str] | None = None) -> int:
     import torch
 
@@ -74,13 +177,25 @@ def main(argv: list[str] | None = None) -> int:
     from gp3_ros.prediction.datasets import ETH_UCY_SPLITS, load_eth_ucy
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--eth-ucy", required=True, help="ETH/UCY root (<split>/<part>/*.txt)")
+    ap.add_argument("--eth-ucy", help="ETH/UCY root (<split>/<part>/*.txt)")
+    ap.add_argument("--precision", action="store_true",
+                    help="the fp32 / bf16 fast-path study on test windows (module doc)")
+    ap.add_argument("--data", help="with --precision: a gp3 collect output (its test part)")
+    ap.add_argument("--along-track", action="store_true",
+                    help="the along-track / across-track point-estimate study (all five "
+                         "splits, --part, default val)")
     ap.add_argument("--split", default="eth", choices=ETH_UCY_SPLITS)
     ap.add_argument("--part", default="val", choices=["train", "val", "test"])
     ap.add_argument("--model", help="checkpoint (default: models/predictor/eth_ucy/<split>.pt)")
     ap.add_argument("--json", action="store_true", help="print the JSON report")
     args = ap.parse_args(argv)
     torch.set_num_threads(1)
+    if args.precision:
+        return _precision_main(args)
+    if args.along_track:
+        return _along_main(args)
+    if not args.eth_ucy:
+        ap.error("--eth-ucy is required")
     path = args.model or models_dir() / "predictor" / "eth_ucy" / f"{args.split}.pt"
     model, cfg, _, _ = load_checkpoint(path)
     ws = load_eth_ucy(args.eth_ucy, args.split, args.part, cfg.history, cfg.horizon,
@@ -95,6 +210,66 @@ def main(argv: list[str] | None = None) -> int:
             print(f"  {k:<24} {v['ade']:.4f} / {v['fde']:.4f}")
         for k, v in r["blend_with_constant_velocity"].items():
             print(f"  blend a={k:<15} {v['ade']:.4f} / {v['fde']:.4f}")
+    return 0
+
+
+def _along_main(args) -> int:
+    from gp3_ros.core.paths import models_dir
+    from gp3_ros.prediction.checkpoint import load_checkpoint
+    from gp3_ros.prediction.datasets import ETH_UCY_SPLITS, load_eth_ucy
+
+    report = {}
+    for split in ETH_UCY_SPLITS:
+        model, cfg, _, _ = load_checkpoint(models_dir() / "predictor" / "eth_ucy" / f"{split}.pt")
+        ws = load_eth_ucy(args.eth_ucy, split, args.part, cfg.history, cfg.horizon,
+                          cfg.edge_radius, cfg.max_neighbours)
+        report[split] = along_track_study(model, ws)
+    keys = list(report[ETH_UCY_SPLITS[0]]["variants"])
+    mean = {k: {m: float(np.mean([report[s]["variants"][k][m] for s in ETH_UCY_SPLITS]))
+                for m in ("ade", "fde")} for k in keys}
+    for name in ("constant_velocity", "model"):
+        mean[name] = {m: float(np.mean([report[s][name][m] for s in ETH_UCY_SPLITS]))
+                      for m in ("ade", "fde")}
+    report["mean"] = mean
+    if args.json:
+        print(json.dumps(report, indent=1))
+    else:
+        for k, v in sorted(mean.items(), key=lambda kv: kv[1]["ade"]):
+            print(f"{args.part} mean  {k:<28} {v['ade']:.4f} / {v['fde']:.4f}")
+    return 0
+
+
+def _precision_main(args) -> int:
+    from gp3_ros.core.paths import models_dir
+    from gp3_ros.prediction.checkpoint import load_checkpoint
+    from gp3_ros.prediction.datasets import ETH_UCY_SPLITS, load_collect, load_eth_ucy
+
+    report = {}
+    if args.data:
+        path = args.model or models_dir() / "predictor" / "vehicle.pt"
+        model, cfg, cls, _ = load_checkpoint(path)
+        ws = load_collect(args.data, "test", cls, cfg.history, cfg.horizon, cfg.edge_radius,
+                          cfg.max_neighbours, cfg.neighbour_classes)
+        report[str(args.data)] = precision_study(model, ws)
+    else:
+        for split in ETH_UCY_SPLITS:
+            model, cfg, _, _ = load_checkpoint(models_dir() / "predictor" / "eth_ucy"
+                                               / f"{split}.pt")
+            ws = load_eth_ucy(args.eth_ucy, split, "test", cfg.history, cfg.horizon,
+                              cfg.edge_radius, cfg.max_neighbours)
+            report[split] = precision_study(model, ws)
+    if args.json:
+        print(json.dumps(report, indent=1))
+    else:
+        for k, r in report.items():
+            print(f"{k}: {r['n_windows']} windows; ADE / FDE reference "
+                  f"{r['reference']['ade']:.4f} / {r['reference']['fde']:.4f}, fp32 "
+                  f"{r['fp32']['ade']:.4f} / {r['fp32']['fde']:.4f}, bf16 "
+                  f"{r['bf16']['ade']:.4f} / {r['bf16']['fde']:.4f}; bf16 - fp32 "
+                  f"{r['ade_bf16_minus_fp32']:+.5f} +- {r['ade_bf16_minus_fp32_se']:.5f} / "
+                  f"{r['fde_bf16_minus_fp32']:+.5f} +- {r['fde_bf16_minus_fp32_se']:.5f} "
+                  f"(SE of ADE / FDE {r['ade_se']:.4f} / {r['fde_se']:.4f}); max |bf16 - ref| "
+                  f"{r['bf16']['max_abs_vs_reference_m']:.3f} m")
     return 0
 
 
