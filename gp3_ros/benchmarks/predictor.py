@@ -8,8 +8,11 @@ mode. Reports the median ``ms_per_scene`` over repeats, its 90th percentile, and
 velocity on the same scene for reference, and ``cpu_ms_per_scene`` (process CPU time: less
 sensitive than wall time to other jobs sharing the core). ``reference_ms_per_scene`` is the
 same prediction through the reference (unoptimised) path of ``model.py``, timed interleaved
-with the fast path in the same run so that the two compare under the same load. Target: under
-5 ms.
+with the fast path in the same run so that the two compare under the same load;
+``fp32_ms_per_scene`` the fast path with the float32 decoder (``decoder_precision: fp32``),
+interleaved too. ``decoder_precision`` (what ``auto`` resolved to on this CPU) and
+``native_cell`` (the fused C cell, or why the PyTorch fallback runs) say which path was timed.
+Target: under 5 ms.
 """
 
 from __future__ import annotations
@@ -94,13 +97,18 @@ def run(args) -> int:
     cv = ConstantVelocityPredictor()
     from gp3_ros.prediction.graph.predictor import GraphPredictor
 
+    from gp3_ros.prediction.graph import native
+
     ref = GraphPredictor(gp.runners.get(VEHICLE), gp.runners.get(PEDESTRIAN), gp.config,
                          reference=True)
+    f32 = GraphPredictor(gp.runners.get(VEHICLE), gp.runners.get(PEDESTRIAN), gp.config)
+    f32.precision = "fp32"
     with torch.inference_mode():
         for _ in range(10):
             gp.predict(scene)
             ref.predict(scene)
-        times, cpu, ref_t = [], [], []
+            f32.predict(scene)
+        times, cpu, ref_t, f32_t = [], [], [], []
         for i in range(args.repeats):
             t0, c0 = time.perf_counter(), time.process_time()
             gp.predict(scene)
@@ -110,6 +118,10 @@ def run(args) -> int:
                 t0 = time.perf_counter()
                 ref.predict(scene)
                 ref_t.append(time.perf_counter() - t0)
+            if i % 2 == 0:  # half as many fp32-decoder runs, interleaved
+                t0 = time.perf_counter()
+                f32.predict(scene)
+                f32_t.append(time.perf_counter() - t0)
     cv_t = []
     for _ in range(args.repeats):
         t0 = time.perf_counter()
@@ -121,9 +133,12 @@ def run(args) -> int:
                "agents": len(scene), "vehicles": args.vehicles, "pedestrians": args.pedestrians,
                "modes": gp.modes, "constant_velocity_ms": float(np.median(cv_t) * 1e3),
                "reference_ms_per_scene": float(np.median(ref_t) * 1e3),
+               "fp32_ms_per_scene": float(np.median(f32_t) * 1e3),
+               "decoder_precision": gp.precision, "native_cell": native.status(),
                "weights": source, "threads": torch.get_num_threads(), "target_ms": 5.0}
     lines = [f"graph predictor: {figures['ms_per_scene']:.2f} ms per scene of {len(scene)} "
-             f"agents (p90 {figures['ms_p90']:.2f} ms; reference path "
-             f"{figures['reference_ms_per_scene']:.2f} ms; constant velocity "
+             f"agents (p90 {figures['ms_p90']:.2f} ms; decoder {gp.precision}, cell "
+             f"{native.status()}; fp32 decoder {figures['fp32_ms_per_scene']:.2f} ms; "
+             f"reference path {figures['reference_ms_per_scene']:.2f} ms; constant velocity "
              f"{figures['constant_velocity_ms']:.3f} ms); weights {source}"]
     return finish(args, "predictor", figures, lines)
