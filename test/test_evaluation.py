@@ -311,6 +311,9 @@ def test_report_lays_out_nocrash_and_conditions_like_the_paper(cfg, tmp_path):
             "conditions | town02 (new town), training conditions | town02 (new town), new "
             "conditions |") in text
     assert "| Success Rate (%) | 100.0 ± 0.0 | 100.0 ± 0.0 | 0.0 ± 0.0 | 0.0 ± 0.0 |" in text
+    assert ("| agent | density | town01 training cond. | town01 new cond. | town02 training "
+            "cond. | town02 new cond. |") in text  # the compact Table 3
+    assert "| autopilot | regular | 100.0 ± 0.0 | 100.0 ± 0.0 | 0.0 ± 0.0 | 0.0 ± 0.0 |" in text
     assert "| Lights met (per route) | 4.00 ± 0.00 | 4.00 ± 0.00 | 0.00 ± 0.00 |" in text
     assert "| Vehicle crash (/km) | 0.000 ± 0.000 | 0.000 ± 0.000 | 2.000 ± 0.000 |" in text
     assert "| condition | group | town01 autopilot | town02 autopilot |" in text

@@ -145,7 +145,13 @@ def nocrash_tables(s: dict) -> str:
     cols = [(r, g) for r in ("train", "new") if r in towns for g in ("training", "new")]
     header = ["metric"] + [f"{towns[r]} ({r} town), {g} conditions" for r, g in cols]
     parts = ["### NoCrash ablation: training / new town x training / new conditions "
-             "(paper Table 3)", "", _note(s)]
+             "(paper Table 3)", "", _note(s), "",
+             "Success rate (%) per agent and density:", "",
+             _table(["agent", "density"] + [f"{towns[r]} {g} cond." for r, g in cols],
+                    [[a, d] + [_fmt(cells.get((a, r, d, g)), "success_rate", 100, 1)
+                               for r, g in cols]
+                     for a in agents for d in dens
+                     if any((a, r, d, g) in cells for r, g in cols)])]
     for a in agents:
         for d in dens:
             if not any((a, r, d, g) in cells for r, g in cols):
