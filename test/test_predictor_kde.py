@@ -87,3 +87,27 @@ def test_evaluate_reports_kde_nll_for_model_and_baselines():
     # the same seed gives the same figures; off by default
     assert evaluate(model, ws, kde_samples=300)["model"]["kde_nll"] == rep["model"]["kde_nll"]
     assert "kde_nll" not in evaluate(model, ws)["model"]
+
+
+def test_sampling_given_latents_matches_the_models_sampler():
+    """The KDE's sampler (all z decoded once, components by inverse CDF) draws from the same
+    distribution as GraphTrajectron.sample on the decoded z: same means and spreads."""
+    from gp3_ros.prediction.graph.evaluation import sample_given_latents
+
+    cfg = ModelConfig(node_hidden=8, edge_hidden=4, decoder_hidden=16, gmm_components=3,
+                      latent_values=4, pz_hidden=8, attention_hidden=4, future_hidden=8)
+    torch.manual_seed(3)
+    model = GraphTrajectron(cfg).eval()
+    with torch.no_grad():
+        model.head.weight.mul_(30.0)  # far-apart components with unequal weights
+        x = torch.randn(2, model.x_dim)
+        v = torch.randn(2, 2)
+        g_all = model.decode(x, model.all_latents(2), v)
+        z = torch.tensor([[1] * 20000, [3] * 20000])
+        gen = torch.Generator().manual_seed(0)
+        a = sample_given_latents(g_all, z, cfg.dt, gen)
+        ref = model.sample(model.decode(x, model.latent_onehot(z[:, :1]).expand(2, 20000, -1), v),
+                           gen)
+    assert a.shape == ref.shape == (2, 20000, 7, 2)
+    assert torch.allclose(a.mean(1), ref.mean(1), atol=0.05 * float(ref.std(1).max()) + 0.02)
+    assert torch.allclose(a.std(1), ref.std(1), rtol=0.05, atol=0.02)

@@ -93,6 +93,36 @@ def window_tensors(ws: WindowSet) -> dict[str, torch.Tensor]:
             "nb_class": torch.from_numpy(ws.nb_class.astype(np.int64))}
 
 
+def sample_given_latents(g: VelocityGMM, z: torch.Tensor, dt: float,
+                         generator: torch.Generator | None = None) -> torch.Tensor:
+    """Position samples (B, N, T, 2) of the decoded mixtures of every z (``g``: (B, Z, T, K)),
+    sample n using latent ``z[b, n]``: per step a component by inverse CDF of its weights, then
+    a velocity from that component's Gaussian, integrated (the distribution of
+    :meth:`GraphTrajectron.sample` on ``decode(x, onehot(z))``, without decoding per sample or
+    gathering every component's parameters per sample)."""
+    b, zn, t_len, k = g.log_pi.shape
+    n = z.shape[1]
+    cdf = torch.cumsum(g.log_pi.exp(), -1).reshape(b, zn * t_len, k)
+    cdf[..., -1] = float("inf")  # rounding: the last component catches u near 1
+    rows = (z[:, :, None] * t_len + torch.arange(t_len)).reshape(b, n * t_len)  # (B, N*T)
+    u = torch.rand(b, n * t_len, 1, generator=generator)
+    c = torch.gather(cdf, 1, rows[..., None].expand(b, n * t_len, k))
+    comp = torch.searchsorted(c, u)[..., 0]  # (B, N*T): the number of cdf values below u
+    flat = rows * k + comp  # index into (Z*T*K)
+
+    def at(a: torch.Tensor) -> torch.Tensor:  # (B, Z, T, K, ...) -> (B, N*T, ...)
+        a2 = a.reshape(b, zn * t_len * k, -1)
+        return torch.gather(a2, 1, flat[..., None].expand(b, n * t_len, a2.shape[-1]))
+
+    mu, ls, rho = at(g.mu), at(g.log_sigma), at(g.corr)[..., 0]
+    e = torch.randn(b, n * t_len, 2, generator=generator)
+    sig = ls.exp()
+    vx = mu[..., 0] + sig[..., 0] * e[..., 0]
+    vy = mu[..., 1] + sig[..., 1] * (rho * e[..., 0] + torch.sqrt(1 - rho ** 2) * e[..., 1])
+    v = torch.stack([vx, vy], -1).reshape(b, n, t_len, 2)
+    return torch.cumsum(v, dim=2) * dt
+
+
 @torch.inference_mode()
 def model_outputs(model, ws: WindowSet, n_samples: int, generator: torch.Generator,
                   with_nll: bool = True, with_samples: bool = True,
@@ -119,15 +149,9 @@ def model_outputs(model, ws: WindowSet, n_samples: int, generator: torch.Generat
         zk = torch.multinomial(log_pz.exp(), kde_samples, replacement=True, generator=generator)
 
         def kde_block(lo: int, hi: int) -> np.ndarray:
-            idx = zk[lo:hi]  # (b, N) z of each sample
-
-            def pick(a: torch.Tensor) -> torch.Tensor:  # (b, Z, ...) -> (b, N, ...)
-                ar = torch.arange(hi - lo)[:, None]
-                return a[lo:hi][ar, idx]
-
-            g = VelocityGMM(pick(g_all.log_pi), pick(g_all.mu), pick(g_all.log_sigma),
-                            pick(g_all.corr))
-            s = model.sample(g, generator)  # local (b, N, T, 2)
+            g = VelocityGMM(g_all.log_pi[lo:hi], g_all.mu[lo:hi], g_all.log_sigma[lo:hi],
+                            g_all.corr[lo:hi])
+            s = sample_given_latents(g, zk[lo:hi], model.cfg.dt, generator)  # local
             rot, org = inp.rot[lo:hi], inp.origin[lo:hi]
             w = torch.einsum("bij,bntj->bnti", rot, s) + org[:, None, None]
             return w.double().numpy()
