@@ -67,6 +67,33 @@ def test_the_world_drives_in_the_users_demand_only(grid, cache):
         world.close()
 
 
+def test_a_redefined_default_type_does_not_become_the_ego(grid, cache, tmp_path):
+    """SUMO's game scenarios redefine DEFAULT_VEHTYPE as a distribution (bicycles, buses): the
+    ego is still a passenger car with the world's dimensions."""
+    from gp3_ros.world.sumo_session import EGO_ID, EGO_TYPE
+    from gp3_ros.world.world import DrivingWorld
+
+    d, net = grid
+    rou = tmp_path / "dist.rou.xml"
+    rou.write_text(GOOD.replace('<vType id="slowcar" maxSpeed="8" length="4.5"/>',
+                                '<vType id="slowcar" maxSpeed="8" length="4.5"/>\n'
+                                '<vTypeDistribution id="DEFAULT_VEHTYPE"><vType id="bike" '
+                                'vClass="bicycle" length="1.6" probability="1"/>'
+                                '</vTypeDistribution>'))
+    for driver in ("sumo", "policy"):
+        world = DrivingWorld(town=net, density="routes-file", seed=0, ego_driver=driver,
+                             route_files=[rou])
+        try:
+            world.reset(seed=5)
+            vt = world.session.ts.vehicletype
+            assert vt.getVehicleClass(EGO_TYPE) == "passenger"
+            assert vt.getLength(EGO_TYPE) == pytest.approx(world.cfg.ego.length)
+            assert world.session.ts.vehicle.getTypeID(EGO_ID) == EGO_TYPE
+            assert vt.getVehicleClass(world.session.ts.vehicle.getTypeID("user_t0")) == "bicycle"
+        finally:
+            world.close()
+
+
 def _bad_files(d: Path) -> dict:
     bad = {
         "missing": (None, "no such file"),

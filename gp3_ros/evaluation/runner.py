@@ -117,7 +117,10 @@ def config_hash(settings: RunSettings, condition: str) -> str:
              "condition": to_dict(settings.conditions[condition]),
              "version": __version__}
     if settings.route_files:
+        from gp3_ros.world.user_demand import USER_DEMAND_VERSION
+
         parts["route_files"] = settings.route_files_hash
+        parts["user_demand_version"] = USER_DEMAND_VERSION
     blob = json.dumps(parts, sort_keys=True, default=str)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 

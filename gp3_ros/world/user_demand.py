@@ -31,6 +31,14 @@ from gp3_ros.core.errors import InputError
 
 #: the density label of routes driven with user demand files (results, tables)
 USER_DEMAND_LABEL = "routes-file"
+#: the vType the ego is copied from with user demand: SUMO's passenger defaults. A user file may
+#: redefine ``DEFAULT_VEHTYPE`` (SUMO's game scenarios make it a distribution with bicycles,
+#: buses and trucks), and a copy of that would give the ego a sampled member's class and
+#: parameters ("Invalid departLane" for a bicycle ego on a car lane: measured on fkk_in).
+EGO_BASE_TYPE = "gp3_ego_base"
+#: bump when what the world does with user demand files changes (part of the evaluation's
+#: configuration hash of routes driven with them)
+USER_DEMAND_VERSION = 2
 #: elements that put traffic into the simulation
 DEMAND_TAGS = ("vehicle", "trip", "flow", "person", "personFlow", "container", "containerFlow")
 #: attributes holding one or more (space-separated) edge ids
@@ -128,9 +136,10 @@ def check_route_files(paths: Sequence[str | Path], net_path: str | Path,
                 if tid and tid not in types_defined:
                     raise InputError(f"{flag} {f}: type {tid!r} of {_what(el, None)} is not "
                                      f"defined in the route files")
-            if el.tag == "vType" and el.get("id") == EGO_TYPE:
-                raise InputError(f"{flag} {f}: <vType id={EGO_TYPE!r}> uses the id of the "
-                                 f"world's ego type; rename it")
+            if el.tag in ("vType", "vTypeDistribution") and el.get("id") in (EGO_TYPE,
+                                                                             EGO_BASE_TYPE):
+                raise InputError(f"{flag} {f}: <{el.tag} id={el.get('id')!r}> uses the id of "
+                                 f"a type the world defines for the ego; rename it")
             for attr in EDGE_ATTRS:
                 for e in (el.get(attr) or "").split():
                     if e not in edges:
@@ -161,3 +170,22 @@ def route_files_hash(paths: Iterable[str | Path]) -> str:
         h.update(len(data).to_bytes(8, "little"))
         h.update(data)
     return h.hexdigest()[:16]
+
+
+def ego_base_type_file() -> Path:
+    """A route file defining :data:`EGO_BASE_TYPE` (vClass passenger, every other parameter
+    SUMO's default), written once into the cache."""
+    import os
+    import tempfile
+
+    from gp3_ros.core.paths import cache_dir
+
+    path = cache_dir() / "user_demand" / f"{EGO_BASE_TYPE}.rou.xml"
+    text = f'<routes>\n    <vType id="{EGO_BASE_TYPE}" vClass="passenger"/>\n</routes>\n'
+    if not path.is_file() or path.read_text() != text:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+        os.replace(tmp, path)
+    return path

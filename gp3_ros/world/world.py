@@ -226,8 +226,10 @@ class DrivingWorld:
         self.rng = np.random.default_rng(s)
         extra: list[str] = []
         if self.route_files:  # the user's demand (the ego's mission route is still ours)
+            from gp3_ros.world.user_demand import ego_base_type_file
+
             self.demand = None
-            routes = list(self.route_files)
+            routes = [ego_base_type_file(), *self.route_files]
             # load the files whole: SUMO otherwise drops (with a warning we silence) every
             # element that departs before the one preceding it in a file
             extra = ["--route-steps", "0"]
@@ -438,8 +440,11 @@ class DrivingWorld:
 
     # ------------------------------------------------------------------ ego placement
     def _define_ego_type(self) -> None:
+        from gp3_ros.world.user_demand import EGO_BASE_TYPE
+
         ts, e = self.session.ts, self.cfg.ego
-        ts.vehicletype.copy("DEFAULT_VEHTYPE", EGO_TYPE)
+        # with user demand DEFAULT_VEHTYPE may be the user's (a distribution): SUMO's own base
+        ts.vehicletype.copy(EGO_BASE_TYPE if self.route_files else "DEFAULT_VEHTYPE", EGO_TYPE)
         ts.vehicletype.setLength(EGO_TYPE, e.length)
         ts.vehicletype.setWidth(EGO_TYPE, e.width)
         ts.vehicletype.setMaxSpeed(EGO_TYPE, e.max_speed)
