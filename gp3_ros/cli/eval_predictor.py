@@ -11,7 +11,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from gp3_ros.cli.common import add_json_flag, emit_json, log, positive_int, progress
+from gp3_ros.cli.common import (add_json_flag, emit_json, int_range, log, positive_int,
+                                progress)
 
 
 def register(sub) -> None:
@@ -30,7 +31,7 @@ def register(sub) -> None:
                    help="directory of <split>.pt for --benchmark (default the shipped ones)")
     p.add_argument("--config", type=Path, default=None, help="predictor YAML (default shipped)")
     p.add_argument("--samples", type=positive_int, default=None, help="best-of-N samples (default 20)")
-    p.add_argument("--kde-samples", type=int, default=None,
+    p.add_argument("--kde-samples", type=int_range(0, 100000), default=None,
                    help="samples per window of the KDE NLL (default config eval.kde_samples, "
                         "2000; 0 = skip it)")
     add_json_flag(p)
