@@ -203,7 +203,8 @@ def _series(cells: dict, agents: list, cats: list, key_of) -> dict[str, tuple[li
     out = {}
     for a in agents:
         got = [cells.get(key_of(a, c)) for c in cats]
-        out[a] = ([100 * g["aggregate"]["success_rate"] if g else 0.0 for g in got],
+        # a cell the agent did not drive is no bar (NaN), not a bar at 0 %
+        out[a] = ([100 * g["aggregate"]["success_rate"] if g else float("nan") for g in got],
                   [100 * g["std"]["success_rate"] if g else 0.0 for g in got])
     return out
 
