@@ -40,9 +40,12 @@ SOURCE = r"""/* Fused LSTM cell step of the decoder (gp3_ros.prediction.graph.na
 #include <stdint.h>
 #include <string.h>
 
-/* exp(x) as Cephes' expf (about 1 ulp), inline so that the loops vectorise without calls */
+/* exp(x) as Cephes' expf (about 1 ulp), inline so that the loops vectorise without calls.
+ * Clamped to [-80, 80]: results stay normal numbers (a denormal exp near -87 made every add of a
+ * saturated gate a slow microcode assist: 13.6 ms instead of 1.2 for 7 steps, measured), and
+ * the sigmoid / tanh built on it are exact to float32 there anyway. */
 static inline float fexp(float x) {
-    x = fminf(fmaxf(x, -87.0f), 88.0f);
+    x = fminf(fmaxf(x, -80.0f), 80.0f);
     float n = rintf(x * 1.44269504088896341f);
     float r = fmaf(n, -0.693359375f, x);
     r = fmaf(n, 2.12194440e-4f, r);
@@ -74,7 +77,7 @@ static inline uint16_t to_bf16(float x) {
 #include <immintrin.h>
 /* 16 lanes: exp by the same polynomial with scalef for 2^n, 1/y by rcp14 and one Newton step */
 static inline __m512 vexp(__m512 x) {
-    x = _mm512_min_ps(_mm512_max_ps(x, _mm512_set1_ps(-87.0f)), _mm512_set1_ps(88.0f));
+    x = _mm512_min_ps(_mm512_max_ps(x, _mm512_set1_ps(-80.0f)), _mm512_set1_ps(80.0f));
     __m512 n = _mm512_roundscale_ps(_mm512_mul_ps(x, _mm512_set1_ps(1.44269504088896341f)),
                                     _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
     __m512 r = _mm512_fmadd_ps(n, _mm512_set1_ps(-0.693359375f), x);
