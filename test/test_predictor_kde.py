@@ -86,7 +86,12 @@ def test_evaluate_reports_kde_nll_for_model_and_baselines():
     assert abs(cv["kde_nll"] - cv["nll"]) < 0.3
     # the same seed gives the same figures; off by default
     assert evaluate(model, ws, kde_samples=300)["model"]["kde_nll"] == rep["model"]["kde_nll"]
-    assert "kde_nll" not in evaluate(model, ws)["model"]
+    off = evaluate(model, ws)
+    assert "kde_nll" not in off["model"]
+    # the KDE draws from its own random streams: best-of-20 is the same with or without it
+    for k in ("model", "constant_velocity"):
+        assert off[k]["min_ade_20"] == rep[k]["min_ade_20"]
+        assert off[k]["min_fde_20"] == rep[k]["min_fde_20"]
 
 
 def test_sampling_given_latents_matches_the_models_sampler():

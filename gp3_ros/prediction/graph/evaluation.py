@@ -126,9 +126,11 @@ def sample_given_latents(g: VelocityGMM, z: torch.Tensor, dt: float,
 @torch.inference_mode()
 def model_outputs(model, ws: WindowSet, n_samples: int, generator: torch.Generator,
                   with_nll: bool = True, with_samples: bool = True,
-                  kde_samples: int = 0) -> dict[str, np.ndarray]:
+                  kde_samples: int = 0,
+                  kde_generator: torch.Generator | None = None) -> dict[str, np.ndarray]:
     """Most likely prediction, per-step NLL and samples of the model on windows (world frame);
-    with ``kde_samples`` > 0 also the per-step KDE NLL of that many samples."""
+    with ``kde_samples`` > 0 also the per-step KDE NLL of that many samples (drawn with
+    ``kde_generator``, so that the best-of-N samples do not depend on whether it is computed)."""
     t = window_tensors(ws)
     inp = model.prepare(t["node_xy"], t["node_valid"], t["nb_xy"], t["nb_valid"], t["nb_class"])
     x = model.encode(inp)
@@ -146,12 +148,13 @@ def model_outputs(model, ws: WindowSet, n_samples: int, generator: torch.Generat
         lp = model.log_prob(pg, y)  # (B, Z, T)
         out["nll"] = (-torch.logsumexp(log_pz[..., None] + lp, 1)).double().numpy()
     if kde_samples > 0:
-        zk = torch.multinomial(log_pz.exp(), kde_samples, replacement=True, generator=generator)
+        kgen = kde_generator if kde_generator is not None else generator
+        zk = torch.multinomial(log_pz.exp(), kde_samples, replacement=True, generator=kgen)
 
         def kde_block(lo: int, hi: int) -> np.ndarray:
             g = VelocityGMM(g_all.log_pi[lo:hi], g_all.mu[lo:hi], g_all.log_sigma[lo:hi],
                             g_all.corr[lo:hi])
-            s = sample_given_latents(g, zk[lo:hi], model.cfg.dt, generator)  # local
+            s = sample_given_latents(g, zk[lo:hi], model.cfg.dt, kgen)  # local
             rot, org = inp.rot[lo:hi], inp.origin[lo:hi]
             w = torch.einsum("bij,bntj->bnti", rot, s) + org[:, None, None]
             return w.double().numpy()
@@ -166,7 +169,8 @@ def model_outputs(model, ws: WindowSet, n_samples: int, generator: torch.Generat
 
 
 def baseline_outputs(predictor, ws: WindowSet, n_samples: int, rng: np.random.Generator,
-                     kde_samples: int = 0) -> dict[str, np.ndarray]:
+                     kde_samples: int = 0,
+                     kde_rng: np.random.Generator | None = None) -> dict[str, np.ndarray]:
     h = ws.history
     m = len(ws)
     hist = AgentHistories(ws.agent.astype(np.int64), ws.node_class.copy(),
@@ -181,8 +185,10 @@ def baseline_outputs(predictor, ws: WindowSet, n_samples: int, rng: np.random.Ge
     samples = p.xy[:, None] + e * sig[:, None, :, None]
     out = {"xy": p.xy, "sigma": p.sigma, "nll": nll, "samples": samples}
     if kde_samples > 0:
+        krng = kde_rng if kde_rng is not None else rng
+
         def kde_block(lo: int, hi: int) -> np.ndarray:
-            ek = rng.standard_normal((hi - lo, kde_samples, 1, 2))
+            ek = krng.standard_normal((hi - lo, kde_samples, 1, 2))
             return p.xy[lo:hi, None] + ek * sig[lo:hi, None, :, None]
 
         out["kde_nll"] = kde_nll_chunked(kde_block, fut)
@@ -258,6 +264,9 @@ def evaluate(model, ws: WindowSet, samples: int = 20, seed: int = 0, batch_size:
     dt = model.cfg.dt if model is not None else 0.4
     gen = torch.Generator().manual_seed(seed)
     rng = np.random.default_rng(seed)
+    # the KDE's samples from their own streams: best-of-N figures are the same with or without it
+    kgen = torch.Generator().manual_seed(seed + 1)
+    krng = np.random.default_rng(seed + 1)
     preds = {}
     if model is not None:
         preds["model"] = None
@@ -274,9 +283,10 @@ def evaluate(model, ws: WindowSet, samples: int = 20, seed: int = 0, batch_size:
         fut = b.node_xy[:, ws.history:].astype(np.float64)
         for name, p in preds.items():
             if p is None:
-                out = model_outputs(model, b, samples, gen, with_nll, with_samples, kde_samples)
+                out = model_outputs(model, b, samples, gen, with_nll, with_samples, kde_samples,
+                                    kgen)
             else:
-                out = baseline_outputs(p, b, samples, rng, kde_samples)
+                out = baseline_outputs(p, b, samples, rng, kde_samples, krng)
             acc[name].add(out, fut)
     report = {k: a.result() for k, a in acc.items()}
     report["n_windows"] = len(ws)
