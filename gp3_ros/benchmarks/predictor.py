@@ -11,7 +11,9 @@ same prediction through the reference (unoptimised) path of ``model.py``, timed 
 with the fast path in the same run so that the two compare under the same load;
 ``fp32_ms_per_scene`` the fast path with the float32 decoder (``decoder_precision: fp32``),
 interleaved too. ``decoder_precision`` (what ``auto`` resolved to on this CPU) and
-``native_cell`` (the fused C cell, or why the PyTorch fallback runs) say which path was timed.
+``native_cell`` (the fused C cell, or why the PyTorch fallback runs) say which path was timed;
+``--variants`` adds the four fast-path variants (fp32 / bf16 decoder x native / PyTorch cell)
+timed in turns, process CPU time (the comparison that survives a shared machine).
 Target: under 5 ms.
 """
 
@@ -34,6 +36,9 @@ def register(sub) -> None:
                    help="pedestrians in the scene (default 30)")
     p.add_argument("--repeats", type=positive_int, default=200, help="timed predictions (default 200)")
     p.add_argument("--seed", type=seed_int, default=0, help="scene seed (default 0)")
+    p.add_argument("--variants", action="store_true",
+                   help="also time the four fast-path variants (fp32 / bf16 decoder x native / "
+                        "PyTorch cell) interleaved, process CPU time: 'variants_cpu_ms'")
     add_report_args(p)
     p.set_defaults(func=run)
 
@@ -79,6 +84,48 @@ def build_predictor():
             runners[name] = ModelRunner(GraphTrajectron(cfg.for_class(name).model), name)
             source[name] = "untrained (weights missing)"
     return GraphPredictor(runners["vehicle"], runners["pedestrian"], cfg), source
+
+
+def _variants(gp, scene, repeats: int) -> dict:
+    """Median process CPU ms of the fast path with the fp32 / bf16 decoder and the native /
+    PyTorch cell, the four taking turns on the same models (and max abs xy vs the reference)."""
+    import torch
+
+    from gp3_ros.core.state import PEDESTRIAN, VEHICLE
+    from gp3_ros.prediction.graph import native
+    from gp3_ros.prediction.graph.predictor import GraphPredictor
+
+    veh, ped = gp.runners.get(VEHICLE), gp.runners.get(PEDESTRIAN)
+    lib = native.library()
+    ref = GraphPredictor(veh, ped, gp.config, reference=True).predict(scene)
+    variants = {}
+    for prec in ("fp32", "bf16"):
+        for cell in ("native", "torch"):
+            if cell == "native" and lib is None:
+                continue
+            p = GraphPredictor(veh, ped, gp.config)
+            p.precision = prec
+            variants[f"{prec}/{cell}"] = (p, lib if cell == "native" else None)
+    saved = native._STATE.get("lib")
+    times = {k: [] for k in variants}
+    err = {}
+    try:
+        with torch.inference_mode():
+            for k, (p, lb) in variants.items():
+                native._STATE["lib"] = lb
+                for _ in range(5):
+                    out = p.predict(scene)
+                err[k] = float(np.abs(out.xy - ref.xy).max())
+            for _ in range(repeats):
+                for k, (p, lb) in variants.items():
+                    native._STATE["lib"] = lb
+                    c0 = time.process_time()
+                    p.predict(scene)
+                    times[k].append(time.process_time() - c0)
+    finally:
+        native._STATE["lib"] = saved
+    return {k: {"cpu_ms": float(np.median(v) * 1e3), "cpu_ms_p10": float(np.percentile(v, 10) * 1e3),
+                "max_abs_xy_vs_reference_m": err[k]} for k, v in times.items()}
 
 
 def run(args) -> int:
@@ -127,6 +174,8 @@ def run(args) -> int:
         t0 = time.perf_counter()
         cv.predict(scene)
         cv_t.append(time.perf_counter() - t0)
+    if getattr(args, "variants", False):
+        figures_v = _variants(gp, scene, args.repeats)
     ms = np.asarray(times) * 1e3
     figures = {"ms_per_scene": float(np.median(ms)), "ms_p90": float(np.percentile(ms, 90)),
                "cpu_ms_per_scene": float(np.median(cpu) * 1e3),
@@ -136,6 +185,8 @@ def run(args) -> int:
                "fp32_ms_per_scene": float(np.median(f32_t) * 1e3),
                "decoder_precision": gp.precision, "native_cell": native.status(),
                "weights": source, "threads": torch.get_num_threads(), "target_ms": 5.0}
+    if getattr(args, "variants", False):
+        figures["variants_cpu_ms"] = figures_v
     lines = [f"graph predictor: {figures['ms_per_scene']:.2f} ms per scene of {len(scene)} "
              f"agents (p90 {figures['ms_p90']:.2f} ms; decoder {gp.precision}, cell "
              f"{native.status()}; fp32 decoder {figures['fp32_ms_per_scene']:.2f} ms; "
