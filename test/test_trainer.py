@@ -190,3 +190,22 @@ def test_previous_action_input_off_ignores_the_previous_action():
     with torch.no_grad():
         assert torch.equal(off(bev, m1)[0].alpha, off(bev, m2)[0].alpha)
         assert not torch.equal(on(bev, m1)[0].alpha, on(bev, m2)[0].alpha)
+
+
+def test_labels_keep_their_prediction_mode_and_a_none_run_zeroes_their_future(tmp_path):
+    from gp3_ros.core.errors import InputError
+    from gp3_ros.training.dagger import LabelStore
+
+    bev = np.full((4, 2, 2), 200, np.uint8)
+    made = LabelStore((4, 2, 2), 10, prediction="cv")
+    made.add(bev, np.zeros(5), np.zeros(2), 0)
+    made.save_round(tmp_path / "round_000.npz", 0)
+    none = LabelStore((4, 2, 2), 10, prediction="none", future_channels=2)
+    none.load_round(tmp_path / "round_000.npz")
+    out = none.batch(np.array([0]))[0][0]
+    assert (out[:2] == 200).all() and (out[2:] == 0).all()  # O_c/O_p kept, O_f emptied
+    same = LabelStore((4, 2, 2), 10, prediction="cv", future_channels=2)
+    same.load_round(tmp_path / "round_000.npz")
+    assert (same.batch(np.array([0]))[0] == 200).all()
+    with pytest.raises(InputError, match="recorded with O_f from prediction 'cv'"):
+        LabelStore((4, 2, 2), 10, prediction="graph").load_round(tmp_path / "round_000.npz")

@@ -31,9 +31,15 @@ from gp3_ros.training.rollout import VectorCollector
 class LabelStore:
     """Compressed observations with their expert action and value target."""
 
-    def __init__(self, bev_shape: tuple[int, int, int], max_labels: int) -> None:
+    def __init__(self, bev_shape: tuple[int, int, int], max_labels: int,
+                 prediction: str = "graph", future_channels: int = 0) -> None:
         self.bev_shape = tuple(bev_shape)
         self.max_labels = int(max_labels)
+        # The run's O_f mode; a "none" run zeroes the last ``future_channels`` (O_f) of every
+        # batch, so labels recorded with any predictor train the no-prediction ablation exactly
+        # as if they had been recorded without one (same states, same expert actions).
+        self.prediction = prediction
+        self.future_channels = int(future_channels) if prediction == "none" else 0
         self.bev: list[bytes] = []
         self.measurements: list[np.ndarray] = []
         self.actions: list[np.ndarray] = []
@@ -67,6 +73,8 @@ class LabelStore:
         for j, i in enumerate(idx):
             bev[j] = np.frombuffer(lz4.frame.decompress(self.bev[i]), np.uint8).reshape(
                 self.bev_shape)
+        if self.future_channels:
+            bev[:, -self.future_channels:] = 0
         meas = np.stack([self.measurements[i] for i in idx])
         act = np.stack([self.actions[i] for i in idx])
         val = np.array([self.value_targets[i] for i in idx], np.float32)
@@ -91,7 +99,8 @@ class LabelStore:
                          actions=np.array([self.actions[i] for i in sel],
                                           np.float32).reshape(-1, 2),
                          value_targets=np.array([self.value_targets[i] for i in sel],
-                                                np.float32), round=np.int64(rnd))
+                                                np.float32), round=np.int64(rnd),
+                         prediction=np.str_(self.prediction))
             os.replace(tmp, path)
         finally:
             if os.path.exists(tmp):
@@ -105,6 +114,13 @@ class LabelStore:
 
                 raise InputError(f"labels {path}: bev_shape {z['bev_shape'].tolist()} differs "
                                  f"from the run's {list(self.bev_shape)}")
+            made_with = str(z["prediction"]) if "prediction" in z.files else None
+            if made_with is not None and made_with != self.prediction and self.prediction != "none":
+                from gp3_ros.core.errors import InputError
+
+                raise InputError(f"labels {path}: recorded with O_f from prediction "
+                                 f"{made_with!r}, the run uses {self.prediction!r} (only a "
+                                 "'none' run can reuse them: it zeroes O_f)")
             data, lengths = z["bev_data"].tobytes(), z["bev_lengths"]
             ends = np.cumsum(lengths)
             rnd = int(z["round"])

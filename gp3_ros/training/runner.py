@@ -133,6 +133,11 @@ class Trainer:
         b = make_policy_builder(self.cfg.env.towns[0], "none", self.obs_cfg)
         return (b.n_channels, b.geom.height, b.geom.width)
 
+    def _future_channels(self) -> int:
+        from gp3_ros.policy.observation import make_policy_builder
+
+        return make_policy_builder(self.cfg.env.towns[0], "none", self.obs_cfg).future.n_channels
+
     def _state_path(self) -> Path:
         return self.run_dir / "state.pt"
 
@@ -266,7 +271,8 @@ class Trainer:
         optimizer = torch.optim.Adam(model.parameters(), lr=s.learning_rate)
         if saved is not None and saved.get("optimizer_phase") == "dagger":
             optimizer.load_state_dict(saved["optimizer"])
-        store = LabelStore(bev_shape, s.max_labels)
+        store = LabelStore(bev_shape, s.max_labels, cfg.env.prediction,
+                           self._future_channels())
         if self.warm_labels is not None:  # an earlier run's labels: data before round 0
             for p in sorted(self.warm_labels.glob("round_*.npz")):
                 n = store.load_round(p)
