@@ -120,7 +120,11 @@ class JunctionConflicts:
     def _polyline(self, lane_ids: list[str]) -> np.ndarray:
         pts = np.concatenate([self.index.lanes[i].shape for i in lane_ids])
         keep = np.concatenate([[True], np.hypot(*np.diff(pts, axis=0).T) > 1e-6])
-        return pts[keep]
+        pts = pts[keep]
+        if len(pts) < 2:  # a zero-length internal lane (one shape point after de-duplication,
+            # seen in SUMO's Braunschweig net): a 1 cm segment, so shapely can build its line
+            pts = np.vstack([pts[:1], pts[:1] + [0.01, 0.0]])
+        return pts
 
     def _junction_links(self, node) -> dict:
         """via-lane -> (request index, connection) of the node's vehicle links."""
