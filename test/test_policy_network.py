@@ -134,3 +134,14 @@ def test_shipped_name_missing_is_one_line(monkeypatch, tmp_path):
         load_policy("gp3")
     with pytest.raises(InputError, match="not a shipped model"):
         ck.policy_path("nope")
+
+
+def test_checkpoints_from_before_the_option_keep_seeing_the_previous_action(tmp_path):
+    m = GP3NetPolicy(_small_cfg(), 3, 32, 32)
+    assert m.cfg.previous_action_input is False  # the default hides it (copycat)
+    p = tmp_path / "old.pt"
+    save_policy(p, m, "none", ObservationConfig())
+    obj = torch.load(p, weights_only=True)
+    del obj["config"]["previous_action_input"]  # as written before the option existed
+    torch.save(obj, p)
+    assert load_policy(p).model.cfg.previous_action_input is True
