@@ -13,7 +13,12 @@ PANELS = [("episode_return", "episode return"), ("route_progress", "route progre
           ("end_collision_pedestrian", "... by a pedestrian collision"),
           ("end_collision_layout", "... by leaving the road"),
           ("end_red_light", "... by a red light"),
-          ("approx_kl", "approximate KL"), ("entropy", "policy entropy")]
+          ("approx_kl", "approximate KL"), ("entropy", "policy entropy"),
+          # per step, not per episode: defined even when no episode ends in a rollout (a
+          # rollout of 4 x 512 steps ends only a few of this town's 60-120 s routes)
+          ("rollout_reward_mean", "mean reward per rollout step"),
+          ("expert_action_mae", "|action - expert's action|"),
+          ("value_loss", "value loss"), ("clip_fraction", "clip fraction")]
 
 
 def read_progress(run_dir: str | Path) -> list[dict]:
@@ -38,7 +43,7 @@ def plot_runs(runs: dict[str, str | Path], out: str | Path, smooth: int = 3) -> 
     import matplotlib.pyplot as plt
     import numpy as np
 
-    fig, axes = plt.subplots(2, 4, figsize=(16, 7), constrained_layout=True)
+    fig, axes = plt.subplots(3, 4, figsize=(16, 10.5), constrained_layout=True)
     for label, run_dir in runs.items():
         rows = read_progress(run_dir)
         ppo = [r for r in rows if r["phase"] == "ppo"]
