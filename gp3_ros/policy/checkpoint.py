@@ -74,9 +74,9 @@ def build_policy(obj: dict[str, Any], path: str | Path):
     from gp3_ros.observation.builder import ObservationConfig
     from gp3_ros.policy.network import GP3NetPolicy
 
-    raw = dict(obj["config"]) if isinstance(obj.get("config"), dict) else obj.get("config")
+    raw = obj["config"]
     if isinstance(raw, dict):  # checkpoints from before the option saw the previous action
-        raw.setdefault("previous_action_input", True)
+        raw = {"previous_action_input": True, **raw}
     try:
         cfg = from_dict(PolicyConfig, raw, "config")
         ocfg = from_dict(ObservationConfig, obj["observation_config"], "observation_config")

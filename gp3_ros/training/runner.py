@@ -127,16 +127,12 @@ class Trainer:
                                observation_builder="default", prediction=c.prediction,
                                expert=expert, autoreset_mode="SameStep")
 
-    def _bev_shape(self) -> tuple[int, int, int]:
+    def _observation_layout(self) -> tuple[tuple[int, int, int], int]:
+        """(BEV shape (C, H, W), number of O_f channels at its end) of the run's observation."""
         from gp3_ros.policy.observation import make_policy_builder
 
         b = make_policy_builder(self.cfg.env.towns[0], "none", self.obs_cfg)
-        return (b.n_channels, b.geom.height, b.geom.width)
-
-    def _future_channels(self) -> int:
-        from gp3_ros.policy.observation import make_policy_builder
-
-        return make_policy_builder(self.cfg.env.towns[0], "none", self.obs_cfg).future.n_channels
+        return (b.n_channels, b.geom.height, b.geom.width), b.future.n_channels
 
     def _state_path(self) -> Path:
         return self.run_dir / "state.pt"
@@ -212,7 +208,7 @@ class Trainer:
                              "--resume to continue it, or choose another --run-dir")
         if self.resume and not self._state_path().is_file():
             raise InputError(f"--resume: {self._state_path()} does not exist")
-        bev_shape = self._bev_shape()
+        bev_shape, self._n_future = self._observation_layout()
         torch.manual_seed(_torch_seed(cfg.run.seed, 2, 0))  # the initial weights (phase id 2)
         model = GP3NetPolicy(self.policy_cfg, *bev_shape).to(self.device)
         saved = None
@@ -271,8 +267,7 @@ class Trainer:
         optimizer = torch.optim.Adam(model.parameters(), lr=s.learning_rate)
         if saved is not None and saved.get("optimizer_phase") == "dagger":
             optimizer.load_state_dict(saved["optimizer"])
-        store = LabelStore(bev_shape, s.max_labels, cfg.env.prediction,
-                           self._future_channels())
+        store = LabelStore(bev_shape, s.max_labels, cfg.env.prediction, self._n_future)
         if self.warm_labels is not None:  # an earlier run's labels: data before round 0
             for p in sorted(self.warm_labels.glob("round_*.npz")):
                 n = store.load_round(p)

@@ -37,20 +37,14 @@ def _errors(xy: np.ndarray, fut: np.ndarray) -> dict[str, float]:
 
 def point_estimate_study(model, ws, batch_size: int = 1024) -> dict:
     """ADE / FDE per point-estimate choice on the windows ``ws`` (see the module doc)."""
-    import torch
-
     from gp3_ros.prediction.baselines import ConstantVelocityPredictor, KinematicBaselineConfig
-    from gp3_ros.prediction.graph.evaluation import baseline_outputs, model_outputs
+    from gp3_ros.prediction.graph.evaluation import baseline_outputs
 
     fut = ws.node_xy[:, ws.history:].astype(np.float64)
     cfg0 = model.cfg
 
-    def predict() -> np.ndarray:
-        with torch.no_grad():
-            return np.concatenate([
-                model_outputs(model, ws.subset(np.arange(s, min(s + batch_size, len(ws)))), 1,
-                              torch.Generator(), with_nll=False, with_samples=False)["xy"]
-                for s in range(0, len(ws), batch_size)])
+    def predict() -> np.ndarray:  # under the model's current cfg (changed in the loop)
+        return _reference_xy(model, ws, batch_size)
 
     cv = baseline_outputs(ConstantVelocityPredictor(KinematicBaselineConfig(horizon=ws.horizon)),
                           ws, 1, np.random.default_rng(0))["xy"]
@@ -73,23 +67,30 @@ def point_estimate_study(model, ws, batch_size: int = 1024) -> dict:
     return out
 
 
+def _reference_xy(model, ws, batch_size: int) -> np.ndarray:
+    """Most likely trajectories (N, T, 2) of the reference evaluation path, in batches."""
+    import torch
+
+    from gp3_ros.prediction.graph.evaluation import model_outputs
+
+    with torch.no_grad():
+        return np.concatenate([
+            model_outputs(model, ws.subset(np.arange(s, min(s + batch_size, len(ws)))), 1,
+                          torch.Generator(), with_nll=False, with_samples=False)["xy"]
+            for s in range(0, len(ws), batch_size)])
+
+
 def along_track_study(model, ws, batch_size: int = 1024) -> dict:
     """Point estimates that combine the model with constant velocity's direction: the model's
     displacement split into its part along the last velocity (the speed profile, where the
     model is better than constant velocity: people slow down) and the part across it (where
     it is worse on held-out scenes), ``along + b * across``, for agents faster than
     ``v_min``; slower agents get ``a * model + (1 - a) * CV``. ADE / FDE per (b, v_min, a)."""
-    import torch
-
     from gp3_ros.prediction.baselines import ConstantVelocityPredictor, KinematicBaselineConfig
-    from gp3_ros.prediction.graph.evaluation import baseline_outputs, model_outputs
+    from gp3_ros.prediction.graph.evaluation import baseline_outputs
 
     fut = ws.node_xy[:, ws.history:].astype(np.float64)
-    with torch.no_grad():
-        ml = np.concatenate([
-            model_outputs(model, ws.subset(np.arange(s, min(s + batch_size, len(ws)))), 1,
-                          torch.Generator(), with_nll=False, with_samples=False)["xy"]
-            for s in range(0, len(ws), batch_size)])
+    ml = _reference_xy(model, ws, batch_size)
     cv = baseline_outputs(ConstantVelocityPredictor(KinematicBaselineConfig(horizon=ws.horizon)),
                           ws, 1, np.random.default_rng(0))["xy"]
     h = ws.history
@@ -139,16 +140,10 @@ def fast_path_xy(model, ws, precision: str, batch_size: int = 1024) -> np.ndarra
 def precision_study(model, ws, batch_size: int = 1024) -> dict:
     """ADE / FDE of the reference path, the fp32 fast path and the bf16 fast path on ``ws``,
     and the per-window bf16 - fp32 differences (mean and standard error)."""
-    import torch
 
-    from gp3_ros.prediction.graph.evaluation import model_outputs
 
     fut = ws.node_xy[:, ws.history:].astype(np.float64)
-    with torch.no_grad():
-        ref = np.concatenate([
-            model_outputs(model, ws.subset(np.arange(s, min(s + batch_size, len(ws)))), 1,
-                          torch.Generator(), with_nll=False, with_samples=False)["xy"]
-            for s in range(0, len(ws), batch_size)])
+    ref = _reference_xy(model, ws, batch_size)
     res = {"n_windows": len(ws), "reference": _errors(ref, fut)}
     per = {}
     for prec in ("fp32", "bf16"):
