@@ -65,6 +65,23 @@ def test_the_label_steers_back_to_the_route_and_tracks_v_assigned(world):
     assert expert.act(r.state, stop)[0] < 0.0
 
 
+def test_a_stop_demand_is_a_full_brake_held_at_standstill(world):
+    """v_assigned 0 (a red light, a stop sign, a queue) gives brake 1 at any speed, standing
+    still included, where the P-controller alone fades to a coast (the student crept); a small
+    positive v_assigned is still tracked proportionally."""
+    state = world.reset(seed=6)
+    expert = RouteFollowerAgent(world)
+    proj = world.projection
+    h = world.route.heading_at(proj.s + 5.0)
+    p = world.route.point_at(proj.s + 5.0)
+    for speed in (0.0, 0.3, 6.0):
+        world.place_ego(p[0], p[1], h, speed=speed)
+        r = world.step(np.zeros(2))
+        assert expert.act(r.state, dict(r.info, v_assigned=0.0))[0] == -1.0, speed
+    slow = dict(r.info, v_assigned=r.state.ego.speed - 0.4)
+    assert expert.act(r.state, slow)[0] == pytest.approx(-0.4 * expert.gain, abs=1e-9)
+
+
 @pytest.mark.slow
 def test_the_expert_completes_routes_in_regular_traffic(world):
     state = world.reset(seed=1)

@@ -187,6 +187,20 @@ def test_stop_sign_has_its_own_intensity_or_channel(smap):
     assert not obs2.bev[obs2.channels.index("lights_t0")].any()
 
 
+def test_an_obeyed_stop_sign_is_not_drawn_from_that_frame_on(smap):
+    """A stop sign the ego obeyed comes as LIGHT_GREEN: gone from the frame where it changed,
+    still drawn in the earlier frames (same segments, new state: not the cached red set)."""
+    seg = np.array([[[65.0, -3.2], [65.0, 0.0]]])
+    b = builder(smap)
+    b.reset()
+    for k in range(4):
+        st = np.array([LIGHT_GREEN if k == 3 else LIGHT_RED], np.int8)
+        b.update(state(stop_signs=StopLines(seg, st)))
+    obs = b.build()
+    assert not obs.bev[obs.channels.index("lights_t0")].any()
+    assert np.unique(obs.bev[obs.channels.index("lights_t-0.4s")]).tolist() == [0, 210]
+
+
 def test_route_and_static_layers(smap):
     obs = builder(smap).build_from_state(state(route=[[0.0, -1.6], [200.0, -1.6]]))
     road, route, lane = (obs.bev[obs.channels.index(n)] for n in ("road", "route",

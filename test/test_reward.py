@@ -8,7 +8,8 @@ import pytest
 from gp3_ros.core.errors import ConfigError
 from gp3_ros.core.state import LIGHT_GREEN, LIGHT_RED, LIGHT_YELLOW, AgentArray, EgoState
 from gp3_ros.rules import load_rules_config
-from gp3_ros.rules.assigned_speed import assigned_speed, assigned_speed_detail
+from gp3_ros.rules.assigned_speed import (assigned_speed, assigned_speed_detail,
+                                          obeyed_stop_lines)
 from gp3_ros.rules.infractions import Infraction
 from gp3_ros.rules.reward import compute_reward
 from gp3_ros.rules.road_index import RoadIndex
@@ -202,6 +203,21 @@ def test_stop_sign_until_stopped(nets):
     v, cause, _ = assigned_speed_detail(allway, r, p, e, AgentArray.empty(), AgentArray.empty(),
                                         np.zeros(0, np.int8), CFG, distance_since_stop=0.0)
     assert cause != "stop_sign" and v > 0
+
+
+def test_a_stop_sign_is_obeyed_after_the_stop_and_stays_obeyed_past_the_line(nets):
+    """The lines the world marks as done (and the BEV stops drawing) follow the rule that
+    releases v_assigned: none before the stop, this line after it, still after the front passed
+    the line (the distance since the stop grows as the line falls behind)."""
+    _, allway = nets
+    r = _route(allway, "stop_events")
+    ev = r.stop_events[0]
+    e, p = _at(r, ev.s - 2.25 - 0.5)
+    assert obeyed_stop_lines(r, p, e, float("inf"), CFG).size == 0
+    assert obeyed_stop_lines(r, p, e, 9.0, CFG).size == 0  # stopped 9.5 m before: too far
+    assert ev.line in obeyed_stop_lines(r, p, e, 0.0, CFG).tolist()
+    e, p = _at(r, ev.s - 2.25 + 6.0)  # 6 m on, front past the line, no stop since
+    assert ev.line in obeyed_stop_lines(r, p, e, 6.5, CFG).tolist()
 
 
 def test_shipped_rules_yaml_matches_the_documented_defaults():

@@ -209,3 +209,38 @@ def test_labels_keep_their_prediction_mode_and_a_none_run_zeroes_their_future(tm
     assert (same.batch(np.array([0]))[0] == 200).all()
     with pytest.raises(InputError, match="recorded with O_f from prediction 'cv'"):
         LabelStore((4, 2, 2), 10, prediction="graph").load_round(tmp_path / "round_000.npz")
+
+
+def test_labels_of_the_first_follower_are_converted_exactly_to_the_stop_rule(tmp_path):
+    """Version-1 files (no expert_version) get the current expert's labels: a stop demand
+    (v_assigned = v + acc / gain <= 0.05) becomes a full brake, moving or standing; every other
+    label, and a file already at the current version, is left as it was."""
+    from gp3_ros.agents.autopilot import RouteFollowerAgent
+    from gp3_ros.training.dagger import LabelStore, upgrade_follower_labels
+
+    g = RouteFollowerAgent.GAIN
+    #           (v, v_assigned): stopping at 3 m/s, standing at a red light, creeping to a stop
+    #           0.3 -> 0, slowing to 2 (no stop), moving off, a clipped full brake
+    cases = [(3.0, 0.0), (0.0, 0.0), (0.3, 0.0), (6.0, 2.0), (0.0, 5.0), (9.0, 0.0)]
+    meas = np.zeros((len(cases), 5), np.float32)
+    meas[:, 3] = [v for v, _ in cases]
+    acc = np.clip([g * (va - v) for v, va in cases], -1.0, 1.0)
+    old = np.stack([acc, np.full(len(cases), 0.2)], 1).astype(np.float32)
+    new = upgrade_follower_labels(old, meas, 1)
+    assert new[:, 0].tolist() == pytest.approx([-1.0, -1.0, -1.0, acc[3], acc[4], -1.0])
+    assert (new[:, 1] == old[:, 1]).all()
+    assert (upgrade_follower_labels(old, meas, RouteFollowerAgent.LABEL_VERSION) == old).all()
+
+    bev = np.zeros((1, 2, 2), np.uint8)
+    store = LabelStore((1, 2, 2), 100)
+    for m, a in zip(meas, old):
+        store.add(bev, m, a, 0)
+    store.save_round(tmp_path / "round_000.npz", 0)
+    with np.load(tmp_path / "round_000.npz") as z:  # a first-session file: no version key
+        legacy = {k: z[k] for k in z.files if k != "expert_version"}
+    np.savez(tmp_path / "round_001.npz", **legacy)
+    current, converted = LabelStore((1, 2, 2), 100), LabelStore((1, 2, 2), 100)
+    current.load_round(tmp_path / "round_000.npz")
+    converted.load_round(tmp_path / "round_001.npz")
+    assert np.array_equal(np.stack(current.actions), old)
+    assert np.array_equal(np.stack(converted.actions), new)

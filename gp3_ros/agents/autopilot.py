@@ -71,18 +71,32 @@ class RouteFollowerAgent:
     It drives OUR bicycle model (ego_driver "policy"), so it exercises the same path as a learned
     policy; the infraction scenario tests script the ego with it (e.g. ``obey=False`` runs a red
     light at constant speed).
+
+    Where the target is a stop (v_assigned below ``STOP_TARGET_MPS``: at a red light, a stop sign,
+    a queue) it brakes fully, and holds the brake at standstill. The P-controller alone would
+    ask for -gain * speed there: a brake that fades to nothing as the car slows, and a label of
+    0 (coast) at a standstill, so a student imitating it crept over stop lines and left stop
+    signs before it had stopped (docs/policy.md, "The stop rule").
     """
+
+    #: speed P-gain (acc per m/s of error) of the labels
+    GAIN = 0.5
+    #: v_assigned at or below this (m/s) is a demand to stop: full brake
+    STOP_TARGET_MPS = 0.05
+    #: the version of the labels this expert gives (label files record it; older ones are
+    #: converted on load: gp3_ros.training.dagger.upgrade_follower_labels)
+    LABEL_VERSION = 2
 
     ego_driver = "policy"
     name = "route_follower"
 
     def __init__(self, world, speed: float | None = None, lookahead_m: float = 2.5,
-                 lookahead_s: float = 0.25, gain: float = 0.5) -> None:
+                 lookahead_s: float = 0.25, gain: float | None = None) -> None:
         self.world = world
         self.speed = speed
         self.lookahead_m = float(lookahead_m)  # look-ahead at standstill
         self.lookahead_s = float(lookahead_s)  # plus this many seconds of travel
-        self.gain = float(gain)
+        self.gain = float(self.GAIN if gain is None else gain)
 
     def reset(self, state) -> None:
         pass
@@ -107,7 +121,10 @@ class RouteFollowerAgent:
         v_target = self.speed
         if v_target is None:
             v_target = float((info or {}).get("v_assigned", 5.0))
-        acc = float(np.clip(self.gain * (v_target - ego.speed), -1.0, 1.0))
+        if self.speed is None and v_target <= self.STOP_TARGET_MPS:
+            acc = -1.0
+        else:
+            acc = float(np.clip(self.gain * (v_target - ego.speed), -1.0, 1.0))
         return np.array([acc, steer])
 
 

@@ -103,5 +103,5 @@ class WorldState:
     vehicles: AgentArray  # background vehicles (ego excluded)
     pedestrians: AgentArray
     lights: StopLines  # traffic-light stop lines with their current colour
-    stop_signs: StopLines  # stop-sign lines (state always LIGHT_RED)
+    stop_signs: StopLines  # stop-sign lines: LIGHT_RED, or LIGHT_GREEN once the ego obeyed it (not drawn)
     route_xy: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))  # (P, 2) mission route

@@ -291,10 +291,11 @@ class ObservationBuilder:
         if lights is None or not np.array_equal(lights.state, state.lights.state):
             seg = lights.segments if lights is not None else state.lights.segments.copy()
             lights = StopLines(seg, state.lights.state.astype(np.int8, copy=True))
+        # Stop signs the ego obeyed come as LIGHT_GREEN (WorldState.stop_signs) and are not drawn.
         stops = _same_lines(state.stop_signs, prev.stop_signs if prev else None)
-        if stops is None:
-            stops = StopLines(state.stop_signs.segments.copy(),
-                              np.full(len(state.stop_signs), LIGHT_RED, np.int8))
+        if stops is None or not np.array_equal(stops.state, state.stop_signs.state):
+            seg = stops.segments if stops is not None else state.stop_signs.segments.copy()
+            stops = StopLines(seg, state.stop_signs.state.astype(np.int8, copy=True))
         self._frames.append(_Frame(
             v.xy.copy(), _world_corners(v, p.vehicle_min_size_m),
             ped.xy.copy(), _world_corners(ped, p.pedestrian_min_size_m), lights, stops))

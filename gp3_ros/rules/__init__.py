@@ -182,7 +182,8 @@ from gp3_ros.rules.road_index import RoadIndex, LaneInfo, light_states_from_tls 
 from gp3_ros.rules.route import MissionRoute, RouteProjection, RouteEvent, plan_route  # noqa: E402
 from gp3_ros.rules.infractions import (  # noqa: E402
     INFRACTION_KINDS, COLLISION_KINDS, Infraction, InfractionMonitor, StepInput, boxes_overlap)
-from gp3_ros.rules.assigned_speed import assigned_speed, assigned_speed_detail  # noqa: E402
+from gp3_ros.rules.assigned_speed import (assigned_speed, assigned_speed_detail,  # noqa: E402
+                                          obeyed_stop_lines)
 from gp3_ros.rules.reward import compute_reward  # noqa: E402
 
 __all__ = [
@@ -190,5 +191,5 @@ __all__ = [
     "load_rules_config", "RoadIndex", "LaneInfo", "light_states_from_tls", "MissionRoute",
     "RouteProjection", "RouteEvent", "plan_route", "INFRACTION_KINDS", "COLLISION_KINDS",
     "Infraction", "InfractionMonitor", "StepInput", "boxes_overlap", "assigned_speed",
-    "assigned_speed_detail", "compute_reward",
+    "assigned_speed_detail", "obeyed_stop_lines", "compute_reward",
 ]

@@ -273,7 +273,7 @@ def assigned_speed_detail(index: RoadIndex, route: MissionRoute, projection: Rou
 
     if len(route.stop_s):
         d = route.stop_s - s_front
-        obeyed = distance_since_stop + d <= config.infractions.stop_approach_m
+        obeyed = _stop_obeyed(d, distance_since_stop, config)
         sel = (d >= 0.0) & (d < c.stop_sign_slow_m) & ~obeyed
         consider("stop_sign", d[sel], c.stop_sign_stop_m, c.stop_sign_slow_m)
     if best <= 0.0:
@@ -314,6 +314,27 @@ def assigned_speed_detail(index: RoadIndex, route: MissionRoute, projection: Rou
             index, peds, peds_found, c.pedestrian_kerb_half_width_m, ego),
             c.pedestrian_stop_m, c.pedestrian_slow_m)
     return max(best, 0.0), cause, cause_d
+
+
+def _stop_obeyed(d: np.ndarray, distance_since_stop: float, config) -> np.ndarray:
+    """The route's stop signs at front-bumper distances ``d`` the ego has obeyed: it stopped
+    within ``stop_approach_m`` before the line (``distance_since_stop + d`` is the distance
+    from its last stop to the line; it does not change while the ego drives on, so a sign once
+    obeyed stays obeyed after the ego passed it)."""
+    return distance_since_stop + d <= config.infractions.stop_approach_m
+
+
+def obeyed_stop_lines(route: MissionRoute, projection: RouteProjection, ego: EgoState,
+                      distance_since_stop: float, config) -> np.ndarray:
+    """Rows of ``RoadIndex.stop_sign_lines`` of the route's stop signs the ego has obeyed (the
+    same rule that releases v_assigned). The world marks them in ``WorldState.stop_signs``
+    (state LIGHT_GREEN) and the BEV stops drawing them, as Roach's does: with every sign always
+    drawn, a car standing at one cannot tell "stop" from "stopped, go" (the blocked routes of
+    docs/policy.md)."""
+    if not len(route.stop_s):
+        return np.zeros(0, np.int64)
+    d = route.stop_s - (projection.s + ego.length / 2.0)
+    return route.stop_line[_stop_obeyed(d, distance_since_stop, config)]
 
 
 def assigned_speed(index: RoadIndex, route: MissionRoute, projection: RouteProjection,

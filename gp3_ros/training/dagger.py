@@ -24,6 +24,7 @@ import lz4.frame
 import numpy as np
 import torch
 
+from gp3_ros.agents.autopilot import RouteFollowerAgent
 from gp3_ros.training.config import DaggerSettings
 from gp3_ros.training.rollout import VectorCollector
 
@@ -100,7 +101,8 @@ class LabelStore:
                                           np.float32).reshape(-1, 2),
                          value_targets=np.array([self.value_targets[i] for i in sel],
                                                 np.float32), round=np.int64(rnd),
-                         prediction=np.str_(self.prediction))
+                         prediction=np.str_(self.prediction),
+                         expert_version=np.int64(RouteFollowerAgent.LABEL_VERSION))
             os.replace(tmp, path)
         finally:
             if os.path.exists(tmp):
@@ -124,13 +126,33 @@ class LabelStore:
             data, lengths = z["bev_data"].tobytes(), z["bev_lengths"]
             ends = np.cumsum(lengths)
             rnd = int(z["round"])
+            version = int(z["expert_version"]) if "expert_version" in z.files else 1
+            actions = upgrade_follower_labels(z["actions"], z["measurements"], version)
             for k, e in enumerate(ends):
                 self.bev.append(data[e - lengths[k]:e])
             self.measurements.extend(list(z["measurements"]))
-            self.actions.extend(list(z["actions"]))
+            self.actions.extend(list(actions))
             self.value_targets.extend(z["value_targets"].tolist())
             self.round_of.extend([rnd] * len(lengths))
         return len(lengths)
+
+
+def upgrade_follower_labels(actions: np.ndarray, measurements: np.ndarray,
+                            version: int) -> np.ndarray:
+    """Labels of an older follower expert as the current one gives them, exactly.
+
+    Version 1 labelled ``acc = clip(gain (v_assigned - v), -1, 1)`` everywhere; version 2 brakes
+    fully where v_assigned is a stop (RouteFollowerAgent.STOP_TARGET_MPS). An unclipped v1 label
+    gives v_assigned back (``v + acc / gain``, v = O_m's vx, the ego's speed); a clipped -1 is
+    -1 in both; a clipped +1 means v_assigned > v + 1/gain, never a stop. Steering is the same."""
+    out = np.array(actions, np.float32, copy=True)
+    if version >= RouteFollowerAgent.LABEL_VERSION or not len(out):
+        return out
+    acc, v = out[:, 0].astype(np.float64), np.asarray(measurements, np.float64)[:, 3]
+    v_assigned = v + acc / RouteFollowerAgent.GAIN
+    stop = (np.abs(acc) < 1.0) & (v_assigned <= RouteFollowerAgent.STOP_TARGET_MPS)
+    out[stop, 0] = -1.0
+    return out
 
 
 def expert_probability(s: DaggerSettings, rnd: int) -> float:

@@ -36,7 +36,7 @@ import numpy as np
 
 from gp3_ros.core.config import load_config, param, section
 from gp3_ros.core.errors import ConfigError, InputError
-from gp3_ros.core.state import LIGHT_RED, EgoState, StopLines, WorldState
+from gp3_ros.core.state import LIGHT_GREEN, LIGHT_RED, EgoState, StopLines, WorldState
 from gp3_ros.world.ego_dynamics import BicycleModel, EgoConfig, EgoControls, split_action
 from gp3_ros.world.sumo_session import (EGO_ID, EGO_TYPE, get_session, sumo_angle_to_yaw,
                                         sumo_args, yaw_to_sumo_angle)
@@ -324,9 +324,12 @@ class DrivingWorld:
         self._proj = proj
         if self._ahead is not None:  # hazards past the route end lie on the next route
             self._ahead_proj = self._ahead.project(ego.xy, self._ahead_proj.index)
-            v_assigned = self.rules.assigned_speed(state, self._ahead, self._ahead_proj)
+            hazard_route, hazard_proj = self._ahead, self._ahead_proj
         else:
-            v_assigned = self.rules.assigned_speed(state, route, proj)
+            hazard_route, hazard_proj = route, proj
+        v_assigned = self.rules.assigned_speed(state, hazard_route, hazard_proj)
+        state.stop_signs = self._stop_sign_states(
+            self.rules.obeyed_stop_lines(state, hazard_route, hazard_proj))
         infractions = self.rules.infractions(state, lane, self._tls, proj, v_assigned,
                                              self._person_lane)
         reward, terms = self.rules.reward(ego, proj, v_assigned, u.steer, self._prev_steer,
@@ -563,6 +566,15 @@ class DrivingWorld:
                            route_xy=self.route.xy)
         return state, lane
 
+    def _stop_sign_states(self, obeyed: np.ndarray) -> StopLines:
+        """The stop-sign lines with the ones the ego obeyed as LIGHT_GREEN (not drawn: the
+        sign is done with), the others LIGHT_RED; the shared static object when none is."""
+        if not len(obeyed):
+            return self._stop_signs
+        st = self._stop_signs.state.copy()
+        st[obeyed] = LIGHT_GREEN
+        return StopLines(self._stop_signs.segments, st)
+
     def _person_lane(self, i: int) -> str:
         """SUMO lane of the i-th pedestrian of the current state (asked only for the few that
         touch the ego: the monitor tells people on a walking area from people on the road)."""
@@ -715,6 +727,12 @@ class _Rules:
             self.index, route, proj, state.ego, state.vehicles, state.pedestrians,
             state.lights.state, self.cfg,
             distance_since_stop=self.monitor.distance_since_stop))
+
+    def obeyed_stop_lines(self, state: WorldState, route, proj) -> np.ndarray:
+        """Stop-sign lines the ego has obeyed, by the rule (and the distance since the last
+        stop) that v_assigned used this step: the observation and the label agree."""
+        return self.mod.obeyed_stop_lines(route, proj, state.ego,
+                                          self.monitor.distance_since_stop, self.cfg)
 
     def infractions(self, state: WorldState, lane: str, tls: dict, proj, v_assigned: float,
                     pedestrian_lane=None) -> list:
