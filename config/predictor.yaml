@@ -55,6 +55,8 @@ vehicle:
     gumbel_temperature: 0.5  # Gumbel-softmax temperature of the q(z|x,y) sample
     ema_decay: 0.999  # exponential moving average of the weights (validated and saved); 0 = off
     augment_rotation: true  # rotate each training batch by a random angle
+    augment_scale: 1.0  # scale each training window about its target by a log-uniform factor in [1/a, a] (distances and speeds); 1 = off
+    augment_mirror: false  # mirror each training window with probability 0.5
     val_every: 500  # validate (and keep the best) every this many steps
     checkpoint_every: 500  # write the resumable checkpoint every this many steps
     val_max_windows: 3000  # validation windows used (a fixed random subset)
@@ -107,6 +109,8 @@ pedestrian:
     gumbel_temperature: 0.5  # Gumbel-softmax temperature of the q(z|x,y) sample
     ema_decay: 0.999  # exponential moving average of the weights (validated and saved); 0 = off
     augment_rotation: true  # rotate each training batch by a random angle
+    augment_scale: 1.0  # scale each training window about its target by a log-uniform factor in [1/a, a] (distances and speeds); 1 = off
+    augment_mirror: false  # mirror each training window with probability 0.5
     val_every: 500  # validate (and keep the best) every this many steps
     checkpoint_every: 500  # write the resumable checkpoint every this many steps
     val_max_windows: 3000  # validation windows used (a fixed random subset)

@@ -21,6 +21,8 @@ ppo:
   max_grad_norm: 0.5
   normalize_advantages: true
   value_warmup_updates: 0  # updates that train only the value head
+  bc_coef: 0.0  # imitation term -log pi(expert action) on the rollout's states (ours; 0 = paper)
+  continue_episodes: false  # episodes run on across updates (true: routes past rollout_steps; resume restarts them)
 dagger:
   rounds: 6  # round 0: the expert drives (behaviour cloning data); then the student drives more
   steps_per_round: 20000  # labelled states per round

@@ -423,8 +423,8 @@ def test_decode_joint_equals_each_models_own_decoder():
                 lp = torch.log_softmax(torch.randn(b, fi.cfg.latent_values, generator=gen), -1)
                 v_now = torch.randn(b, 2, generator=gen)
                 refs.append(fi.model.top_modes(x, lp, v_now, k))
-                top, gin, h0, c0 = fi.decoder_start(x, lp, k)
-                items.append((fi, gin, h0, c0, v_now, b, k))
+                top, a = fi.decoder_start(x, lp, k)
+                items.append((fi, a, top.indices, v_now, b, k))
             for (mu, sig), (rmu, rsig, _) in zip(decode_joint(items), refs):
                 assert mu.shape == rmu.shape and sig.shape == rsig.shape
                 assert torch.allclose(mu, rmu, rtol=1e-5, atol=1e-5)

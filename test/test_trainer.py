@@ -244,3 +244,44 @@ def test_labels_of_the_first_follower_are_converted_exactly_to_the_stop_rule(tmp
     converted.load_round(tmp_path / "round_001.npz")
     assert np.array_equal(np.stack(current.actions), old)
     assert np.array_equal(np.stack(converted.actions), new)
+
+
+def test_imitation_term_uses_only_the_labelled_rows():
+    from gp3_ros.policy.distribution import BetaActions
+    from gp3_ros.training.ppo import imitation_loss
+
+    dist = BetaActions(torch.tensor([[2.0, 3.0], [4.0, 1.5], [1.2, 1.2]]),
+                       torch.tensor([[3.0, 2.0], [1.5, 4.0], [5.0, 1.1]]))
+    lab = torch.tensor([[0.5, -0.2], [float("nan"), float("nan")], [-1.0, 0.3]])
+    want = -torch.stack([dist.log_prob(torch.tensor([[0.5, -0.2]]).expand(3, 2))[0],
+                         dist.log_prob(torch.tensor([[-0.98, 0.3]]).expand(3, 2))[2]]).mean()
+    assert float(imitation_loss(dist, lab, 0.02)) == pytest.approx(float(want), rel=1e-6)
+    assert imitation_loss(dist, torch.full((3, 2), float("nan")), 0.02) is None
+
+
+def test_ppo_with_imitation_term_and_episodes_that_run_on(tmp_path):
+    """dagger rounds 0 + bc_coef: the env gets the expert, the update logs its imitation NLL;
+    continue_episodes changes what the second update sees (same seeds otherwise), and a run
+    stopped after one update resumes to the end."""
+    from dataclasses import replace
+
+    def cfg(updates, go_on):
+        c = _cfg(updates)
+        return replace(c, dagger=replace(c.dagger, rounds=0),
+                       ppo=replace(c.ppo, bc_coef=0.5, continue_episodes=go_on))
+
+    runs = {}
+    for go_on in (False, True):
+        d = tmp_path / f"go_on_{go_on}"
+        Trainer(cfg(2, go_on), d, TINY_POLICY, show_progress=False, log=lambda s: None).run()
+        lines = [json.loads(x) for x in (d / "progress.jsonl").read_text().splitlines()]
+        assert [x["phase"] for x in lines] == ["ppo", "ppo"]
+        assert "bc_nll" not in lines[0] and np.isfinite(lines[1]["bc_nll"])  # 0: value only
+        runs[go_on] = _state(d)
+    assert any(not torch.equal(v, runs[True]["state_dict"][k])
+               for k, v in runs[False]["state_dict"].items())
+    part = tmp_path / "part"
+    Trainer(cfg(1, True), part, TINY_POLICY, show_progress=False, log=lambda s: None).run()
+    r = Trainer(cfg(2, True), part, TINY_POLICY, resume=True, show_progress=False,
+                log=lambda s: None).run()
+    assert r["ppo_updates_done"] == 2

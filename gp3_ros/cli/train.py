@@ -25,7 +25,7 @@ def register(sub) -> None:
     p.add_argument("--config", type=Path, default=None, help="train.yaml (default: shipped)")
     p.add_argument("--profile", default="cpu", help="settings profile laid over the config "
                    "(config/train_profiles/NAME.yaml: cpu, the default, and cpu-continue, "
-                   "cpu-dagger, cpu-refine are ours; paper is the paper's PPO)")
+                   "cpu-dagger, cpu-refine, cpu-ppo are ours; paper is the paper's PPO)")
     p.add_argument("--policy-config", type=Path, default=None,
                    help="policy.yaml (network sizes; default: shipped)")
     p.add_argument("--prediction", choices=["graph", "cv", "none"], default=None,

@@ -26,9 +26,14 @@ class RolloutBuffer:
         self.episode_starts = np.zeros((T, N), np.float32)
         self.advantages = np.zeros((T, N), np.float32)
         self.returns = np.zeros((T, N), np.float32)
+        #: the expert's action at each state (NaN where there is none: the env has no expert,
+        #: or the state is a reset); the optional imitation term of the update uses it
+        self.expert_actions = np.full((T, N, 2), np.nan, np.float32)
 
     def add(self, t: int, obs: dict, episode_start: np.ndarray, action: np.ndarray,
-            log_prob: np.ndarray, value: np.ndarray) -> None:
+            log_prob: np.ndarray, value: np.ndarray, expert_action: np.ndarray | None = None
+            ) -> None:
+        self.expert_actions[t] = np.nan if expert_action is None else expert_action
         self.bev[t] = obs["bev"]
         self.measurements[t] = obs["measurements"]
         self.episode_starts[t] = episode_start

@@ -55,6 +55,15 @@ class PPOSettings:
     value_warmup_updates: int = param(0, "first updates train only the value head (keeps a warm-"
                                       "started policy while its critic catches up)", lo=0,
                                       hi=10000)
+    bc_coef: float = param(0.0, "weight of an imitation term, -log pi(expert action), on the "
+                           "rollout's labelled states (ours; 0 = the paper's PPO): keeps a "
+                           "warm-started policy near the expert while PPO improves it", lo=0.0,
+                           hi=100.0)
+    continue_episodes: bool = param(False, "episodes run on across updates instead of "
+                                    "restarting each update (false: every update is reproducible "
+                                    "on its own, so a resumed run is bit-identical; true: routes "
+                                    "are seen past their first rollout_steps, and a resumed run "
+                                    "restarts them at its first update)")
 
 
 @dataclass

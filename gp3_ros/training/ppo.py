@@ -38,12 +38,28 @@ def ppo_losses(new_log_prob: torch.Tensor, old_log_prob: torch.Tensor, advantage
                   "clip_fraction": clip_fraction}
 
 
+def imitation_loss(dist, expert_actions: torch.Tensor, label_eps: float) -> torch.Tensor | None:
+    """Mean -log pi(expert action) over the minibatch rows that have a label (None if none):
+    the optional ``bc_coef`` term, the DAgger phase's likelihood on the rollout's own states."""
+    has = ~torch.isnan(expert_actions[:, 0])
+    if not bool(has.any()):
+        return None
+    lim = 1.0 - label_eps
+    target = expert_actions.nan_to_num(0.0).clamp(-lim, lim)
+    nll = -dist.log_prob(target)
+    return nll[has].mean()
+
+
 def ppo_update(policy, optimizer, buf: RolloutBuffer, s: PPOSettings, device: torch.device,
-               generator: np.random.Generator, value_only: bool = False) -> dict[str, float]:
+               generator: np.random.Generator, value_only: bool = False,
+               label_eps: float = 0.02) -> dict[str, float]:
     """Epochs of minibatch updates over ``buf``; stops early when the mean approximate KL of an
-    epoch exceeds ``target_kl``. ``value_only``: only the value head learns (critic warm-up)."""
+    epoch exceeds ``target_kl``. ``value_only``: only the value head learns (critic warm-up).
+    ``s.bc_coef > 0`` adds ``bc_coef * imitation_loss`` (labels pulled ``label_eps`` inside the
+    action box, as in the DAgger phase)."""
     n = buf.steps * buf.n_envs
     bev, meas = buf.flat("bev"), buf.flat("measurements")
+    expert = torch.from_numpy(buf.flat("expert_actions"))
     actions = torch.from_numpy(buf.flat("actions"))
     old_lp = torch.from_numpy(buf.flat("log_probs"))
     adv_all = torch.from_numpy(buf.flat("advantages"))
@@ -70,6 +86,11 @@ def ppo_update(policy, optimizer, buf: RolloutBuffer, s: PPOSettings, device: to
             loss, d = ppo_losses(new_lp, old_lp[idx].to(device), adv, value, returns,
                                  dist.entropy(), s.clip_ratio, s.value_coef, s.entropy_coef,
                                  policy.cfg.value_scale)
+            if s.bc_coef > 0.0 and not value_only:
+                bc = imitation_loss(dist, expert[idx].to(device), label_eps)
+                if bc is not None:
+                    loss = loss + s.bc_coef * bc
+                    d["bc_nll"] = bc.detach()
             if value_only:  # critic warm-up: only the value head learns; the policy is kept
                 loss = 0.5 * ((value - returns) / policy.cfg.value_scale).pow(2).mean()
             if not torch.isfinite(loss):  # never let one bad minibatch poison the weights

@@ -114,7 +114,8 @@ class Trainer:
         from gp3_ros.world.world import load_world_config
 
         wcfg = dataclasses.replace(load_world_config(), **world)
-        expert = "follower" if self.cfg.dagger.rounds > 0 else None
+        # The expert labels DAgger's states, and PPO's when its imitation term is on.
+        expert = "follower" if self.cfg.dagger.rounds > 0 or self.cfg.ppo.bc_coef > 0 else None
         if self.backend == "ray":
             from gp3_ros.training.ray_backend import RayVectorEnv
 
@@ -373,9 +374,11 @@ class Trainer:
         total = cfg.run.ppo_updates * s.rollout_steps * collector.n
         bar = _bar(self.show_progress, total, "ppo")
         bar.update(self.state.ppo_updates_done * s.rollout_steps * collector.n)
-        for upd in range(self.state.ppo_updates_done, cfg.run.ppo_updates):
+        first = self.state.ppo_updates_done
+        for upd in range(first, cfg.run.ppo_updates):
             t0 = time.perf_counter()
-            collector.reset(derived_seeds(cfg.run.seed, PHASE_PPO, upd, collector.n))
+            if upd == first or not s.continue_episodes:
+                collector.reset(derived_seeds(cfg.run.seed, PHASE_PPO, upd, collector.n))
             torch.manual_seed(_torch_seed(cfg.run.seed, PHASE_PPO, upd))
             model.eval()
             episodes, agree = [], []
@@ -387,9 +390,9 @@ class Trainer:
                 meas = torch.from_numpy(obs["measurements"]).to(self.device)
                 action, log_prob, value = model.act(bev, meas)
                 a = action.cpu().numpy()
-                buf.add(t, obs, collector.episode_start, a, log_prob.cpu().numpy(),
-                        value.cpu().numpy())
                 lab = collector.labels
+                buf.add(t, obs, collector.episode_start, a, log_prob.cpu().numpy(),
+                        value.cpu().numpy(), lab)
                 if not np.isnan(lab).all():
                     agree.append(float(np.nanmean(np.abs(a - lab))))
                 out = collector.step(a)
@@ -420,7 +423,8 @@ class Trainer:
             model.train()
             stats = ppo_update(model, optimizer, buf, s, self.device,
                                _rng(cfg.run.seed, PHASE_PPO, upd, 1),
-                               value_only=upd < s.value_warmup_updates)
+                               value_only=upd < s.value_warmup_updates,
+                               label_eps=cfg.dagger.action_eps)
             model.eval()
             t_update = time.perf_counter() - t1
             self.state.ppo_updates_done = upd + 1

@@ -110,6 +110,10 @@ class TrainConfig:
     ema_decay: float = param(0.999, "exponential moving average of the weights (validated and "
                              "saved); 0 = off", lo=0.0, hi=0.999999)
     augment_rotation: bool = param(True, "rotate each training batch by a random angle")
+    augment_scale: float = param(1.0, "scale each training window about its target by a "
+                                 "log-uniform factor in [1/a, a] (distances and speeds); "
+                                 "1 = off", lo=1.0, hi=4.0)
+    augment_mirror: bool = param(False, "mirror each training window with probability 0.5")
     val_every: int = param(500, "validate (and keep the best) every this many steps", lo=1,
                            hi=10**7)
     checkpoint_every: int = param(500, "write the resumable checkpoint every this many steps",

@@ -216,25 +216,22 @@ class FastInference:
 
     # ------------------------------------------------------------------------ decoder
     def decoder_start(self, x: torch.Tensor, log_pz: torch.Tensor, modes: int):
-        """The ``modes`` most likely z and the decoder's constant input gates and (h0, c0),
-        one row per (target, mode)."""
-        hid = self.hid
+        """The ``modes`` most likely z (``topk``) and the decoder's per-target constant
+        ``a = x W_x + b`` (B, 6h): input gates, h0 and c0 of a row (target, mode) are ``a`` plus
+        the mode's one-hot z's column of ``w_z`` (:func:`decode_joint` adds them into its
+        buffers)."""
         k = min(modes, self.cfg.latent_values)
         top = log_pz.topk(k, -1)
-        b = x.shape[0]
-        a = torch.addmm(self.b_all, x, self.w_x)  # (B, 6h)
-        zcols = self.w_z.index_select(0, top.indices.reshape(-1)).reshape(b, k, 6 * hid)
-        pre = (a[:, None] + zcols).reshape(b * k, 6 * hid)
-        return top, pre[:, :4 * hid], torch.tanh(pre[:, 4 * hid:5 * hid]), pre[:, 5 * hid:]
+        return top, torch.addmm(self.b_all, x, self.w_x)
 
     def top_modes(self, x: torch.Tensor, log_pz: torch.Tensor, v_now: torch.Tensor,
                   modes: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """Same contract and result as :meth:`GraphTrajectron.top_modes`."""
         if self.cfg.component_estimate != "mode":
             return self.model.top_modes(x, log_pz, v_now, modes)
-        top, gin, h, c = self.decoder_start(x, log_pz, modes)
+        top, a = self.decoder_start(x, log_pz, modes)
         b, k = x.shape[0], top.indices.shape[1]
-        mu, sig = decode_joint([(self, gin, h, c, v_now, b, k)])[0]
+        mu, sig = decode_joint([(self, a, top.indices, v_now, b, k)])[0]
         return mu, sig, top.values
 
     def finish(self, inp: GraphInputs, mu: torch.Tensor, sig: torch.Tensor,
@@ -387,23 +384,65 @@ def resolve_precision(name: str) -> str:
     return name
 
 
+def _torch_start(fi: FastInference, a: torch.Tensor, idx: torch.Tensor, v_now: torch.Tensor,
+                 k: int, gin: torch.Tensor, h: torch.Tensor, c: torch.Tensor,
+                 v0: torch.Tensor) -> None:
+    """The decoder start by PyTorch operations (the fallback of ``native.dec_start``): rows
+    (target, mode) of ``gin`` / ``h`` / ``c`` / ``v0`` from ``a`` and the z columns."""
+    hid = fi.hid
+    b = a.shape[0]
+    r = b * k
+    zcols = fi.w_z.index_select(0, idx.reshape(-1)).reshape(b, k, 6 * hid)
+    pre = (a[:, None] + zcols).reshape(r, 6 * hid)
+    gin[:r] = pre[:, :4 * hid]
+    torch.tanh(pre[:, 4 * hid:5 * hid], out=h[:r])
+    c[:r] = pre[:, 5 * hid:]
+    v0[:r] = v_now[:, None].expand(b, k, 2).reshape(r, 2)
+    gin[r:] = 0.0
+    h[r:] = 0.0
+    c[r:] = 0.0
+    v0[r:] = 0.0
+
+
+def _torch_head_post(p: torch.Tensor, v0: torch.Tensor, kk: int, cfg, steps: torch.Tensor,
+                     mu_out: torch.Tensor, sig_out: torch.Tensor) -> None:
+    """The ``mode`` point estimate from the output head by PyTorch operations (the fallback
+    of ``native.head_post``): ``p`` (rows, T, 5K) is modified."""
+    rows, t_len = p.shape[0], p.shape[1]
+    p = p.view(rows, t_len, 5, kk)
+    comp = p[:, :, 0].argmax(-1)  # (rows, T) heaviest component per step
+    # velocity residuals (scaled) and variances exp(2 log std), integrated over time in place;
+    # the last velocity's share, (t + 1) v_now, is added after taking the heaviest component
+    q = p[:, :, 1:]
+    q[:, :, 2:].clamp_(cfg.log_sigma_min, cfg.log_sigma_max).mul_(2.0).exp_()
+    for step in range(1, t_len):  # cumsum over time (faster than torch.cumsum here)
+        q[:, step] += q[:, step - 1]
+    sel = torch.gather(q, 3, comp[..., None, None].expand(rows, t_len, 4, 1))[..., 0]
+    torch.addcmul(sel[..., :2], steps, v0[:, None], out=mu_out).mul_(cfg.dt)
+    tr = (sel[..., 2] + sel[..., 3]) * (cfg.dt * cfg.dt)
+    torch.sqrt((tr / 2).clamp(min=0), out=sig_out)
+
+
 def decode_joint(items: list, precision: str = "fp32") -> list[tuple[torch.Tensor, torch.Tensor]]:
-    """Decoder recurrence, output head and integration of several models in one batched pass:
-    ``items`` = ``(FastInference, gates_in (n, 4h), h0 (n, h), c0 (n, h), v_now (B, 2), B, k)``
-    with ``n = B k`` and the same :func:`joint_key`. The models' rows are padded to the largest
-    ``n`` and stacked on a leading model axis, so every step is one ``baddbmm`` over the stacked
-    ``W_hh`` and one set of element-wise cell operations, and the head one ``baddbmm``
-    (padded rows start from zero gates and state and stay finite; they are dropped). Returns per
-    item the local mu (B, k, T, 2) and sigma (B, k, T) of the ``mode`` point estimate (as
+    """Decoder start, recurrence, output head and integration of several models in one
+    batched pass: ``items`` = ``(FastInference, a (B, 6h), top z indices (B, k), v_now (B, 2),
+    B, k)`` (``a`` from :meth:`FastInference.decoder_start`) with the same :func:`joint_key`.
+    The models' rows (target, mode) are padded to the largest ``n = B k`` and stacked on a
+    leading model axis, so every step is one ``baddbmm`` over the stacked ``W_hh`` and one set
+    of element-wise cell operations, and the head one ``baddbmm`` (padded rows start from zero
+    gates and state and stay finite; they are dropped). Returns per item the local mu
+    (B, k, T, 2) and sigma (B, k, T) of the ``mode`` point estimate (as
     :meth:`GraphTrajectron.point_estimate` of the integrated mixture).
 
-    The LSTM cell is the native fused one (:mod:`.native`) where it could be built, PyTorch's
-    element-wise operations otherwise (the same function to float32 rounding).
-    ``precision="bf16"``: the recurrent product ``h W_hh`` in bfloat16 (h and ``W_hh`` rounded
-    to bf16, the product rounded to bf16, then added to the float32 input gates; cell, head,
-    mixture and integration in float32): a few 1e-3 relative error in the gates, measured not
-    to change the benchmark ADE / FDE (docs/predictor.md "Speed"). (The head's product in bf16
-    as well was measured: 2 % faster, errors up to 2.7 cm from flipped component choices.)
+    The decoder start (``a`` plus the z columns into the stacked buffers), the LSTM cell and
+    the point estimate from the head are the native fused functions (:mod:`.native`) where
+    they could be built, PyTorch's operations otherwise (the same function to float32
+    rounding). ``precision="bf16"``: the recurrent product ``h W_hh`` in bfloat16 (h and
+    ``W_hh`` rounded to bf16, the product rounded to bf16, then added to the float32 input
+    gates; cell, head, mixture and integration in float32): a few 1e-3 relative error in the
+    gates, measured not to change the benchmark ADE / FDE (docs/predictor.md "Speed"). (The
+    head's product in bf16 as well was measured: 2 % faster, errors up to 2.7 cm from flipped
+    component choices.)
     """
     fis = [it[0] for it in items]
     f0 = fis[0]
@@ -411,25 +450,20 @@ def decode_joint(items: list, precision: str = "fp32") -> list[tuple[torch.Tenso
     hid, t_len, kk = f0.hid, cfg.horizon, cfg.gmm_components
     _, w_hh, head_w, head_b, steps = _stacked(fis)
     g_n = len(items)
-    rows = [it[1].shape[0] for it in items]
+    rows = [it[4] * it[5] for it in items]
     n = max(rows)
     gin = _scratch("j_gin", (g_n, n, 4 * hid))
     h = _scratch("j_h0", (g_n, n, hid))
     c = _scratch("j_c", (g_n, n, hid))
-    v0 = _scratch("j_v0", (g_n, n, 1, 2))
-    for i, (fi, gi, h0, c0, v_now, b, k) in enumerate(items):
-        r = rows[i]
-        gin[i, :r] = gi
-        h[i, :r] = h0
-        c[i, :r] = c0
-        v0[i, :r, 0] = v_now[:, None].expand(b, k, 2).reshape(r, 2)
-        if r < n:
-            gin[i, r:] = 0.0
-            h[i, r:] = 0.0
-            c[i, r:] = 0.0
-            v0[i, r:] = 0.0
-    outs = _scratch("j_outputs", (g_n, n, t_len, hid))
+    v0 = _scratch("j_v0", (g_n, n, 2))
     lib = native.library()
+    for i, (fi, a, idx, v_now, b, k) in enumerate(items):
+        if lib is not None:
+            native.dec_start(lib, a.contiguous(), fi.w_z, idx.contiguous(),
+                             v_now.contiguous(), k, gin[i], h[i], c[i], v0[i])
+        else:
+            _torch_start(fi, a, idx, v_now, k, gin[i], h[i], c[i], v0[i])
+    outs = _scratch("j_outputs", (g_n, n, t_len, hid))
     rows_all = g_n * n
     outs2 = outs.view(rows_all, t_len * hid)
     if precision == "bf16":  # recurrent product in bfloat16 (AMX / AVX-512 bf16)
@@ -460,20 +494,18 @@ def decode_joint(items: list, precision: str = "fp32") -> list[tuple[torch.Tenso
             h = outs[:, :, step]
     p = torch.baddbmm(head_b, outs.view(g_n, n * t_len, hid), head_w,
                       out=_scratch("j_head", (g_n, n * t_len, 5 * kk)))
-    p = p.view(g_n, n, t_len, 5, kk)
-    comp = p[:, :, :, 0].argmax(-1)  # (G, n, T) heaviest component per step
-    # velocity residuals (scaled) and variances exp(2 log std), integrated over time in place;
-    # the last velocity's share, (t + 1) v_now, is added after taking the heaviest component
-    q = p[:, :, :, 1:]
-    q[:, :, :, 2:].clamp_(cfg.log_sigma_min, cfg.log_sigma_max).mul_(2.0).exp_()
-    for step in range(1, t_len):  # cumsum over time (faster than torch.cumsum here)
-        q[:, :, step] += q[:, :, step - 1]
-    sel = torch.gather(q, 4, comp[..., None, None].expand(g_n, n, t_len, 4, 1))[..., 0]
-    mu_all = torch.addcmul(sel[..., :2], steps, v0).mul_(cfg.dt)
-    tr_all = (sel[..., 2] + sel[..., 3]) * (cfg.dt * cfg.dt)
-    sig_all = torch.sqrt((tr_all / 2).clamp(min=0))
+    p = p.view(rows_all, t_len, 5 * kk)
+    mu_all = torch.empty(g_n, n, t_len, 2)
+    sig_all = torch.empty(g_n, n, t_len)
+    v0f = v0.view(rows_all, 2)
+    if lib is not None:
+        native.head_post(lib, p, v0f, kk, cfg.log_sigma_min, cfg.log_sigma_max, cfg.dt,
+                         mu_all, sig_all)
+    else:
+        _torch_head_post(p, v0f, kk, cfg, steps, mu_all.view(rows_all, t_len, 2),
+                         sig_all.view(rows_all, t_len))
     res = []
-    for i, (_, _, _, _, _, b, k) in enumerate(items):
+    for i, (_, _, _, _, b, k) in enumerate(items):
         r = rows[i]
         res.append((mu_all[i, :r].reshape(b, k, t_len, 2), sig_all[i, :r].reshape(b, k, t_len)))
     return res

@@ -115,9 +115,9 @@ def _run_joint(jobs: list, precision: str = "fp32") -> list[tuple[np.ndarray, ..
         inp = fi.prepare(*args)
         x = fi.encode(inp)
         log_pz = torch.log_softmax(runner.model.p_z(x), -1)
-        top, gin, h0, c0 = fi.decoder_start(x, log_pz, modes)
+        top, a = fi.decoder_start(x, log_pz, modes)
         b, k = x.shape[0], top.indices.shape[1]
-        states.append((j, fi, inp, top, (fi, gin, h0, c0, inp.v_now, b, k)))
+        states.append((j, fi, inp, top, (fi, a, top.indices, inp.v_now, b, k)))
     groups: dict[tuple, list] = {}
     for st in states:
         groups.setdefault(joint_key(st[1]), []).append(st)

@@ -52,6 +52,12 @@ def rotate_batch(b: dict[str, torch.Tensor], angle: torch.Tensor) -> dict[str, t
     """Rotate every window about its target's current position (augmentation)."""
     c, s = torch.cos(angle), torch.sin(angle)
     r = torch.stack([torch.stack([c, -s], -1), torch.stack([s, c], -1)], -2)  # (B, 2, 2)
+    return transform_batch(b, r)
+
+
+def transform_batch(b: dict[str, torch.Tensor], r: torch.Tensor) -> dict[str, torch.Tensor]:
+    """Apply the linear map ``r`` (B, 2, 2) to every window about its target's current
+    position (rotation, scale, mirror augmentation); invalid neighbour steps stay zero."""
     o = b["node_xy"][:, -1:]
 
     def rot(x, origin):
@@ -64,6 +70,31 @@ def rotate_batch(b: dict[str, torch.Tensor], angle: torch.Tensor) -> dict[str, t
     out["fut_xy"] = rot(b["fut_xy"], o)
     out["nb_xy"] = rot(b["nb_xy"], o) * b["nb_valid"][..., None]
     return out
+
+
+def augment_batch(tc: TrainConfig, b: dict[str, torch.Tensor],
+                  rng: np.random.Generator) -> dict[str, torch.Tensor]:
+    """The training augmentation of one batch: a random rotation (``augment_rotation``), then a
+    log-uniform scale in [1/a, a] (``augment_scale``) and a mirror with probability 0.5
+    (``augment_mirror``), each about the target's current position. The draws come from
+    ``rng`` in that order, the later ones only when enabled, so a configuration without scale
+    and mirror draws the same batches as before those keys existed."""
+    n = b["node_xy"].shape[0]
+    r = None
+    if tc.augment_rotation:
+        angle = torch.from_numpy(rng.uniform(-math.pi, math.pi, n)).float()
+        c, s = torch.cos(angle), torch.sin(angle)
+        r = torch.stack([torch.stack([c, -s], -1), torch.stack([s, c], -1)], -2)
+    if tc.augment_scale > 1.0 or tc.augment_mirror:
+        m = torch.eye(2).repeat(n, 1, 1)
+        if tc.augment_scale > 1.0:
+            la = math.log(tc.augment_scale)
+            m = m * torch.from_numpy(np.exp(rng.uniform(-la, la, n))).float()[:, None, None]
+        if tc.augment_mirror:
+            flip = torch.from_numpy(rng.random(n) < 0.5)
+            m[:, 1, 1] = torch.where(flip, -m[:, 1, 1], m[:, 1, 1])
+        r = m if r is None else torch.bmm(r, m)
+    return b if r is None else transform_batch(b, r)
 
 
 def train(agent_class: str, mc: ModelConfig, tc: TrainConfig, train_ws: WindowSet,
@@ -156,9 +187,7 @@ def train(agent_class: str, mc: ModelConfig, tc: TrainConfig, train_ws: WindowSe
             torch.manual_seed(seed * 1_000_003 + step)
             idx = torch.from_numpy(rng.integers(0, n, tc.batch_size))
             b = {k: v[idx] for k, v in data.items()}
-            if tc.augment_rotation:
-                b = rotate_batch(b, torch.from_numpy(rng.uniform(-math.pi, math.pi,
-                                                                 tc.batch_size)).float())
+            b = augment_batch(tc, b, rng)
             lr = learning_rate(tc, step)
             for g in opt.param_groups:
                 g["lr"] = lr

@@ -162,6 +162,64 @@ void gp3_lstm_cell(long rows, long hid, const float *gates, const uint16_t *gate
     }
 }
 
+/* Decoder start of one model (rows r = i * k + j: target i, mode j; rows up to n_pad zeroed):
+ * the input gates gin[r] = a[i][0:4h] + wz[idx[r]][0:4h], h0 = tanh(a[i][4h:5h] + wz[..][4h:5h]),
+ * c0 = a[i][5h:6h] + wz[..][5h:6h] (a = x W_x + b, wz = the one-hot z's columns), and the
+ * last velocity v0[r] = v_now[i]. Writes straight into the stacked decoder's buffers. */
+void gp3_dec_start(long b, long k, long hid, long n_pad, const float *a, const float *wz,
+                   const long *idx, const float *v_now, float *gin, float *h, float *c,
+                   float *v0) {
+    long w = 6 * hid, rows = b * k;
+    for (long r = 0; r < rows; ++r) {
+        const float *ar = a + (r / k) * w;
+        const float *zr = wz + idx[r] * w;
+        float *gr = gin + r * 4 * hid, *hr = h + r * hid, *cr = c + r * hid;
+        for (long q = 0; q < 4 * hid; ++q) gr[q] = ar[q] + zr[q];
+        for (long q = 0; q < hid; ++q) hr[q] = tanh_(ar[4 * hid + q] + zr[4 * hid + q]);
+        for (long q = 0; q < hid; ++q) cr[q] = ar[5 * hid + q] + zr[5 * hid + q];
+        v0[2 * r] = v_now[2 * (r / k)];
+        v0[2 * r + 1] = v_now[2 * (r / k) + 1];
+    }
+    if (n_pad > rows) {
+        memset(gin + rows * 4 * hid, 0, (size_t)(n_pad - rows) * 4 * hid * sizeof(float));
+        memset(h + rows * hid, 0, (size_t)(n_pad - rows) * hid * sizeof(float));
+        memset(c + rows * hid, 0, (size_t)(n_pad - rows) * hid * sizeof(float));
+        memset(v0 + 2 * rows, 0, (size_t)(n_pad - rows) * 2 * sizeof(float));
+    }
+}
+
+/* Point estimate of the decoded mixture ("mode"), per row and step: the output head `p`
+ * (rows x T x 5K: component logits, velocity residuals x, y (scaled), log stds x, y) is
+ * integrated per component over the steps (velocity residuals summed, variances
+ * exp(2 clamp(log std)) summed), the heaviest component (first maximal logit) taken, and
+ * mu = (sum of its residuals + (t + 1) v0) dt, sigma = sqrt(max(dt^2 (var_x + var_y) / 2, 0)).
+ * The same arithmetic in the same order as the PyTorch fallback in fast.decode_joint. */
+void gp3_head_post(long rows, long t_len, long kk, const float *p, const float *v0,
+                   float ls_min, float ls_max, float dt, float *mu, float *sig) {
+    float acc[4 * kk];
+    for (long r = 0; r < rows; ++r) {
+        for (long q = 0; q < 4 * kk; ++q) acc[q] = 0.0f;
+        for (long t = 0; t < t_len; ++t) {
+            const float *pt = p + (r * t_len + t) * 5 * kk;
+            long best = 0;
+            float bv = pt[0];
+            for (long q = 1; q < kk; ++q)
+                if (pt[q] > bv) { bv = pt[q]; best = q; }
+            for (long q = 0; q < 2 * kk; ++q) acc[q] += pt[kk + q];
+            for (long q = 2 * kk; q < 4 * kk; ++q) {
+                float ls = fminf(fmaxf(pt[kk + q], ls_min), ls_max);
+                acc[q] += fexp(ls * 2.0f);
+            }
+            float st = (float)(t + 1);
+            float *m = mu + (r * t_len + t) * 2;
+            m[0] = (acc[best] + st * v0[2 * r]) * dt;
+            m[1] = (acc[kk + best] + st * v0[2 * r + 1]) * dt;
+            float tr = (acc[2 * kk + best] + acc[3 * kk + best]) * (dt * dt);
+            sig[r * t_len + t] = sqrtf(fmaxf(tr / 2.0f, 0.0f));
+        }
+    }
+}
+
 """
 # no -ffast-math: gcc 12 links crtfastmath.o into shared objects too, which would switch the whole
 # process to flush-to-zero on load
@@ -239,6 +297,13 @@ def library():
                     f.argtypes = [ctypes.c_long, ctypes.c_long, ctypes.c_void_p,
                                   ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p,
                                   ctypes.c_long, ctypes.c_void_p, ctypes.c_long]
+                    f = lib.gp3_dec_start
+                    f.restype = None
+                    f.argtypes = [ctypes.c_long] * 4 + [ctypes.c_void_p] * 8
+                    f = lib.gp3_head_post
+                    f.restype = None
+                    f.argtypes = ([ctypes.c_long] * 3 + [ctypes.c_void_p] * 2
+                                  + [ctypes.c_float] * 3 + [ctypes.c_void_p] * 2)
                 except (OSError, subprocess.SubprocessError, AttributeError) as e:
                     lib, err = None, f"{type(e).__name__}: {e}"
         _STATE["lib"], _STATE["error"] = lib, err
@@ -270,3 +335,43 @@ def lstm_cell(lib, gates, c, h_out=None, h_bf16=None, gates_bf16=None) -> None:
                       0 if h_out is None else h_out.stride(0),
                       0 if h_bf16 is None else h_bf16.data_ptr(),
                       0 if h_bf16 is None else h_bf16.stride(0))
+
+
+def _check(name: str, t: torch.Tensor, dtype: torch.dtype, numel: int) -> None:
+    if t.dtype != dtype or not t.is_contiguous() or t.numel() < numel:
+        raise ValueError(f"{name}: bad tensor {tuple(t.shape)} {t.dtype} (need {numel} "
+                         f"contiguous {dtype})")
+
+
+def dec_start(lib, a, wz, idx, v_now, k: int, gin, h, c, v0) -> None:
+    """The decoder start of one model into its rows of the stacked buffers (see ``SOURCE``):
+    ``a`` (B, 6h), ``wz`` (Z, 6h), ``idx`` (B, k) int64 (top z), ``v_now`` (B, 2); ``gin``
+    (n, 4h), ``h`` / ``c`` (n, h), ``v0`` (n, 2) with n >= B k (rows past B k are zeroed)."""
+    b, w = a.shape
+    hid = w // 6
+    n = gin.shape[0]
+    if n < b * k or idx.shape != (b, k) or int(idx.max()) >= wz.shape[0] or int(idx.min()) < 0:
+        raise ValueError(f"dec_start: {n} rows for {b} x {k}, or z index out of range")
+    for name, t, dt, m in (("a", a, torch.float32, b * w), ("wz", wz, torch.float32, w),
+                           ("idx", idx, torch.int64, b * k),
+                           ("v_now", v_now, torch.float32, 2 * b),
+                           ("gin", gin, torch.float32, n * 4 * hid),
+                           ("h", h, torch.float32, n * hid), ("c", c, torch.float32, n * hid),
+                           ("v0", v0, torch.float32, 2 * n)):
+        _check(f"dec_start {name}", t, dt, m)
+    lib.gp3_dec_start(b, k, hid, n, a.data_ptr(), wz.data_ptr(), idx.data_ptr(),
+                      v_now.data_ptr(), gin.data_ptr(), h.data_ptr(), c.data_ptr(),
+                      v0.data_ptr())
+
+
+def head_post(lib, p, v0, kk: int, ls_min: float, ls_max: float, dt: float, mu, sig) -> None:
+    """The ``mode`` point estimate from the output head (see ``SOURCE``): ``p`` (rows, T, 5K),
+    ``v0`` (rows, 2); writes ``mu`` (rows, T, 2) and ``sig`` (rows, T)."""
+    rows, t_len = p.shape[0], p.shape[1]
+    if p.dim() != 3 or p.shape[2] != 5 * kk:
+        raise ValueError(f"head_post: head output {tuple(p.shape)} is not (rows, T, {5 * kk})")
+    for name, t, m in (("p", p, rows * t_len * 5 * kk), ("v0", v0, 2 * rows),
+                       ("mu", mu, rows * t_len * 2), ("sig", sig, rows * t_len)):
+        _check(f"head_post {name}", t, torch.float32, m)
+    lib.gp3_head_post(rows, t_len, kk, p.data_ptr(), v0.data_ptr(), ls_min, ls_max, dt,
+                      mu.data_ptr(), sig.data_ptr())
