@@ -109,6 +109,14 @@ class FastInference:
             self.head_b = hb[:, :5].t().reshape(5 * kk).contiguous()
         self.hid = hid
         self.encoder = _merged_encoder(model)
+        with torch.no_grad():  # the merged encoder's weights for the explicit recurrence of
+            # encode_joint: gates reordered to (i, f, o, g), transposed, biases summed
+            eh = self.encoder.hidden_size
+            eo = torch.cat([torch.arange(0, 2 * eh), torch.arange(3 * eh, 4 * eh),
+                            torch.arange(2 * eh, 3 * eh)])
+            self.enc_w_ih_t = self.encoder.weight_ih_l0.detach()[eo].t().contiguous()
+            self.enc_w_hh_t = self.encoder.weight_hh_l0.detach()[eo].t().contiguous()
+            self.enc_b = (self.encoder.bias_ih_l0 + self.encoder.bias_hh_l0).detach()[eo]
         # neighbour class id -> edge type (n_types = "not a neighbour"), as class_to_type
         self.type_lut = model.class_to_type(torch.arange(256))  # class ids are uint8
         self.scale = torch.tensor([cfg.pos_scale] * 2 + [cfg.vel_scale] * 2
@@ -143,6 +151,16 @@ class FastInference:
         shared = nb_xy.dim() == 3
         if shared:  # one backward_states call for targets and candidates
             st_all = _states(torch.cat([node_xy, nb_xy]), torch.cat([node_valid, nb_valid]), dt)
+            lib = native.library()
+            if lib is not None and self.filter_lut is not None and h == cfg.history:
+                # everything else in one native pass (frames, edges, filter, sums)
+                types = self.type_lut.index_select(0, nb_class.reshape(-1).long())
+                rot, node_in, edges, edge_any, v_now = native.scene_inputs(
+                    lib, st_all, node_valid.contiguous(), nb_valid.contiguous(),
+                    None if nb_mask is None else nb_mask.contiguous(), types,
+                    self.filter_lut, self.scale, cfg.edge_radius, cfg.heading_normalise,
+                    cfg.heading_min_speed, dt, m.n_types)
+                return GraphInputs(node_xy[:, -1], rot, node_in, edges, edge_any, v_now)
             st, nb_st = st_all[:b], st_all[b:]
         else:
             st = backward_states(node_xy, node_valid, dt)
@@ -200,19 +218,20 @@ class FastInference:
 
     # ------------------------------------------------------------------------ encoder
     def encode(self, inp: GraphInputs) -> torch.Tensor:
-        """Same result as :meth:`GraphTrajectron.encode`, with the node and edge LSTMs run as one
-        block-diagonal LSTM (one call instead of two; the zero blocks add exact zeros). (A
-        native C LSTM for these small encoders was measured slower than oneDNN's: 0.36 vs
-        0.29 ms for 50 x 8 x 19 -> 40.)"""
+        """Same result as :meth:`GraphTrajectron.encode`: :func:`encode_joint` of this model."""
+        return encode_joint([(self, inp)])[0]
+
+    def encode_reference(self, inp: GraphInputs) -> torch.Tensor:
+        """:meth:`encode` through the merged ``nn.LSTM`` (oneDNN): what :func:`encode_joint`'s
+        explicit recurrence is checked against."""
         m = self.model
         b, h = inp.node.shape[0], inp.node.shape[1]
         e = inp.edges.permute(0, 2, 1, 3).reshape(b, h, -1)
         _, (hn, _) = self.encoder(torch.cat([inp.node, e], -1))
         hn = hn[-1]
         nh = self.cfg.node_hidden
-        h_node = hn[:, :nh]
-        h_edge = hn[:, nh:].reshape(b, m.n_types, -1)
-        return m.with_edge_influence(h_node, h_edge, inp.edge_any)
+        return m.with_edge_influence(hn[:, :nh], hn[:, nh:].reshape(b, m.n_types, -1),
+                                     inp.edge_any)
 
     # ------------------------------------------------------------------------ decoder
     def decoder_start(self, x: torch.Tensor, log_pz: torch.Tensor, modes: int):
@@ -301,6 +320,87 @@ def _merged_encoder(model) -> torch.nn.LSTM:
     for prm in lstm.parameters():
         prm.requires_grad_(False)
     return lstm.eval()
+
+
+def encoder_key(fi: FastInference) -> tuple:
+    """Models whose encoders can run as one stacked recurrence (:func:`encode_joint`) share
+    this key: same merged encoder sizes and history length."""
+    return (tuple(fi.enc_w_ih_t.shape), fi.cfg.history)
+
+
+_STACKED_ENC: dict = {}  # id tuple of FastInference objects -> their stacked encoder weights
+
+
+def _stacked_encoder(fis: list) -> tuple:
+    key = tuple(id(f) for f in fis)
+    hit = _STACKED_ENC.get(key)
+    if hit is None or any(a is not b for a, b in zip(hit[0], fis)):
+        hit = (list(fis), torch.stack([f.enc_w_ih_t for f in fis]),
+               torch.stack([f.enc_w_hh_t for f in fis]),
+               torch.stack([f.enc_b for f in fis])[:, None])
+        if len(_STACKED_ENC) > 16:
+            _STACKED_ENC.clear()
+        _STACKED_ENC[key] = hit
+    return hit
+
+
+def encode_joint(items: list) -> list[torch.Tensor]:
+    """The encoders (node and edge LSTMs as the merged block-diagonal LSTM, then the edge
+    influence) of several models, ``items`` = ``(FastInference, GraphInputs)``; returns each
+    model's x = [node encoding ; edge influence] (as :meth:`GraphTrajectron.encode`).
+
+    Models with the same :func:`encoder_key` run as one explicit recurrence, rows padded to
+    the largest batch and stacked on a leading model axis: the input projection of all steps
+    as one ``baddbmm``, then per step one ``baddbmm`` with the recurrent weights and the
+    native fused cell (:mod:`.native`; PyTorch's element-wise operations where it is not
+    built). Measured faster than oneDNN's LSTM on these small shapes (one call per model),
+    the same function to float32 rounding (``test_predictor_model``)."""
+    out: list = [None] * len(items)
+    groups: dict[tuple, list] = {}
+    for j, (fi, inp) in enumerate(items):
+        groups.setdefault(encoder_key(fi), []).append(j)
+    lib = native.library()
+    for js in groups.values():
+        fis = [items[j][0] for j in js]
+        _, w_ih, w_hh, bias = _stacked_encoder(fis)
+        g_n = len(js)
+        n_in, g4 = w_ih.shape[1], w_ih.shape[2]
+        hid = g4 // 4
+        t_len = fis[0].cfg.history
+        bs = [items[j][1].node.shape[0] for j in js]
+        n = max(bs)
+        x = _scratch("e_x", (g_n, n, t_len, n_in))
+        for i, j in enumerate(js):
+            inp = items[j][1]
+            b, nd = bs[i], inp.node.shape[2]
+            x[i, :b, :, :nd] = inp.node
+            x[i, :b, :, nd:] = inp.edges.permute(0, 2, 1, 3).reshape(b, t_len, -1)
+            x[i, b:] = 0.0
+        proj = torch.baddbmm(bias, x.view(g_n, n * t_len, n_in), w_ih,
+                             out=_scratch("e_proj", (g_n, n * t_len, g4)))
+        proj = proj.view(g_n, n, t_len, g4)
+        g = _scratch("e_gates", (g_n, n, g4))
+        c = _scratch("e_c", (g_n, n, hid))
+        h = _scratch("e_h", (g_n, n, hid))
+        c.zero_()
+        for step in range(t_len):
+            if step == 0:  # h = 0: the gates are the input projection
+                g.copy_(proj[:, :, 0])
+            else:
+                torch.baddbmm(proj[:, :, step], h, w_hh, out=g)
+            if lib is not None:
+                native.lstm_cell(lib, g.view(g_n * n, g4), c.view(g_n * n, hid),
+                                 h.view(g_n * n, hid))
+            else:
+                _torch_cell(g, c, hid, h)
+        for i, j in enumerate(js):
+            fi, inp = items[j]
+            m = fi.model
+            b, nh = bs[i], fi.cfg.node_hidden
+            hn = h[i, :b]
+            out[j] = m.with_edge_influence(hn[:, :nh], hn[:, nh:].reshape(b, m.n_types, -1),
+                                           inp.edge_any)
+    return out
 
 
 def joint_key(fi: FastInference) -> tuple:
@@ -492,16 +592,19 @@ def decode_joint(items: list, precision: str = "fp32") -> list[tuple[torch.Tenso
             else:
                 _torch_cell(g, c, hid, outs[:, :, step])
             h = outs[:, :, step]
-    p = torch.baddbmm(head_b, outs.view(g_n, n * t_len, hid), head_w,
-                      out=_scratch("j_head", (g_n, n * t_len, 5 * kk)))
-    p = p.view(rows_all, t_len, 5 * kk)
     mu_all = torch.empty(g_n, n, t_len, 2)
     sig_all = torch.empty(g_n, n, t_len)
     v0f = v0.view(rows_all, 2)
-    if lib is not None:
-        native.head_post(lib, p, v0f, kk, cfg.log_sigma_min, cfg.log_sigma_max, cfg.dt,
-                         mu_all, sig_all)
+    if lib is not None:  # the head's product; its bias is added in the native pass
+        p = torch.bmm(outs.view(g_n, n * t_len, hid), head_w,
+                      out=_scratch("j_head", (g_n, n * t_len, 5 * kk)))
+        for i in range(g_n):
+            native.head_post(lib, p[i].view(n, t_len, 5 * kk), v0[i], kk, cfg.log_sigma_min,
+                             cfg.log_sigma_max, cfg.dt, mu_all[i], sig_all[i], head_b[i, 0])
     else:
+        p = torch.baddbmm(head_b, outs.view(g_n, n * t_len, hid), head_w,
+                          out=_scratch("j_head", (g_n, n * t_len, 5 * kk)))
+        p = p.view(rows_all, t_len, 5 * kk)
         _torch_head_post(p, v0f, kk, cfg, steps, mu_all.view(rows_all, t_len, 2),
                          sig_all.view(rows_all, t_len))
     res = []

@@ -104,16 +104,20 @@ def _run_joint(jobs: list, precision: str = "fp32") -> list[tuple[np.ndarray, ..
     (:func:`.fast.decode_joint`: stacked weights, one ``baddbmm`` per step for all models).
     Returns :meth:`ModelRunner.run`'s outputs per job (float32 arrays on the joint path: the
     caller copies them into float64 arrays)."""
-    from gp3_ros.prediction.graph.fast import decode_joint, joint_key
+    from gp3_ros.prediction.graph.fast import decode_joint, encode_joint, joint_key
 
     states, results = [], [None] * len(jobs)
+    prepared = []
     for j, (runner, args, modes) in enumerate(jobs):
         fi = runner.fast
         if fi.cfg.component_estimate != "mode":
             results[j] = fi.run(*args, modes)
             continue
-        inp = fi.prepare(*args)
-        x = fi.encode(inp)
+        prepared.append((j, fi.prepare(*args)))
+    xs = encode_joint([(jobs[j][0].fast, inp) for j, inp in prepared])
+    for (j, inp), x in zip(prepared, xs):
+        runner, _, modes = jobs[j]
+        fi = runner.fast
         log_pz = torch.log_softmax(runner.model.p_z(x), -1)
         top, a = fi.decoder_start(x, log_pz, modes)
         b, k = x.shape[0], top.indices.shape[1]

@@ -130,9 +130,9 @@ def fast_path_xy(model, ws, precision: str, batch_size: int = 1024) -> np.ndarra
                              t["nb_class"])
             x = fi.encode(inp)
             log_pz = torch.log_softmax(model.p_z(x), -1)
-            top, gin, h0, c0 = fi.decoder_start(x, log_pz, model.cfg.inference_modes)
+            top, a = fi.decoder_start(x, log_pz, model.cfg.inference_modes)
             b, k = x.shape[0], top.indices.shape[1]
-            mu, sig = decode_joint([(fi, gin, h0, c0, inp.v_now, b, k)], precision)[0]
+            mu, sig = decode_joint([(fi, a, top.indices, inp.v_now, b, k)], precision)[0]
             out.append(fi.finish(inp, mu, sig, top.values)[0].astype(np.float64))
     return np.concatenate(out)
 

@@ -142,6 +142,17 @@ void gp3_lstm_cell(long rows, long hid, const float *gates, const uint16_t *gate
             _mm512_storeu_ps(cr + j, cn);
             _mm512_storeu_ps(hr + j, _mm512_mul_ps(o, vtanh(cn)));
         }
+        if (j < hid && !gb) { /* float32 tail (e.g. the encoders' 40 = 2 x 16 + 8): masked */
+            __mmask16 m = (__mmask16)((1u << (hid - j)) - 1u);
+            __m512 i = vsigm(_mm512_maskz_loadu_ps(m, g + j));
+            __m512 f = vsigm(_mm512_maskz_loadu_ps(m, g + hid + j));
+            __m512 o = vsigm(_mm512_maskz_loadu_ps(m, g + 2 * hid + j));
+            __m512 gg = vtanh(_mm512_maskz_loadu_ps(m, g + 3 * hid + j));
+            __m512 cn = _mm512_fmadd_ps(f, _mm512_maskz_loadu_ps(m, cr + j), _mm512_mul_ps(i, gg));
+            _mm512_mask_storeu_ps(cr + j, m, cn);
+            _mm512_mask_storeu_ps(hr + j, m, _mm512_mul_ps(o, vtanh(cn)));
+            j = hid;
+        }
 #endif
         for (; j < hid; ++j) {
             float pre[4];
@@ -175,7 +186,13 @@ void gp3_dec_start(long b, long k, long hid, long n_pad, const float *a, const f
         const float *zr = wz + idx[r] * w;
         float *gr = gin + r * 4 * hid, *hr = h + r * hid, *cr = c + r * hid;
         for (long q = 0; q < 4 * hid; ++q) gr[q] = ar[q] + zr[q];
-        for (long q = 0; q < hid; ++q) hr[q] = tanh_(ar[4 * hid + q] + zr[4 * hid + q]);
+        long q = 0;
+#if defined(__AVX512F__)
+        for (; q + 16 <= hid; q += 16)
+            _mm512_storeu_ps(hr + q, vtanh(_mm512_add_ps(_mm512_loadu_ps(ar + 4 * hid + q),
+                                                         _mm512_loadu_ps(zr + 4 * hid + q))));
+#endif
+        for (; q < hid; ++q) hr[q] = tanh_(ar[4 * hid + q] + zr[4 * hid + q]);
         for (long q = 0; q < hid; ++q) cr[q] = ar[5 * hid + q] + zr[5 * hid + q];
         v0[2 * r] = v_now[2 * (r / k)];
         v0[2 * r + 1] = v_now[2 * (r / k) + 1];
@@ -193,20 +210,35 @@ void gp3_dec_start(long b, long k, long hid, long n_pad, const float *a, const f
  * integrated per component over the steps (velocity residuals summed, variances
  * exp(2 clamp(log std)) summed), the heaviest component (first maximal logit) taken, and
  * mu = (sum of its residuals + (t + 1) v0) dt, sigma = sqrt(max(dt^2 (var_x + var_y) / 2, 0)).
+ * `bias` (5K, or NULL) is added to `p` first (the head's product computed without it).
  * The same arithmetic in the same order as the PyTorch fallback in fast.decode_joint. */
-void gp3_head_post(long rows, long t_len, long kk, const float *p, const float *v0,
-                   float ls_min, float ls_max, float dt, float *mu, float *sig) {
-    float acc[4 * kk];
+void gp3_head_post(long rows, long t_len, long kk, const float *p, const float *bias,
+                   const float *v0, float ls_min, float ls_max, float dt, float *mu, float *sig) {
+    float acc[4 * kk], pb[5 * kk];
     for (long r = 0; r < rows; ++r) {
         for (long q = 0; q < 4 * kk; ++q) acc[q] = 0.0f;
         for (long t = 0; t < t_len; ++t) {
             const float *pt = p + (r * t_len + t) * 5 * kk;
+            if (bias) { /* the head's bias, when the product was computed without it */
+                for (long q = 0; q < 5 * kk; ++q) pb[q] = pt[q] + bias[q];
+                pt = pb;
+            }
             long best = 0;
             float bv = pt[0];
             for (long q = 1; q < kk; ++q)
                 if (pt[q] > bv) { bv = pt[q]; best = q; }
             for (long q = 0; q < 2 * kk; ++q) acc[q] += pt[kk + q];
-            for (long q = 2 * kk; q < 4 * kk; ++q) {
+            long q = 2 * kk;
+#if defined(__AVX512F__)
+            for (; q + 16 <= 4 * kk; q += 16) {
+                __m512 ls = _mm512_min_ps(_mm512_max_ps(_mm512_loadu_ps(pt + kk + q),
+                                                        _mm512_set1_ps(ls_min)),
+                                          _mm512_set1_ps(ls_max));
+                __m512 e = vexp(_mm512_mul_ps(ls, _mm512_set1_ps(2.0f)));
+                _mm512_storeu_ps(acc + q, _mm512_add_ps(_mm512_loadu_ps(acc + q), e));
+            }
+#endif
+            for (; q < 4 * kk; ++q) {
                 float ls = fminf(fmaxf(pt[kk + q], ls_min), ls_max);
                 acc[q] += fexp(ls * 2.0f);
             }
@@ -216,6 +248,115 @@ void gp3_head_post(long rows, long t_len, long kk, const float *p, const float *
             m[1] = (acc[kk + best] + st * v0[2 * r + 1]) * dt;
             float tr = (acc[2 * kk + best] + acc[3 * kk + best]) * (dt * dt);
             sig[r * t_len + t] = sqrtf(fmaxf(tr / 2.0f, 0.0f));
+        }
+    }
+}
+
+/* Scene-graph inputs of B targets over K candidate neighbours shared by all targets (one
+ * scene, as in inference): what GraphTrajectron.prepare computes, in one pass, for H history
+ * steps and E edge types. Inputs: `st` the [p, v, a] states (B + K rows of H x 6: the targets,
+ * then the candidates; backward differences), `node_valid` (B x H) and `nb_valid` (K x H)
+ * bytes, `mask` (B x K bytes, or NULL: candidate k may be a neighbour of target b), `nb_type`
+ * (K, edge type in [0, E], E = none), `lut` (2^H x H) the modulating filter's weight of every
+ * edge pattern, `scale` (6) the state scales. Heading frame (when `heading_normalise`): +x =
+ * the last velocity, or the displacement over the observed history when slower than
+ * `min_speed`, or the world's x axis. Outputs: `rot` (B x 2 x 2, local -> world), `node_in`
+ * (B x H x 7: scaled local states and the observed flag), `edges` (B x E x H x 12: the node
+ * state and the filter-weighted sum of the neighbours' states, both local and scaled),
+ * `edge_any` (B x E), `v_now` (B x 2, local). Neighbour sums are accumulated in double
+ * relative to the target's position (the reference sums world coordinates in float32 and
+ * subtracts the weight total times the origin: the same value, exact here). */
+void gp3_scene_inputs(long b, long k, long h, long e, const float *st, const uint8_t *node_valid,
+                      const uint8_t *nb_valid, const uint8_t *mask, const long *nb_type,
+                      const float *lut, const float *scale, float radius, int heading_normalise,
+                      float min_speed, float dt, float *rot, float *node_in, float *edges,
+                      float *edge_any, float *v_now) {
+    const float r2 = radius * radius;
+    float inv[6];
+    for (int q = 0; q < 6; ++q) inv[q] = scale[q];
+    double acc[e * h * 6 + 1], wsum[e * h + 1];
+    float w[h];
+    for (long i = 0; i < b; ++i) {
+        const float *si = st + i * h * 6;
+        const uint8_t *vi = node_valid + i * h;
+        float ox = si[(h - 1) * 6], oy = si[(h - 1) * 6 + 1];
+        float vx = si[(h - 1) * 6 + 2], vy = si[(h - 1) * 6 + 3];
+        float c = 1.0f, s = 0.0f;
+        if (heading_normalise) {
+            long nv = 0;
+            for (long t = 0; t < h; ++t) nv += vi[t] ? 1 : 0;
+            if (nv < 1) nv = 1;
+            long first = h - nv;
+            if (first < 0) first = 0;
+            float dx = ox - si[first * 6], dy = oy - si[first * 6 + 1];
+            float speed = sqrtf(vx * vx + vy * vy), dn = sqrtf(dx * dx + dy * dy);
+            float hx = 1.0f, hy = 0.0f;
+            if (speed >= min_speed) { hx = vx; hy = vy; }
+            else if (dn >= min_speed * dt) { hx = dx; hy = dy; }
+            float nrm = sqrtf(hx * hx + hy * hy);
+            if (nrm < 1e-9f) nrm = 1e-9f;
+            c = hx / nrm;
+            s = hy / nrm;
+        }
+        float *ri = rot + i * 4;
+        ri[0] = c; ri[1] = -s; ri[2] = s; ri[3] = c;
+        v_now[2 * i] = c * vx + s * vy;
+        v_now[2 * i + 1] = c * vy - s * vx;
+        /* node states, local and scaled */
+        float *ni = node_in + i * h * 7;
+        for (long t = 0; t < h; ++t) {
+            const float *x = si + t * 6;
+            float *o = ni + t * 7;
+            for (int q = 0; q < 3; ++q) {
+                float px = x[2 * q] - (q == 0 ? ox : 0.0f), py = x[2 * q + 1] - (q == 0 ? oy : 0.0f);
+                o[2 * q] = (px * c + py * s) / inv[2 * q];
+                o[2 * q + 1] = (py * c - px * s) / inv[2 * q + 1];
+            }
+            o[6] = vi[t] ? 1.0f : 0.0f;
+        }
+        /* edges: raw pattern per candidate -> filter weights -> weighted sums per type */
+        for (long q = 0; q < e * h * 6; ++q) acc[q] = 0.0;
+        for (long q = 0; q < e * h; ++q) wsum[q] = 0.0;
+        for (long j = 0; j < k; ++j) {
+            long ty = nb_type[j];
+            if (ty < 0 || ty >= e || (mask && !mask[i * k + j])) continue;
+            const float *sj = st + (b + j) * h * 6;
+            const uint8_t *vj = nb_valid + j * h;
+            long code = 0;
+            for (long t = 0; t < h; ++t) {
+                float ddx = sj[t * 6] - si[t * 6], ddy = sj[t * 6 + 1] - si[t * 6 + 1];
+                ddx = ddx * ddx;
+                ddy = ddy * ddy;
+                if (vi[t] && vj[t] && ddx + ddy <= r2) code |= 1L << t;
+            }
+            if (!code) continue;
+            const float *wl = lut + code * h;
+            for (long t = 0; t < h; ++t) {
+                float wt = wl[t];
+                if (wt == 0.0f) continue;
+                double *a = acc + (ty * h + t) * 6;
+                const float *x = sj + t * 6;
+                a[0] += (double)wt * ((double)x[0] - (double)ox);
+                a[1] += (double)wt * ((double)x[1] - (double)oy);
+                for (int q = 2; q < 6; ++q) a[q] += (double)wt * (double)x[q];
+                wsum[ty * h + t] += wt;
+            }
+        }
+        for (long ty = 0; ty < e; ++ty) {
+            double any = 0.0;
+            for (long t = 0; t < h; ++t) {
+                float *o = edges + ((i * e + ty) * h + t) * 12;
+                const float *nn = ni + t * 7;
+                for (int q = 0; q < 6; ++q) o[q] = nn[q];
+                const double *a = acc + (ty * h + t) * 6;
+                for (int q = 0; q < 3; ++q) {
+                    float px = (float)a[2 * q], py = (float)a[2 * q + 1];
+                    o[6 + 2 * q] = (px * c + py * s) / inv[2 * q];
+                    o[6 + 2 * q + 1] = (py * c - px * s) / inv[2 * q + 1];
+                }
+                any += wsum[ty * h + t];
+            }
+            edge_any[i * e + ty] = any > 0.0 ? 1.0f : 0.0f;
         }
     }
 }
@@ -300,9 +441,14 @@ def library():
                     f = lib.gp3_dec_start
                     f.restype = None
                     f.argtypes = [ctypes.c_long] * 4 + [ctypes.c_void_p] * 8
+                    f = lib.gp3_scene_inputs
+                    f.restype = None
+                    f.argtypes = ([ctypes.c_long] * 4 + [ctypes.c_void_p] * 7
+                                  + [ctypes.c_float, ctypes.c_int, ctypes.c_float,
+                                     ctypes.c_float] + [ctypes.c_void_p] * 5)
                     f = lib.gp3_head_post
                     f.restype = None
-                    f.argtypes = ([ctypes.c_long] * 3 + [ctypes.c_void_p] * 2
+                    f.argtypes = ([ctypes.c_long] * 3 + [ctypes.c_void_p] * 3
                                   + [ctypes.c_float] * 3 + [ctypes.c_void_p] * 2)
                 except (OSError, subprocess.SubprocessError, AttributeError) as e:
                     lib, err = None, f"{type(e).__name__}: {e}"
@@ -364,14 +510,50 @@ def dec_start(lib, a, wz, idx, v_now, k: int, gin, h, c, v0) -> None:
                       v0.data_ptr())
 
 
-def head_post(lib, p, v0, kk: int, ls_min: float, ls_max: float, dt: float, mu, sig) -> None:
-    """The ``mode`` point estimate from the output head (see ``SOURCE``): ``p`` (rows, T, 5K),
-    ``v0`` (rows, 2); writes ``mu`` (rows, T, 2) and ``sig`` (rows, T)."""
+def head_post(lib, p, v0, kk: int, ls_min: float, ls_max: float, dt: float, mu, sig,
+              bias=None) -> None:
+    """The ``mode`` point estimate from the output head (see ``SOURCE``): ``p`` (rows, T, 5K)
+    (plus ``bias`` (5K,) when given), ``v0`` (rows, 2); writes ``mu`` (rows, T, 2) and ``sig``
+    (rows, T)."""
     rows, t_len = p.shape[0], p.shape[1]
     if p.dim() != 3 or p.shape[2] != 5 * kk:
         raise ValueError(f"head_post: head output {tuple(p.shape)} is not (rows, T, {5 * kk})")
     for name, t, m in (("p", p, rows * t_len * 5 * kk), ("v0", v0, 2 * rows),
-                       ("mu", mu, rows * t_len * 2), ("sig", sig, rows * t_len)):
+                       ("mu", mu, rows * t_len * 2), ("sig", sig, rows * t_len),
+                       ("bias", p if bias is None else bias, 5 * kk)):
         _check(f"head_post {name}", t, torch.float32, m)
-    lib.gp3_head_post(rows, t_len, kk, p.data_ptr(), v0.data_ptr(), ls_min, ls_max, dt,
-                      mu.data_ptr(), sig.data_ptr())
+    lib.gp3_head_post(rows, t_len, kk, p.data_ptr(), 0 if bias is None else bias.data_ptr(),
+                      v0.data_ptr(), ls_min, ls_max, dt, mu.data_ptr(), sig.data_ptr())
+
+
+def scene_inputs(lib, st, node_valid, nb_valid, mask, nb_type, lut, scale, radius: float,
+                 heading_normalise: bool, min_speed: float, dt: float, n_types: int) -> tuple:
+    """The scene-graph inputs of ``B`` targets over ``K`` shared candidates (see ``SOURCE``):
+    ``st`` (B + K, H, 6) float32 states (targets first), ``node_valid`` (B, H) / ``nb_valid``
+    (K, H) / ``mask`` (B, K) or None bool, ``nb_type`` (K,) int64 edge types, ``lut``
+    (2^H, H) float32, ``scale`` (6,). Returns new tensors ``rot`` (B, 2, 2), ``node_in``
+    (B, H, 7), ``edges`` (B, E, H, 12), ``edge_any`` (B, E), ``v_now`` (B, 2)."""
+    b, h = node_valid.shape
+    k = nb_valid.shape[0]
+    e = n_types
+    if (st.shape != (b + k, h, 6) or nb_valid.shape != (k, h) or nb_type.shape != (k,)
+            or lut.shape != (2 ** h, h) or (mask is not None and mask.shape != (b, k))):
+        raise ValueError(f"scene_inputs: inconsistent shapes st {tuple(st.shape)}, "
+                         f"{b} targets, {k} candidates, H {h}")
+    for name, t, dt_ in (("st", st, torch.float32), ("node_valid", node_valid, torch.bool),
+                         ("nb_valid", nb_valid, torch.bool), ("nb_type", nb_type, torch.int64),
+                         ("lut", lut, torch.float32), ("scale", scale, torch.float32)):
+        _check(f"scene_inputs {name}", t, dt_, t.numel())
+    if mask is not None:
+        _check("scene_inputs mask", mask, torch.bool, b * k)
+    rot = torch.empty(b, 2, 2)
+    node_in = torch.empty(b, h, 7)
+    edges = torch.empty(b, e, h, 12)
+    edge_any = torch.empty(b, e)
+    v_now = torch.empty(b, 2)
+    lib.gp3_scene_inputs(b, k, h, e, st.data_ptr(), node_valid.data_ptr(), nb_valid.data_ptr(),
+                         0 if mask is None else mask.data_ptr(), nb_type.data_ptr(),
+                         lut.data_ptr(), scale.data_ptr(), radius, int(heading_normalise),
+                         min_speed, dt, rot.data_ptr(), node_in.data_ptr(), edges.data_ptr(),
+                         edge_any.data_ptr(), v_now.data_ptr())
+    return rot, node_in, edges, edge_any, v_now
