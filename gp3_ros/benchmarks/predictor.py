@@ -13,8 +13,9 @@ with the fast path in the same run so that the two compare under the same load;
 interleaved too. ``decoder_precision`` (what ``auto`` resolved to on this CPU) and
 ``native_cell`` (the fused C cell, or why the PyTorch fallback runs) say which path was timed;
 ``--variants`` adds the four fast-path variants (fp32 / bf16 decoder x native / PyTorch cell)
-timed in turns, process CPU time (the comparison that survives a shared machine).
-Target: under 5 ms.
+timed in turns, process CPU time (the comparison that survives a shared machine);
+``--baseline-rev REV`` the fast path of an earlier git revision beside this tree's, in turns
+(the before / after of a change under the same load). Target: under 5 ms.
 """
 
 from __future__ import annotations
@@ -39,6 +40,10 @@ def register(sub) -> None:
     p.add_argument("--variants", action="store_true",
                    help="also time the four fast-path variants (fp32 / bf16 decoder x native / "
                         "PyTorch cell) interleaved, process CPU time: 'variants_cpu_ms'")
+    p.add_argument("--baseline-rev", default=None, metavar="REV",
+                   help="also time the fast path of git revision REV (its graph/fast.py and "
+                        "graph/predictor.py, loaded from git into temporary modules, on the same "
+                        "models) interleaved with this tree's, process CPU time: 'baseline_rev'")
     add_report_args(p)
     p.set_defaults(func=run)
 
@@ -128,6 +133,65 @@ def _variants(gp, scene, repeats: int) -> dict:
                 "max_abs_xy_vs_reference_m": err[k]} for k, v in times.items()}
 
 
+def _baseline_rev(gp, scene, rev: str, repeats: int) -> dict:
+    """Median process CPU ms of this tree's fast path and of revision ``rev``'s (its
+    ``fast.py`` and ``predictor.py`` from ``git show``, the rest of the package shared), taking
+    turns (A, B, B, A, ...) on the same models and scene, and the max abs xy between the two."""
+    import importlib.util
+    import subprocess
+    import sys
+    import tempfile
+    from pathlib import Path
+
+    import torch
+
+    from gp3_ros.core.errors import InputError
+    from gp3_ros.core.state import PEDESTRIAN, VEHICLE
+
+    root = Path(__file__).resolve().parents[2]
+    tag = "".join(ch for ch in rev if ch.isalnum())[:12] or "rev"
+    names = {"fast": f"_gp3_bench_fast_{tag}", "predictor": f"_gp3_bench_predictor_{tag}"}
+    mods = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for key in ("fast", "predictor"):
+            r = subprocess.run(["git", "-C", str(root), "show",
+                                f"{rev}:gp3_ros/prediction/graph/{key}.py"],
+                               capture_output=True, text=True)
+            if r.returncode != 0:
+                raise InputError(f"--baseline-rev = {rev!r}: git show failed: "
+                                 f"{r.stderr.strip()[:200]}")
+            src = r.stdout.replace("gp3_ros.prediction.graph.fast", names["fast"])
+            path = Path(tmp) / f"{names[key]}.py"
+            path.write_text(src)
+            spec = importlib.util.spec_from_file_location(names[key], path)
+            mod = importlib.util.module_from_spec(spec)
+            sys.modules[names[key]] = mod
+            spec.loader.exec_module(mod)
+            mods[key] = mod
+    old_p = mods["predictor"]
+    runners = {c: old_p.ModelRunner(gp.runners[c].model, gp.runners[c].agent_class)
+               for c in (VEHICLE, PEDESTRIAN) if c in gp.runners}
+    old = old_p.GraphPredictor(runners.get(VEHICLE), runners.get(PEDESTRIAN), gp.config)
+    old.precision = gp.precision
+    times = {"this_tree": [], "baseline": []}
+    with torch.inference_mode():
+        a, b = gp.predict(scene), old.predict(scene)
+        for _ in range(5):
+            gp.predict(scene)
+            old.predict(scene)
+        for i in range(repeats):
+            order = (("this_tree", gp), ("baseline", old))
+            for name, p in (order if i % 2 == 0 else order[::-1]):
+                c0 = time.process_time()
+                p.predict(scene)
+                times[name].append(time.process_time() - c0)
+    med = {k: float(np.median(v) * 1e3) for k, v in times.items()}
+    return {"rev": rev, "this_tree_cpu_ms": med["this_tree"], "baseline_cpu_ms": med["baseline"],
+            "ratio": med["this_tree"] / med["baseline"],
+            "max_abs_xy_this_tree_vs_baseline_m": float(np.abs(a.xy - b.xy).max()),
+            "decoder_precision": gp.precision}
+
+
 def run(args) -> int:
     import torch
 
@@ -176,6 +240,8 @@ def run(args) -> int:
         cv_t.append(time.perf_counter() - t0)
     if getattr(args, "variants", False):
         figures_v = _variants(gp, scene, args.repeats)
+    if getattr(args, "baseline_rev", None):
+        figures_b = _baseline_rev(gp, scene, args.baseline_rev, args.repeats)
     ms = np.asarray(times) * 1e3
     figures = {"ms_per_scene": float(np.median(ms)), "ms_p90": float(np.percentile(ms, 90)),
                "cpu_ms_per_scene": float(np.median(cpu) * 1e3),
@@ -187,6 +253,8 @@ def run(args) -> int:
                "weights": source, "threads": torch.get_num_threads(), "target_ms": 5.0}
     if getattr(args, "variants", False):
         figures["variants_cpu_ms"] = figures_v
+    if getattr(args, "baseline_rev", None):
+        figures["baseline_rev"] = figures_b
     lines = [f"graph predictor: {figures['ms_per_scene']:.2f} ms per scene of {len(scene)} "
              f"agents (p90 {figures['ms_p90']:.2f} ms; decoder {gp.precision}, cell "
              f"{native.status()}; fp32 decoder {figures['fp32_ms_per_scene']:.2f} ms; "
