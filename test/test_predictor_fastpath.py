@@ -180,3 +180,28 @@ def test_encode_joint_equals_each_models_own_encoder():
                     assert torch.allclose(a, r, atol=1e-5), float((a - r).abs().max())
                     assert torch.allclose(fi.encode_reference(inp), r, atol=1e-5)
                 assert float(refs[0].abs().max()) > 1e-3
+
+
+def test_bench_baseline_rev_times_an_earlier_revision_beside_this_tree():
+    import shutil
+    import subprocess
+    from pathlib import Path
+
+    from gp3_ros.benchmarks.predictor import _baseline_rev, make_scene
+    from gp3_ros.core.errors import InputError
+    from gp3_ros.prediction.graph import load_predictor_config
+    from gp3_ros.prediction.graph.predictor import GraphPredictor, ModelRunner
+
+    root = Path(__file__).resolve().parents[1]
+    if shutil.which("git") is None or subprocess.run(
+            ["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True).returncode:
+        pytest.skip("not a git checkout")
+    cfg = load_predictor_config()
+    torch.manual_seed(0)
+    gp = GraphPredictor(ModelRunner(GraphTrajectron(cfg.vehicle.model), "vehicle"),
+                        ModelRunner(GraphTrajectron(cfg.pedestrian.model), "pedestrian"), cfg)
+    r = _baseline_rev(gp, make_scene(6, 4, seed=2), "HEAD", 3)
+    assert r["rev"] == "HEAD" and r["this_tree_cpu_ms"] > 0 and r["baseline_cpu_ms"] > 0
+    assert r["max_abs_xy_this_tree_vs_baseline_m"] < 1e-2  # the same function
+    with pytest.raises(InputError, match="baseline-rev"):
+        _baseline_rev(gp, make_scene(2, 1), "no-such-revision-xyz", 1)

@@ -15,6 +15,11 @@ test windows with their shipped models) or ``--precision --data DIR [--model veh
 path in float32 and with the bf16 decoder recurrence, beside the reference path of model.py
 (what ``gp3 eval-predictor`` measures): ADE / FDE of each, and the bf16 - fp32 difference per
 window with its standard error (docs/predictor.md "Speed").
+
+``python -m gp3_ros.prediction.graph.studies --scenes --eth-ucy ROOT`` (or ``--scenes --data
+DIR``): the same on whole test scenes through ``GraphPredictor.predict`` (every agent present
+at a frame predicted in one call, the run-time path with the native scene-graph inputs), fast
+fp32 / bf16 beside the reference path.
 """
 
 from __future__ import annotations
@@ -164,6 +169,121 @@ def precision_study(model, ws, batch_size: int = 1024) -> dict:
     return res
 
 
+def scene_study(runner, agent_class: str, grids: list, horizon: int, frame_stride: int = 1,
+                dt: float = 0.4) -> dict:
+    """``GraphPredictor`` on whole scenes, as at run time: at every ``frame_stride``-th frame of
+    each grid, every agent present (its last ``history`` steps, partial histories included) is
+    predicted in one call (the shared-candidates path: native scene-graph inputs, stacked
+    encoders and decoder), by the fast path in float32, with the bf16 recurrence, and by the
+    reference path of model.py. ADE / FDE over the agents of ``agent_class`` with a full
+    history and future, the per-agent bf16 - fp32 and fp32 - reference differences (mean and
+    standard error), and the largest deviation from the reference over all agents."""
+    import torch
+
+    from gp3_ros.prediction.graph import load_predictor_config
+    from gp3_ros.prediction.graph.predictor import GraphPredictor
+    from gp3_ros.prediction.interface import AgentHistories
+
+    cfg = load_predictor_config()
+    h = runner.cfg.history
+    kw = {"vehicle": None, "pedestrian": None, agent_class: runner}
+    preds = {}
+    for name, prec in (("fp32", "fp32"), ("bf16", "bf16"), ("reference", None)):
+        gp = GraphPredictor(kw["vehicle"], kw["pedestrian"], cfg, reference=prec is None)
+        gp.precision = prec or "fp32"
+        preds[name] = gp
+    errs = {k: [] for k in preds}
+    dev = {"fp32": 0.0, "bf16": 0.0}
+    n_scenes = n_agents = 0
+    from gp3_ros.prediction.datasets import CLASS_IDS
+
+    cls_id = CLASS_IDS[agent_class]
+    with torch.inference_mode():
+        for g in grids:
+            n_f = g.present.shape[0]
+            for t in range(h - 1, n_f, frame_stride):
+                here = np.flatnonzero(g.present[t])
+                if here.size == 0:
+                    continue
+                xy = g.xy[t - h + 1: t + 1, here].transpose(1, 0, 2).copy()
+                valid = g.present[t - h + 1: t + 1, here].T.copy()
+                xy[~valid] = 0.0
+                hist = AgentHistories(g.agent_ids[here].astype(np.int64),
+                                      g.agent_class[here].copy(), xy, valid, dt)
+                out = {k: p.predict(hist).xy for k, p in preds.items()}
+                n_scenes += 1
+                n_agents += here.size
+                for k in dev:
+                    dev[k] = max(dev[k], float(np.abs(out[k] - out["reference"]).max()))
+                if t + horizon >= n_f:
+                    continue
+                tgt = ((g.present[t - h + 1: t + horizon + 1, here].all(0))
+                       & (g.agent_class[here] == cls_id))
+                if not tgt.any():
+                    continue
+                fut = g.xy[t + 1: t + horizon + 1, here[tgt]].transpose(1, 0, 2)
+                for k in preds:
+                    errs[k].append(np.linalg.norm(out[k][tgt] - fut, axis=-1))
+    res = {"n_scenes": n_scenes, "n_agents": n_agents}
+    e = {k: np.concatenate(v) for k, v in errs.items()}
+    n = e["reference"].shape[0]
+    res["n_targets"] = int(n)
+    for k, v in e.items():
+        res[k] = {"ade": float(v.mean()), "fde": float(v[:, -1].mean())}
+    for k in dev:
+        res[k]["max_abs_vs_reference_m"] = dev[k]
+
+    def diff(a, b):
+        out = {}
+        for key, f in (("ade", lambda x: x.mean(-1)), ("fde", lambda x: x[:, -1])):
+            d = f(e[a]) - f(e[b])
+            out[key] = float(d.mean())
+            out[f"{key}_se"] = float(d.std(ddof=1) / np.sqrt(max(n, 2)))
+        return out
+
+    res["bf16_minus_fp32"] = diff("bf16", "fp32")
+    res["fp32_minus_reference"] = diff("fp32", "reference")
+    res["ade_se"] = float(e["reference"].mean(-1).std(ddof=1) / np.sqrt(max(n, 2)))
+    res["fde_se"] = float(e["reference"][:, -1].std(ddof=1) / np.sqrt(max(n, 2)))
+    return res
+
+
+def _scenes_main(args) -> int:
+    from gp3_ros.core.paths import models_dir
+    from gp3_ros.prediction.datasets import (ETH_UCY_SPLITS, episode_dirs, eth_ucy_files,
+                                             read_episode, read_eth_ucy_file)
+    from gp3_ros.prediction.graph.predictor import ModelRunner
+
+    report = {}
+    if args.data:
+        runner = ModelRunner.from_file(args.model or models_dir() / "predictor" / "vehicle.pt")
+        grids = [read_episode(ep) for ep in episode_dirs(args.data, "test")]
+        report[str(args.data)] = scene_study(runner, runner.agent_class, grids,
+                                             runner.cfg.horizon, args.frame_stride)
+    else:
+        for split in ETH_UCY_SPLITS:
+            runner = ModelRunner.from_file(models_dir() / "predictor" / "eth_ucy"
+                                           / f"{split}.pt")
+            grids = [read_eth_ucy_file(f) for f in eth_ucy_files(args.eth_ucy, split, "test")]
+            report[split] = scene_study(runner, "pedestrian", grids, runner.cfg.horizon,
+                                        args.frame_stride)
+    if args.json:
+        print(json.dumps(report, indent=1))
+    else:
+        for k, r in report.items():
+            d, q = r["bf16_minus_fp32"], r["fp32_minus_reference"]
+            print(f"{k}: {r['n_scenes']} scenes, {r['n_targets']} targets; ADE / FDE reference "
+                  f"{r['reference']['ade']:.4f} / {r['reference']['fde']:.4f}, fp32 "
+                  f"{r['fp32']['ade']:.4f} / {r['fp32']['fde']:.4f}, bf16 "
+                  f"{r['bf16']['ade']:.4f} / {r['bf16']['fde']:.4f}; fp32 - reference "
+                  f"{q['ade']:+.6f} +- {q['ade_se']:.6f}; bf16 - fp32 {d['ade']:+.5f} +- "
+                  f"{d['ade_se']:.5f} / {d['fde']:+.5f} +- {d['fde_se']:.5f} (SE of ADE / FDE "
+                  f"{r['ade_se']:.4f} / {r['fde_se']:.4f}); max |fp32 - ref| "
+                  f"{r['fp32']['max_abs_vs_reference_m']:.2e} m, max |bf16 - ref| "
+                  f"{r['bf16']['max_abs_vs_reference_m']:.3f} m")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     import torch
 
@@ -175,7 +295,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--eth-ucy", help="ETH/UCY root (<split>/<part>/*.txt)")
     ap.add_argument("--precision", action="store_true",
                     help="the fp32 / bf16 fast-path study on test windows (module doc)")
-    ap.add_argument("--data", help="with --precision: a gp3 collect output (its test part)")
+    ap.add_argument("--data", help="with --precision / --scenes: a gp3 collect output (its "
+                    "test part)")
+    ap.add_argument("--scenes", action="store_true",
+                    help="the run-time path on whole test scenes: fast fp32 / bf16 vs the "
+                         "reference (module doc)")
+    ap.add_argument("--frame-stride", type=int, default=1,
+                    help="with --scenes: every this many frames (default 1)")
     ap.add_argument("--along-track", action="store_true",
                     help="the along-track / across-track point-estimate study (all five "
                          "splits, --part, default val)")
@@ -185,8 +311,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", action="store_true", help="print the JSON report")
     args = ap.parse_args(argv)
     torch.set_num_threads(1)
+    if args.frame_stride < 1:
+        ap.error(f"--frame-stride = {args.frame_stride} must be >= 1")
     if args.precision:
         return _precision_main(args)
+    if args.scenes:
+        if not (args.eth_ucy or args.data):
+            ap.error("--scenes needs --eth-ucy ROOT or --data DIR")
+        return _scenes_main(args)
     if args.along_track:
         return _along_main(args)
     if not args.eth_ucy:
