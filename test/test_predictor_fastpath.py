@@ -149,7 +149,7 @@ def test_native_decoder_start_equals_the_torch_fallback():
 def test_encode_joint_equals_each_models_own_encoder():
     """Stacked encoders (rows padded to the largest batch) give each model's own encoding,
     whatever the batch sizes, with a model of other sizes in the same call, and across repeated
-    calls (reused buffers); with and without the native cell."""
+    calls (reused buffers); without the native library each model's nn.LSTM runs."""
     torch.manual_seed(0)
     ms = [GraphTrajectron(_config(neighbour_classes=c, node_hidden=nh)).eval()
           for c, nh in ((["pedestrian"], 8), (["vehicle"], 8), (["vehicle", "pedestrian"], 6))]

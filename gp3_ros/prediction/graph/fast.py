@@ -352,14 +352,17 @@ def encode_joint(items: list) -> list[torch.Tensor]:
     Models with the same :func:`encoder_key` run as one explicit recurrence, rows padded to
     the largest batch and stacked on a leading model axis: the input projection of all steps
     as one ``baddbmm``, then per step one ``baddbmm`` with the recurrent weights and the
-    native fused cell (:mod:`.native`; PyTorch's element-wise operations where it is not
-    built). Measured faster than oneDNN's LSTM on these small shapes (one call per model),
-    the same function to float32 rounding (``test_predictor_model``)."""
+    native fused cell (:mod:`.native`). Measured 3-4 % faster per prediction than oneDNN's
+    LSTM (one call per model) on the bench scene, the same function to float32 rounding
+    (``test_predictor_fastpath``). Without the native library each model's merged ``nn.LSTM``
+    runs instead (:meth:`FastInference.encode_reference`)."""
+    lib = native.library()
+    if lib is None:  # without the native cell oneDNN's LSTM is faster (one call per model)
+        return [fi.encode_reference(inp) for fi, inp in items]
     out: list = [None] * len(items)
     groups: dict[tuple, list] = {}
     for j, (fi, inp) in enumerate(items):
         groups.setdefault(encoder_key(fi), []).append(j)
-    lib = native.library()
     for js in groups.values():
         fis = [items[j][0] for j in js]
         _, w_ih, w_hh, bias = _stacked_encoder(fis)
@@ -388,11 +391,8 @@ def encode_joint(items: list) -> list[torch.Tensor]:
                 g.copy_(proj[:, :, 0])
             else:
                 torch.baddbmm(proj[:, :, step], h, w_hh, out=g)
-            if lib is not None:
-                native.lstm_cell(lib, g.view(g_n * n, g4), c.view(g_n * n, hid),
-                                 h.view(g_n * n, hid))
-            else:
-                _torch_cell(g, c, hid, h)
+            native.lstm_cell(lib, g.view(g_n * n, g4), c.view(g_n * n, hid),
+                             h.view(g_n * n, hid))
         for i, j in enumerate(js):
             fi, inp = items[j]
             m = fi.model
