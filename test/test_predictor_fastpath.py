@@ -205,3 +205,29 @@ def test_bench_baseline_rev_times_an_earlier_revision_beside_this_tree():
     assert r["max_abs_xy_this_tree_vs_baseline_m"] < 1e-2  # the same function
     with pytest.raises(InputError, match="baseline-rev"):
         _baseline_rev(gp, make_scene(2, 1), "no-such-revision-xyz", 1)
+
+
+@pytest.mark.parametrize("estimate,k", [("expected", 5), ("expected", 1), ("most_likely", 3)])
+def test_native_finish_equals_the_torch_combination(estimate, k, monkeypatch):
+    _lib()
+    m = GraphTrajectron(_config(latent_estimate=estimate)).eval()
+    fi = FastInference(m)
+    g = torch.Generator().manual_seed(k)
+    b, t_len = 9, 7
+    xy, valid, cls = _scene(b, 4.0, seed=k)
+    with torch.inference_mode():
+        inp = fi.prepare(xy, valid, xy, valid, cls, ~torch.eye(b, dtype=torch.bool))
+    mu = torch.randn(b, k, t_len, 2, generator=g) * 3
+    sig = torch.rand(b, k, t_len, generator=g) + 0.1
+    log_p = torch.log_softmax(torch.randn(b, k, generator=g), -1) + 0.3  # not normalised
+    got = fi.finish(inp, mu, sig, log_p)
+    with monkeypatch.context() as mp:
+        mp.setitem(native._STATE, "lib", None)
+        ref = fi.finish(inp, mu, sig, log_p)
+    mean, msig = m.combine_modes(mu, sig, log_p)  # the reference path's combination
+    assert np.allclose(got[0], m.to_world(inp, mean).numpy(), rtol=1e-5, atol=1e-5)
+    assert np.allclose(got[1], msig.numpy(), rtol=1e-5, atol=1e-6)
+    for a, r in zip(got, ref):
+        assert a.shape == r.shape and a.dtype == r.dtype
+        assert np.allclose(a, r, rtol=1e-5, atol=1e-5)
+    assert np.allclose(got[4].sum(-1), 1.0, atol=1e-6)

@@ -260,6 +260,11 @@ class FastInference:
         mode_prob)`` as float32 numpy arrays (one rotation ``bmm`` for both, p(z|x)
         renormalised once)."""
         b, k, t_len, _ = mu.shape
+        lib = native.library()
+        if lib is not None:  # the same in one native pass
+            return native.finish(lib, mu.contiguous(), sig.contiguous(), log_p.contiguous(),
+                                 inp.origin.contiguous(), inp.rot.contiguous(),
+                                 self.cfg.latent_estimate == "expected")
         prob = torch.softmax(log_p, -1)
         if self.cfg.latent_estimate == "most_likely" or k == 1:
             mean, ml_sig = mu[:, 0], sig[:, 0]

@@ -361,6 +361,61 @@ void gp3_scene_inputs(long b, long k, long h, long e, const float *st, const uin
     }
 }
 
+/* Combination of the modes and the world frame, per target b (FastInference.finish): p(z|x)
+ * renormalised over its k modes (softmax of `log_p`), the most likely trajectory (mode 0, or
+ * with `expected` the probability-weighted mean of the modes with sigma = sqrt(sum_m w_m
+ * (sigma_m^2 + |mu_m - mean|^2 / 2))), and the mean and the modes rotated by `rot` (2 x 2,
+ * local -> world) and shifted by `origin`. `mu` (b x k x T x 2), `sig` (b x k x T) local;
+ * writes `world` (b x (k + 1) x T x 2: the most likely trajectory, then the modes),
+ * `ml_sig` (b x T), `prob` (b x k). */
+void gp3_finish(long b, long k, long t_len, int expected, const float *mu, const float *sig,
+                const float *log_p, const float *origin, const float *rot, float *world,
+                float *ml_sig, float *prob) {
+    float w[k];
+    for (long i = 0; i < b; ++i) {
+        const float *lp = log_p + i * k;
+        float mx = lp[0], tot = 0.0f;
+        for (long m = 1; m < k; ++m) mx = lp[m] > mx ? lp[m] : mx;
+        for (long m = 0; m < k; ++m) { w[m] = fexp(lp[m] - mx); tot += w[m]; }
+        for (long m = 0; m < k; ++m) { w[m] /= tot; prob[i * k + m] = w[m]; }
+        const float *r = rot + i * 4, ox = origin[2 * i], oy = origin[2 * i + 1];
+        const float *mi = mu + i * k * t_len * 2, *si = sig + i * k * t_len;
+        float *wo = world + i * (k + 1) * t_len * 2;
+        for (long t = 0; t < t_len; ++t) {
+            float mxl, myl, s;
+            if (!expected || k == 1) {
+                mxl = mi[t * 2];
+                myl = mi[t * 2 + 1];
+                s = si[t];
+            } else {
+                mxl = 0.0f;
+                myl = 0.0f;
+                for (long m = 0; m < k; ++m) {
+                    mxl += w[m] * mi[(m * t_len + t) * 2];
+                    myl += w[m] * mi[(m * t_len + t) * 2 + 1];
+                }
+                float v = 0.0f;
+                for (long m = 0; m < k; ++m) {
+                    float dx = mi[(m * t_len + t) * 2] - mxl, dy = mi[(m * t_len + t) * 2 + 1] - myl;
+                    float sm = si[m * t_len + t];
+                    v += w[m] * (sm * sm + (dx * dx + dy * dy) / 2.0f);
+                }
+                s = sqrtf(v);
+            }
+            ml_sig[i * t_len + t] = s;
+            wo[t * 2] = ox + r[0] * mxl + r[1] * myl;
+            wo[t * 2 + 1] = oy + r[2] * mxl + r[3] * myl;
+        }
+        for (long m = 0; m < k; ++m)
+            for (long t = 0; t < t_len; ++t) {
+                float lx = mi[(m * t_len + t) * 2], ly = mi[(m * t_len + t) * 2 + 1];
+                float *o = wo + ((m + 1) * t_len + t) * 2;
+                o[0] = ox + r[0] * lx + r[1] * ly;
+                o[1] = oy + r[2] * lx + r[3] * ly;
+            }
+    }
+}
+
 """
 # no -ffast-math: gcc 12 links crtfastmath.o into shared objects too, which would switch the whole
 # process to flush-to-zero on load
@@ -446,6 +501,9 @@ def library():
                     f.argtypes = ([ctypes.c_long] * 4 + [ctypes.c_void_p] * 7
                                   + [ctypes.c_float, ctypes.c_int, ctypes.c_float,
                                      ctypes.c_float] + [ctypes.c_void_p] * 5)
+                    f = lib.gp3_finish
+                    f.restype = None
+                    f.argtypes = [ctypes.c_long] * 3 + [ctypes.c_int] + [ctypes.c_void_p] * 8
                     f = lib.gp3_head_post
                     f.restype = None
                     f.argtypes = ([ctypes.c_long] * 3 + [ctypes.c_void_p] * 3
@@ -557,3 +615,26 @@ def scene_inputs(lib, st, node_valid, nb_valid, mask, nb_type, lut, scale, radiu
                          min_speed, dt, rot.data_ptr(), node_in.data_ptr(), edges.data_ptr(),
                          edge_any.data_ptr(), v_now.data_ptr())
     return rot, node_in, edges, edge_any, v_now
+
+
+def finish(lib, mu, sig, log_p, origin, rot, expected: bool) -> tuple:
+    """The modes' combination and world frame (see ``SOURCE``): ``mu`` (B, k, T, 2), ``sig``
+    (B, k, T), ``log_p`` (B, k), ``origin`` (B, 2), ``rot`` (B, 2, 2) float32. Returns new
+    float32 numpy arrays ``(ml_xy (B, T, 2), ml_sigma (B, T), mode_xy (B, k, T, 2), mode_sigma
+    (B, k, T), mode_prob (B, k))`` (``mode_sigma`` is ``sig`` itself)."""
+    b, k, t_len = sig.shape
+    if mu.shape != (b, k, t_len, 2) or log_p.shape != (b, k) or origin.shape != (b, 2) \
+            or rot.shape != (b, 2, 2):
+        raise ValueError(f"finish: inconsistent shapes mu {tuple(mu.shape)}, sig "
+                         f"{tuple(sig.shape)}, log_p {tuple(log_p.shape)}")
+    for name, t in (("mu", mu), ("sig", sig), ("log_p", log_p), ("origin", origin),
+                    ("rot", rot)):
+        _check(f"finish {name}", t, torch.float32, t.numel())
+    world = torch.empty(b, k + 1, t_len, 2)
+    ml_sig = torch.empty(b, t_len)
+    prob = torch.empty(b, k)
+    lib.gp3_finish(b, k, t_len, int(expected), mu.data_ptr(), sig.data_ptr(), log_p.data_ptr(),
+                   origin.data_ptr(), rot.data_ptr(), world.data_ptr(), ml_sig.data_ptr(),
+                   prob.data_ptr())
+    w = world.numpy()
+    return w[:, 0], ml_sig.numpy(), w[:, 1:], sig.numpy(), prob.numpy()
