@@ -339,3 +339,18 @@ def test_bad_evaluation_config_is_one_line(tmp_path, text, fragment):
     with pytest.raises(ConfigError) as e:
         load_evaluation_config(f)
     assert fragment in str(e.value) and "\n" not in str(e.value)
+
+
+def test_routes_are_driven_with_one_torch_thread_and_the_caller_gets_its_own_back():
+    import os
+
+    import torch
+
+    from gp3_ros.evaluation.runner import one_torch_thread, restore_torch_threads
+
+    torch.set_num_threads(2)
+    env = os.environ.get("OMP_NUM_THREADS")
+    saved = one_torch_thread()
+    assert torch.get_num_threads() == 1 and os.environ["OMP_NUM_THREADS"] == "1"
+    restore_torch_threads(saved)
+    assert torch.get_num_threads() == 2 and os.environ.get("OMP_NUM_THREADS") == env

@@ -68,7 +68,10 @@ def run(args) -> int:
     from gp3_ros.world.user_demand import USER_DEMAND_LABEL, check_route_files
     from gp3_ros.world.world import DrivingWorld, load_world_config
 
+    from gp3_ros.evaluation.runner import one_torch_thread
+
     set_quiet(args.quiet)
+    one_torch_thread()  # one route at a time: a second thread only waits (evaluation.runner)
     cfg = load_world_config(args.config)
     conditions = load_evaluation_config().condition_set
     if args.condition not in conditions:

@@ -207,12 +207,44 @@ def drive_one_route(world, agent, layer, episode_seed: int, town: str = ""):
 _WORKER: _Worker | None = None
 
 
+def one_torch_thread() -> tuple[str | None, int]:
+    """One torch thread for this process; returns what to restore (``restore_torch_threads``):
+    the previous OMP_NUM_THREADS and thread count (0: torch not loaded yet).
+
+    A process that drives routes runs the policy on one observation a step: a second oneDNN
+    thread gains nothing there and, on shared cores, waits on the first (a policy step took 59 ms
+    with 2 threads against 15 ms with 1 beside two training runs). Parallelism is the workers'."""
+    import sys
+
+    env = os.environ.get("OMP_NUM_THREADS")
+    os.environ["OMP_NUM_THREADS"] = "1"  # read by torch when a policy agent imports it
+    torch = sys.modules.get("torch")
+    if torch is None:
+        return env, 0
+    prev = torch.get_num_threads()
+    torch.set_num_threads(1)
+    return env, prev
+
+
+def restore_torch_threads(saved: tuple[str | None, int]) -> None:
+    import sys
+
+    env, threads = saved
+    if env is None:
+        os.environ.pop("OMP_NUM_THREADS", None)
+    else:
+        os.environ["OMP_NUM_THREADS"] = env
+    torch = sys.modules.get("torch")
+    if threads and torch is not None:
+        torch.set_num_threads(threads)
+
+
 def _init_worker(settings: RunSettings) -> None:
     """Worker process set-up: Ctrl-C goes to the main process only; one torch thread."""
     global _WORKER
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    os.environ["OMP_NUM_THREADS"] = "1"  # read by torch when a policy agent imports it
+    one_torch_thread()
     _WORKER = _Worker(settings)
 
 
@@ -378,6 +410,7 @@ def run_jobs(jobs: list[Job], settings: RunSettings, workers: int = 2,
             global _WORKER
             prev = _WORKER
             _WORKER = _Worker(settings)
+            threads = one_torch_thread()
             try:
                 for job in todo:
                     handle(*_run_in_worker(job))
@@ -385,6 +418,7 @@ def run_jobs(jobs: list[Job], settings: RunSettings, workers: int = 2,
                 for w in _WORKER.worlds.values():
                     w.close()
                 _WORKER = prev
+                restore_torch_threads(threads)
         else:
             _run_parallel(todo, settings, workers, handle)
     except KeyboardInterrupt:
