@@ -2,8 +2,9 @@
 
 ``--model vehicle|pedestrian|PATH --data DIR``: a ``gp3 collect`` output, its ``test/`` part.
 ``--benchmark eth-ucy --data ROOT``: the five ETH/UCY leave-one-out splits, each with its shipped
-checkpoint (``models/predictor/eth_ucy/<split>.pt``, or ``--models-dir``) on its test scene; the
-top-level keys are the mean of the five, ``splits`` holds each one.
+checkpoint (``models/predictor/eth_ucy/<split>.pt``, or ``--models-dir``) on its test scene
+(``--split val``: on its validation part, the other four scenes' val files); the top-level
+keys are the mean of the five, ``splits`` holds each one.
 Metrics are defined in gp3_ros/prediction/graph/evaluation.py and docs/predictor.md.
 """
 
@@ -26,7 +27,8 @@ def register(sub) -> None:
     p.add_argument("--benchmark", choices=["eth-ucy"], default=None,
                    help="the ETH/UCY five-split benchmark")
     p.add_argument("--split", default="test", choices=["train", "val", "test"],
-                   help="part of the gp3 collect output (default test)")
+                   help="part of the gp3 collect output, or of each ETH/UCY split with "
+                        "--benchmark (default test)")
     p.add_argument("--models-dir", type=Path, default=None,
                    help="directory of <split>.pt for --benchmark (default the shipped ones)")
     p.add_argument("--config", type=Path, default=None, help="predictor YAML (default shipped)")
@@ -81,8 +83,8 @@ def run(args) -> int:
         reports = {}
         for split in D.ETH_UCY_SPLITS:
             model, mc, _, _ = load_checkpoint(mdir / f"{split}.pt")
-            ws = D.load_eth_ucy(args.data, split, "test", mc.history, mc.horizon, mc.edge_radius,
-                                mc.max_neighbours)
+            ws = D.load_eth_ucy(args.data, split, args.split, mc.history, mc.horizon,
+                                mc.edge_radius, mc.max_neighbours)
             reports[split] = eval_on(model, mc, ws, split)
         mean = mean_reports(list(reports.values()))
         for line in table(mean, "mean of the five splits"):
