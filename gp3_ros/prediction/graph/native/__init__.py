@@ -275,7 +275,6 @@ void gp3_scene_inputs(long b, long k, long h, long e, const float *st, const uin
     float inv[6];
     for (int q = 0; q < 6; ++q) inv[q] = scale[q];
     double acc[e * h * 6 + 1], wsum[e * h + 1];
-    float w[h];
     for (long i = 0; i < b; ++i) {
         const float *si = st + i * h * 6;
         const uint8_t *vi = node_valid + i * h;
