@@ -37,6 +37,7 @@ vehicle:
     component_estimate: "mode"  # trajectory of one z: 'mode' = per step the heaviest GMM component (Trajectron); 'mean' = the GMM mean
     latent_estimate: "expected"  # most likely trajectory: 'most_likely' = that of the most likely z; 'expected' = p(z|x)-weighted average over the inference_modes most likely z (measured more accurate)
     inference_modes: 3  # modes (most likely z values) decoded in inference
+    cv_component: false  # GMM component 0 of every step is constant velocity (its velocity residual fixed at 0, weight and spread learned, initially the heaviest): a learned blend with the constant-velocity prior; false = none (checkpoints written before this key)
   # training
   train:
     batch_size: 64  # target agents per step (paper text: 64; its table says 16)
@@ -91,6 +92,7 @@ pedestrian:
     component_estimate: "mode"  # trajectory of one z: 'mode' = per step the heaviest GMM component (Trajectron); 'mean' = the GMM mean
     latent_estimate: "expected"  # most likely trajectory: 'most_likely' = that of the most likely z; 'expected' = p(z|x)-weighted average over the inference_modes most likely z (measured more accurate)
     inference_modes: 5  # modes (most likely z values) decoded in inference
+    cv_component: false  # GMM component 0 of every step is constant velocity (its velocity residual fixed at 0, weight and spread learned, initially the heaviest): a learned blend with the constant-velocity prior; false = none (checkpoints written before this key)
   # training
   train:
     batch_size: 64  # target agents per step (paper text: 64; its table says 16)

@@ -231,3 +231,55 @@ def test_native_finish_equals_the_torch_combination(estimate, k, monkeypatch):
         assert a.shape == r.shape and a.dtype == r.dtype
         assert np.allclose(a, r, rtol=1e-5, atol=1e-5)
     assert np.allclose(got[4].sum(-1), 1.0, atol=1e-6)
+
+
+def test_cv_component_is_constant_velocity_and_the_fast_path_keeps_it():
+    """``cv_component``: component 0's velocity mean is the last velocity exactly (the reference
+    decoder, the samples' mixture, and the fast path with its head rows zeroed), an untrained
+    model predicts constant velocity, and the fast path equals the reference."""
+    from gp3_ros.core.config import from_dict, to_dict
+    from gp3_ros.prediction.graph.predictor import GraphPredictor, ModelRunner
+
+    assert ModelConfig().cv_component is False  # the default of checkpoints before the key
+    legacy = to_dict(_config())
+    legacy.pop("cv_component")
+    assert from_dict(ModelConfig, legacy, "config").cv_component is False
+    torch.manual_seed(0)
+    cfg = _config(cv_component=True, neighbour_classes=["pedestrian"], inference_modes=3)
+    m = GraphTrajectron(cfg).eval()
+    g = torch.Generator().manual_seed(5)
+    x = torch.randn(6, m.x_dim, generator=g)
+    v = torch.randn(6, 2, generator=g)
+    with torch.inference_mode():
+        lp = torch.log_softmax(m.p_z(x), -1)
+        mu, sig, _ = m.top_modes(x, lp, v, 3)  # untrained: the CV component is the heaviest
+        cv = v[:, None, None] * (torch.arange(1, cfg.horizon + 1)[None, None, :, None] * cfg.dt)
+        assert torch.allclose(mu, cv.expand_as(mu), atol=1e-6)
+        with torch.no_grad():  # trained-like weights: other components win somewhere
+            m.head.weight.normal_(0, 0.3, generator=g)
+            m.head.bias.normal_(0, 1.0, generator=g)
+            m.head.bias[0] = 1.5  # the CV component the heaviest in some steps, not all
+        gm = m.decode(x, m.latent_onehot(lp.topk(3, -1).indices), v)
+        assert torch.equal(gm.mu[..., 0, :], v[:, None, None].expand_as(gm.mu[..., 0, :]))
+        assert float((gm.mu[..., 1:, :] - v[:, None, None, None]).abs().max()) > 0.1
+    r = ModelRunner(m, "pedestrian")
+    xy, valid, cls = _scene(9, 3.0, seed=2)
+    from gp3_ros.core.state import PEDESTRIAN
+    from gp3_ros.prediction.interface import AgentHistories
+
+    h = AgentHistories(np.arange(9), np.full(9, PEDESTRIAN, np.uint8), xy.double().numpy(),
+                       valid.numpy(), 0.4)
+    from dataclasses import replace
+
+    from gp3_ros.prediction.graph import load_predictor_config
+
+    pc = load_predictor_config()
+    pc = replace(pc, inference=replace(pc.inference, decoder_precision="fp32"))
+    a = GraphPredictor(None, r, pc).predict(h)
+    b = GraphPredictor(None, r, pc, reference=True).predict(h)
+    assert np.allclose(a.xy, b.xy, rtol=1e-5, atol=1e-5)
+    assert np.allclose(a.mode_xy, b.mode_xy, rtol=1e-5, atol=1e-5)
+    m2 = GraphTrajectron(_config(neighbour_classes=["pedestrian"], inference_modes=3)).eval()
+    m2.load_state_dict(m.state_dict())  # same weights without the key: not CV
+    assert not np.allclose(GraphPredictor(None, ModelRunner(m2, "pedestrian"), pc).predict(h).xy,
+                           a.xy, atol=1e-3)

@@ -68,6 +68,11 @@ class ModelConfig:
                                  choices=["expected", "most_likely"])
     inference_modes: int = param(5, "modes (most likely z values) decoded in inference",
                                  lo=1, hi=256)
+    cv_component: bool = param(False, "GMM component 0 of every step is constant velocity (its "
+                               "velocity residual fixed at 0, weight and spread learned, "
+                               "initially the heaviest): a learned blend with the constant-"
+                               "velocity prior; false = none (checkpoints written before this "
+                               "key)")
 
     def validate(self) -> None:
         for c in self.neighbour_classes:

@@ -107,6 +107,10 @@ class FastInference:
             hb = model.head.bias.detach().reshape(kk, 6)
             self.head_w_t = hw[:, :5].permute(1, 0, 2).reshape(5 * kk, hid).t().contiguous()
             self.head_b = hb[:, :5].t().reshape(5 * kk).contiguous()
+            if cfg.cv_component:  # component 0's velocity residual is fixed at 0
+                for col in (kk, 2 * kk):
+                    self.head_w_t[:, col] = 0.0
+                    self.head_b[col] = 0.0
         self.hid = hid
         self.encoder = _merged_encoder(model)
         with torch.no_grad():  # the merged encoder's weights for the explicit recurrence of

@@ -18,7 +18,9 @@ Per target agent ``i`` (batched over targets and, through them, over scenes):
 - Decoder: LSTM(``decoder_hidden``) fed ``[x ; z]`` at each of the ``horizon`` steps, whose
   outputs are the parameters of a GMM of ``gmm_components`` 2-D Gaussians (weights, means, stds,
   correlation) over the future VELOCITY at that step. Means are residuals of the last observed
-  velocity (so the untrained model already is constant velocity).
+  velocity (so the untrained model already is constant velocity); with ``cv_component`` the
+  residual of component 0 is fixed at 0 (a constant-velocity component whose weight and spread
+  are learned, initially the heaviest: a learned blend with the constant-velocity prior).
 - Positions by single-integrator integration ``p_{t+1} = p_t + v_t dt``, done per component with
   the covariance carried along (``Sigma_{t+1} = Sigma_t + dt^2 Sigma_v``): the position
   distribution at each step is again a GMM, used for the loss, the NLL and the uncertainty.
@@ -40,6 +42,7 @@ from gp3_ros.prediction.graph.scene_graph import (edges_within_radius, modulatin
                                                   neighbour_sums)
 
 STATE_DIM = 6  # p, v, a (2-D each)
+CV_COMPONENT_LOGIT0 = 3.0  # initial logit of the constant-velocity component (``cv_component``)
 LOG2PI = math.log(2.0 * math.pi)
 
 
@@ -158,6 +161,13 @@ class GraphTrajectron(nn.Module):
         with torch.no_grad():  # start near constant velocity with moderate spread
             self.head.weight.mul_(0.1)
             self.head.bias.zero_()
+            if cfg.cv_component:  # the constant-velocity component starts as the heaviest
+                self.head.bias[0] = CV_COMPONENT_LOGIT0
+        # (K, 1): 0 for the constant-velocity component (its residual is not used), else 1
+        mask = torch.ones(cfg.gmm_components, 1)
+        if cfg.cv_component:
+            mask[0] = 0.0
+        self.register_buffer("mu_mask", mask, persistent=False)
 
     # ------------------------------------------------------------------------ inputs
     def class_to_type(self, cls: torch.Tensor) -> torch.Tensor:
@@ -282,7 +292,8 @@ class GraphTrajectron(nn.Module):
         out, _ = self.decoder(seq, (h0.contiguous(), c0.contiguous()))
         p = self.head(out).reshape(b, s, cfg.horizon, cfg.gmm_components, 6)
         log_pi = torch.log_softmax(p[..., 0], -1)
-        mu = v_now[:, None, None, None] + cfg.vel_scale * p[..., 1:3]
+        res = p[..., 1:3] * self.mu_mask if cfg.cv_component else p[..., 1:3]
+        mu = v_now[:, None, None, None] + cfg.vel_scale * res
         log_sigma = (p[..., 3:5] + math.log(cfg.vel_scale * 0.3)).clamp(cfg.log_sigma_min,
                                                                         cfg.log_sigma_max)
         corr = 0.95 * torch.tanh(p[..., 5])
