@@ -16,6 +16,10 @@ path in float32 and with the bf16 decoder recurrence, beside the reference path 
 (what ``gp3 eval-predictor`` measures): ADE / FDE of each, and the bf16 - fp32 difference per
 window with its standard error (docs/predictor.md "Speed").
 
+``python -m gp3_ros.prediction.graph.studies --combinations --eth-ucy ROOT [--part val]
+[--models-dir DIR]``: other combinations of a model's modes (polar mean, direction / length
+swaps with constant velocity, blends) on the five splits.
+
 ``python -m gp3_ros.prediction.graph.studies --scenes --eth-ucy ROOT`` (or ``--scenes --data
 DIR``): the same on whole test scenes through ``GraphPredictor.predict`` (every agent present
 at a frame predicted in one call, the run-time path with the native scene-graph inputs), fast
@@ -116,6 +120,74 @@ def along_track_study(model, ws, batch_size: int = 1024) -> dict:
                 xy = np.where((speed >= max(v_min, 1e-6))[:, None, None], fast, slow)
                 out["variants"][f"b={b:.2f} v_min={v_min:.1f} a={a:.1f}"] = _errors(xy, fut)
     return out
+
+
+def combination_study(model, ws, batch_size: int = 1024) -> dict:
+    """Other combinations of the top ``inference_modes`` modes (local frame, per step): the
+    shipped ``expected`` mean; ``polar``: its direction with the probability-weighted mean of
+    the modes' distances from the current position (averaging divergent modes shortens the
+    mean path; this keeps the length); the model's direction with constant velocity's length
+    and the reverse; blends ``a * expected + (1 - a) * CV``. ADE / FDE of each."""
+    import torch
+
+    from gp3_ros.prediction.graph.evaluation import window_tensors
+
+    fut = ws.node_xy[:, ws.history:].astype(np.float64)
+    outs: dict[str, list] = {}
+    cfg = model.cfg
+    steps = torch.arange(1, cfg.horizon + 1)[None, :, None] * cfg.dt
+    with torch.inference_mode():
+        for s in range(0, len(ws), batch_size):
+            t = window_tensors(ws.subset(np.arange(s, min(s + batch_size, len(ws)))))
+            inp = model.prepare(t["node_xy"], t["node_valid"], t["nb_xy"], t["nb_valid"],
+                                t["nb_class"])
+            x = model.encode(inp)
+            lpz = torch.log_softmax(model.p_z(x), -1)
+            mu, _, lp = model.top_modes(x, lpz, inp.v_now, cfg.inference_modes)
+            w = torch.softmax(lp, -1)[..., None, None]
+            mean = (w * mu).sum(1)
+            r = (w[..., 0] * mu.norm(dim=-1)).sum(1)[..., None]
+            cv = inp.v_now[:, None] * steps
+
+            def unit(a):
+                return a / a.norm(dim=-1, keepdim=True).clamp(min=1e-9)
+
+            cands = {"expected": mean, "polar": unit(mean) * r,
+                     "model direction, CV length": unit(mean) * cv.norm(dim=-1, keepdim=True),
+                     "CV direction, model length": unit(cv) * r, "constant velocity": cv}
+            for a in (0.25, 0.5, 0.75):
+                cands[f"blend a={a}"] = a * mean + (1 - a) * cv
+                cands[f"polar blend a={a}"] = a * unit(mean) * r + (1 - a) * cv
+            for k, v in cands.items():
+                outs.setdefault(k, []).append(model.to_world(inp, v).double().numpy())
+    return {"n_windows": len(ws),
+            "variants": {k: _errors(np.concatenate(v), fut) for k, v in outs.items()}}
+
+
+def _combinations_main(args) -> int:
+    from pathlib import Path
+
+    from gp3_ros.core.paths import models_dir
+    from gp3_ros.prediction.checkpoint import load_checkpoint
+    from gp3_ros.prediction.datasets import ETH_UCY_SPLITS, load_eth_ucy
+
+    mdir = Path(args.models_dir) if args.models_dir else models_dir() / "predictor" / "eth_ucy"
+    report = {}
+    for split in ETH_UCY_SPLITS:
+        model, cfg, _, _ = load_checkpoint(mdir / f"{split}.pt")
+        ws = load_eth_ucy(args.eth_ucy, split, args.part, cfg.history, cfg.horizon,
+                          cfg.edge_radius, cfg.max_neighbours)
+        report[split] = combination_study(model.eval(), ws)
+    keys = list(report[ETH_UCY_SPLITS[0]]["variants"])
+    report["mean"] = {k: {m: float(np.mean([report[s]["variants"][k][m]
+                                            for s in ETH_UCY_SPLITS])) for m in ("ade", "fde")}
+                      for k in keys}
+    if args.json:
+        print(json.dumps(report, indent=1))
+    else:
+        for k, v in report["mean"].items():
+            print(f"{args.part} mean  {k:<28} {v['ade']:.4f} / {v['fde']:.4f}")
+    return 0
 
 
 def fast_path_xy(model, ws, precision: str, batch_size: int = 1024) -> np.ndarray:
@@ -305,6 +377,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--along-track", action="store_true",
                     help="the along-track / across-track point-estimate study (all five "
                          "splits, --part, default val)")
+    ap.add_argument("--combinations", action="store_true",
+                    help="other combinations of the modes (all five splits, --part, default "
+                         "val; --models-dir)")
+    ap.add_argument("--models-dir", help="with --combinations: directory of <split>.pt "
+                    "(default models/predictor/eth_ucy)")
     ap.add_argument("--split", default="eth", choices=ETH_UCY_SPLITS)
     ap.add_argument("--part", default="val", choices=["train", "val", "test"])
     ap.add_argument("--model", help="checkpoint (default: models/predictor/eth_ucy/<split>.pt)")
@@ -321,6 +398,10 @@ def main(argv: list[str] | None = None) -> int:
         return _scenes_main(args)
     if args.along_track:
         return _along_main(args)
+    if args.combinations:
+        if not args.eth_ucy:
+            ap.error("--combinations needs --eth-ucy ROOT")
+        return _combinations_main(args)
     if not args.eth_ucy:
         ap.error("--eth-ucy is required")
     path = args.model or models_dir() / "predictor" / "eth_ucy" / f"{args.split}.pt"
