@@ -2,7 +2,7 @@
 <?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
 <package format="3">
   <name>gp3_ros</name>
-  <version>0.2.0</version>
+  <version>0.2.1</version>
   <description>GP3Net planner on SUMO: graph-based trajectory prediction, future occupancy masks and a PPO driving policy, as rclpy nodes and an offline training CLI.</description>
   <maintainer email="maintainers@gp3-ros.dev">gp3_ros maintainers</maintainer>
   <license>Apache-2.0</license>

@@ -28,7 +28,7 @@ data_files = [
 
 setup(
     name=PACKAGE,
-    version="0.2.0",
+    version="0.2.1",
     packages=find_packages(exclude=["test", "test.*"]),
     data_files=data_files,
     install_requires=["setuptools"],

@@ -14,4 +14,4 @@ The pure-Python core lives in the subpackages (no rclpy import anywhere outside 
 - ``gp3_ros.nodes``       thin rclpy adapters
 """
 
-__version__ = "0.2.0"
+__version__ = "0.2.1"

@@ -31,9 +31,11 @@ def test_a_stop_sign_turns_done_when_the_ego_stopped_before_it(world):
     r = world.step(np.array([-1.0, 0.0]))  # SUMO sees the new pose; the monitor sees the stop
     r = world.step(np.array([-1.0, 0.0]))
     state = r.state.stop_signs.state
-    assert state[ev.line] == LIGHT_GREEN
-    others = np.delete(np.arange(len(state)), world.route.stop_line)
-    assert np.all(state[others] == LIGHT_RED)
+    idx = world.index
+    same_lane = idx.stop_lane == idx.stop_lane[ev.line]  # one line per link of that lane
+    assert np.all(state[same_lane] == LIGHT_GREEN)
+    assert np.all(state[~np.isin(idx.stop_lane, idx.stop_lane[world.route.stop_line])]
+                  == LIGHT_RED)
     assert r.info["v_assigned"] > 0.0  # released: the label says go as the BEV does
     world.reset(seed=seed)
     assert np.all(world.state.stop_signs.state == LIGHT_RED)  # a new episode: all active

@@ -730,9 +730,14 @@ class _Rules:
 
     def obeyed_stop_lines(self, state: WorldState, route, proj) -> np.ndarray:
         """Stop-sign lines the ego has obeyed, by the rule (and the distance since the last
-        stop) that v_assigned used this step: the observation and the label agree."""
-        return self.mod.obeyed_stop_lines(route, proj, state.ego,
-                                          self.monitor.distance_since_stop, self.cfg)
+        stop) that v_assigned used this step: the observation and the label agree. A lane
+        with several links (straight, turns) has one line per link at the same place: all of
+        them are done once the route's is."""
+        lines = self.mod.obeyed_stop_lines(route, proj, state.ego,
+                                           self.monitor.distance_since_stop, self.cfg)
+        if not len(lines):
+            return lines
+        return np.flatnonzero(np.isin(self.index.stop_lane, self.index.stop_lane[lines]))
 
     def infractions(self, state: WorldState, lane: str, tls: dict, proj, v_assigned: float,
                     pedestrian_lane=None) -> list:
