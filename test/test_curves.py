@@ -22,3 +22,18 @@ def test_curves_png_from_two_runs(tmp_path):
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and out.stat().st_size > 10000
     with pytest.raises(InputError, match="progress.jsonl"):
         read_progress(tmp_path)
+
+
+def test_runs_with_different_warm_starts_align_at_equal_ppo_steps():
+    from gp3_ros.training.curves import curve_points, warm_points
+
+    old = [{"phase": "dagger", "index": 0, "env_steps": 1000, "bc_nll": -1.0},
+           {"phase": "ppo", "index": 0, "env_steps": 3048, "approx_kl": 0.01}]
+    new = [{"phase": "warm", "index": 0, "env_steps": 0, "bc_nll": -2.0},
+           {"phase": "dagger", "index": 0, "env_steps": 5000, "bc_nll": -2.5},
+           {"phase": "ppo", "index": 0, "env_steps": 7048, "ppo_env_steps": 2048,
+            "approx_kl": 0.02}]
+    assert curve_points(old, "approx_kl") == ([2048.0], [0.01])
+    assert curve_points(new, "approx_kl") == ([2048.0], [0.02])
+    assert warm_points(new, "bc_nll") == ([1, 2], [-2.0, -2.5])
+    assert curve_points(new, "bc_nll") == ([], [])

@@ -20,6 +20,36 @@ PANELS = [("episode_return", "episode return"), ("route_progress", "route progre
           ("expert_action_mae", "|action - expert's action|"),
           ("value_loss", "value loss"), ("clip_fraction", "clip fraction")]
 
+#: the warm start's row: one point per pass over the labels (warm passes, then DAgger rounds)
+WARM_PANELS = [("bc_nll", "imitation NLL of the expert's action"),
+               ("bc_action_mae", "|mode - expert's action| (training batches)"),
+               ("bc_value_loss", "value loss (imitation phase)"),
+               ("route_progress", "route progress while collecting (DAgger rounds)")]
+
+
+def ppo_steps(row: dict, warm_end: float) -> float:
+    """PPO environment steps of a progress line (older lines: total steps - the warm start's),
+    so that runs with different warm starts compare at equal PPO steps."""
+    if "ppo_env_steps" in row:
+        return float(row["ppo_env_steps"])
+    return float(row["env_steps"]) - warm_end
+
+
+def curve_points(rows: list[dict], key: str) -> tuple[list[float], list[float]]:
+    """(x, y) of ``key``: PPO lines at their PPO steps."""
+    dagger = [r for r in rows if r["phase"] == "dagger"]
+    warm_end = float(dagger[-1]["env_steps"]) if dagger else 0.0
+    pts = [(ppo_steps(r, warm_end), r[key]) for r in rows
+           if r["phase"] == "ppo" and r.get(key) is not None]
+    return [p[0] for p in pts], [p[1] for p in pts]
+
+
+def warm_points(rows: list[dict], key: str) -> tuple[list[int], list[float]]:
+    """(pass number, value) over the warm start's passes in order: warm passes, DAgger rounds."""
+    passes = [r for r in rows if r["phase"] in ("warm", "dagger")]
+    pts = [(k + 1, r[key]) for k, r in enumerate(passes) if r.get(key) is not None]
+    return [p[0] for p in pts], [p[1] for p in pts]
+
 
 def read_progress(run_dir: str | Path) -> list[dict]:
     p = Path(run_dir) / "progress.jsonl"
@@ -35,34 +65,37 @@ def read_progress(run_dir: str | Path) -> list[dict]:
 
 
 def plot_runs(runs: dict[str, str | Path], out: str | Path, smooth: int = 3) -> Path:
-    """One figure, a panel per figure of :data:`PANELS`, x = environment steps (PPO phase;
-    the DAgger rounds are marked where the warm start ends)."""
+    """One figure: three rows of PPO panels (:data:`PANELS`, x = PPO environment steps, so a
+    run and its ablation compare at equal PPO steps) and a row for the warm start
+    (:data:`WARM_PANELS`, x = pass over the labels)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     import numpy as np
 
-    fig, axes = plt.subplots(3, 4, figsize=(16, 10.5), constrained_layout=True)
+    fig, axes = plt.subplots(4, 4, figsize=(16, 14), constrained_layout=True)
     for label, run_dir in runs.items():
         rows = read_progress(run_dir)
-        ppo = [r for r in rows if r["phase"] == "ppo"]
-        dagger = [r for r in rows if r["phase"] == "dagger"]
-        for ax, (key, title) in zip(axes.flat, PANELS):
-            pts = [(r["env_steps"], r[key]) for r in ppo if key in r and r[key] is not None]
-            if not pts:
+        for ax, (key, title) in zip(axes[:3].flat, PANELS):
+            x, y = (np.array(v, float) for v in curve_points(rows, key))
+            ax.set_title(title)
+            ax.set_xlabel("PPO environment steps")
+            if not len(y):
                 continue
-            x, y = np.array(pts, float).T
             if smooth > 1 and len(y) >= smooth:
                 y = np.convolve(y, np.ones(smooth) / smooth, mode="valid")
                 x = x[smooth - 1:]
-            line, = ax.plot(x, y, label=label)
-            if dagger:
-                ax.axvline(dagger[-1]["env_steps"], color=line.get_color(), ls=":", lw=1)
+            ax.plot(x, y, label=label)
+        for ax, (key, title) in zip(axes[3], WARM_PANELS):
+            x, y = warm_points(rows, key)
             ax.set_title(title)
-            ax.set_xlabel("environment steps")
-    axes.flat[0].legend()
-    fig.suptitle("PPO after the DAgger warm start (dotted: end of the warm start)")
+            ax.set_xlabel("pass (warm passes, then DAgger rounds)")
+            if y:
+                ax.plot(x, y, marker="o", label=label)
+    axes[0, 0].legend()
+    axes[3, 0].legend()
+    fig.suptitle("PPO (rows 1-3, at equal PPO steps) after the imitation warm start (row 4)")
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=90)
