@@ -6,8 +6,8 @@
 #   towns while it gained elsewhere);
 # - ppo.continue_episodes true: episodes run on across updates (with 512 steps a worker, a
 #   restart each update showed PPO only the first 51 s of every route);
-# - learning rate 1e-4 (the paper's 3e-5 left every ending of the 28 routes unchanged from
-#   update 21 to 27 of the first fine-tuning; the KL stop at 0.01 still bounds each update);
+# - the paper's learning rate (3e-5): 1e-4 moved the sharp imitation policy by an approximate KL
+#   of 0.97 in its first epoch (the stop is at 0.01);
 # - 512 steps x 4 workers per update, 10 epochs (the KL stop ends most updates earlier), one
 #   value-only update while the critic adapts to the stochastic policy.
 env:
@@ -18,7 +18,6 @@ ppo:
   rollout_steps: 512
   epochs: 10
   value_warmup_updates: 1
-  learning_rate: 1.0e-4
   bc_coef: 0.1
   continue_episodes: true
 run:
