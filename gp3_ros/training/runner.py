@@ -47,6 +47,10 @@ STATE_VERSION = 1
 PHASE_DAGGER, PHASE_PPO, PHASE_WARM = 0, 1, 3
 
 
+#: seconds the workers get to finish a pending step when the run ends (then they are terminated)
+CLOSE_TIMEOUT_S = 30.0
+
+
 def _rng(seed: int, phase: int, index: int, stream: int) -> np.random.Generator:
     return np.random.default_rng([int(seed), int(phase), int(index), int(stream)])
 
@@ -256,9 +260,11 @@ class Trainer:
     def _close_envs(self) -> None:
         """Close the workers without masking what ended the run: an interrupt that arrives
         while the vector env waits on its pipes leaves it mid-step, and its close can then fail
-        (EOFError from a worker that already left); the state on disk is complete either way."""
+        (EOFError from a worker that already left) or wait forever on the step that never
+        completes (seen with 4 workers): after ``CLOSE_TIMEOUT_S`` the workers are terminated.
+        The state on disk is complete either way."""
         try:
-            self.envs.close()
+            self.envs.close(timeout=CLOSE_TIMEOUT_S, terminate=True)
         except Exception as e:  # noqa: BLE001 - cleanup only
             self.log(f"closing the environment workers: {type(e).__name__} (ignored)")
 
