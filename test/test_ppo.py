@@ -125,3 +125,22 @@ def test_extreme_log_ratios_do_not_poison_the_update():
                          torch.tensor([-1.0, 1.0]), torch.zeros(2), torch.zeros(2),
                          torch.zeros(2), 0.2, 0.5, 0.0)
     assert torch.isfinite(loss) and torch.isfinite(d["approx_kl"])
+
+
+def test_an_update_whose_minibatches_are_all_skipped_still_reports_every_figure():
+    """Every minibatch non-finite (here: NaN returns): no step is taken, the weights are kept,
+    and the figures the trainer logs are there, as NaN, with the skip count."""
+    rng = np.random.default_rng(0)
+    cfg = PolicyConfig(conv_channels=[4], conv_kernels=[3], conv_strides=[2],
+                       measurement_hidden=[8], state_hidden=8, state_dim=8, policy_hidden=8,
+                       value_hidden=8, bf16_autocast=False)
+    model = GP3NetPolicy(cfg, 1, 8, 8)
+    buf = RolloutBuffer(8, 2, (1, 8, 8))
+    buf.returns[:] = np.nan
+    before = {k: v.clone() for k, v in model.state_dict().items()}
+    opt = torch.optim.Adam(model.parameters(), lr=1e-2)
+    stats = ppo_update(model, opt, buf, PPOSettings(rollout_steps=8, epochs=2, minibatch_size=8),
+                       torch.device("cpu"), rng)
+    assert stats["skipped_minibatches"] == 4 and stats["minibatches"] == 0
+    assert all(np.isnan(stats[k]) for k in ("approx_kl", "loss", "policy_loss", "clip_fraction"))
+    assert all(torch.equal(v, model.state_dict()[k]) for k, v in before.items())

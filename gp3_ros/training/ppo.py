@@ -120,6 +120,9 @@ def ppo_update(policy, optimizer, buf: RolloutBuffer, s: PPOSettings, device: to
             stopped_early = True
             break
     out = {k: v / max(count, 1) for k, v in sums.items()}
+    for k in ("policy_loss", "value_loss", "entropy", "approx_kl", "clip_fraction", "grad_norm",
+              "loss"):
+        out.setdefault(k, float("nan"))  # no minibatch ran (all skipped): logged as NaN
     var_y = float(np.var(buf.flat("returns")))
     out["explained_variance"] = (float("nan") if var_y == 0 else
                                  1.0 - float(np.var(buf.flat("returns") - old_v)) / var_y)
