@@ -99,13 +99,18 @@ def test_tiny_ppo_run_improves_return():
     assert np.mean(means[-3:]) > np.mean(means[:3]) + 0.15, means
 
 
-def test_value_only_update_keeps_the_policy():
-    torch.manual_seed(0)
-    rng = np.random.default_rng(0)
+def _tiny_model() -> GP3NetPolicy:
+    """A policy small enough for a unit test: one conv, 8 units everywhere, 1 x 8 x 8 input."""
     cfg = PolicyConfig(conv_channels=[4], conv_kernels=[3], conv_strides=[2],
                        measurement_hidden=[8], state_hidden=8, state_dim=8, policy_hidden=8,
                        value_hidden=8, bf16_autocast=False)
-    model = GP3NetPolicy(cfg, 1, 8, 8)
+    return GP3NetPolicy(cfg, 1, 8, 8)
+
+
+def test_value_only_update_keeps_the_policy():
+    torch.manual_seed(0)
+    rng = np.random.default_rng(0)
+    model = _tiny_model()
     buf = RolloutBuffer(16, 2, (1, 8, 8))
     buf.bev[:] = rng.integers(0, 256, buf.bev.shape)
     buf.actions[:] = rng.uniform(-0.9, 0.9, buf.actions.shape)
@@ -131,10 +136,7 @@ def test_an_update_whose_minibatches_are_all_skipped_still_reports_every_figure(
     """Every minibatch non-finite (here: NaN returns): no step is taken, the weights are kept,
     and the figures the trainer logs are there, as NaN, with the skip count."""
     rng = np.random.default_rng(0)
-    cfg = PolicyConfig(conv_channels=[4], conv_kernels=[3], conv_strides=[2],
-                       measurement_hidden=[8], state_hidden=8, state_dim=8, policy_hidden=8,
-                       value_hidden=8, bf16_autocast=False)
-    model = GP3NetPolicy(cfg, 1, 8, 8)
+    model = _tiny_model()
     buf = RolloutBuffer(8, 2, (1, 8, 8))
     buf.returns[:] = np.nan
     before = {k: v.clone() for k, v in model.state_dict().items()}
