@@ -23,6 +23,8 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import signal
+import threading
 import time
 from pathlib import Path
 from typing import Any, Callable
@@ -176,6 +178,23 @@ class Trainer:
         with open(self.run_dir / "progress.jsonl", "a") as f:
             f.write(json.dumps(rec) + "\n")
 
+    def _commit(self, rec: dict, model=None, optimizer=None, phase: str | None = None) -> None:
+        """The curve line, then (when given) the state, with Ctrl-C / SIGTERM held until both are
+        written: a signal between them once left a saved update without its curve line. The line
+        goes first so that even an unmaskable death leaves at most a line past the state, which
+        ``--resume`` drops and redoes."""
+        sigs = {signal.SIGINT, signal.SIGTERM}
+        main = threading.current_thread() is threading.main_thread()
+        if main:
+            signal.pthread_sigmask(signal.SIG_BLOCK, sigs)
+        try:
+            self._progress_line(rec)
+            if model is not None:
+                self._save_state(model, optimizer, phase)
+        finally:
+            if main:
+                signal.pthread_sigmask(signal.SIG_UNBLOCK, sigs)
+
     def _truncate_progress(self) -> None:
         """Drop curve lines past the resumed state (an interrupted round/update is redone)."""
         p = self.run_dir / "progress.jsonl"
@@ -321,7 +340,6 @@ class Trainer:
             self.state.dagger_rounds_done = rnd + 1
             self.state.count("dagger", n_env_steps, time.perf_counter() - t0)
             self.state.labels = len(store)
-            self._save_state(model, optimizer, "dagger")
             ep = summarize_episodes(episodes)
             rec = {"phase": "dagger", "index": rnd, "env_steps": self.state.env_steps,
                    "wall_s": self.state.wall_s, "expert_prob": beta, **ep, **stats,
@@ -329,7 +347,7 @@ class Trainer:
                    "env_busy_fraction": (collector.busy_s - busy0) / max(t_collect, 1e-9),
                    "update_samples_per_s": stats["bc_batches"] * s.minibatch_size
                    / max(t_update, 1e-9), "store_mb": store.nbytes / 1e6}
-            self._progress_line(rec)
+            self._commit(rec, model, optimizer, "dagger")
             self._scalars({f"dagger/{k}": v for k, v in rec.items() if k not in ("phase",)},
                           rnd)
             bar.set_postfix_str(f"round {rnd}: nll {stats['bc_nll']:.2f} mae "
@@ -361,11 +379,10 @@ class Trainer:
             dt = time.perf_counter() - t0
             self.state.warm_passes_done = k + 1
             self.state.count("dagger", 0, dt)
-            self._save_state(model, optimizer, "dagger")
             rec = {"phase": "warm", "index": k, "env_steps": self.state.env_steps,
                    "wall_s": self.state.wall_s, **stats,
                    "update_samples_per_s": stats["bc_batches"] * s.minibatch_size / max(dt, 1e-9)}
-            self._progress_line(rec)
+            self._commit(rec, model, optimizer, "dagger")
             self._scalars({f"warm/{k2}": v for k2, v in rec.items() if k2 != "phase"}, k)
             self.log(f"warm pass {k}: {len(store)} labels, nll {stats['bc_nll']:.3f}, action mae "
                      f"{stats['bc_action_mae']:.3f}, {rec['update_samples_per_s']:.0f} samples/s")
@@ -446,9 +463,10 @@ class Trainer:
                        s.minibatch_size, buf.steps * buf.n_envs) / max(t_update, 1e-9),
                    "value_only": upd < s.value_warmup_updates}
             if (upd + 1) % cfg.run.checkpoint_every == 0 or upd + 1 == cfg.run.ppo_updates:
-                self._save_state(model, optimizer, "ppo")
+                self._commit(rec, model, optimizer, "ppo")
                 self._export(model, "policy.pt", {"phase": "ppo"})
-            self._progress_line(rec)
+            else:
+                self._commit(rec)
             self._scalars({f"ppo/{k}": float(v) for k, v in rec.items()
                            if k != "phase" and isinstance(v, (int, float, bool))},
                           cfg.dagger.rounds + upd)
