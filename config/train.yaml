@@ -32,6 +32,7 @@ dagger:
   minibatch_size: 128
   learning_rate: 3.0e-4
   value_coef: 0.5  # value regression on the collected returns (warm-starts the critic)
+  braking_fraction: 0.0  # at least this share of a minibatch are braking labels (moving, expert brakes; 0 = as collected)
   action_eps: 0.02  # expert actions pulled inside [-1, 1] for the Beta likelihood
   max_labels: 400000  # lz4-compressed in memory (~13 KB each)
 run:

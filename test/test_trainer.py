@@ -176,6 +176,28 @@ def test_stopped_labels_are_capped_per_minibatch():
     assert sampling_weights(store, 0.9) is None  # 80 % is under a 90 % cap: uniform
 
 
+def test_braking_labels_are_raised_to_their_floor_beside_the_stopped_cap():
+    from gp3_ros.training.dagger import LabelStore, sampling_weights
+
+    store = LabelStore((1, 2, 2), 1000)
+    for i in range(100):  # 50 standing, 5 braking while moving, 45 cruising
+        v, acc = (0.0, -1.0) if i < 50 else (5.0, -0.8) if i < 55 else (5.0, 0.3)
+        store.add(np.zeros((1, 2, 2), np.uint8), np.array([0, 0, 0, v, 0]),
+                  np.array([acc, 0.0]), 0)
+    p = sampling_weights(store, 0.25, braking_fraction=0.3)
+    assert abs(p.sum() - 1) < 1e-9
+    assert abs(p[:50].sum() - 0.25) < 1e-9  # the cap still holds
+    assert abs(p[50:55].sum() - 0.3) < 1e-9  # braking raised from 5 % to its floor
+    assert np.allclose(p[55:], p[55])  # the rest keep their relative weights
+    assert abs(p[55:].sum() - 0.45) < 1e-9
+    # a floor under the collected share changes nothing but the cap: shared as collected
+    q = sampling_weights(store, 0.25, braking_fraction=0.05)
+    assert abs(q[50:55].sum() - 0.75 * 5 / 50) < 1e-9
+    assert np.allclose(q[50:], q[50])
+    # no floor: exactly the cap-only weights
+    assert np.array_equal(sampling_weights(store, 0.25, 0.0), sampling_weights(store, 0.25))
+
+
 def test_previous_action_input_off_ignores_the_previous_action():
     import dataclasses
 

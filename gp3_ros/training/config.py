@@ -90,6 +90,10 @@ class DaggerSettings:
                                     "the expert waits in ~60 % of its own states, and a student "
                                     "fed mostly waiting learns to wait (docs/policy.md)",
                                     lo=0.0, hi=1.0)
+    braking_fraction: float = param(0.0, "at least this share of an imitation minibatch are "
+                                    "braking labels (moving >= 1 m/s, expert acceleration < "
+                                    "-0.2; 0 = as collected): the brief states where the expert "
+                                    "slows for a pedestrian or a queue", lo=0.0, hi=0.9)
     warm_epochs: float = param(0.0, "passes over the --warm-labels before round 0 collects "
                                "(so that round's student already drives)", lo=0.0, hi=1000.0)
     max_labels: int = param(400000, "labels kept in memory (lz4-compressed, ~13 KB each); the "

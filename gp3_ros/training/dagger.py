@@ -225,32 +225,55 @@ def collect_round(collector: VectorCollector, policy, store: LabelStore, rnd: in
 
 
 STOPPED_SPEED = 0.1  # m/s: below this a label counts as standing still
+BRAKING_SPEED = 1.0  # m/s: a braking label is one moving at least this fast ...
+BRAKING_ACC = -0.2  # ... whose expert acceleration command is below this
 
 
-def sampling_weights(store: LabelStore, stopped_fraction: float) -> np.ndarray | None:
+def sampling_weights(store: LabelStore, stopped_fraction: float,
+                     braking_fraction: float = 0.0) -> np.ndarray | None:
     """Probabilities that cap the share of standing-still labels in a minibatch at
-    ``stopped_fraction`` (None: uniform is already within the cap)."""
-    speed = np.hypot(*np.stack(store.measurements)[:, 3:5].T)
+    ``stopped_fraction`` and raise the share of braking-while-moving labels to at least
+    ``braking_fraction`` (the rest keep their relative weights); None: uniform already meets
+    both. Why braking: the states where the expert must slow down for someone (a pedestrian on
+    the crossing, a queue) are few and brief, and the student coasts through them."""
+    meas = np.stack(store.measurements)
+    speed = np.hypot(meas[:, 3], meas[:, 4])
     stopped = speed < STOPPED_SPEED
-    k = int(stopped.sum())
-    n = len(stopped)
-    if k == 0 or k == n or k / n <= stopped_fraction:
-        return None
-    w = np.ones(n)
-    w[stopped] = stopped_fraction / (1.0 - stopped_fraction) * (n - k) / k
-    return w / w.sum()
+    n, k_stop = len(stopped), int(stopped.sum())
+    if braking_fraction <= 0.0:  # the cap alone (bit for bit what runs before the floor drew)
+        if k_stop == 0 or k_stop == n or k_stop / n <= stopped_fraction:
+            return None
+        w = np.ones(n)
+        w[stopped] = stopped_fraction / (1.0 - stopped_fraction) * (n - k_stop) / k_stop
+        return w / w.sum()
+    braking = (speed >= BRAKING_SPEED) & (np.stack(store.actions)[:, 0] < BRAKING_ACC)
+    k_brake = int(braking.sum())
+    k_rest = n - k_stop - k_brake
+    share_stop = min(k_stop / n, stopped_fraction) if k_stop < n else 1.0
+    moving_share = 1.0 - share_stop  # what the cap leaves, shared as collected ...
+    share_brake = moving_share * k_brake / max(n - k_stop, 1)
+    if k_brake and k_rest:  # ... unless braking falls short of its floor
+        share_brake = min(max(share_brake, braking_fraction), moving_share)
+    share_rest = moving_share - share_brake
+    p = np.zeros(n)
+    for mask, k, share in ((stopped, k_stop, share_stop), (braking, k_brake, share_brake),
+                           (~stopped & ~braking, k_rest, share_rest)):
+        if k:
+            p[mask] = share / k
+    return p / p.sum()
 
 
 def bc_update(policy, optimizer, store: LabelStore, s: DaggerSettings, rng: np.random.Generator,
               device: torch.device, on_batch=None, epochs: float | None = None
               ) -> dict[str, float]:
     """``epochs`` (default ``epochs_per_round``) passes over all labels: -log Beta(expert
-    action) + c * value MSE, standing-still labels capped at ``stopped_fraction`` a batch."""
+    action) + c * value MSE, standing-still labels capped at ``stopped_fraction`` a batch and
+    braking ones raised to ``braking_fraction``."""
     n = len(store)
     mb = min(s.minibatch_size, n)
     epochs = s.epochs_per_round if epochs is None else epochs
     n_batches = max(1, int(round(epochs * n / mb)))
-    p = sampling_weights(store, s.stopped_fraction)
+    p = sampling_weights(store, s.stopped_fraction, s.braking_fraction)
     lim = 1.0 - s.action_eps
     sums = {"bc_nll": 0.0, "bc_value_loss": 0.0, "bc_action_mae": 0.0, "bc_grad_norm": 0.0}
     policy.train()
