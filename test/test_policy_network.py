@@ -48,6 +48,14 @@ def test_beta_mode_and_mean():
     assert d.sample().mean(0).tolist() == pytest.approx([0.6, 0.6], abs=0.01)
 
 
+def test_undecided_marks_a_nearly_flat_density_whose_action_is_coasting():
+    d = BetaActions(torch.tensor([[1.001, 1.001], [1.001, 3.0], [1.2, 1.001]]),
+                    torch.tensor([[1.001, 1.001], [60.0, 3.0], [1.001, 1.001]]))
+    assert d.undecided().tolist() == [[True, True], [False, False], [False, True]]
+    assert abs(float(d.mode()[0, 0])) < 1e-3  # flat: neither throttle nor brake
+    assert float(d.mode()[1, 0]) < -0.99  # alpha at its floor, beta large: full brake
+
+
 def test_network_shapes_and_paper_sizes():
     m = GP3NetPolicy(PolicyConfig(), 21, 192, 192)
     convs = [l for l in m.encoder.cnn if isinstance(l, torch.nn.Conv2d)]

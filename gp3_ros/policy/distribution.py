@@ -51,6 +51,13 @@ class BetaActions:
         mode = torch.where(unimodal, (a - 1.0) / (a + b - 2.0).clamp_min(1e-6), mean)
         return 2.0 * mode - 1.0
 
+    def undecided(self, margin: float = 0.05) -> torch.Tensor:
+        """(B, A) bool: alpha and beta both within ``margin`` of 1, a nearly flat density whose
+        deterministic action is about 0 (no throttle, no brake). Imitation fits this where
+        similar states carry opposite labels (full brake vs full throttle); traced on the
+        default town, the student coasted into a crossing pedestrian in this state."""
+        return (self.alpha < 1.0 + margin) & (self.beta < 1.0 + margin)
+
     def mean(self) -> torch.Tensor:
         return 2.0 * self.alpha / (self.alpha + self.beta) - 1.0
 

@@ -275,7 +275,8 @@ def bc_update(policy, optimizer, store: LabelStore, s: DaggerSettings, rng: np.r
     n_batches = max(1, int(round(epochs * n / mb)))
     p = sampling_weights(store, s.stopped_fraction, s.braking_fraction)
     lim = 1.0 - s.action_eps
-    sums = {"bc_nll": 0.0, "bc_value_loss": 0.0, "bc_action_mae": 0.0, "bc_grad_norm": 0.0}
+    sums = {"bc_nll": 0.0, "bc_value_loss": 0.0, "bc_action_mae": 0.0, "bc_grad_norm": 0.0,
+            "bc_acc_undecided": 0.0}
     policy.train()
     for b in range(n_batches):
         idx = np.sort(rng.choice(n, size=mb, replace=False, p=p))
@@ -293,8 +294,9 @@ def bc_update(policy, optimizer, store: LabelStore, s: DaggerSettings, rng: np.r
         optimizer.step()
         with torch.no_grad():
             mae = (dist.mode() - target).abs().mean()
+            undecided = dist.undecided()[:, 0].float().mean()  # flat acceleration density
         for k, v in (("bc_nll", nll), ("bc_value_loss", vloss), ("bc_action_mae", mae),
-                     ("bc_grad_norm", gn)):
+                     ("bc_grad_norm", gn), ("bc_acc_undecided", undecided)):
             sums[k] += float(v.detach())
         if on_batch is not None:
             on_batch(b + 1, n_batches, float(nll.detach()))

@@ -110,6 +110,7 @@ def ppo_update(policy, optimizer, buf: RolloutBuffer, s: PPOSettings, device: to
                 continue
             optimizer.step()
             d["grad_norm"] = grad_norm.detach()
+            d["acc_undecided"] = dist.undecided()[:, 0].float().mean().detach()
             d["loss"] = loss.detach()
             for k, v in d.items():
                 sums[k] = sums.get(k, 0.0) + float(v)
