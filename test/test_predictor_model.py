@@ -291,6 +291,41 @@ def test_point_estimate_study_ends_of_the_blend_are_cv_and_the_shipped_choice():
         "mode/expected/25"]
 
 
+def test_gated_blend_study_ends_are_the_shipped_estimate_and_cv():
+    from gp3_ros.prediction.datasets import extract_windows, grid_from_rows
+    from gp3_ros.prediction.graph.evaluation import model_outputs
+    from gp3_ros.prediction.graph.studies import (_errors, gate_grid, gate_weight,
+                                                  gated_blend_errors, gated_blend_inputs)
+
+    rng = np.random.default_rng(3)
+    f, ids, xy = [], [], []
+    for a in range(6):
+        t = np.arange(0, 24)
+        f.append(t)
+        ids.append(np.full(t.size, a))
+        xy.append(rng.uniform(-3, 3, 2) + rng.normal(0, 1, 2) * t[:, None] * 0.4)
+    g = grid_from_rows(np.concatenate(f), np.concatenate(ids), np.concatenate(xy),
+                       np.full(6 * 24, PEDESTRIAN, np.uint8))
+    ws = extract_windows(g, 8, 7, 3.0, 8, PEDESTRIAN, [PEDESTRIAN])
+    m = _perturbed(small_config(neighbour_classes=["pedestrian"], inference_modes=3), 3)
+    d = gated_blend_inputs(m, ws)
+    ref = model_outputs(m, ws, 1, torch.Generator(), with_nll=False, with_samples=False)
+    np.testing.assert_array_equal(d["xy"], ref["xy"])  # the shipped estimate
+    np.testing.assert_array_equal(d["sigma_T"], ref["sigma"][:, -1])
+    d7 = gated_blend_inputs(m, ws, batch_size=7)  # batches: the same up to float rounding
+    np.testing.assert_allclose(d7["xy"], d["xy"], atol=1e-5)
+    assert (d["spread_T"] <= d["sigma_T"] + 1e-9).all() and (d["mode_sigma_T"] > 0).all()
+    on = gated_blend_errors(d, {"measure": "sigma_T", "gate": "ramp", "s0": 1e6, "s1": 2e6})
+    off = gated_blend_errors(d, {"measure": "sigma_T", "gate": "ramp", "s0": -2.0, "s1": -1.0})
+    assert on["mean_w"] == 1.0 and off["mean_w"] == 0.0
+    assert on["ade"] == _errors(d["xy"], d["fut"])["ade"]
+    assert off["fde"] == pytest.approx(_errors(d["cv"], d["fut"])["fde"])
+    u = np.linspace(0, 3, 31)
+    for s in gate_grid():  # every gate is in [0, 1] and non-increasing in the uncertainty
+        w = gate_weight(u, s)
+        assert ((w >= 0) & (w <= 1)).all() and (np.diff(w) <= 0).all()
+
+
 # ----------------------------------------------------------------------------- training
 def test_short_training_run_lowers_the_loss(tmp_path):
     from gp3_ros.prediction.datasets import grid_from_rows, extract_windows

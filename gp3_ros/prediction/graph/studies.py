@@ -24,6 +24,15 @@ swaps with constant velocity, blends) on the five splits.
 DIR``): the same on whole test scenes through ``GraphPredictor.predict`` (every agent present
 at a frame predicted in one call, the run-time path with the native scene-graph inputs), fast
 fp32 / bf16 beside the reference path.
+
+``python -m gp3_ros.prediction.graph.studies --gated-blend --eth-ucy ROOT [--json]
+[--out FILE]``: a blend with constant velocity gated by the model's own uncertainty, per agent
+``w * model + (1 - w) * CV`` with ``w = g(u)``, ``u`` the model's predicted spread at the final
+step (its total sigma, or only the spread between its modes, or the top mode's own sigma) and
+``g`` a ramp (1 below ``s0``, 0 above ``s1``) or ``exp(-u / s)``; the grid is scored on the five
+splits' validation parts only, one setting chosen there (the smallest mean of ADE / ADE_CV +
+FDE / FDE_CV), and only that setting (beside constant velocity, the shipped estimate and the
+fixed blend chosen the same way) is then evaluated on test, once.
 """
 
 from __future__ import annotations
@@ -187,6 +196,192 @@ def _combinations_main(args) -> int:
     else:
         for k, v in report["mean"].items():
             print(f"{args.part} mean  {k:<28} {v['ade']:.4f} / {v['fde']:.4f}")
+    return 0
+
+
+GATE_MEASURES = ("sigma_T", "spread_T", "mode_sigma_T")
+GATE_RAMP_S0 = (0.0, 0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.75, 1.0)
+GATE_RAMP_WIDTH = (0.05, 0.1, 0.25, 0.5, 1.0, 2.0)
+GATE_EXP_S = (0.05, 0.1, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0)
+FIXED_BLENDS = (0.25, 0.5, 0.75, 0.9)
+
+
+def gate_grid() -> list[dict]:
+    """The settings of the gated blend: per uncertainty measure, the ramps and exponentials."""
+    out = []
+    for m in GATE_MEASURES:
+        for s0 in GATE_RAMP_S0:
+            for wd in GATE_RAMP_WIDTH:
+                out.append({"measure": m, "gate": "ramp", "s0": s0, "s1": round(s0 + wd, 4)})
+        for sc in GATE_EXP_S:
+            out.append({"measure": m, "gate": "exp", "s": sc})
+    return out
+
+
+def gate_name(g: dict) -> str:
+    if g["gate"] == "ramp":
+        return f"{g['measure']} ramp s0={g['s0']:.2f} s1={g['s1']:.2f}"
+    return f"{g['measure']} exp s={g['s']:.2f}"
+
+
+def gate_weight(u: np.ndarray, g: dict) -> np.ndarray:
+    """Weight on the model in [0, 1], non-increasing in the uncertainty ``u`` (m)."""
+    if g["gate"] == "ramp":
+        return np.clip((g["s1"] - u) / (g["s1"] - g["s0"]), 0.0, 1.0)
+    return np.exp(-u / g["s"])
+
+
+def gated_blend_inputs(model, ws, batch_size: int = 1024) -> dict[str, np.ndarray]:
+    """World-frame shipped point estimate ``xy`` (N, T, 2) (as ``model_outputs``), constant
+    velocity ``cv``, the future ``fut`` and the uncertainty measures (N,) at the final step:
+    ``sigma_T`` (the total sigma of the estimate: modes' own variance plus their spread, what
+    ``combine_modes`` returns), ``spread_T`` (only the p(z|x)-weighted spread of the top modes
+    around their mean, per axis), ``mode_sigma_T`` (the most likely mode's own sigma)."""
+    import torch
+
+    from gp3_ros.prediction.baselines import ConstantVelocityPredictor, KinematicBaselineConfig
+    from gp3_ros.prediction.graph.evaluation import baseline_outputs, window_tensors
+
+    cfg = model.cfg
+    xy, sig_t, spr_t, msig_t = [], [], [], []
+    with torch.inference_mode():
+        for s in range(0, len(ws), batch_size):
+            t = window_tensors(ws.subset(np.arange(s, min(s + batch_size, len(ws)))))
+            inp = model.prepare(t["node_xy"], t["node_valid"], t["nb_xy"], t["nb_valid"],
+                                t["nb_class"])
+            x = model.encode(inp)
+            lpz = torch.log_softmax(model.p_z(x), -1)
+            mu, sig, lp = model.top_modes(x, lpz, inp.v_now, cfg.inference_modes)
+            ml, ml_sig = model.combine_modes(mu, sig, lp)
+            w = torch.softmax(lp, -1)  # (B, M)
+            mean = (w[..., None, None] * mu).sum(1)
+            spread = (w * ((mu[:, :, -1] - mean[:, None, -1]) ** 2).sum(-1) / 2).sum(1)
+            xy.append(model.to_world(inp, ml).double().numpy())
+            sig_t.append(ml_sig[:, -1].double().numpy())
+            spr_t.append(spread.sqrt().double().numpy())
+            msig_t.append(sig[:, 0, -1].double().numpy())
+    cv = baseline_outputs(ConstantVelocityPredictor(KinematicBaselineConfig(horizon=ws.horizon)),
+                          ws, 1, np.random.default_rng(0))["xy"]
+    return {"xy": np.concatenate(xy), "cv": cv,
+            "fut": ws.node_xy[:, ws.history:].astype(np.float64),
+            "sigma_T": np.concatenate(sig_t), "spread_T": np.concatenate(spr_t),
+            "mode_sigma_T": np.concatenate(msig_t)}
+
+
+def gated_blend_errors(d: dict, g: dict) -> dict[str, float]:
+    """ADE / FDE of the gated blend ``g`` on the inputs ``d`` of :func:`gated_blend_inputs`,
+    and the mean weight on the model."""
+    w = gate_weight(d[g["measure"]], g)
+    r = _errors(w[:, None, None] * d["xy"] + (1 - w[:, None, None]) * d["cv"], d["fut"])
+    r["mean_w"] = float(w.mean())
+    return r
+
+
+def _mean_over(report: dict, splits, key: str) -> dict[str, float]:
+    return {m: float(np.mean([report[s][key][m] for s in splits]))
+            for m in report[splits[0]][key]}
+
+
+def _gated_main(args) -> int:
+    """Grid on validation, choice there, test for the chosen setting only (module doc)."""
+    from pathlib import Path
+
+    from gp3_ros.core.paths import models_dir
+    from gp3_ros.prediction.checkpoint import load_checkpoint
+    from gp3_ros.prediction.datasets import ETH_UCY_SPLITS, load_eth_ucy
+
+    mdir = Path(args.models_dir) if args.models_dir else models_dir() / "predictor" / "eth_ucy"
+    grid = gate_grid()
+    models, val = {}, {}
+    for split in ETH_UCY_SPLITS:
+        model, cfg, _, _ = load_checkpoint(mdir / f"{split}.pt")
+        models[split] = (model.eval(), cfg)
+        ws = load_eth_ucy(args.eth_ucy, split, "val", cfg.history, cfg.horizon,
+                          cfg.edge_radius, cfg.max_neighbours)
+        d = gated_blend_inputs(model.eval(), ws)
+        r = {"n_windows": len(ws), "constant_velocity": _errors(d["cv"], d["fut"]),
+             "shipped": _errors(d["xy"], d["fut"]),
+             "uncertainty_median": {m: float(np.median(d[m])) for m in GATE_MEASURES},
+             "fixed": {}, "gated": {}}
+        for a in FIXED_BLENDS:
+            r["fixed"][f"a={a:.2f}"] = _errors(a * d["xy"] + (1 - a) * d["cv"], d["fut"])
+        for g in grid:
+            r["gated"][gate_name(g)] = gated_blend_errors(d, g)
+        val[split] = r
+        print(f"val {split}: {len(ws)} windows", flush=True)
+
+    def score(split_rows: dict) -> float:  # mean over splits of ADE/ADE_CV + FDE/FDE_CV
+        return float(np.mean([split_rows[s]["ade"] / val[s]["constant_velocity"]["ade"]
+                              + split_rows[s]["fde"] / val[s]["constant_velocity"]["fde"]
+                              for s in ETH_UCY_SPLITS]))
+
+    rows = []
+    for g in grid:
+        k = gate_name(g)
+        per = {s: val[s]["gated"][k] for s in ETH_UCY_SPLITS}
+        rows.append({"name": k, "setting": g, "score": score(per),
+                     **{m: float(np.mean([per[s][m] for s in ETH_UCY_SPLITS]))
+                        for m in ("ade", "fde", "mean_w")}})
+    rows.sort(key=lambda r: r["score"])
+    fixed_rows = []
+    for a in FIXED_BLENDS:
+        k = f"a={a:.2f}"
+        per = {s: val[s]["fixed"][k] for s in ETH_UCY_SPLITS}
+        fixed_rows.append({"name": k, "a": a, "score": score(per),
+                           **{m: float(np.mean([per[s][m] for s in ETH_UCY_SPLITS]))
+                              for m in ("ade", "fde")}})
+    fixed_rows.sort(key=lambda r: r["score"])
+    chosen, chosen_fixed = rows[0]["setting"], fixed_rows[0]["a"]
+    ref = {"constant_velocity": score({s: val[s]["constant_velocity"] for s in ETH_UCY_SPLITS}),
+           "shipped": score({s: val[s]["shipped"] for s in ETH_UCY_SPLITS})}
+    report = {
+        "selection": "the smallest mean over the five splits' val parts of ADE / ADE_CV + "
+                     "FDE / FDE_CV; test evaluated only for the chosen settings",
+        "grid_size": len(grid), "chosen": chosen, "chosen_name": rows[0]["name"],
+        "chosen_fixed_blend": chosen_fixed,
+        "val": {"mean": {"constant_velocity": {**_mean_over(val, ETH_UCY_SPLITS,
+                                                            "constant_velocity"),
+                                               "score": ref["constant_velocity"]},
+                         "shipped": {**_mean_over(val, ETH_UCY_SPLITS, "shipped"),
+                                     "score": ref["shipped"]}},
+                "ranked": rows, "fixed_ranked": fixed_rows, "per_split": val},
+        "test": {}}
+    for split in ETH_UCY_SPLITS:
+        model, cfg = models[split]
+        ws = load_eth_ucy(args.eth_ucy, split, "test", cfg.history, cfg.horizon,
+                          cfg.edge_radius, cfg.max_neighbours)
+        d = gated_blend_inputs(model, ws)
+        report["test"][split] = {
+            "n_windows": len(ws), "constant_velocity": _errors(d["cv"], d["fut"]),
+            "shipped": _errors(d["xy"], d["fut"]), "gated": gated_blend_errors(d, chosen),
+            "fixed": _errors(chosen_fixed * d["xy"] + (1 - chosen_fixed) * d["cv"], d["fut"]),
+            "uncertainty_median": {m: float(np.median(d[m])) for m in GATE_MEASURES}}
+        print(f"test {split}: {len(ws)} windows", flush=True)
+    report["test"]["mean"] = {k: _mean_over(report["test"], ETH_UCY_SPLITS, k)
+                              for k in ("constant_velocity", "shipped", "gated", "fixed")}
+    tm = report["test"]["mean"]
+    report["target_met"] = bool(tm["gated"]["ade"] < tm["constant_velocity"]["ade"]
+                                and tm["gated"]["fde"] < tm["constant_velocity"]["fde"])
+    if args.out:
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.out).write_text(json.dumps(report, indent=1) + "\n")
+    if args.json:
+        print(json.dumps(report, indent=1))
+    else:
+        vm = report["val"]["mean"]
+        for k in ("constant_velocity", "shipped"):
+            print(f"val mean  {k:<44} {vm[k]['ade']:.4f} / {vm[k]['fde']:.4f}  "
+                  f"score {vm[k]['score']:.4f}")
+        for r in fixed_rows[:1] + rows[:10]:
+            print(f"val mean  {r['name']:<44} {r['ade']:.4f} / {r['fde']:.4f}  "
+                  f"score {r['score']:.4f}")
+        for s in list(ETH_UCY_SPLITS) + ["mean"]:
+            t = report["test"][s]
+            print(f"test {s:<6} " + "  ".join(f"{k} {t[k]['ade']:.4f} / {t[k]['fde']:.4f}"
+                                              for k in ("constant_velocity", "shipped",
+                                                        "gated", "fixed")))
+        print(f"target met (gated below CV on the test mean, ADE and FDE): "
+              f"{report['target_met']}")
     return 0
 
 
@@ -380,7 +575,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--combinations", action="store_true",
                     help="other combinations of the modes (all five splits, --part, default "
                          "val; --models-dir)")
-    ap.add_argument("--models-dir", help="with --combinations: directory of <split>.pt "
+    ap.add_argument("--gated-blend", action="store_true",
+                    help="the blend with constant velocity gated by the model's uncertainty: "
+                         "grid and choice on val, the chosen setting on test (module doc)")
+    ap.add_argument("--out", help="with --gated-blend: also write the JSON report here")
+    ap.add_argument("--models-dir", help="with --combinations / --gated-blend: directory of "
+                    "<split>.pt "
                     "(default models/predictor/eth_ucy)")
     ap.add_argument("--split", default="eth", choices=ETH_UCY_SPLITS)
     ap.add_argument("--part", default="val", choices=["train", "val", "test"])
@@ -398,6 +598,10 @@ def main(argv: list[str] | None = None) -> int:
         return _scenes_main(args)
     if args.along_track:
         return _along_main(args)
+    if args.gated_blend:
+        if not args.eth_ucy:
+            ap.error("--gated-blend needs --eth-ucy ROOT")
+        return _gated_main(args)
     if args.combinations:
         if not args.eth_ucy:
             ap.error("--combinations needs --eth-ucy ROOT")
