@@ -157,8 +157,6 @@ def test_interrupt_prints_the_finished_routes(tiny, workers):
     (["--suite", "leaderboard", "--agent", "follower", "--checkpoint", "/nonexistent/x.pt"],
      "exactly one learned agent"),
     (["--suite", "nocrash", "--condition", "nominal"], "condition groups"),
-    (["--suite", "leaderboard", "--agent", "follower", "--agent", "gp3-cv"],
-     "the shipped model 'gp3-cv' is not installed"),
     (["--suite", "nocrash", "--routes-file", "/nonexistent/u.rou.xml"], "nocrash"),
     (["--suite", "leaderboard", "--towns", "town01", "--routes-file", "/nonexistent/u.rou.xml"],
      "--routes-file /nonexistent/u.rou.xml: no such file"),
@@ -170,6 +168,19 @@ def test_bad_input_is_one_line_exit_2(tmp_path, args, fragment):
     lines = [ln for ln in p.stderr.splitlines() if ln.strip()]
     assert p.returncode == 2 and len(lines) == 1 and fragment in lines[0], p.stderr
     assert not (tmp_path / "out").exists()
+
+
+def test_a_missing_shipped_model_is_named_before_anything_runs(tmp_path, monkeypatch):
+    """A shipped model absent from the installed share: one error naming it and its path."""
+    import gp3_ros.policy.checkpoint as ckpt
+    from gp3_ros.cli.evaluate import resolve_agents
+    from gp3_ros.core.errors import InputError
+
+    monkeypatch.setattr(ckpt, "share_dir", lambda: tmp_path)
+    with pytest.raises(InputError, match="the shipped model 'gp3-cv' is not installed"):
+        resolve_agents(["follower", "gp3-cv"], None)
+    with pytest.raises(InputError, match="is not installed"):
+        ckpt.load_policy("gp3-cv")
 
 
 def test_conditions_act_in_sumo():
