@@ -194,10 +194,12 @@ def prepare_run(run_dir: str | Path, *, policy: str = "gp3", town: str | None = 
 def run_stack(run_dir: str | Path, *, env: dict | None = None, timeout_s: float | None = None,
               on_route: Callable[[dict], None] | None = None,
               on_sample: Callable[[list[NodeProcess]], None] | None = None,
-              sample_s: float = 0.5, linger_s: float = 0.0, **run) -> StackResult:
+              sample_s: float = 0.5, linger_s: float = 1.0, **run) -> StackResult:
     """Drive ``routes`` routes (or ``max_steps`` steps) with the nodes as processes (``run``:
     the keyword arguments of :func:`prepare_run`). ``on_sample(nodes)`` is called every
-    ``sample_s`` while the bridge runs; the other nodes are stopped ``linger_s`` after it ended."""
+    ``sample_s`` while the bridge runs; the other nodes are stopped ``linger_s`` after it ended
+    (default 1 s: the messages of the bridge's last step still reach the recorder; with none, a
+    realtime run's recording once missed its last ego state)."""
     run_dir = Path(run_dir)
     params, names = prepare_run(run_dir, **run)
     routes_out = run_dir / "routes.json"
