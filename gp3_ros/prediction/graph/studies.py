@@ -131,6 +131,23 @@ def along_track_study(model, ws, batch_size: int = 1024) -> dict:
     return out
 
 
+def _top_mode_batches(model, ws, batch_size: int):
+    """(prepared inputs, top-mode means, sigmas, log-probabilities) of ``model`` (reference
+    path, top ``inference_modes`` modes) over the windows ``ws``, ``batch_size`` at a time."""
+    import torch
+
+    from gp3_ros.prediction.graph.evaluation import window_tensors
+
+    for s in range(0, len(ws), batch_size):
+        t = window_tensors(ws.subset(np.arange(s, min(s + batch_size, len(ws)))))
+        inp = model.prepare(t["node_xy"], t["node_valid"], t["nb_xy"], t["nb_valid"],
+                            t["nb_class"])
+        x = model.encode(inp)
+        lpz = torch.log_softmax(model.p_z(x), -1)
+        mu, sig, lp = model.top_modes(x, lpz, inp.v_now, model.cfg.inference_modes)
+        yield inp, mu, sig, lp
+
+
 def combination_study(model, ws, batch_size: int = 1024) -> dict:
     """Other combinations of the top ``inference_modes`` modes (local frame, per step): the
     shipped ``expected`` mean; ``polar``: its direction with the probability-weighted mean of
@@ -139,20 +156,12 @@ def combination_study(model, ws, batch_size: int = 1024) -> dict:
     and the reverse; blends ``a * expected + (1 - a) * CV``. ADE / FDE of each."""
     import torch
 
-    from gp3_ros.prediction.graph.evaluation import window_tensors
-
     fut = ws.node_xy[:, ws.history:].astype(np.float64)
     outs: dict[str, list] = {}
     cfg = model.cfg
     steps = torch.arange(1, cfg.horizon + 1)[None, :, None] * cfg.dt
     with torch.inference_mode():
-        for s in range(0, len(ws), batch_size):
-            t = window_tensors(ws.subset(np.arange(s, min(s + batch_size, len(ws)))))
-            inp = model.prepare(t["node_xy"], t["node_valid"], t["nb_xy"], t["nb_valid"],
-                                t["nb_class"])
-            x = model.encode(inp)
-            lpz = torch.log_softmax(model.p_z(x), -1)
-            mu, _, lp = model.top_modes(x, lpz, inp.v_now, cfg.inference_modes)
+        for inp, mu, _, lp in _top_mode_batches(model, ws, batch_size):
             w = torch.softmax(lp, -1)[..., None, None]
             mean = (w * mu).sum(1)
             r = (w[..., 0] * mu.norm(dim=-1)).sum(1)[..., None]
@@ -240,18 +249,11 @@ def gated_blend_inputs(model, ws, batch_size: int = 1024) -> dict[str, np.ndarra
     import torch
 
     from gp3_ros.prediction.baselines import ConstantVelocityPredictor, KinematicBaselineConfig
-    from gp3_ros.prediction.graph.evaluation import baseline_outputs, window_tensors
+    from gp3_ros.prediction.graph.evaluation import baseline_outputs
 
-    cfg = model.cfg
     xy, sig_t, spr_t, msig_t = [], [], [], []
     with torch.inference_mode():
-        for s in range(0, len(ws), batch_size):
-            t = window_tensors(ws.subset(np.arange(s, min(s + batch_size, len(ws)))))
-            inp = model.prepare(t["node_xy"], t["node_valid"], t["nb_xy"], t["nb_valid"],
-                                t["nb_class"])
-            x = model.encode(inp)
-            lpz = torch.log_softmax(model.p_z(x), -1)
-            mu, sig, lp = model.top_modes(x, lpz, inp.v_now, cfg.inference_modes)
+        for inp, mu, sig, lp in _top_mode_batches(model, ws, batch_size):
             ml, ml_sig = model.combine_modes(mu, sig, lp)
             w = torch.softmax(lp, -1)  # (B, M)
             mean = (w[..., None, None] * mu).sum(1)
