@@ -57,6 +57,12 @@ def test_profiles():
             paper.learning_rate) == (0.2, 30, 0.99, 0.01, 0.97, 3e-5)
     cpu = load_train_config(profile="cpu").ppo
     assert cpu.epochs == 10 and cpu.clip_ratio == 0.2
+    # the anchored profile is the no-entropy one plus the anchor, so the two runs compare
+    from dataclasses import replace
+
+    kl, noent = load_train_config(profile="cpu-ppo-kl"), load_train_config(profile="cpu-ppo-noent")
+    assert kl.ppo.ref_kl_coef > 0 and noent.ppo.ref_kl_coef == 0
+    assert replace(kl, ppo=replace(kl.ppo, ref_kl_coef=0.0)) == noent
     from gp3_ros.core.errors import ConfigError
 
     with pytest.raises(ConfigError, match="profile"):
@@ -146,3 +152,44 @@ def test_an_update_whose_minibatches_are_all_skipped_still_reports_every_figure(
     assert stats["skipped_minibatches"] == 4 and stats["minibatches"] == 0
     assert all(np.isnan(stats[k]) for k in ("approx_kl", "loss", "policy_loss", "clip_fraction"))
     assert all(torch.equal(v, model.state_dict()[k]) for k, v in before.items())
+
+
+def test_the_reference_kl_term_holds_the_policy_near_its_anchor():
+    """The same strongly advantaged update with and without ``ref_kl_coef``: the anchored policy
+    ends closer (in KL) to the frozen reference, and the figure is logged either way."""
+    import copy
+
+    from gp3_ros.training.ppo import reference_densities
+
+    rng = np.random.default_rng(0)
+    buf = RolloutBuffer(16, 2, (1, 8, 8))
+    buf.bev[:] = rng.integers(0, 256, buf.bev.shape)
+    buf.actions[:] = 0.8
+    buf.advantages[:] = 1.0 + rng.random(buf.advantages.shape)  # every sample: more of this action
+    final = {}
+    for coef in (0.0, 100.0):
+        torch.manual_seed(0)
+        model = _tiny_model()
+        ref = copy.deepcopy(model)
+        with torch.no_grad():
+            dist, _ = model(torch.from_numpy(buf.flat("bev")), torch.from_numpy(buf.flat(
+                "measurements")))
+            buf.log_probs[:] = dist.log_prob(torch.from_numpy(buf.flat("actions"))).numpy(
+            ).reshape(buf.log_probs.shape)
+        opt = torch.optim.Adam(model.parameters(), lr=1e-2)
+        s = PPOSettings(rollout_steps=16, epochs=40, minibatch_size=32, target_kl=0.0,
+                        clip_ratio=10.0, max_grad_norm=0.0, normalize_advantages=False,
+                        ref_kl_coef=coef)
+        stats = ppo_update(model, opt, buf, s, torch.device("cpu"), np.random.default_rng(1),
+                           reference=ref)
+        assert np.isfinite(stats["ref_kl"])
+        a, b = reference_densities(ref, buf.flat("bev"), buf.flat("measurements"),
+                                   torch.device("cpu"))
+        from gp3_ros.policy.distribution import BetaActions
+
+        with torch.no_grad():
+            dist, _ = model(torch.from_numpy(buf.flat("bev")), torch.from_numpy(buf.flat(
+                "measurements")))
+            final[coef] = float(dist.kl(BetaActions(a, b)).mean())
+    assert final[0.0] > 0.05
+    assert final[100.0] < 0.2 * final[0.0]

@@ -307,3 +307,37 @@ def test_ppo_with_imitation_term_and_episodes_that_run_on(tmp_path):
     r = Trainer(cfg(2, True), part, TINY_POLICY, resume=True, show_progress=False,
                 log=lambda s: None).run()
     assert r["ppo_updates_done"] == 2
+
+
+def test_ppo_anchored_to_the_warm_start_resumes_with_the_same_reference(tmp_path):
+    """``ref_kl_coef``: the reference (the policy as PPO starts, here after the DAgger round) is
+    saved with the state, a run stopped after one PPO update resumes bit-identical to one that
+    ran through, and the curve lines carry ``ref_kl``."""
+    from dataclasses import replace
+
+    def cfg(updates):
+        c = _cfg(updates)
+        return replace(c, ppo=replace(c.ppo, ref_kl_coef=1.0))
+
+    full = tmp_path / "full"
+    Trainer(cfg(3), full, TINY_POLICY, show_progress=False, log=lambda s: None).run()
+    lines = [json.loads(x) for x in (full / "progress.jsonl").read_text().splitlines()]
+    assert [x["phase"] for x in lines] == ["dagger", "ppo", "ppo", "ppo"]
+    assert all(np.isfinite(x["ref_kl"]) for x in lines[1:])
+    st = _state(full)
+    assert "reference_state_dict" in st
+    # the reference is the policy PPO started from: the exported imitation model
+    imit = load_policy(full / "imitation.pt").model.state_dict()
+    assert all(torch.equal(v, imit[k]) for k, v in st["reference_state_dict"].items())
+    part = tmp_path / "part"
+    Trainer(cfg(2), part, TINY_POLICY, show_progress=False, log=lambda s: None).run()
+    Trainer(cfg(3), part, TINY_POLICY, resume=True, show_progress=False,
+            log=lambda s: None).run()
+    _same(st, _state(part))
+    # a state saved without its reference cannot resume an anchored run
+    old = _state(part)
+    del old["reference_state_dict"]
+    torch.save(old, part / "state.pt")
+    with pytest.raises(Exception, match="reference policy"):
+        Trainer(cfg(4), part, TINY_POLICY, resume=True, show_progress=False,
+                log=lambda s: None).run()

@@ -59,6 +59,11 @@ class PPOSettings:
                            "rollout's labelled states (ours; 0 = the paper's PPO): keeps a "
                            "warm-started policy near the expert while PPO improves it", lo=0.0,
                            hi=100.0)
+    ref_kl_coef: float = param(0.0, "weight of KL(pi || pi_ref), pi_ref the policy frozen as "
+                               "PPO starts (the warm start; ours, 0 = the paper's PPO): PPO may "
+                               "move the policy where the return says so, but every nat it "
+                               "moves from the imitation policy is paid for (docs/policy.md, "
+                               "\"PPO anchored to the warm start\")", lo=0.0, hi=100.0)
     continue_episodes: bool = param(False, "episodes run on across updates instead of "
                                     "restarting each update (false: every update is reproducible "
                                     "on its own, so a resumed run is bit-identical; true: routes "

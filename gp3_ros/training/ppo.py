@@ -50,15 +50,35 @@ def imitation_loss(dist, expert_actions: torch.Tensor, label_eps: float) -> torc
     return nll[has].mean()
 
 
+@torch.no_grad()
+def reference_densities(reference, bev: np.ndarray, meas: np.ndarray, device: torch.device,
+                        chunk: int = 256) -> tuple[torch.Tensor, torch.Tensor]:
+    """The frozen reference policy's Beta parameters (alpha, beta), each (N, A), at every
+    rollout state: computed once per update, since the reference does not change while the
+    epochs run."""
+    alphas, betas = [], []
+    for i in range(0, len(bev), chunk):
+        dist, _ = reference(torch.from_numpy(bev[i:i + chunk]).to(device),
+                            torch.from_numpy(meas[i:i + chunk]).to(device), autocast=True)
+        alphas.append(dist.alpha.cpu())
+        betas.append(dist.beta.cpu())
+    return torch.cat(alphas), torch.cat(betas)
+
+
 def ppo_update(policy, optimizer, buf: RolloutBuffer, s: PPOSettings, device: torch.device,
                generator: np.random.Generator, value_only: bool = False,
-               label_eps: float = 0.02) -> dict[str, float]:
+               label_eps: float = 0.02, reference=None) -> dict[str, float]:
     """Epochs of minibatch updates over ``buf``; stops early when the mean approximate KL of an
     epoch exceeds ``target_kl``. ``value_only``: only the value head learns (critic warm-up).
     ``s.bc_coef > 0`` adds ``bc_coef * imitation_loss`` (labels pulled ``label_eps`` inside the
-    action box, as in the DAgger phase)."""
+    action box, as in the DAgger phase). ``reference`` (a frozen policy) with
+    ``s.ref_kl_coef > 0`` adds ``ref_kl_coef * KL(pi || pi_ref)``, analytic for the Betas, and
+    logs it as ``ref_kl`` (also when its weight is 0, as a diagnostic)."""
+    from gp3_ros.policy.distribution import BetaActions
+
     n = buf.steps * buf.n_envs
     bev, meas = buf.flat("bev"), buf.flat("measurements")
+    ref = None if reference is None else reference_densities(reference, bev, meas, device)
     expert = torch.from_numpy(buf.flat("expert_actions"))
     actions = torch.from_numpy(buf.flat("actions"))
     old_lp = torch.from_numpy(buf.flat("log_probs"))
@@ -91,6 +111,12 @@ def ppo_update(policy, optimizer, buf: RolloutBuffer, s: PPOSettings, device: to
                 if bc is not None:
                     loss = loss + s.bc_coef * bc
                     d["bc_nll"] = bc.detach()
+            if ref is not None:
+                ref_kl = dist.kl(BetaActions(ref[0][idx].to(device), ref[1][idx].to(device)))
+                ref_kl = ref_kl.mean()
+                d["ref_kl"] = ref_kl.detach()
+                if s.ref_kl_coef > 0.0 and not value_only:
+                    loss = loss + s.ref_kl_coef * ref_kl
             if value_only:  # critic warm-up: only the value head learns; the policy is kept
                 loss = 0.5 * ((value - returns) / policy.cfg.value_scale).pow(2).mean()
             if not torch.isfinite(loss):  # never let one bad minibatch poison the weights

@@ -112,6 +112,7 @@ class Trainer:
         self.state = TrainState()
         self.envs = None
         self.writer = None
+        self._reference = None  # the policy frozen as PPO starts (ppo.ref_kl_coef)
 
     # ------------------------------------------------------------------ set-up
     def _make_envs(self):
@@ -152,6 +153,9 @@ class Trainer:
                "state_dict": {k: v.detach().cpu().clone() for k, v in model.state_dict().items()},
                "optimizer": optimizer.state_dict(), "optimizer_phase": phase,
                "train_state": dataclasses.asdict(self.state), "meta": {}}
+        if self._reference is not None:  # the frozen PPO anchor: a resumed run keeps the same
+            obj["reference_state_dict"] = {k: v.detach().cpu().clone()
+                                           for k, v in self._reference.state_dict().items()}
         save_atomic(self._state_path(), obj)
 
     def _load_state(self) -> dict:
@@ -388,11 +392,27 @@ class Trainer:
                      f"{stats['bc_action_mae']:.3f}, {rec['update_samples_per_s']:.0f} samples/s")
 
     # ------------------------------------------------------------------ PPO
+    def _frozen_reference(self, model, saved):
+        """A frozen copy of the policy as PPO starts, or the one saved with a resumed PPO run."""
+        import copy
+
+        ref = copy.deepcopy(model).eval()
+        for p in ref.parameters():
+            p.requires_grad_(False)
+        if self.state.ppo_updates_done > 0:
+            if saved is None or "reference_state_dict" not in saved:
+                raise InputError(f"--resume {self._state_path()}: ppo.ref_kl_coef needs the "
+                                 "reference policy saved with the run, and this state has none")
+            ref.load_state_dict(saved["reference_state_dict"])
+        return ref
+
     def _run_ppo(self, model, collector, bev_shape, saved) -> None:
         cfg, s = self.cfg, self.cfg.ppo
         optimizer = torch.optim.Adam(model.parameters(), lr=s.learning_rate, eps=1e-5)
         if saved is not None and saved.get("optimizer_phase") == "ppo":
             optimizer.load_state_dict(saved["optimizer"])
+        if s.ref_kl_coef > 0.0:
+            self._reference = self._frozen_reference(model, saved)
         buf = RolloutBuffer(s.rollout_steps, collector.n, bev_shape)
         total = cfg.run.ppo_updates * s.rollout_steps * collector.n
         bar = _bar(self.show_progress, total, "ppo")
@@ -447,7 +467,7 @@ class Trainer:
             stats = ppo_update(model, optimizer, buf, s, self.device,
                                _rng(cfg.run.seed, PHASE_PPO, upd, 1),
                                value_only=upd < s.value_warmup_updates,
-                               label_eps=cfg.dagger.action_eps)
+                               label_eps=cfg.dagger.action_eps, reference=self._reference)
             model.eval()
             t_update = time.perf_counter() - t1
             self.state.ppo_updates_done = upd + 1
