@@ -321,9 +321,22 @@ def test_gated_blend_study_ends_are_the_shipped_estimate_and_cv():
     assert on["ade"] == _errors(d["xy"], d["fut"])["ade"]
     assert off["fde"] == pytest.approx(_errors(d["cv"], d["fut"])["fde"])
     u = np.linspace(0, 3, 31)
-    for s in gate_grid():  # every gate is in [0, 1] and non-increasing in the uncertainty
-        w = gate_weight(u, s)
+    v = np.linspace(0, 2, 31)
+    grid = gate_grid()
+    assert len(grid) > len(gate_grid(speed=False)) and any("v0" in g for g in grid)
+    for s in grid:  # every gate is in [0, 1], non-increasing in the uncertainty, non-decreasing
+        w = gate_weight(u, s, np.full_like(u, 1.0))  # in the speed
         assert ((w >= 0) & (w <= 1)).all() and (np.diff(w) <= 0).all()
+        w = gate_weight(np.full_like(v, 0.2), s, v)
+        assert ((w >= 0) & (w <= 1)).all() and (np.diff(w) >= 0).all()
+    # the speed: over the last history step; a speed factor beyond every agent's speed is CV
+    np.testing.assert_allclose(d["speed"], np.linalg.norm(
+        ws.node_xy[:, 7] - ws.node_xy[:, 6], axis=-1) / 0.4, rtol=1e-6)
+    slow = gated_blend_errors(d, {"measure": "sigma_T", "gate": "ramp", "s0": 1e6, "s1": 2e6,
+                                  "v0": 1e6, "v1": 1e6})
+    assert slow["mean_w"] == 0.0 and slow["ade"] == pytest.approx(off["ade"])
+    with pytest.raises(ValueError, match="speed"):
+        gate_weight(u, {"measure": "sigma_T", "gate": "exp", "s": 1.0, "v0": 0.1, "v1": 0.2})
 
 
 # ----------------------------------------------------------------------------- training

@@ -29,10 +29,13 @@ fp32 / bf16 beside the reference path.
 [--out FILE]``: a blend with constant velocity gated by the model's own uncertainty, per agent
 ``w * model + (1 - w) * CV`` with ``w = g(u)``, ``u`` the model's predicted spread at the final
 step (its total sigma, or only the spread between its modes, or the top mode's own sigma) and
-``g`` a ramp (1 below ``s0``, 0 above ``s1``) or ``exp(-u / s)``; the grid is scored on the five
-splits' validation parts only, one setting chosen there (the smallest mean of ADE / ADE_CV +
-FDE / FDE_CV), and only that setting (beside constant velocity, the shipped estimate and the
-fixed blend chosen the same way) is then evaluated on test, once.
+``g`` a ramp (1 below ``s0``, 0 above ``s1``) or ``exp(-u / s)``, times an optional speed factor
+``h(v)`` (0 below ``v0``, 1 above ``v1``, ``v`` the observed speed at the last history step:
+a standing pedestrian's heading is noise, and constant velocity then predicts standing still);
+the grid is scored on the five splits' validation parts only, one setting chosen there (the
+smallest mean of ADE / ADE_CV + FDE / FDE_CV), and only that setting (beside constant velocity,
+the shipped estimate, the fixed blend chosen the same way and the best setting without the
+speed factor) is then evaluated on test, once.
 """
 
 from __future__ import annotations
@@ -213,10 +216,14 @@ GATE_RAMP_S0 = (0.0, 0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.75, 1.0)
 GATE_RAMP_WIDTH = (0.05, 0.1, 0.25, 0.5, 1.0, 2.0)
 GATE_EXP_S = (0.05, 0.1, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0)
 FIXED_BLENDS = (0.25, 0.5, 0.75, 0.9)
+#: speed factor ramps (m/s): (v0, v1); (0, 0) is "no speed factor"
+GATE_SPEED = ((0.0, 0.0),) + tuple((v0, round(v0 + wd, 4)) for v0 in (0.05, 0.1, 0.15, 0.2, 0.3)
+                                   for wd in (0.0, 0.1, 0.2, 0.4))
 
 
-def gate_grid() -> list[dict]:
-    """The settings of the gated blend: per uncertainty measure, the ramps and exponentials."""
+def gate_grid(speed: bool = True) -> list[dict]:
+    """The settings of the gated blend: per uncertainty measure, the ramps and exponentials,
+    each with every speed factor (``speed``) or with none."""
     out = []
     for m in GATE_MEASURES:
         for s0 in GATE_RAMP_S0:
@@ -224,20 +231,40 @@ def gate_grid() -> list[dict]:
                 out.append({"measure": m, "gate": "ramp", "s0": s0, "s1": round(s0 + wd, 4)})
         for sc in GATE_EXP_S:
             out.append({"measure": m, "gate": "exp", "s": sc})
-    return out
+    if not speed:
+        return out
+    return [{**g, "v0": v0, "v1": v1} if v0 > 0 else g for g in out for v0, v1 in GATE_SPEED]
 
 
 def gate_name(g: dict) -> str:
     if g["gate"] == "ramp":
-        return f"{g['measure']} ramp s0={g['s0']:.2f} s1={g['s1']:.2f}"
-    return f"{g['measure']} exp s={g['s']:.2f}"
+        name = f"{g['measure']} ramp s0={g['s0']:.2f} s1={g['s1']:.2f}"
+    else:
+        name = f"{g['measure']} exp s={g['s']:.2f}"
+    if "v0" in g:
+        name += f" speed v0={g['v0']:.2f} v1={g['v1']:.2f}"
+    return name
 
 
-def gate_weight(u: np.ndarray, g: dict) -> np.ndarray:
-    """Weight on the model in [0, 1], non-increasing in the uncertainty ``u`` (m)."""
+def speed_factor(v: np.ndarray, v0: float, v1: float) -> np.ndarray:
+    """0 below ``v0`` m/s, 1 above ``v1``, linear between (a step at ``v0`` when equal)."""
+    if v1 > v0:
+        return np.clip((v - v0) / (v1 - v0), 0.0, 1.0)
+    return (v >= v0).astype(np.float64)
+
+
+def gate_weight(u: np.ndarray, g: dict, speed: np.ndarray | None = None) -> np.ndarray:
+    """Weight on the model in [0, 1], non-increasing in the uncertainty ``u`` (m) and, with a
+    speed factor (``v0`` in ``g``), non-decreasing in the observed ``speed`` (m/s)."""
     if g["gate"] == "ramp":
-        return np.clip((g["s1"] - u) / (g["s1"] - g["s0"]), 0.0, 1.0)
-    return np.exp(-u / g["s"])
+        w = np.clip((g["s1"] - u) / (g["s1"] - g["s0"]), 0.0, 1.0)
+    else:
+        w = np.exp(-u / g["s"])
+    if "v0" in g:
+        if speed is None:
+            raise ValueError(f"gate {gate_name(g)!r} needs the observed speed")
+        w = w * speed_factor(speed, g["v0"], g["v1"])
+    return w
 
 
 def gated_blend_inputs(model, ws, batch_size: int = 1024) -> dict[str, np.ndarray]:
@@ -245,7 +272,8 @@ def gated_blend_inputs(model, ws, batch_size: int = 1024) -> dict[str, np.ndarra
     velocity ``cv``, the future ``fut`` and the uncertainty measures (N,) at the final step:
     ``sigma_T`` (the total sigma of the estimate: modes' own variance plus their spread, what
     ``combine_modes`` returns), ``spread_T`` (only the p(z|x)-weighted spread of the top modes
-    around their mean, per axis), ``mode_sigma_T`` (the most likely mode's own sigma)."""
+    around their mean, per axis), ``mode_sigma_T`` (the most likely mode's own sigma), and
+    ``speed`` (N,), the observed speed over the last history step (m/s)."""
     import torch
 
     from gp3_ros.prediction.baselines import ConstantVelocityPredictor, KinematicBaselineConfig
@@ -264,8 +292,10 @@ def gated_blend_inputs(model, ws, batch_size: int = 1024) -> dict[str, np.ndarra
             msig_t.append(sig[:, 0, -1].double().numpy())
     cv = baseline_outputs(ConstantVelocityPredictor(KinematicBaselineConfig(horizon=ws.horizon)),
                           ws, 1, np.random.default_rng(0))["xy"]
+    last = ws.node_xy[:, ws.history - 2:ws.history].astype(np.float64)
     return {"xy": np.concatenate(xy), "cv": cv,
             "fut": ws.node_xy[:, ws.history:].astype(np.float64),
+            "speed": np.linalg.norm(last[:, 1] - last[:, 0], axis=-1) / model.cfg.dt,
             "sigma_T": np.concatenate(sig_t), "spread_T": np.concatenate(spr_t),
             "mode_sigma_T": np.concatenate(msig_t)}
 
@@ -273,7 +303,7 @@ def gated_blend_inputs(model, ws, batch_size: int = 1024) -> dict[str, np.ndarra
 def gated_blend_errors(d: dict, g: dict) -> dict[str, float]:
     """ADE / FDE of the gated blend ``g`` on the inputs ``d`` of :func:`gated_blend_inputs`,
     and the mean weight on the model."""
-    w = gate_weight(d[g["measure"]], g)
+    w = gate_weight(d[g["measure"]], g, d.get("speed"))
     r = _errors(w[:, None, None] * d["xy"] + (1 - w[:, None, None]) * d["cv"], d["fut"])
     r["mean_w"] = float(w.mean())
     return r
@@ -334,19 +364,23 @@ def _gated_main(args) -> int:
                               for m in ("ade", "fde")}})
     fixed_rows.sort(key=lambda r: r["score"])
     chosen, chosen_fixed = rows[0]["setting"], fixed_rows[0]["a"]
+    no_speed = next(r for r in rows if "v0" not in r["setting"])  # the third session's grid
     ref = {"constant_velocity": score({s: val[s]["constant_velocity"] for s in ETH_UCY_SPLITS}),
            "shipped": score({s: val[s]["shipped"] for s in ETH_UCY_SPLITS})}
     report = {
         "selection": "the smallest mean over the five splits' val parts of ADE / ADE_CV + "
                      "FDE / FDE_CV; test evaluated only for the chosen settings",
         "grid_size": len(grid), "chosen": chosen, "chosen_name": rows[0]["name"],
-        "chosen_fixed_blend": chosen_fixed,
+        "chosen_fixed_blend": chosen_fixed, "chosen_without_speed": no_speed["setting"],
+        "chosen_without_speed_name": no_speed["name"],
         "val": {"mean": {"constant_velocity": {**_mean_over(val, ETH_UCY_SPLITS,
                                                             "constant_velocity"),
                                                "score": ref["constant_velocity"]},
                          "shipped": {**_mean_over(val, ETH_UCY_SPLITS, "shipped"),
                                      "score": ref["shipped"]}},
-                "ranked": rows, "fixed_ranked": fixed_rows, "per_split": val},
+                "ranked": rows[:50], "fixed_ranked": fixed_rows,
+                "per_split": {s: {k: v for k, v in r.items() if k != "gated"}
+                              for s, r in val.items()}},
         "test": {}}
     for split in ETH_UCY_SPLITS:
         model, cfg = models[split]
@@ -356,11 +390,13 @@ def _gated_main(args) -> int:
         report["test"][split] = {
             "n_windows": len(ws), "constant_velocity": _errors(d["cv"], d["fut"]),
             "shipped": _errors(d["xy"], d["fut"]), "gated": gated_blend_errors(d, chosen),
+            "gated_without_speed": gated_blend_errors(d, no_speed["setting"]),
             "fixed": _errors(chosen_fixed * d["xy"] + (1 - chosen_fixed) * d["cv"], d["fut"]),
             "uncertainty_median": {m: float(np.median(d[m])) for m in GATE_MEASURES}}
         print(f"test {split}: {len(ws)} windows", flush=True)
     report["test"]["mean"] = {k: _mean_over(report["test"], ETH_UCY_SPLITS, k)
-                              for k in ("constant_velocity", "shipped", "gated", "fixed")}
+                              for k in ("constant_velocity", "shipped", "gated",
+                                        "gated_without_speed", "fixed")}
     tm = report["test"]["mean"]
     report["target_met"] = bool(tm["gated"]["ade"] < tm["constant_velocity"]["ade"]
                                 and tm["gated"]["fde"] < tm["constant_velocity"]["fde"])
@@ -381,7 +417,8 @@ def _gated_main(args) -> int:
             t = report["test"][s]
             print(f"test {s:<6} " + "  ".join(f"{k} {t[k]['ade']:.4f} / {t[k]['fde']:.4f}"
                                               for k in ("constant_velocity", "shipped",
-                                                        "gated", "fixed")))
+                                                        "gated", "gated_without_speed",
+                                                        "fixed")))
         print(f"target met (gated below CV on the test mean, ADE and FDE): "
               f"{report['target_met']}")
     return 0
