@@ -506,3 +506,36 @@ def test_model_runner_fast_equals_reference(component, latent):
     for u, v in zip(fast, ref):
         assert u.dtype == np.float64 and u.shape == v.shape
         assert np.allclose(u, v, rtol=1e-5, atol=1e-5)
+
+
+def test_nested_scene_folds_hold_each_training_scene_out_once(tmp_path):
+    """20 folds (5 splits x their 4 training scenes); a fold's test part is exactly the held-out
+    scene's train + val files, absent from its train and val parts; the split's own test scene
+    is nowhere in its folds."""
+    from gp3_ros.prediction.datasets import ETH_UCY_SPLITS
+    from gp3_ros.prediction.graph.studies import ETH_UCY_SCENE_FILES, nested_scene_roots
+
+    stems = {st: sc for sc, sts in ETH_UCY_SCENE_FILES.items() for st in sts}
+    always = ("crowds_zara03", "uni_examples")
+    for split in ETH_UCY_SPLITS:
+        for part in ("train", "val"):
+            d = tmp_path / "eth_ucy" / split / part
+            d.mkdir(parents=True)
+            for st, sc in list(stems.items()) + [(a, None) for a in always]:
+                if sc != split:
+                    (d / f"{st}_{part}.txt").write_text("0\t1\t0.0\t0.0\n")
+    folds = nested_scene_roots(tmp_path / "eth_ucy", tmp_path / "roots")
+    assert len(folds) == 20 and len({(a, b) for a, b, _ in folds}) == 20
+    for split, scene, root in folds:
+        parts = {p: sorted(f.name for f in (root / split / p).iterdir())
+                 for p in ("train", "val", "test")}
+        want = sorted(f"{st}_{p}.txt" for st in ETH_UCY_SCENE_FILES[scene] for p in ("train",
+                                                                                   "val"))
+        assert parts["test"] == want
+        for p in ("train", "val"):
+            assert not set(parts[p]) & set(want) and parts[p]
+            assert not any(f.startswith(st) for f in parts[p]
+                           for st in ETH_UCY_SCENE_FILES[split])
+            assert all(any(f.startswith(a) for f in parts[p]) for a in always)
+    # made twice: the same links, no error
+    assert nested_scene_roots(tmp_path / "eth_ucy", tmp_path / "roots") == folds

@@ -36,6 +36,13 @@ the grid is scored on the five splits' validation parts only, one setting chosen
 smallest mean of ADE / ADE_CV + FDE / FDE_CV), and only that setting (beside constant velocity,
 the shipped estimate, the fixed blend chosen the same way and the best setting without the
 speed factor) is then evaluated on test, once.
+
+``python -m gp3_ros.prediction.graph.studies --nested-gate --eth-ucy ROOT --nested-models DIR
+[--nested-roots DIR] [--out FILE]``: the same grid chosen per split on nested leave-one-scene-out
+folds of the split's own training scenes (:func:`nested_scene_roots`: a sub-model trained
+without one of them, scored on it), which, unlike the validation parts (the training scenes'
+own), measure what the test measures, a scene the model never saw; then the split's shipped
+model on its test scene with its chosen setting, once.
 """
 
 from __future__ import annotations
@@ -267,6 +274,53 @@ def gate_weight(u: np.ndarray, g: dict, speed: np.ndarray | None = None) -> np.n
     return w
 
 
+#: the test scene(s) of each ETH/UCY split, by file-name stem (crowds_zara03 and uni_examples are
+#: in every split's training part and never a test scene)
+ETH_UCY_SCENE_FILES = {"eth": ("biwi_eth",), "hotel": ("biwi_hotel",),
+                       "univ": ("students001", "students003"), "zara1": ("crowds_zara01",),
+                       "zara2": ("crowds_zara02",)}
+
+
+def nested_scene_roots(root, out) -> list[tuple[str, str, "Path"]]:
+    """Nested leave-one-scene-out folds inside each split's own training scenes, as ETH/UCY
+    roots of symbolic links: for split X and each of its four training scenes S,
+    ``out/X-S/X/{train,val}`` are X's train / val files without S's, and ``X-S/X/test`` is S's
+    train and val files (scene S unseen by a model trained there). Choosing on these folds uses
+    only split X's own training and validation data, and measures what X's test measures: a
+    scene the model never saw. Returns (split, held-out scene, root) per fold."""
+    from pathlib import Path
+
+    from gp3_ros.prediction.datasets import ETH_UCY_SPLITS
+
+    root, out = Path(root).resolve(), Path(out)
+
+    def of_scene(f, scene):
+        return any(f.stem == st or f.stem.startswith(st + "_")
+                   for st in ETH_UCY_SCENE_FILES[scene])
+
+    folds = []
+    for split in ETH_UCY_SPLITS:
+        for scene in ETH_UCY_SPLITS:
+            if scene == split:
+                continue
+            fold = out / f"{split}-{scene}" / split
+            parts = {"train": [], "val": [], "test": []}
+            for part in ("train", "val"):
+                for f in sorted((root / split / part).glob("*.txt")):
+                    parts["test" if of_scene(f, scene) else part].append(f)
+            if not parts["test"]:
+                raise ValueError(f"split {split}: no files of scene {scene} in {root / split}")
+            for part, files in parts.items():
+                d = fold / part
+                d.mkdir(parents=True, exist_ok=True)
+                for f in files:
+                    link = d / f.name
+                    if not link.exists():
+                        link.symlink_to(f)
+            folds.append((split, scene, fold.parent))
+    return folds
+
+
 def gated_blend_inputs(model, ws, batch_size: int = 1024) -> dict[str, np.ndarray]:
     """World-frame shipped point estimate ``xy`` (N, T, 2) (as ``model_outputs``), constant
     velocity ``cv``, the future ``fut`` and the uncertainty measures (N,) at the final step:
@@ -419,6 +473,103 @@ def _gated_main(args) -> int:
                                               for k in ("constant_velocity", "shipped",
                                                         "gated", "gated_without_speed",
                                                         "fixed")))
+        print(f"target met (gated below CV on the test mean, ADE and FDE): "
+              f"{report['target_met']}")
+    return 0
+
+
+def _fold_score(rows: list[dict], cv_rows: list[dict]) -> float:
+    """Mean over folds of ADE / ADE_CV + FDE / FDE_CV (2 = constant velocity)."""
+    return float(np.mean([r["ade"] / c["ade"] + r["fde"] / c["fde"]
+                          for r, c in zip(rows, cv_rows)]))
+
+
+def _nested_main(args) -> int:
+    """The gated blend chosen per split on nested leave-one-scene-out folds of its own training
+    scenes (:func:`nested_scene_roots`; sub-models ``--nested-models DIR/<split>-<scene>.pt``),
+    then the split's shipped model on its test scene with that setting, once."""
+    from pathlib import Path
+
+    from gp3_ros.core.paths import models_dir
+    from gp3_ros.prediction.checkpoint import load_checkpoint
+    from gp3_ros.prediction.datasets import ETH_UCY_SPLITS, load_eth_ucy
+
+    nested = Path(args.nested_models)
+    roots = Path(args.nested_roots) if args.nested_roots else nested / "roots"
+    folds = nested_scene_roots(args.eth_ucy, roots)
+    mdir = Path(args.models_dir) if args.models_dir else models_dir() / "predictor" / "eth_ucy"
+    grid = gate_grid()
+    report = {"selection": "per split: the smallest mean, over the four nested folds of its "
+                           "training scenes (each scene held out of a sub-model's training in "
+                           "turn, scored on that scene's train + val files), of ADE / ADE_CV + "
+                           "FDE / FDE_CV; the split's test scene is not used while choosing",
+              "grid_size": len(grid), "fixed_blends": list(FIXED_BLENDS), "splits": {}}
+    for split in ETH_UCY_SPLITS:
+        fold_rows, cv_rows, fixed_rows, fold_info = {gate_name(g): [] for g in grid}, [], {
+            a: [] for a in FIXED_BLENDS}, []
+        shipped_rows = []
+        for sp, scene, root in folds:
+            if sp != split:
+                continue
+            path = nested / f"{split}-{scene}.pt"
+            if not path.is_file():
+                raise FileNotFoundError(f"nested sub-model {path} is missing (train it with "
+                                        f"gp3 train-predictor --eth-ucy {root} --split {split})")
+            model, cfg, _, _ = load_checkpoint(path)
+            ws = load_eth_ucy(root, split, "test", cfg.history, cfg.horizon, cfg.edge_radius,
+                              cfg.max_neighbours)
+            d = gated_blend_inputs(model.eval(), ws)
+            cv_rows.append(_errors(d["cv"], d["fut"]))
+            shipped_rows.append(_errors(d["xy"], d["fut"]))
+            for g in grid:
+                fold_rows[gate_name(g)].append(gated_blend_errors(d, g))
+            for a in FIXED_BLENDS:
+                fixed_rows[a].append(_errors(a * d["xy"] + (1 - a) * d["cv"], d["fut"]))
+            fold_info.append({"held_out_scene": scene, "n_windows": len(ws),
+                              "constant_velocity": cv_rows[-1], "model": shipped_rows[-1]})
+            print(f"{split}: fold without {scene}, {len(ws)} windows", flush=True)
+        ranked = sorted(({"setting": g, "name": gate_name(g),
+                          "score": _fold_score(fold_rows[gate_name(g)], cv_rows)}
+                         for g in grid), key=lambda r: r["score"])
+        fixed = sorted(({"a": a, "score": _fold_score(fixed_rows[a], cv_rows)}
+                        for a in FIXED_BLENDS), key=lambda r: r["score"])
+        chosen = ranked[0]["setting"]
+        model, cfg, _, _ = load_checkpoint(mdir / f"{split}.pt")
+        ws = load_eth_ucy(args.eth_ucy, split, "test", cfg.history, cfg.horizon,
+                          cfg.edge_radius, cfg.max_neighbours)
+        d = gated_blend_inputs(model.eval(), ws)
+        a = fixed[0]["a"]
+        report["splits"][split] = {
+            "folds": fold_info, "nested_score": {
+                "constant_velocity": 2.0, "model": _fold_score(shipped_rows, cv_rows),
+                "chosen": ranked[0]["score"], "fixed": fixed[0]["score"]},
+            "chosen": chosen, "chosen_name": ranked[0]["name"], "ranked": ranked[:10],
+            "chosen_fixed_blend": a,
+            "test": {"n_windows": len(ws), "constant_velocity": _errors(d["cv"], d["fut"]),
+                     "shipped": _errors(d["xy"], d["fut"]),
+                     "gated": gated_blend_errors(d, chosen),
+                     "fixed": _errors(a * d["xy"] + (1 - a) * d["cv"], d["fut"])}}
+        print(f"{split}: chosen {ranked[0]['name']} (nested score {ranked[0]['score']:.4f}, "
+              f"model alone {report['splits'][split]['nested_score']['model']:.4f})",
+              flush=True)
+    keys = ("constant_velocity", "shipped", "gated", "fixed")
+    mean = {k: {m: float(np.mean([report["splits"][s]["test"][k][m] for s in ETH_UCY_SPLITS]))
+                for m in ("ade", "fde")} for k in keys}
+    report["test_mean"] = mean
+    report["target_met"] = bool(mean["gated"]["ade"] < mean["constant_velocity"]["ade"]
+                                and mean["gated"]["fde"] < mean["constant_velocity"]["fde"])
+    if args.out:
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.out).write_text(json.dumps(report, indent=1) + "\n")
+    if args.json:
+        print(json.dumps(report, indent=1))
+    else:
+        for s in list(ETH_UCY_SPLITS):
+            t = report["splits"][s]["test"]
+            print(f"test {s:<6} " + "  ".join(f"{k} {t[k]['ade']:.4f} / {t[k]['fde']:.4f}"
+                                              for k in keys))
+        print("test mean   " + "  ".join(f"{k} {mean[k]['ade']:.4f} / {mean[k]['fde']:.4f}"
+                                         for k in keys))
         print(f"target met (gated below CV on the test mean, ADE and FDE): "
               f"{report['target_met']}")
     return 0
@@ -617,7 +768,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--gated-blend", action="store_true",
                     help="the blend with constant velocity gated by the model's uncertainty: "
                          "grid and choice on val, the chosen setting on test (module doc)")
-    ap.add_argument("--out", help="with --gated-blend: also write the JSON report here")
+    ap.add_argument("--nested-gate", action="store_true",
+                    help="the gated blend chosen per split on nested leave-one-scene-out folds "
+                         "of its own training scenes (needs --nested-models), then test once")
+    ap.add_argument("--nested-models", help="with --nested-gate: directory of the folds' "
+                    "sub-models <split>-<scene>.pt")
+    ap.add_argument("--nested-roots", help="with --nested-gate: where the folds' symlinked "
+                    "ETH/UCY roots are made (default NESTED_MODELS/roots)")
+    ap.add_argument("--out", help="with --gated-blend / --nested-gate: also write the JSON "
+                    "report here")
     ap.add_argument("--models-dir", help="with --combinations / --gated-blend: directory of "
                     "<split>.pt "
                     "(default models/predictor/eth_ucy)")
@@ -637,6 +796,10 @@ def main(argv: list[str] | None = None) -> int:
         return _scenes_main(args)
     if args.along_track:
         return _along_main(args)
+    if args.nested_gate:
+        if not (args.eth_ucy and args.nested_models):
+            ap.error("--nested-gate needs --eth-ucy ROOT and --nested-models DIR")
+        return _nested_main(args)
     if args.gated_blend:
         if not args.eth_ucy:
             ap.error("--gated-blend needs --eth-ucy ROOT")
