@@ -18,7 +18,12 @@ PANELS = [("episode_return", "episode return"), ("route_progress", "route progre
           # rollout of 4 x 512 steps ends only a few of this town's 60-120 s routes)
           ("rollout_reward_mean", "mean reward per rollout step"),
           ("expert_action_mae", "|action - expert's action|"),
-          ("value_loss", "value loss"), ("clip_fraction", "clip fraction")]
+          ("value_loss", "value loss"), ("clip_fraction", "clip fraction"),
+          # the flat (coasting) acceleration densities, and the distance from the warm start
+          ("acc_undecided", "flat acceleration densities (share)"),
+          ("ref_kl", "KL(pi || warm start)"),
+          ("bc_nll", "imitation NLL of the expert's action"),
+          ("explained_variance", "explained variance of the returns")]
 
 #: the warm start's row: one point per pass over the labels (warm passes, then DAgger rounds)
 WARM_PANELS = [("bc_nll", "imitation NLL of the expert's action"),
@@ -65,7 +70,7 @@ def read_progress(run_dir: str | Path) -> list[dict]:
 
 
 def plot_runs(runs: dict[str, str | Path], out: str | Path, smooth: int = 3) -> Path:
-    """One figure: three rows of PPO panels (:data:`PANELS`, x = PPO environment steps, so a
+    """One figure: four rows of PPO panels (:data:`PANELS`, x = PPO environment steps, so a
     run and its ablation compare at equal PPO steps) and a row for the warm start
     (:data:`WARM_PANELS`, x = pass over the labels)."""
     import matplotlib
@@ -74,10 +79,10 @@ def plot_runs(runs: dict[str, str | Path], out: str | Path, smooth: int = 3) -> 
     import matplotlib.pyplot as plt
     import numpy as np
 
-    fig, axes = plt.subplots(4, 4, figsize=(16, 14), constrained_layout=True)
+    fig, axes = plt.subplots(5, 4, figsize=(16, 17.5), constrained_layout=True)
     for label, run_dir in runs.items():
         rows = read_progress(run_dir)
-        for ax, (key, title) in zip(axes[:3].flat, PANELS):
+        for ax, (key, title) in zip(axes[:4].flat, PANELS):
             x, y = (np.array(v, float) for v in curve_points(rows, key))
             ax.set_title(title)
             ax.set_xlabel("PPO environment steps")
@@ -87,15 +92,15 @@ def plot_runs(runs: dict[str, str | Path], out: str | Path, smooth: int = 3) -> 
                 y = np.convolve(y, np.ones(smooth) / smooth, mode="valid")
                 x = x[smooth - 1:]
             ax.plot(x, y, label=label)
-        for ax, (key, title) in zip(axes[3], WARM_PANELS):
+        for ax, (key, title) in zip(axes[4], WARM_PANELS):
             x, y = warm_points(rows, key)
             ax.set_title(title)
             ax.set_xlabel("pass (warm passes, then DAgger rounds)")
             if y:
                 ax.plot(x, y, marker="o", label=label)
     axes[0, 0].legend()
-    axes[3, 0].legend()
-    fig.suptitle("PPO (rows 1-3, at equal PPO steps) after the imitation warm start (row 4)")
+    axes[4, 0].legend()
+    fig.suptitle("PPO (rows 1-4, at equal PPO steps) after the imitation warm start (row 5)")
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=90)
