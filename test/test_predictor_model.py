@@ -539,3 +539,32 @@ def test_nested_scene_folds_hold_each_training_scene_out_once(tmp_path):
             assert all(any(f.startswith(a) for f in parts[p]) for a in always)
     # made twice: the same links, no error
     assert nested_scene_roots(tmp_path / "eth_ucy", tmp_path / "roots") == folds
+
+
+def test_learned_blend_learns_where_the_model_beats_constant_velocity():
+    """Synthetic folds: the model is exact for fast agents and far off for slow ones, constant
+    velocity the reverse; the fitted weight goes to the model where it is right, and the blend
+    scores below both the model and constant velocity."""
+    from gp3_ros.prediction.graph.studies import (_errors, fit_learned_blend,
+                                                  learned_blend_errors)
+
+    rng = np.random.default_rng(0)
+
+    def fold(n):
+        fast = rng.random(n) < 0.5
+        fut = rng.normal(0, 1, (n, 7, 2)).cumsum(1)
+        off = rng.normal(0, 1.0, (n, 7, 2))
+        xy = np.where(fast[:, None, None], fut, fut + off)
+        cv = np.where(fast[:, None, None], fut + off, fut)
+        one = np.ones(n)
+        return {"xy": xy, "cv": cv, "fut": fut, "sigma_T": one, "spread_T": one,
+                "mode_sigma_T": one, "speed": np.where(fast, 1.5, 0.1) + rng.normal(0, .05, n),
+                "accel": one}
+
+    folds = [fold(400) for _ in range(3)]
+    params = fit_learned_blend(folds, steps=300)
+    test = fold(400)
+    r = learned_blend_errors(test, params)
+    assert r["ade"] < 0.5 * min(_errors(test["xy"], test["fut"])["ade"],
+                                _errors(test["cv"], test["fut"])["ade"])
+    assert 0.3 < r["mean_w"] < 0.7

@@ -224,8 +224,9 @@ GATE_RAMP_WIDTH = (0.05, 0.1, 0.25, 0.5, 1.0, 2.0)
 GATE_EXP_S = (0.05, 0.1, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0)
 FIXED_BLENDS = (0.25, 0.5, 0.75, 0.9)
 #: speed factor ramps (m/s): (v0, v1); (0, 0) is "no speed factor"
-GATE_SPEED = ((0.0, 0.0),) + tuple((v0, round(v0 + wd, 4)) for v0 in (0.05, 0.1, 0.15, 0.2, 0.3)
-                                   for wd in (0.0, 0.1, 0.2, 0.4))
+GATE_SPEED = ((0.0, 0.0),) + tuple((v0, round(v0 + wd, 4))
+                                   for v0 in (0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.6, 0.8, 1.0)
+                                   for wd in (0.0, 0.1, 0.2, 0.4, 0.8))
 
 
 def gate_grid(speed: bool = True) -> list[dict]:
@@ -327,7 +328,8 @@ def gated_blend_inputs(model, ws, batch_size: int = 1024) -> dict[str, np.ndarra
     ``sigma_T`` (the total sigma of the estimate: modes' own variance plus their spread, what
     ``combine_modes`` returns), ``spread_T`` (only the p(z|x)-weighted spread of the top modes
     around their mean, per axis), ``mode_sigma_T`` (the most likely mode's own sigma), and
-    ``speed`` (N,), the observed speed over the last history step (m/s)."""
+    ``speed`` (N,), the observed speed over the last history step (m/s), and ``accel`` (N,),
+    the change of velocity over the last two (m/s^2)."""
     import torch
 
     from gp3_ros.prediction.baselines import ConstantVelocityPredictor, KinematicBaselineConfig
@@ -346,10 +348,12 @@ def gated_blend_inputs(model, ws, batch_size: int = 1024) -> dict[str, np.ndarra
             msig_t.append(sig[:, 0, -1].double().numpy())
     cv = baseline_outputs(ConstantVelocityPredictor(KinematicBaselineConfig(horizon=ws.horizon)),
                           ws, 1, np.random.default_rng(0))["xy"]
-    last = ws.node_xy[:, ws.history - 2:ws.history].astype(np.float64)
+    last = ws.node_xy[:, ws.history - 3:ws.history].astype(np.float64)
+    vel = np.diff(last, axis=1) / model.cfg.dt  # (N, 2, 2): the last two history velocities
     return {"xy": np.concatenate(xy), "cv": cv,
             "fut": ws.node_xy[:, ws.history:].astype(np.float64),
-            "speed": np.linalg.norm(last[:, 1] - last[:, 0], axis=-1) / model.cfg.dt,
+            "speed": np.linalg.norm(vel[:, 1], axis=-1),
+            "accel": np.linalg.norm(vel[:, 1] - vel[:, 0], axis=-1) / model.cfg.dt,
             "sigma_T": np.concatenate(sig_t), "spread_T": np.concatenate(spr_t),
             "mode_sigma_T": np.concatenate(msig_t)}
 
@@ -478,6 +482,60 @@ def _gated_main(args) -> int:
     return 0
 
 
+#: inputs of the learned blend: the gate's measures, the speed and the model's disagreement with
+#: constant velocity at the final step
+LEARNED_BLEND_FEATURES = ("log sigma_T", "log spread_T", "log mode_sigma_T", "speed",
+                          "log accel", "log disagreement_T")
+
+
+def learned_blend_features(d: dict) -> np.ndarray:
+    """(N, F) features of :data:`LEARNED_BLEND_FEATURES` from :func:`gated_blend_inputs`."""
+    dis = np.linalg.norm(d["xy"][:, -1] - d["cv"][:, -1], axis=-1)
+    return np.stack([np.log(d["sigma_T"] + 1e-3), np.log(d["spread_T"] + 1e-3),
+                     np.log(d["mode_sigma_T"] + 1e-3), d["speed"],
+                     np.log(d["accel"] + 1e-2), np.log(dis + 1e-2)], axis=1)
+
+
+def fit_learned_blend(folds: list[dict], steps: int = 400, seed: int = 0) -> dict:
+    """A logistic weight ``w = sigmoid(features . a + b)`` on the model (per agent), fitted on
+    ``folds`` (each a :func:`gated_blend_inputs` dict) to minimise the mean over folds of
+    ADE / ADE_CV + FDE / FDE_CV, the gate's own score: seven parameters, so a few folds of
+    thousands of windows cannot be memorised. Features standardised on the folds."""
+    import torch
+
+    torch.manual_seed(seed)
+    feats = [learned_blend_features(d) for d in folds]
+    allf = np.concatenate(feats)
+    mu, sd = allf.mean(0), allf.std(0) + 1e-9
+    t = [(torch.tensor((f - mu) / sd), torch.tensor(d["xy"] - d["cv"]),
+          torch.tensor(d["fut"] - d["cv"]), torch.tensor(_errors(d["cv"], d["fut"])["ade"]),
+          torch.tensor(_errors(d["cv"], d["fut"])["fde"])) for f, d in zip(feats, folds)]
+    a = torch.zeros(allf.shape[1], dtype=torch.float64, requires_grad=True)
+    b = torch.zeros((), dtype=torch.float64, requires_grad=True)
+    opt = torch.optim.Adam([a, b], lr=0.05)
+    for _ in range(steps):
+        opt.zero_grad()
+        loss = 0.0
+        for f, dx, df, ade_cv, fde_cv in t:
+            w = torch.sigmoid(f @ a + b)[:, None, None]
+            e = (w * dx - df).pow(2).sum(-1).add(1e-12).sqrt()  # (N, T) error of the blend
+            loss = loss + e.mean() / ade_cv + e[:, -1].mean() / fde_cv
+        (loss / len(t)).backward()
+        opt.step()
+    return {"features": list(LEARNED_BLEND_FEATURES), "mean": mu.tolist(), "std": sd.tolist(),
+            "a": a.detach().tolist(), "b": float(b.detach()),
+            "fit_score": float(loss.detach()) / len(t)}
+
+
+def learned_blend_errors(d: dict, params: dict) -> dict[str, float]:
+    """ADE / FDE of the fitted learned blend on ``d``, and its mean weight on the model."""
+    f = (learned_blend_features(d) - np.array(params["mean"])) / np.array(params["std"])
+    w = 1.0 / (1.0 + np.exp(-(f @ np.array(params["a"]) + params["b"])))
+    r = _errors(w[:, None, None] * d["xy"] + (1 - w[:, None, None]) * d["cv"], d["fut"])
+    r["mean_w"] = float(w.mean())
+    return r
+
+
 def _fold_score(rows: list[dict], cv_rows: list[dict]) -> float:
     """Mean over folds of ADE / ADE_CV + FDE / FDE_CV (2 = constant velocity)."""
     return float(np.mean([r["ade"] / c["ade"] + r["fde"] / c["fde"]
@@ -507,7 +565,7 @@ def _nested_main(args) -> int:
     for split in ETH_UCY_SPLITS:
         fold_rows, cv_rows, fixed_rows, fold_info = {gate_name(g): [] for g in grid}, [], {
             a: [] for a in FIXED_BLENDS}, []
-        shipped_rows = []
+        shipped_rows, fold_inputs = [], []
         for sp, scene, root in folds:
             if sp != split:
                 continue
@@ -519,6 +577,7 @@ def _nested_main(args) -> int:
             ws = load_eth_ucy(root, split, "test", cfg.history, cfg.horizon, cfg.edge_radius,
                               cfg.max_neighbours)
             d = gated_blend_inputs(model.eval(), ws)
+            fold_inputs.append(d)
             cv_rows.append(_errors(d["cv"], d["fut"]))
             shipped_rows.append(_errors(d["xy"], d["fut"]))
             for g in grid:
@@ -534,6 +593,8 @@ def _nested_main(args) -> int:
         fixed = sorted(({"a": a, "score": _fold_score(fixed_rows[a], cv_rows)}
                         for a in FIXED_BLENDS), key=lambda r: r["score"])
         chosen = ranked[0]["setting"]
+        learned = fit_learned_blend(fold_inputs)
+        del fold_inputs
         model, cfg, _, _ = load_checkpoint(mdir / f"{split}.pt")
         ws = load_eth_ucy(args.eth_ucy, split, "test", cfg.history, cfg.horizon,
                           cfg.edge_radius, cfg.max_neighbours)
@@ -542,22 +603,26 @@ def _nested_main(args) -> int:
         report["splits"][split] = {
             "folds": fold_info, "nested_score": {
                 "constant_velocity": 2.0, "model": _fold_score(shipped_rows, cv_rows),
-                "chosen": ranked[0]["score"], "fixed": fixed[0]["score"]},
+                "chosen": ranked[0]["score"], "fixed": fixed[0]["score"],
+                "learned_blend_fit": learned["fit_score"]},
+            "learned_blend": learned,
             "chosen": chosen, "chosen_name": ranked[0]["name"], "ranked": ranked[:10],
             "chosen_fixed_blend": a,
             "test": {"n_windows": len(ws), "constant_velocity": _errors(d["cv"], d["fut"]),
                      "shipped": _errors(d["xy"], d["fut"]),
                      "gated": gated_blend_errors(d, chosen),
+                     "learned_blend": learned_blend_errors(d, learned),
                      "fixed": _errors(a * d["xy"] + (1 - a) * d["cv"], d["fut"])}}
         print(f"{split}: chosen {ranked[0]['name']} (nested score {ranked[0]['score']:.4f}, "
               f"model alone {report['splits'][split]['nested_score']['model']:.4f})",
               flush=True)
-    keys = ("constant_velocity", "shipped", "gated", "fixed")
+    keys = ("constant_velocity", "shipped", "gated", "learned_blend", "fixed")
     mean = {k: {m: float(np.mean([report["splits"][s]["test"][k][m] for s in ETH_UCY_SPLITS]))
                 for m in ("ade", "fde")} for k in keys}
     report["test_mean"] = mean
-    report["target_met"] = bool(mean["gated"]["ade"] < mean["constant_velocity"]["ade"]
-                                and mean["gated"]["fde"] < mean["constant_velocity"]["fde"])
+    report["target_met"] = {k: bool(mean[k]["ade"] < mean["constant_velocity"]["ade"]
+                                    and mean[k]["fde"] < mean["constant_velocity"]["fde"])
+                            for k in ("gated", "learned_blend")}
     if args.out:
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
         Path(args.out).write_text(json.dumps(report, indent=1) + "\n")
@@ -570,8 +635,7 @@ def _nested_main(args) -> int:
                                               for k in keys))
         print("test mean   " + "  ".join(f"{k} {mean[k]['ade']:.4f} / {mean[k]['fde']:.4f}"
                                          for k in keys))
-        print(f"target met (gated below CV on the test mean, ADE and FDE): "
-              f"{report['target_met']}")
+        print(f"below CV on the test mean, ADE and FDE: {report['target_met']}")
     return 0
 
 
