@@ -2,7 +2,8 @@
 
 Phases, in one run directory::
 
-    run_dir/state.pt          the resume state: weights, optimizer, counters (atomic, every
+    run_dir/state.pt          the resume state: weights, optimizer, counters, and with
+                              ``ppo.ref_kl_coef`` the frozen reference policy (atomic, every
                               round / every ``checkpoint_every`` updates)
     run_dir/imitation.pt      the warm-start model (after the last DAgger round)
     run_dir/policy.pt         the latest PPO model (a plain policy checkpoint: drive it with
