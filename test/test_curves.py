@@ -37,3 +37,26 @@ def test_runs_with_different_warm_starts_align_at_equal_ppo_steps():
     assert curve_points(new, "approx_kl") == ([2048.0], [0.02])
     assert warm_points(new, "bc_nll") == ([1, 2], [-2.0, -2.5])
     assert curve_points(new, "bc_nll") == ([], [])
+
+
+def test_runs_without_a_warm_start_get_no_empty_warm_row(tmp_path):
+    """PPO-only runs (started from a shipped model): four rows, no empty fifth; a run with a
+    warm start in its progress adds its row."""
+    import struct
+
+    def run(name, warm):
+        d = tmp_path / name
+        d.mkdir()
+        rows = [{"phase": "dagger", "index": 0, "env_steps": 100, "bc_nll": 1.0}] if warm else []
+        rows += [{"phase": "ppo", "index": i, "env_steps": 200 + 100 * i, "ppo_env_steps": 100 * i,
+                  "ref_kl": 0.01 * i, "acc_undecided": 0.1} for i in range(4)]
+        (d / "progress.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+        return d
+
+    def height(png):
+        return struct.unpack(">II", png.read_bytes()[16:24])[1]
+
+    only_ppo = plot_runs({"a": run("a", False)}, tmp_path / "a.png")
+    with_warm = plot_runs({"a": tmp_path / "a", "b": run("b", True)}, tmp_path / "b.png")
+    assert height(only_ppo) < height(with_warm)
+    assert height(with_warm) / height(only_ppo) == pytest.approx(5 / 4, rel=0.02)

@@ -71,17 +71,19 @@ def read_progress(run_dir: str | Path) -> list[dict]:
 
 def plot_runs(runs: dict[str, str | Path], out: str | Path, smooth: int = 3) -> Path:
     """One figure: four rows of PPO panels (:data:`PANELS`, x = PPO environment steps, so a
-    run and its ablation compare at equal PPO steps) and a row for the warm start
-    (:data:`WARM_PANELS`, x = pass over the labels)."""
+    run and its ablation compare at equal PPO steps) and, where a run has a warm start in its
+    progress, a row for it (:data:`WARM_PANELS`, x = pass over the labels)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     import numpy as np
 
-    fig, axes = plt.subplots(5, 4, figsize=(16, 17.5), constrained_layout=True)
-    for label, run_dir in runs.items():
-        rows = read_progress(run_dir)
+    progress = {label: read_progress(run_dir) for label, run_dir in runs.items()}
+    warm = any(r["phase"] in ("warm", "dagger") for rows in progress.values() for r in rows)
+    n_rows = 5 if warm else 4  # the warm start's row only where a run has one
+    fig, axes = plt.subplots(n_rows, 4, figsize=(16, 3.5 * n_rows), constrained_layout=True)
+    for label, rows in progress.items():
         for ax, (key, title) in zip(axes[:4].flat, PANELS):
             x, y = (np.array(v, float) for v in curve_points(rows, key))
             ax.set_title(title)
@@ -92,15 +94,18 @@ def plot_runs(runs: dict[str, str | Path], out: str | Path, smooth: int = 3) -> 
                 y = np.convolve(y, np.ones(smooth) / smooth, mode="valid")
                 x = x[smooth - 1:]
             ax.plot(x, y, label=label)
-        for ax, (key, title) in zip(axes[4], WARM_PANELS):
+        for ax, (key, title) in zip(axes[4] if warm else [], WARM_PANELS):
             x, y = warm_points(rows, key)
             ax.set_title(title)
             ax.set_xlabel("pass (warm passes, then DAgger rounds)")
             if y:
                 ax.plot(x, y, marker="o", label=label)
     axes[0, 0].legend()
-    axes[4, 0].legend()
-    fig.suptitle("PPO (rows 1-4, at equal PPO steps) after the imitation warm start (row 5)")
+    if warm:
+        axes[4, 0].legend()
+        fig.suptitle("PPO (rows 1-4, at equal PPO steps) after the imitation warm start (row 5)")
+    else:
+        fig.suptitle("PPO at equal PPO steps, each from its warm start")
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=90)
