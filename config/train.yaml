@@ -22,6 +22,7 @@ ppo:
   normalize_advantages: true
   value_warmup_updates: 0  # updates that train only the value head
   bc_coef: 0.0  # imitation term -log pi(expert action) on the rollout's states (ours; 0 = paper)
+  ref_kl_coef: 0.0  # KL(pi || the policy frozen as PPO starts) weight (ours; 0 = paper): anchors a warm-started policy
   continue_episodes: false  # episodes run on across updates (true: routes past rollout_steps; resume restarts them)
 dagger:
   rounds: 6  # round 0: the expert drives (behaviour cloning data); then the student drives more
@@ -32,8 +33,10 @@ dagger:
   minibatch_size: 128
   learning_rate: 3.0e-4
   value_coef: 0.5  # value regression on the collected returns (warm-starts the critic)
+  stopped_fraction: 0.25  # at most this share of a minibatch are standing-still states (1 = no balancing)
   braking_fraction: 0.0  # at least this share of a minibatch are braking labels (moving, expert brakes; 0 = as collected)
   action_eps: 0.02  # expert actions pulled inside [-1, 1] for the Beta likelihood
+  warm_epochs: 0.0  # passes over the --warm-labels before round 0 collects
   max_labels: 400000  # lz4-compressed in memory (~13 KB each)
 run:
   seed: 0

@@ -71,6 +71,23 @@ def test_profiles():
         load_train_config(overrides={"ppo": {"epochs": 0}})
 
 
+def test_shipped_train_yaml_is_the_documented_defaults_and_names_every_key():
+    """config/train.yaml is the dataclasses' defaults, and writes every key out (a reader finds
+    each setting there, with its comment)."""
+    import dataclasses
+
+    import yaml
+
+    from gp3_ros.core.paths import config_dir
+    from gp3_ros.training.config import TrainConfig
+
+    assert load_train_config() == TrainConfig()
+    data = yaml.safe_load((config_dir() / "train.yaml").read_text())
+    for sec in dataclasses.fields(TrainConfig):
+        want = {f.name for f in dataclasses.fields(getattr(TrainConfig(), sec.name))}
+        assert set(data[sec.name]) == want, sec.name
+
+
 def test_tiny_ppo_run_improves_return():
     """A contextual bandit through the real network, buffer, GAE and update: the best action is
     acc = the value written in the measurements, steer = 0; PPO must raise the mean reward."""
