@@ -341,3 +341,39 @@ def test_ppo_anchored_to_the_warm_start_resumes_with_the_same_reference(tmp_path
     with pytest.raises(Exception, match="reference policy"):
         Trainer(cfg(4), part, TINY_POLICY, resume=True, show_progress=False,
                 log=lambda s: None).run()
+
+
+def test_a_failed_close_terminates_the_workers_and_marks_the_env_closed(tmp_path):
+    """An interrupt mid-step makes the vector env's close fail: the workers are terminated
+    here and the env marked closed, so gymnasium's ``__del__`` does not retry the close at exit
+    (a traceback after ``gp3 train: interrupted``)."""
+
+    class Proc:
+        def __init__(self, alive):
+            self.alive, self.terminated, self.joined = alive, False, False
+
+        def is_alive(self):
+            return self.alive
+
+        def terminate(self):
+            self.terminated, self.alive = True, False
+
+        def join(self, timeout=None):
+            self.joined = True
+
+    class Envs:
+        closed = False
+
+        def __init__(self):
+            self.processes = [Proc(True), Proc(False)]
+
+        def close(self, timeout=None, terminate=False):
+            raise EOFError
+
+    logs = []
+    t = Trainer(_cfg(1), tmp_path / "r", TINY_POLICY, show_progress=False, log=logs.append)
+    t.envs = Envs()
+    t._close_envs()
+    assert t.envs.closed and logs == ["closing the environment workers: EOFError (ignored)"]
+    assert [p.terminated for p in t.envs.processes] == [True, False]
+    assert all(p.joined for p in t.envs.processes)

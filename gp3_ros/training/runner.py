@@ -286,11 +286,21 @@ class Trainer:
         while the vector env waits on its pipes leaves it mid-step, and its close can then fail
         (EOFError from a worker that already left) or wait forever on the step that never
         completes (seen with 4 workers): after ``CLOSE_TIMEOUT_S`` the workers are terminated.
-        The state on disk is complete either way."""
+        The state on disk is complete either way. A close that failed leaves the workers
+        running and the env marked open, so gymnasium's ``__del__`` would retry it at exit and
+        the workers would write to the closed pipes: both printed tracebacks after
+        ``gp3 train: interrupted``. The workers are terminated here instead, and the env marked
+        closed."""
         try:
             self.envs.close(timeout=CLOSE_TIMEOUT_S, terminate=True)
         except Exception as e:  # noqa: BLE001 - cleanup only
             self.log(f"closing the environment workers: {type(e).__name__} (ignored)")
+            for proc in getattr(self.envs, "processes", None) or []:
+                if proc.is_alive():
+                    proc.terminate()
+            for proc in getattr(self.envs, "processes", None) or []:
+                proc.join(timeout=CLOSE_TIMEOUT_S)
+            self.envs.closed = True
 
     # ------------------------------------------------------------------ DAgger
     def _run_dagger(self, model, collector, bev_shape, saved) -> None:
