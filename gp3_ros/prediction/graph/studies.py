@@ -507,9 +507,10 @@ def fit_learned_blend(folds: list[dict], steps: int = 400, seed: int = 0) -> dic
     feats = [learned_blend_features(d) for d in folds]
     allf = np.concatenate(feats)
     mu, sd = allf.mean(0), allf.std(0) + 1e-9
+    cv = [_errors(d["cv"], d["fut"]) for d in folds]
     t = [(torch.tensor((f - mu) / sd), torch.tensor(d["xy"] - d["cv"]),
-          torch.tensor(d["fut"] - d["cv"]), torch.tensor(_errors(d["cv"], d["fut"])["ade"]),
-          torch.tensor(_errors(d["cv"], d["fut"])["fde"])) for f, d in zip(feats, folds)]
+          torch.tensor(d["fut"] - d["cv"]), c["ade"], c["fde"])
+         for f, d, c in zip(feats, folds, cv)]
     a = torch.zeros(allf.shape[1], dtype=torch.float64, requires_grad=True)
     b = torch.zeros((), dtype=torch.float64, requires_grad=True)
     opt = torch.optim.Adam([a, b], lr=0.05)
