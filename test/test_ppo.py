@@ -63,6 +63,10 @@ def test_profiles():
     kl, noent = load_train_config(profile="cpu-ppo-kl"), load_train_config(profile="cpu-ppo-noent")
     assert kl.ppo.ref_kl_coef > 0 and noent.ppo.ref_kl_coef == 0
     assert replace(kl, ppo=replace(kl.ppo, ref_kl_coef=0.0)) == noent
+    # and the dense-rollout one is the anchored one in dense traffic, nothing else
+    dense = load_train_config(profile="cpu-ppo-kl-dense")
+    assert dense.env.density == "dense" and kl.env.density == "regular"
+    assert replace(dense, env=replace(dense.env, density="regular")) == kl
     from gp3_ros.core.errors import ConfigError
 
     with pytest.raises(ConfigError, match="profile"):
