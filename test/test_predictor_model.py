@@ -568,3 +568,30 @@ def test_learned_blend_learns_where_the_model_beats_constant_velocity():
     assert r["ade"] < 0.5 * min(_errors(test["xy"], test["fut"])["ade"],
                                 _errors(test["cv"], test["fut"])["ade"])
     assert 0.3 < r["mean_w"] < 0.7
+
+
+def test_ensemble_inputs_average_the_members_and_count_their_disagreement():
+    """An ensemble's point estimate is its members' mean, its total sigma grows with how far
+    the members disagree, and a one-member ensemble is that member unchanged."""
+    from gp3_ros.prediction.graph.studies import _errors, ensemble_inputs
+
+    rng = np.random.default_rng(1)
+    n = 50
+    fut = rng.normal(0, 1, (n, 7, 2)).cumsum(1)
+    one = np.ones(n)
+
+    def member(noise):
+        return {"xy": fut + noise, "cv": fut + 1.0, "fut": fut, "sigma_T": one,
+                "spread_T": 0.5 * one, "mode_sigma_T": 0.8 * one, "speed": one, "accel": one}
+
+    e = rng.normal(0, 0.5, (n, 7, 2))
+    a, b = member(e), member(-e)  # opposite errors: their mean is exact
+    ens = ensemble_inputs([a, b])
+    np.testing.assert_allclose(ens["xy"], fut)
+    assert _errors(ens["xy"], fut)["ade"] < 1e-12 < _errors(a["xy"], fut)["ade"]
+    assert (ens["sigma_T"] > 1.0).all()  # the disagreement adds to the members' own sigma
+    np.testing.assert_allclose(ens["sigma_T"], np.sqrt(1.0 + (e[:, -1] ** 2).sum(-1) / 2))
+    np.testing.assert_array_equal(ens["spread_T"], a["spread_T"])
+    same = ensemble_inputs([a, member(e)])
+    np.testing.assert_allclose(same["sigma_T"], one)  # members that agree add nothing
+    assert ensemble_inputs([a]) is a

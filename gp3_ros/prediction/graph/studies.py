@@ -367,6 +367,42 @@ def gated_blend_errors(d: dict, g: dict) -> dict[str, float]:
     return r
 
 
+def ensemble_inputs(members: list[dict]) -> dict[str, np.ndarray]:
+    """:func:`gated_blend_inputs` of an ensemble from those of its members (models of the same
+    split trained with different seeds, on the same windows): the point estimate is the mean
+    of the members' ``xy``; ``sigma_T`` adds the members' disagreement at the final step to
+    their mean variance; the other spreads are the members' means. One member: itself."""
+    if len(members) == 1:
+        return members[0]
+    xy = np.mean([m["xy"] for m in members], axis=0)
+    dis = np.mean([((m["xy"][:, -1] - xy[:, -1]) ** 2).sum(-1) / 2 for m in members], axis=0)
+    out = dict(members[0])
+    out["xy"] = xy
+    out["sigma_T"] = np.sqrt(np.mean([m["sigma_T"] ** 2 for m in members], axis=0) + dis)
+    for k in ("spread_T", "mode_sigma_T"):
+        out[k] = np.mean([m[k] for m in members], axis=0)
+    return out
+
+
+def _ensemble_inputs_of(paths: list, load_windows) -> tuple[dict, int]:
+    """Ensemble :func:`gated_blend_inputs` of the checkpoints ``paths`` on the windows that
+    ``load_windows(cfg)`` loads (the first member's config; every member must share its
+    history, horizon and edge radius), and the window count."""
+    from gp3_ros.prediction.checkpoint import load_checkpoint
+
+    members, ws, first = [], None, None
+    for path in paths:
+        model, cfg, _, _ = load_checkpoint(path)
+        key = (cfg.history, cfg.horizon, cfg.edge_radius, cfg.max_neighbours)
+        if first is None:
+            first, ws = key, load_windows(cfg)
+        elif key != first:
+            raise ValueError(f"ensemble member {path}: history / horizon / edge radius / "
+                             f"max neighbours {key} differ from the first member's {first}")
+        members.append(gated_blend_inputs(model.eval(), ws))
+    return ensemble_inputs(members), len(ws)
+
+
 def _mean_over(report: dict, splits, key: str) -> dict[str, float]:
     return {m: float(np.mean([report[s][key][m] for s in splits]))
             for m in report[splits[0]][key]}
@@ -550,15 +586,18 @@ def _nested_main(args) -> int:
     from pathlib import Path
 
     from gp3_ros.core.paths import models_dir
-    from gp3_ros.prediction.checkpoint import load_checkpoint
     from gp3_ros.prediction.datasets import ETH_UCY_SPLITS, load_eth_ucy
 
-    nested = Path(args.nested_models)
-    roots = Path(args.nested_roots) if args.nested_roots else nested / "roots"
+    nested = [Path(d) for d in args.nested_models]  # one directory per ensemble member
+    roots = Path(args.nested_roots) if args.nested_roots else nested[0] / "roots"
     folds = nested_scene_roots(args.eth_ucy, roots)
-    mdir = Path(args.models_dir) if args.models_dir else models_dir() / "predictor" / "eth_ucy"
+    mdirs = ([Path(d) for d in args.models_dir] if args.models_dir
+             else [models_dir() / "predictor" / "eth_ucy"])
+    if len(mdirs) != len(nested):
+        raise ValueError(f"--models-dir has {len(mdirs)} ensemble members and --nested-models "
+                         f"{len(nested)}: give both the same number of directories")
     grid = gate_grid()
-    report = {"selection": "per split: the smallest mean, over the four nested folds of its "
+    report = {"ensemble_members": len(nested), "selection": "per split: the smallest mean, over the four nested folds of its "
                            "training scenes (each scene held out of a sub-model's training in "
                            "turn, scored on that scene's train + val files), of ADE / ADE_CV + "
                            "FDE / FDE_CV; the split's test scene is not used while choosing",
@@ -570,14 +609,15 @@ def _nested_main(args) -> int:
         for sp, scene, root in folds:
             if sp != split:
                 continue
-            path = nested / f"{split}-{scene}.pt"
-            if not path.is_file():
-                raise FileNotFoundError(f"nested sub-model {path} is missing (train it with "
-                                        f"gp3 train-predictor --eth-ucy {root} --split {split})")
-            model, cfg, _, _ = load_checkpoint(path)
-            ws = load_eth_ucy(root, split, "test", cfg.history, cfg.horizon, cfg.edge_radius,
-                              cfg.max_neighbours)
-            d = gated_blend_inputs(model.eval(), ws)
+            paths = [m / f"{split}-{scene}.pt" for m in nested]
+            for path in paths:
+                if not path.is_file():
+                    raise FileNotFoundError(f"nested sub-model {path} is missing (train it with "
+                                            f"gp3 train-predictor --eth-ucy {root} --split "
+                                            f"{split})")
+            d, n_windows = _ensemble_inputs_of(paths, lambda cfg, root=root: load_eth_ucy(
+                root, split, "test", cfg.history, cfg.horizon, cfg.edge_radius,
+                cfg.max_neighbours))
             fold_inputs.append(d)
             cv_rows.append(_errors(d["cv"], d["fut"]))
             shipped_rows.append(_errors(d["xy"], d["fut"]))
@@ -585,9 +625,9 @@ def _nested_main(args) -> int:
                 fold_rows[gate_name(g)].append(gated_blend_errors(d, g))
             for a in FIXED_BLENDS:
                 fixed_rows[a].append(_errors(a * d["xy"] + (1 - a) * d["cv"], d["fut"]))
-            fold_info.append({"held_out_scene": scene, "n_windows": len(ws),
+            fold_info.append({"held_out_scene": scene, "n_windows": n_windows,
                               "constant_velocity": cv_rows[-1], "model": shipped_rows[-1]})
-            print(f"{split}: fold without {scene}, {len(ws)} windows", flush=True)
+            print(f"{split}: fold without {scene}, {n_windows} windows", flush=True)
         ranked = sorted(({"setting": g, "name": gate_name(g),
                           "score": _fold_score(fold_rows[gate_name(g)], cv_rows)}
                          for g in grid), key=lambda r: r["score"])
@@ -596,10 +636,10 @@ def _nested_main(args) -> int:
         chosen = ranked[0]["setting"]
         learned = fit_learned_blend(fold_inputs)
         del fold_inputs
-        model, cfg, _, _ = load_checkpoint(mdir / f"{split}.pt")
-        ws = load_eth_ucy(args.eth_ucy, split, "test", cfg.history, cfg.horizon,
-                          cfg.edge_radius, cfg.max_neighbours)
-        d = gated_blend_inputs(model.eval(), ws)
+        d, n_windows = _ensemble_inputs_of(
+            [m / f"{split}.pt" for m in mdirs], lambda cfg: load_eth_ucy(
+                args.eth_ucy, split, "test", cfg.history, cfg.horizon, cfg.edge_radius,
+                cfg.max_neighbours))
         a = fixed[0]["a"]
         report["splits"][split] = {
             "folds": fold_info, "nested_score": {
@@ -609,7 +649,7 @@ def _nested_main(args) -> int:
             "learned_blend": learned,
             "chosen": chosen, "chosen_name": ranked[0]["name"], "ranked": ranked[:10],
             "chosen_fixed_blend": a,
-            "test": {"n_windows": len(ws), "constant_velocity": _errors(d["cv"], d["fut"]),
+            "test": {"n_windows": n_windows, "constant_velocity": _errors(d["cv"], d["fut"]),
                      "shipped": _errors(d["xy"], d["fut"]),
                      "gated": gated_blend_errors(d, chosen),
                      "learned_blend": learned_blend_errors(d, learned),
@@ -836,15 +876,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--nested-gate", action="store_true",
                     help="the gated blend chosen per split on nested leave-one-scene-out folds "
                          "of its own training scenes (needs --nested-models), then test once")
-    ap.add_argument("--nested-models", help="with --nested-gate: directory of the folds' "
-                    "sub-models <split>-<scene>.pt")
+    ap.add_argument("--nested-models", nargs="+", help="with --nested-gate: directory of the "
+                    "folds' sub-models <split>-<scene>.pt (several: an ensemble, one directory "
+                    "per member, the members' point estimates averaged)")
     ap.add_argument("--nested-roots", help="with --nested-gate: where the folds' symlinked "
                     "ETH/UCY roots are made (default NESTED_MODELS/roots)")
     ap.add_argument("--out", help="with --gated-blend / --nested-gate: also write the JSON "
                     "report here")
-    ap.add_argument("--models-dir", help="with --combinations / --gated-blend: directory of "
-                    "<split>.pt "
-                    "(default models/predictor/eth_ucy)")
+    ap.add_argument("--models-dir", nargs="+", help="directory of <split>.pt (default "
+                    "models/predictor/eth_ucy); with --nested-gate one per ensemble member, as "
+                    "--nested-models; the other studies take one")
     ap.add_argument("--split", default="eth", choices=ETH_UCY_SPLITS)
     ap.add_argument("--part", default="val", choices=["train", "val", "test"])
     ap.add_argument("--model", help="checkpoint (default: models/predictor/eth_ucy/<split>.pt)")
@@ -853,6 +894,11 @@ def main(argv: list[str] | None = None) -> int:
     torch.set_num_threads(1)
     if args.frame_stride < 1:
         ap.error(f"--frame-stride = {args.frame_stride} must be >= 1")
+    if args.models_dir and len(args.models_dir) > 1 and not args.nested_gate:
+        ap.error(f"--models-dir: {len(args.models_dir)} directories given; only --nested-gate "
+                 "takes an ensemble")
+    if args.models_dir and not args.nested_gate:
+        args.models_dir = args.models_dir[0]
     if args.precision:
         return _precision_main(args)
     if args.scenes:
