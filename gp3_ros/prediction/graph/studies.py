@@ -42,7 +42,9 @@ speed factor) is then evaluated on test, once.
 folds of the split's own training scenes (:func:`nested_scene_roots`: a sub-model trained
 without one of them, scored on it), which, unlike the validation parts (the training scenes'
 own), measure what the test measures, a scene the model never saw; then the split's shipped
-model on its test scene with its chosen setting, once.
+model on its test scene with its chosen setting, once. Several ``--nested-models`` directories
+(and as many ``--models-dir``) make each model an ensemble of seeds, their point estimates
+averaged (:func:`ensemble_inputs`).
 """
 
 from __future__ import annotations
