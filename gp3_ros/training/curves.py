@@ -77,32 +77,42 @@ def plot_runs(runs: dict[str, str | Path], out: str | Path, smooth: int = 3) -> 
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import matplotlib.ticker
     import numpy as np
 
     progress = {label: read_progress(run_dir) for label, run_dir in runs.items()}
     warm = any(r["phase"] in ("warm", "dagger") for rows in progress.values() for r in rows)
     n_rows = 5 if warm else 4  # the warm start's row only where a run has one
     fig, axes = plt.subplots(n_rows, 4, figsize=(16, 3.5 * n_rows), constrained_layout=True)
-    for label, rows in progress.items():
+    kilo = matplotlib.ticker.FuncFormatter(lambda v, _: f"{v / 1000:g}k" if v else "0")
+    for i, (label, rows) in enumerate(progress.items()):
+        color = f"C{i}"  # a run's colour in every panel, also where another run has no data
         for ax, (key, title) in zip(axes[:4].flat, PANELS):
             x, y = (np.array(v, float) for v in curve_points(rows, key))
             ax.set_title(title)
             ax.set_xlabel("PPO environment steps")
+            ax.xaxis.set_major_formatter(kilo)  # 150k, not 150000 run into its neighbours
             if not len(y):
                 continue
             if smooth > 1 and len(y) >= smooth:
                 y = np.convolve(y, np.ones(smooth) / smooth, mode="valid")
                 x = x[smooth - 1:]
-            ax.plot(x, y, label=label)
+            ax.plot(x, y, label=label, color=color)
         for ax, (key, title) in zip(axes[4] if warm else [], WARM_PANELS):
             x, y = warm_points(rows, key)
             ax.set_title(title)
             ax.set_xlabel("pass (warm passes, then DAgger rounds)")
             if y:
-                ax.plot(x, y, marker="o", label=label)
-    axes[0, 0].legend()
+                ax.plot(x, y, marker="o", label=label, color=color)
+    # one legend for the figure, below the panels: inside a panel it hid that panel's curves
+    legend = {}  # label -> line, from whichever panel has the run's data
+    for ax in axes.flat:
+        for h, lab in zip(*ax.get_legend_handles_labels()):
+            legend.setdefault(lab, h)
+    if legend:
+        fig.legend(list(legend.values()), list(legend), loc="outside lower center",
+                   ncols=min(len(legend), 2))
     if warm:
-        axes[4, 0].legend()
         fig.suptitle("PPO (rows 1-4, at equal PPO steps) after the imitation warm start (row 5)")
     else:
         fig.suptitle("PPO at equal PPO steps, each from its warm start")
