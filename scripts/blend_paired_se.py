@@ -13,10 +13,8 @@ import sys
 import numpy as np
 import torch
 
-from gp3_ros.prediction.checkpoint import load_checkpoint
 from gp3_ros.prediction.datasets import ETH_UCY_SPLITS, load_eth_ucy
-from gp3_ros.prediction.graph.studies import (ensemble_inputs, gated_blend_inputs,
-                                              learned_blend_features)
+from gp3_ros.prediction.graph.studies import ensemble_inputs_of, learned_blend_weight
 
 
 def main(report_path: str, root: str, dirs: list[str]) -> None:
@@ -24,16 +22,9 @@ def main(report_path: str, root: str, dirs: list[str]) -> None:
     report = json.loads(open(report_path).read())
     out, diffs, variances = {}, [], []
     for split in ETH_UCY_SPLITS:
-        members = []
-        for d in dirs:
-            model, cfg, _, _ = load_checkpoint(f"{d}/{split}.pt")
-            ws = load_eth_ucy(root, split, "test", cfg.history, cfg.horizon, cfg.edge_radius,
-                              cfg.max_neighbours)
-            members.append(gated_blend_inputs(model.eval(), ws))
-        d = ensemble_inputs(members)
-        p = report["splits"][split]["learned_blend"]
-        f = (learned_blend_features(d) - np.array(p["mean"])) / np.array(p["std"])
-        w = (1 / (1 + np.exp(-(f @ np.array(p["a"]) + p["b"]))))[:, None, None]
+        d, _ = ensemble_inputs_of([f"{m}/{split}.pt" for m in dirs], lambda cfg: load_eth_ucy(
+            root, split, "test", cfg.history, cfg.horizon, cfg.edge_radius, cfg.max_neighbours))
+        w = learned_blend_weight(d, report["splits"][split]["learned_blend"])[:, None, None]
         err = np.linalg.norm(w * d["xy"] + (1 - w) * d["cv"] - d["fut"], axis=-1)
         cv = np.linalg.norm(d["cv"] - d["fut"], axis=-1)
         da, df = err.mean(1) - cv.mean(1), err[:, -1] - cv[:, -1]

@@ -295,10 +295,11 @@ class Trainer:
             self.envs.close(timeout=CLOSE_TIMEOUT_S, terminate=True)
         except Exception as e:  # noqa: BLE001 - cleanup only
             self.log(f"closing the environment workers: {type(e).__name__} (ignored)")
-            for proc in getattr(self.envs, "processes", None) or []:
+            procs = getattr(self.envs, "processes", None) or []
+            for proc in procs:
                 if proc.is_alive():
                     proc.terminate()
-            for proc in getattr(self.envs, "processes", None) or []:
+            for proc in procs:
                 proc.join(timeout=CLOSE_TIMEOUT_S)
             self.envs.closed = True
 

@@ -386,7 +386,7 @@ def ensemble_inputs(members: list[dict]) -> dict[str, np.ndarray]:
     return out
 
 
-def _ensemble_inputs_of(paths: list, load_windows) -> tuple[dict, int]:
+def ensemble_inputs_of(paths: list, load_windows) -> tuple[dict, int]:
     """Ensemble :func:`gated_blend_inputs` of the checkpoints ``paths`` on the windows that
     ``load_windows(cfg)`` loads (the first member's config; every member must share its
     history, horizon and edge radius), and the window count."""
@@ -566,10 +566,15 @@ def fit_learned_blend(folds: list[dict], steps: int = 400, seed: int = 0) -> dic
             "fit_score": float(loss.detach()) / len(t)}
 
 
+def learned_blend_weight(d: dict, params: dict) -> np.ndarray:
+    """(N,) weight on the model of the learned blend ``params`` (:func:`fit_learned_blend`)."""
+    f = (learned_blend_features(d) - np.array(params["mean"])) / np.array(params["std"])
+    return 1.0 / (1.0 + np.exp(-(f @ np.array(params["a"]) + params["b"])))
+
+
 def learned_blend_errors(d: dict, params: dict) -> dict[str, float]:
     """ADE / FDE of the fitted learned blend on ``d``, and its mean weight on the model."""
-    f = (learned_blend_features(d) - np.array(params["mean"])) / np.array(params["std"])
-    w = 1.0 / (1.0 + np.exp(-(f @ np.array(params["a"]) + params["b"])))
+    w = learned_blend_weight(d, params)
     r = _errors(w[:, None, None] * d["xy"] + (1 - w[:, None, None]) * d["cv"], d["fut"])
     r["mean_w"] = float(w.mean())
     return r
@@ -599,7 +604,8 @@ def _nested_main(args) -> int:
         raise ValueError(f"--models-dir has {len(mdirs)} ensemble members and --nested-models "
                          f"{len(nested)}: give both the same number of directories")
     grid = gate_grid()
-    report = {"ensemble_members": len(nested), "selection": "per split: the smallest mean, over the four nested folds of its "
+    report = {"ensemble_members": len(nested),
+              "selection": "per split: the smallest mean, over the four nested folds of its "
                            "training scenes (each scene held out of a sub-model's training in "
                            "turn, scored on that scene's train + val files), of ADE / ADE_CV + "
                            "FDE / FDE_CV; the split's test scene is not used while choosing",
@@ -617,7 +623,7 @@ def _nested_main(args) -> int:
                     raise FileNotFoundError(f"nested sub-model {path} is missing (train it with "
                                             f"gp3 train-predictor --eth-ucy {root} --split "
                                             f"{split})")
-            d, n_windows = _ensemble_inputs_of(paths, lambda cfg, root=root: load_eth_ucy(
+            d, n_windows = ensemble_inputs_of(paths, lambda cfg: load_eth_ucy(
                 root, split, "test", cfg.history, cfg.horizon, cfg.edge_radius,
                 cfg.max_neighbours))
             fold_inputs.append(d)
@@ -638,7 +644,7 @@ def _nested_main(args) -> int:
         chosen = ranked[0]["setting"]
         learned = fit_learned_blend(fold_inputs)
         del fold_inputs
-        d, n_windows = _ensemble_inputs_of(
+        d, n_windows = ensemble_inputs_of(
             [m / f"{split}.pt" for m in mdirs], lambda cfg: load_eth_ucy(
                 args.eth_ucy, split, "test", cfg.history, cfg.horizon, cfg.edge_radius,
                 cfg.max_neighbours))
@@ -896,10 +902,10 @@ def main(argv: list[str] | None = None) -> int:
     torch.set_num_threads(1)
     if args.frame_stride < 1:
         ap.error(f"--frame-stride = {args.frame_stride} must be >= 1")
-    if args.models_dir and len(args.models_dir) > 1 and not args.nested_gate:
-        ap.error(f"--models-dir: {len(args.models_dir)} directories given; only --nested-gate "
-                 "takes an ensemble")
-    if args.models_dir and not args.nested_gate:
+    if args.models_dir and not args.nested_gate:  # only --nested-gate takes an ensemble
+        if len(args.models_dir) > 1:
+            ap.error(f"--models-dir: {len(args.models_dir)} directories given; only "
+                     "--nested-gate takes an ensemble")
         args.models_dir = args.models_dir[0]
     if args.precision:
         return _precision_main(args)
