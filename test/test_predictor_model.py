@@ -570,6 +570,170 @@ def test_learned_blend_learns_where_the_model_beats_constant_velocity():
     assert 0.3 < r["mean_w"] < 0.7
 
 
+def test_per_step_blend_learns_where_in_the_horizon_the_model_is_right():
+    """Synthetic folds: the model is off at the first three steps and exact after them,
+    constant velocity the reverse, the same for every agent (no feature can tell). One weight
+    per agent cannot pick the better of the two per step; one intercept per step does, so its
+    weight rises along the horizon and it beats the per-agent blend on new windows."""
+    from gp3_ros.prediction.graph.studies import (fit_learned_blend, learned_blend_errors,
+                                                  learned_blend_weight)
+
+    rng = np.random.default_rng(2)
+    early = np.arange(7) < 3
+
+    def fold(n):
+        fut = rng.normal(0, 1, (n, 7, 2)).cumsum(1)
+        off = rng.normal(0, 1.0, (n, 7, 2))
+        xy = np.where(early[None, :, None], fut + off, fut)
+        cv = np.where(early[None, :, None], fut, fut + off)
+        one = np.ones(n)
+        return {"xy": xy, "cv": cv, "fut": fut, "sigma_T": one, "spread_T": one,
+                "mode_sigma_T": one, "speed": one + rng.normal(0, .05, n), "accel": one}
+
+    folds = [fold(300) for _ in range(3)]
+    per_step = fit_learned_blend(folds, steps=300, per_step=True)
+    per_agent = fit_learned_blend(folds, steps=300)
+    assert len(per_step["b"]) == 7 and isinstance(per_agent["b"], float)
+    test = fold(300)
+    w = learned_blend_weight(test, per_step)
+    assert w.shape == (300, 7) and learned_blend_weight(test, per_agent).shape == (300, 1)
+    assert w[:, :3].mean() < 0.2 and w[:, 3:].mean() > 0.8
+    assert learned_blend_errors(test, per_step)["ade"] < \
+        0.6 * learned_blend_errors(test, per_agent)["ade"]
+
+
+def _walkers(seed: int):
+    """ETH/UCY-like pedestrian windows of a few agents walking straight at random speeds."""
+    from gp3_ros.prediction.datasets import extract_windows, grid_from_rows
+
+    rng = np.random.default_rng(seed)
+    f, ids, xy = [], [], []
+    for a in range(6):
+        t = np.arange(0, 24)
+        f.append(t)
+        ids.append(np.full(t.size, a))
+        xy.append(rng.uniform(-3, 3, 2) + rng.normal(0, 1, 2) * t[:, None] * 0.4
+                  + rng.normal(0, 0.05, (t.size, 2)))
+    g = grid_from_rows(np.concatenate(f), np.concatenate(ids), np.concatenate(xy),
+                       np.full(6 * 24, PEDESTRIAN, np.uint8))
+    return extract_windows(g, 8, 7, 3.0, 8, PEDESTRIAN, [PEDESTRIAN])
+
+
+def test_checkpoint_cv_blend_is_what_every_inference_path_predicts(tmp_path):
+    """A checkpoint's fitted blend (``cv_blend``) changes the most likely trajectory exactly as
+    the study that fitted it scored it, in ``gp3 eval-predictor``'s path and in both paths of
+    ``GraphPredictor``; sigma and the modes stay the model's; a bad blend is a clear error."""
+    from gp3_ros.prediction.graph.evaluation import model_outputs
+    from gp3_ros.prediction.graph.studies import (_errors, gated_blend_inputs,
+                                                  learned_blend_errors)
+
+    ws = _walkers(6)
+    cfg = small_config(neighbour_classes=["pedestrian"], inference_modes=3)
+    m = _perturbed(cfg, 7)
+    d = gated_blend_inputs(m, ws)
+    params = {"features": ["log sigma_T", "log spread_T", "log mode_sigma_T", "speed",
+                           "log accel", "log disagreement_T"],
+              "mean": [0.0] * 6, "std": [1.0] * 6, "a": [0.3, -0.2, 0.1, 0.5, -0.4, -0.3],
+              "b": np.linspace(-2, 2, 7).tolist()}
+    save_checkpoint(tmp_path / "b.pt", "pedestrian", cfg, m, extra={"cv_blend": params})
+    mb = load_checkpoint(tmp_path / "b.pt")[0]
+    gen = torch.Generator().manual_seed(0)
+    with torch.inference_mode():
+        plain = model_outputs(m, ws, 1, gen, with_nll=False, with_samples=False)
+        blended = model_outputs(mb, ws, 1, gen, with_nll=False, with_samples=False)
+    fut = ws.node_xy[:, ws.history:].astype(np.float64)
+    assert _errors(blended["xy"], fut)["ade"] == pytest.approx(
+        learned_blend_errors(d, params)["ade"], rel=1e-5)
+    assert np.abs(blended["xy"] - plain["xy"]).max() > 1e-3  # the blend did something
+    assert np.array_equal(blended["sigma"], plain["sigma"])
+
+    # GraphPredictor: fast and reference paths blend alike, as the blend of the plain outputs
+    h = AgentHistories(np.arange(len(ws), dtype=np.int64), np.full(len(ws), PEDESTRIAN,
+                       np.uint8), ws.node_xy[:, :ws.history].astype(np.float64),
+                       np.ones((len(ws), ws.history), bool), 0.4)
+    fast = GraphPredictor(vehicle=None, pedestrian=ModelRunner(mb, "pedestrian"),
+                          config=precision_config("fp32")).predict(h)
+    ref = GraphPredictor(vehicle=None, pedestrian=ModelRunner(mb, "pedestrian"),
+                         reference=True).predict(h)
+    base = GraphPredictor(vehicle=None, pedestrian=ModelRunner(m, "pedestrian"),
+                          config=precision_config("fp32")).predict(h)
+    want = mb.cv_blend.apply(base.xy, base.sigma, base.mode_xy, base.mode_sigma,
+                             base.mode_prob, h.xy, 0.4)
+    assert np.allclose(fast.xy, want, atol=1e-5) and np.allclose(ref.xy, want, atol=1e-4)
+    assert np.allclose(fast.mode_xy, base.mode_xy) and np.allclose(fast.sigma, base.sigma)
+
+    for bad, field in (({**params, "b": [0.0, 1.0]}, "cv_blend.b"),
+                       ({**params, "a": [float("nan")] * 6}, "cv_blend.a"),
+                       ({**params, "std": [0.0] * 6}, "cv_blend.std"),
+                       ({**params, "features": ["speed"]}, "cv_blend.features")):
+        save_checkpoint(tmp_path / "bad.pt", "pedestrian", cfg, m, extra={"cv_blend": bad})
+        with pytest.raises(InputError, match=field.replace(".", r"\.")):
+            load_checkpoint(tmp_path / "bad.pt")
+
+
+def test_nested_protocol_writes_blended_models_that_evaluate_as_reported(tmp_path):
+    """``studies --nested-gate --write-blend DIR`` on a small ETH/UCY-shaped root: each split's
+    model is written with the blend its folds scored best, and evaluating that checkpoint (the
+    path of ``gp3 eval-predictor``) gives exactly the report's test figure for that blend."""
+    from gp3_ros.prediction.datasets import ETH_UCY_SPLITS, load_eth_ucy
+    from gp3_ros.prediction.graph.evaluation import model_outputs
+    from gp3_ros.prediction.graph.studies import ETH_UCY_SCENE_FILES, _errors, main
+
+    rng = np.random.default_rng(8)
+    stems = {st: sc for sc, sts in ETH_UCY_SCENE_FILES.items() for st in sts}
+
+    def walkers() -> str:
+        rows = []
+        for a in range(4):
+            p0, v = rng.uniform(-3, 3, 2), rng.normal(0, 1, 2)
+            for t in range(18):
+                x, y = p0 + v * t * 0.4 + rng.normal(0, 0.05, 2)
+                rows.append(f"{10 * t}\t{a}.0\t{x:.3f}\t{y:.3f}")
+        return "\n".join(sorted(rows, key=lambda r: int(r.split()[0]))) + "\n"
+
+    for split in ETH_UCY_SPLITS:
+        for part in ("train", "val", "test"):
+            d = tmp_path / "eth_ucy" / split / part
+            d.mkdir(parents=True)
+            for st, sc in stems.items():
+                if (sc == split) == (part == "test"):
+                    (d / f"{st}_{part}.txt").write_text(walkers())
+    cfg = small_config(neighbour_classes=["pedestrian"], edge_radius=3.0, inference_modes=3)
+    (tmp_path / "models").mkdir()
+    (tmp_path / "nested").mkdir()
+    for i, split in enumerate(ETH_UCY_SPLITS):
+        save_checkpoint(tmp_path / "models" / f"{split}.pt", "pedestrian", cfg,
+                        _perturbed(cfg, 20 + i))
+        for sc in ETH_UCY_SCENE_FILES:
+            if sc != split:
+                save_checkpoint(tmp_path / "nested" / f"{split}-{sc}.pt", "pedestrian", cfg,
+                                _perturbed(cfg, 40 + i))
+    out = tmp_path / "report.json"
+    assert main(["--nested-gate", "--eth-ucy", str(tmp_path / "eth_ucy"), "--nested-models",
+                 str(tmp_path / "nested"), "--models-dir", str(tmp_path / "models"),
+                 "--nested-roots", str(tmp_path / "roots"), "--out", str(out),
+                 "--write-blend", str(tmp_path / "blended")]) == 0
+    import json
+
+    report = json.loads(out.read_text())
+    for split in ETH_UCY_SPLITS:
+        r = report["splits"][split]
+        kind = r["written_blend"]["kind"]
+        assert kind in ("learned_blend", "per_step_blend")
+        assert r[kind]["fit_score"] <= min(r["learned_blend"]["fit_score"],
+                                           r["per_step_blend"]["fit_score"])
+        m, _, _, obj = load_checkpoint(tmp_path / "blended" / f"{split}.pt")
+        assert m.cv_blend is not None and obj["meta"]["cv_blend"]["kind"] == kind
+        ws = load_eth_ucy(tmp_path / "eth_ucy", split, "test", cfg.history, cfg.horizon,
+                          cfg.edge_radius, cfg.max_neighbours)
+        with torch.inference_mode():
+            xy = model_outputs(m, ws, 1, torch.Generator().manual_seed(0), with_nll=False,
+                               with_samples=False)["xy"]
+        got = _errors(xy, ws.node_xy[:, ws.history:].astype(np.float64))
+        assert got["ade"] == pytest.approx(r["test"][kind]["ade"], rel=1e-5)
+        assert got["fde"] == pytest.approx(r["test"][kind]["fde"], rel=1e-5)
+
+
 def test_ensemble_inputs_average_the_members_and_count_their_disagreement():
     """An ensemble's point estimate is its members' mean, its total sigma grows with how far
     the members disagree, and a one-member ensemble is that member unchanged."""

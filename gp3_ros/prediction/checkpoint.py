@@ -5,6 +5,8 @@ A checkpoint is ``torch.save`` of a dict of tensors and plain Python types::
     {"format_version": 1, "kind": "gp3_ros.predictor", "class": "vehicle" | "pedestrian",
      "config": {...ModelConfig as a plain dict...}, "state_dict": {name: tensor},
      "meta": {...training metadata: steps, data, seed, validation metrics...},
+     # optional: a fitted blend of the most likely trajectory with constant velocity
+     "cv_blend": {"features": [...], "mean": [...], "std": [...], "a": [...], "b": [...]},
      # resumable training checkpoints only:
      "optimizer": {...}, "train_state": {...}}
 
@@ -63,5 +65,25 @@ def load_checkpoint(path: str | Path):
     model = GraphTrajectron(cfg)
     check_state_dict(model, obj["state_dict"], path, WHAT)
     model.load_state_dict(obj["state_dict"])
+    if obj.get("cv_blend") is not None:
+        from gp3_ros.prediction.graph.cv_blend import CVBlend
+
+        model.cv_blend = CVBlend.from_dict(obj["cv_blend"], f"{WHAT} {path}", cfg.horizon)
     model.eval()
     return model, cfg, obj["class"], obj
+
+
+def save_with_cv_blend(src: str | Path, dst: str | Path, blend: dict,
+                       note: dict[str, Any]) -> None:
+    """Copy the checkpoint ``src`` to ``dst`` with a fitted constant-velocity blend
+    (:mod:`.graph.cv_blend`, validated here) and ``note`` (how it was fitted) in its meta;
+    the weights and config are ``src``'s. ``src``'s own blend, if any, is replaced."""
+    from gp3_ros.prediction.graph.cv_blend import CVBlend
+
+    obj = read_checkpoint(src)
+    horizon = obj.get("config", {}).get("horizon")
+    obj["cv_blend"] = CVBlend.from_dict(blend, f"blend for {src}", horizon).to_dict()
+    obj["meta"] = {**obj.get("meta", {}), "cv_blend": note}
+    obj.pop("optimizer", None)
+    obj.pop("train_state", None)
+    save_atomic(dst, obj)

@@ -139,6 +139,11 @@ def model_outputs(model, ws: WindowSet, n_samples: int, generator: torch.Generat
     mu, sig, lp_modes = model.top_modes(x, log_pz, inp.v_now, model.cfg.inference_modes)
     ml, ml_sig = model.combine_modes(mu, sig, lp_modes)
     out = {"xy": model.to_world(inp, ml).double().numpy(), "sigma": ml_sig.double().numpy()}
+    if model.cv_blend is not None:
+        out["xy"] = model.cv_blend.apply(
+            out["xy"], out["sigma"], model.to_world(inp, mu).double().numpy(),
+            sig.double().numpy(), torch.softmax(lp_modes, -1).double().numpy(),
+            t["node_xy"].double().numpy(), model.cfg.dt, t["node_valid"].numpy())
     g_all = None
     if with_nll or kde_samples > 0:
         g_all = model.decode(x, model.all_latents(b), inp.v_now)  # every z: (B, Z, T, K)

@@ -168,6 +168,9 @@ class GraphTrajectron(nn.Module):
         if cfg.cv_component:
             mask[0] = 0.0
         self.register_buffer("mu_mask", mask, persistent=False)
+        # the checkpoint's fitted blend with constant velocity (:mod:`.cv_blend`), or None: set
+        # by ``load_checkpoint``, applied to the most likely trajectory by every inference path
+        self.cv_blend = None
 
     # ------------------------------------------------------------------------ inputs
     def class_to_type(self, cls: torch.Tensor) -> torch.Tensor:

@@ -77,8 +77,19 @@ class ModelRunner:
             ml, ml_sig = m.combine_modes(mu, sig, lp)
             out = (m.to_world(inp, ml), ml_sig, m.to_world(inp, mu), sig,
                    torch.softmax(lp, -1))
-            return tuple(o.double().numpy() for o in out)
-        return tuple(o.astype(np.float64) for o in self.fast.run(*args, modes))
+            out = tuple(o.double().numpy() for o in out)
+        else:
+            out = tuple(o.astype(np.float64) for o in self.fast.run(*args, modes))
+        return self.blend(out, node_xy, node_valid)
+
+    def blend(self, out: tuple, node_xy: np.ndarray, node_valid: np.ndarray) -> tuple:
+        """:meth:`run`'s outputs with the model's fitted constant-velocity blend applied to the
+        most likely trajectory (unchanged where the checkpoint has none)."""
+        if self.model.cv_blend is None:
+            return out
+        xy = self.model.cv_blend.apply(*(np.asarray(o, np.float64) for o in out), node_xy,
+                                       self.cfg.dt, node_valid)
+        return (xy,) + tuple(out[1:])
 
     @staticmethod
     def inputs(node_xy: np.ndarray, node_valid: np.ndarray, nb_xy: np.ndarray,
@@ -230,6 +241,9 @@ class GraphPredictor:
             with torch.inference_mode():
                 results = _run_joint([(runner, runner.inputs(*call[:6]), call[6])
                                       for runner, call in jobs], self.precision)
+        if not self.reference:  # (the reference path's run() blends)
+            results = [runner.blend(r, call[0], call[1])
+                       for (runner, call), r in zip(jobs, results)]
         for tgt, (mlxy, mlsig, mxy, msig, mprob) in zip(targets, results):
             k = mxy.shape[1]
             xy[tgt], sigma[tgt] = mlxy, mlsig

@@ -44,7 +44,11 @@ without one of them, scored on it), which, unlike the validation parts (the trai
 own), measure what the test measures, a scene the model never saw; then the split's shipped
 model on its test scene with its chosen setting, once. Several ``--nested-models`` directories
 (and as many ``--models-dir``) make each model an ensemble of seeds, their point estimates
-averaged (:func:`ensemble_inputs`).
+averaged (:func:`ensemble_inputs`). Beside the grid, two blends are fitted on the same folds
+(:func:`fit_learned_blend`): one weight per agent, and one with an intercept per horizon step.
+``--write-blend DIR`` then writes each split's model with the blend its folds score best
+(:mod:`.cv_blend`, checkpoint key ``cv_blend``) as ``DIR/<split>.pt``, which ``gp3
+eval-predictor --benchmark eth-ucy --models-dir DIR`` evaluates as any model.
 """
 
 from __future__ import annotations
@@ -54,6 +58,8 @@ import dataclasses
 import json
 
 import numpy as np
+
+from gp3_ros.prediction.graph.cv_blend import FEATURES, CVBlend, features
 
 CHOICES = [("most_likely", 1), ("expected", 3), ("expected", 5), ("expected", 10),
            ("expected", 25)]
@@ -521,24 +527,26 @@ def _gated_main(args) -> int:
 
 
 #: inputs of the learned blend: the gate's measures, the speed and the model's disagreement with
-#: constant velocity at the final step
-LEARNED_BLEND_FEATURES = ("log sigma_T", "log spread_T", "log mode_sigma_T", "speed",
-                          "log accel", "log disagreement_T")
+#: constant velocity at the final step (:mod:`.cv_blend`, which applies a fitted blend)
+LEARNED_BLEND_FEATURES = FEATURES
 
 
 def learned_blend_features(d: dict) -> np.ndarray:
     """(N, F) features of :data:`LEARNED_BLEND_FEATURES` from :func:`gated_blend_inputs`."""
-    dis = np.linalg.norm(d["xy"][:, -1] - d["cv"][:, -1], axis=-1)
-    return np.stack([np.log(d["sigma_T"] + 1e-3), np.log(d["spread_T"] + 1e-3),
-                     np.log(d["mode_sigma_T"] + 1e-3), d["speed"],
-                     np.log(d["accel"] + 1e-2), np.log(dis + 1e-2)], axis=1)
+    return features(d["xy"], d["cv"], d["sigma_T"], d["spread_T"], d["mode_sigma_T"],
+                    d["speed"], d["accel"])
 
 
-def fit_learned_blend(folds: list[dict], steps: int = 400, seed: int = 0) -> dict:
+def fit_learned_blend(folds: list[dict], steps: int = 400, seed: int = 0,
+                      per_step: bool = False) -> dict:
     """A logistic weight ``w = sigmoid(features . a + b)`` on the model (per agent), fitted on
     ``folds`` (each a :func:`gated_blend_inputs` dict) to minimise the mean over folds of
     ADE / ADE_CV + FDE / FDE_CV, the gate's own score: seven parameters, so a few folds of
-    thousands of windows cannot be memorised. Features standardised on the folds."""
+    thousands of windows cannot be memorised. Features standardised on the folds.
+
+    ``per_step``: one intercept per horizon step (``b`` of length T, 6 + T parameters), so the
+    weight can grow with the horizon: constant velocity is hard to beat at 0.4 s, where the
+    model's gain (the speed profile: people slow down) has not yet built up."""
     import torch
 
     torch.manual_seed(seed)
@@ -549,33 +557,35 @@ def fit_learned_blend(folds: list[dict], steps: int = 400, seed: int = 0) -> dic
     t = [(torch.tensor((f - mu) / sd), torch.tensor(d["xy"] - d["cv"]),
           torch.tensor(d["fut"] - d["cv"]), c["ade"], c["fde"])
          for f, d, c in zip(feats, folds, cv)]
+    horizon = folds[0]["xy"].shape[1]
     a = torch.zeros(allf.shape[1], dtype=torch.float64, requires_grad=True)
-    b = torch.zeros((), dtype=torch.float64, requires_grad=True)
+    b = torch.zeros(horizon if per_step else (), dtype=torch.float64, requires_grad=True)
     opt = torch.optim.Adam([a, b], lr=0.05)
     for _ in range(steps):
         opt.zero_grad()
         loss = 0.0
         for f, dx, df, ade_cv, fde_cv in t:
-            w = torch.sigmoid(f @ a + b)[:, None, None]
+            w = torch.sigmoid((f @ a)[:, None] + b)[..., None]  # (N, 1 or T, 1)
             e = (w * dx - df).pow(2).sum(-1).add(1e-12).sqrt()  # (N, T) error of the blend
             loss = loss + e.mean() / ade_cv + e[:, -1].mean() / fde_cv
         (loss / len(t)).backward()
         opt.step()
     return {"features": list(LEARNED_BLEND_FEATURES), "mean": mu.tolist(), "std": sd.tolist(),
-            "a": a.detach().tolist(), "b": float(b.detach()),
+            "a": a.detach().tolist(), "b": b.detach().tolist(),
             "fit_score": float(loss.detach()) / len(t)}
 
 
 def learned_blend_weight(d: dict, params: dict) -> np.ndarray:
-    """(N,) weight on the model of the learned blend ``params`` (:func:`fit_learned_blend`)."""
-    f = (learned_blend_features(d) - np.array(params["mean"])) / np.array(params["std"])
-    return 1.0 / (1.0 + np.exp(-(f @ np.array(params["a"]) + params["b"])))
+    """(N, 1) weight on the model of the learned blend ``params`` (:func:`fit_learned_blend`),
+    or (N, T) where it has one intercept per horizon step."""
+    return CVBlend.from_dict(params, "learned blend", d["xy"].shape[1]).weight(
+        learned_blend_features(d))
 
 
 def learned_blend_errors(d: dict, params: dict) -> dict[str, float]:
     """ADE / FDE of the fitted learned blend on ``d``, and its mean weight on the model."""
-    w = learned_blend_weight(d, params)
-    r = _errors(w[:, None, None] * d["xy"] + (1 - w[:, None, None]) * d["cv"], d["fut"])
+    w = learned_blend_weight(d, params)[..., None]
+    r = _errors(w * d["xy"] + (1 - w) * d["cv"], d["fut"])
     r["mean_w"] = float(w.mean())
     return r
 
@@ -643,6 +653,7 @@ def _nested_main(args) -> int:
                         for a in FIXED_BLENDS), key=lambda r: r["score"])
         chosen = ranked[0]["setting"]
         learned = fit_learned_blend(fold_inputs)
+        per_step = fit_learned_blend(fold_inputs, per_step=True)
         del fold_inputs
         d, n_windows = ensemble_inputs_of(
             [m / f"{split}.pt" for m in mdirs], lambda cfg: load_eth_ucy(
@@ -653,25 +664,41 @@ def _nested_main(args) -> int:
             "folds": fold_info, "nested_score": {
                 "constant_velocity": 2.0, "model": _fold_score(shipped_rows, cv_rows),
                 "chosen": ranked[0]["score"], "fixed": fixed[0]["score"],
-                "learned_blend_fit": learned["fit_score"]},
-            "learned_blend": learned,
+                "learned_blend_fit": learned["fit_score"],
+                "per_step_blend_fit": per_step["fit_score"]},
+            "learned_blend": learned, "per_step_blend": per_step,
             "chosen": chosen, "chosen_name": ranked[0]["name"], "ranked": ranked[:10],
             "chosen_fixed_blend": a,
             "test": {"n_windows": n_windows, "constant_velocity": _errors(d["cv"], d["fut"]),
                      "shipped": _errors(d["xy"], d["fut"]),
                      "gated": gated_blend_errors(d, chosen),
                      "learned_blend": learned_blend_errors(d, learned),
+                     "per_step_blend": learned_blend_errors(d, per_step),
                      "fixed": _errors(a * d["xy"] + (1 - a) * d["cv"], d["fut"])}}
+        if args.write_blend:  # the split's model with the blend its folds score best
+            from gp3_ros.prediction.checkpoint import save_with_cv_blend
+
+            kind = ("per_step_blend" if per_step["fit_score"] < learned["fit_score"]
+                    else "learned_blend")
+            dst = Path(args.write_blend) / f"{split}.pt"
+            dst.parent.mkdir(parents=True, exist_ok=True)
+            save_with_cv_blend(mdirs[0] / f"{split}.pt", dst, report["splits"][split][kind], {
+                "kind": kind, "fold_score": report["splits"][split][kind]["fit_score"],
+                "fitted_on": f"nested leave-one-scene-out folds of {split}'s training scenes "
+                             f"(sub-models {nested[0]}), never its test scene",
+                "command": "python -m gp3_ros.prediction.graph.studies --nested-gate "
+                           "--write-blend DIR (docs/predictor.md)"})
+            report["splits"][split]["written_blend"] = {"kind": kind, "path": str(dst)}
         print(f"{split}: chosen {ranked[0]['name']} (nested score {ranked[0]['score']:.4f}, "
               f"model alone {report['splits'][split]['nested_score']['model']:.4f})",
               flush=True)
-    keys = ("constant_velocity", "shipped", "gated", "learned_blend", "fixed")
+    keys = ("constant_velocity", "shipped", "gated", "learned_blend", "per_step_blend", "fixed")
     mean = {k: {m: float(np.mean([report["splits"][s]["test"][k][m] for s in ETH_UCY_SPLITS]))
                 for m in ("ade", "fde")} for k in keys}
     report["test_mean"] = mean
     report["target_met"] = {k: bool(mean[k]["ade"] < mean["constant_velocity"]["ade"]
                                     and mean[k]["fde"] < mean["constant_velocity"]["fde"])
-                            for k in ("gated", "learned_blend")}
+                            for k in ("gated", "learned_blend", "per_step_blend")}
     if args.out:
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
         Path(args.out).write_text(json.dumps(report, indent=1) + "\n")
@@ -889,6 +916,10 @@ def main(argv: list[str] | None = None) -> int:
                     "per member, the members' point estimates averaged)")
     ap.add_argument("--nested-roots", help="with --nested-gate: where the folds' symlinked "
                     "ETH/UCY roots are made (default NESTED_MODELS/roots)")
+    ap.add_argument("--write-blend", metavar="DIR", help="with --nested-gate (one member): "
+                    "write each split's model with the blend its folds score best (per agent "
+                    "or per step) as DIR/<split>.pt, what gp3 eval-predictor --models-dir DIR "
+                    "then evaluates")
     ap.add_argument("--out", help="with --gated-blend / --nested-gate: also write the JSON "
                     "report here")
     ap.add_argument("--models-dir", nargs="+", help="directory of <split>.pt (default "
@@ -918,6 +949,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.nested_gate:
         if not (args.eth_ucy and args.nested_models):
             ap.error("--nested-gate needs --eth-ucy ROOT and --nested-models DIR")
+        if args.write_blend and len(args.nested_models) > 1:
+            ap.error("--write-blend writes one checkpoint per split: give one --nested-models "
+                     f"directory, not {len(args.nested_models)} (an ensemble)")
         return _nested_main(args)
     if args.gated_blend:
         if not args.eth_ucy:
