@@ -646,6 +646,10 @@ def test_checkpoint_cv_blend_is_what_every_inference_path_predicts(tmp_path):
         learned_blend_errors(d, params)["ade"], rel=1e-5)
     assert np.abs(blended["xy"] - plain["xy"]).max() > 1e-3  # the blend did something
     assert np.array_equal(blended["sigma"], plain["sigma"])
+    from gp3_ros.prediction.graph.evaluation import evaluate
+
+    assert "blended" in evaluate(mb, ws, baselines=False)["model_most_likely"]
+    assert evaluate(m, ws, baselines=False)["model_most_likely"] == "the model's own"
 
     # GraphPredictor: fast and reference paths blend alike, as the blend of the plain outputs
     h = AgentHistories(np.arange(len(ws), dtype=np.int64), np.full(len(ws), PEDESTRIAN,

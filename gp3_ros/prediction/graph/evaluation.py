@@ -295,6 +295,9 @@ def evaluate(model, ws: WindowSet, samples: int = 20, seed: int = 0, batch_size:
             acc[name].add(out, fut)
     report = {k: a.result() for k, a in acc.items()}
     report["n_windows"] = len(ws)
+    if model is not None:  # what the "model" row's most likely trajectory is
+        report["model_most_likely"] = ("blended with constant velocity (checkpoint cv_blend)"
+                                       if model.cv_blend is not None else "the model's own")
     return report
 
 
