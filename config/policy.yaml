@@ -14,4 +14,4 @@ max_concentration: 500.0  # numerical guard for the imitation likelihood
 previous_action_input: false  # feed the previous action (O_m throttle, brake, steer) to the network (paper: yes; off: imitation copies it, docs/deviations.md)
 speed_scale: 10.0  # vx, vy divided by this before the O_m MLP (m/s)
 channels_last: true  # CNN memory format (3x faster on this CPU)
-bf16_autocast: true  # bf16 CNN in training updates (AMX)
+bf16_autocast: true  # bf16 CNN in training updates, where the CPU runs bf16 natively (AMX / AVX-512 bf16; elsewhere fp32)

@@ -72,7 +72,10 @@ def test_network_shapes_and_paper_sizes():
     assert torch.equal(a, dist.mode()) and lp.shape == (3,)
 
 
-def test_bf16_autocast_matches_fp32_closely():
+def test_bf16_autocast_matches_fp32_closely(monkeypatch):
+    import gp3_ros.policy.network as network
+
+    monkeypatch.setattr(network, "bf16_native", lambda: True)  # bf16 here even if emulated
     torch.manual_seed(1)
     m = GP3NetPolicy(PolicyConfig(), 21, 192, 192)
     bev = torch.randint(0, 256, (4, 21, 192, 192), dtype=torch.uint8)
@@ -80,8 +83,23 @@ def test_bf16_autocast_matches_fp32_closely():
     d32, v32 = m(bev, meas)
     d16, v16 = m(bev, meas, autocast=True)
     assert d16.alpha.dtype == torch.float32  # distribution math stays fp32
+    assert not torch.equal(v32, v16)  # the CNN did run in bf16
     assert torch.allclose(d32.mode(), d16.mode(), atol=0.02)
     assert torch.allclose(v32, v16, atol=0.02)
+
+
+def test_bf16_autocast_is_fp32_where_the_cpu_would_emulate_it(monkeypatch):
+    """Without AMX / AVX-512 bf16 the training batches run in fp32 (emulated bf16 measured 8x
+    slower), bit for bit the plain forward."""
+    import gp3_ros.policy.network as network
+
+    monkeypatch.setattr(network, "bf16_native", lambda: False)
+    torch.manual_seed(1)
+    m = GP3NetPolicy(_small_cfg(), 3, 32, 32)
+    bev = torch.randint(0, 256, (4, 3, 32, 32), dtype=torch.uint8)
+    meas = torch.rand(4, 5)
+    (d32, v32), (d16, v16) = m(bev, meas), m(bev, meas, autocast=True)
+    assert torch.equal(v32, v16) and torch.equal(d32.alpha, d16.alpha)
 
 
 def test_checkpoint_roundtrip_and_errors(tmp_path):

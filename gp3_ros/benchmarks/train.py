@@ -19,6 +19,7 @@ import time
 import numpy as np
 
 from gp3_ros.cli.common import positive_int
+from gp3_ros.core.cpu import bf16_native
 
 
 def register(sub) -> None:
@@ -115,10 +116,11 @@ def run(args) -> int:
                "update_samples_per_s": upd, "update_samples_per_s_fp32_nchw": upd_fp32,
                "update_speedup": upd / upd_fp32, "policy_ms": policy_ms,
                "n_envs": args.n_envs, "prediction": args.prediction, "batch": args.batch,
-               "threads": args.threads}
+               "threads": args.threads, "bf16_native": bf16_native()}
+    bf16 = "bf16" if bf16_native() else "fp32: no native bf16 on this CPU"
     lines = [f"collection: {figures['collect_steps_per_s']:.0f} env steps/s ({args.n_envs} "
              f"workers, {args.prediction} prediction)",
-             f"update: {upd:.0f} samples/s (channels_last + bf16), {upd_fp32:.0f} fp32 NCHW "
+             f"update: {upd:.0f} samples/s (channels_last + {bf16}), {upd_fp32:.0f} fp32 NCHW "
              f"({figures['update_speedup']:.1f}x)",
              f"policy: {policy_ms:.2f} ms for one observation on one core (target < 5)"]
     return finish(args, "train", figures, lines)

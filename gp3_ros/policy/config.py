@@ -44,8 +44,10 @@ class PolicyConfig:
     # Compute
     channels_last: bool = param(True, "run the CNN in channels_last memory format (3x faster "
                                 "on this CPU, docs/policy.md)")
-    bf16_autocast: bool = param(True, "CPU bf16 autocast for the CNN in training updates (AMX; "
-                                "distribution math and optimizer state stay fp32)")
+    bf16_autocast: bool = param(True, "CPU bf16 autocast for the CNN in training updates, "
+                                "where the CPU runs bf16 natively (AMX / AVX-512 bf16; "
+                                "emulated bf16 is 8x slower, so elsewhere fp32); the "
+                                "distribution math and optimizer state stay fp32")
 
     def validate(self) -> None:
         from gp3_ros.core.errors import ConfigError

@@ -14,6 +14,7 @@ import contextlib
 import torch
 from torch import nn
 
+from gp3_ros.core.cpu import bf16_native
 from gp3_ros.policy.config import PolicyConfig
 from gp3_ros.policy.distribution import BetaActions
 
@@ -80,7 +81,10 @@ class GP3NetPolicy(nn.Module):
         return x
 
     def _autocast(self, enabled: bool):
-        if enabled and self.cfg.bf16_autocast:
+        # bf16 only where the CPU multiplies it natively (AMX / AVX-512 bf16): emulated, it is
+        # 8x slower than fp32 (gp3_ros.core.cpu)
+        if enabled and self.cfg.bf16_autocast and (
+                self.alpha_head.weight.device.type != "cpu" or bf16_native()):
             return torch.autocast("cpu" if self.alpha_head.weight.device.type == "cpu" else "cuda",
                                   dtype=torch.bfloat16)
         return contextlib.nullcontext()

@@ -477,13 +477,9 @@ def _stacked_bf16(w_hh: torch.Tensor) -> torch.Tensor:
 def bf16_supported() -> bool:
     """True where bfloat16 matrix products run natively (AMX or AVX-512 bf16) in oneDNN: what
     ``decoder_precision: auto`` picks bf16 on. Elsewhere bf16 would be emulated (slower)."""
-    flags = native._cpu_flags().split()
-    if not ({"amx_bf16", "avx512_bf16"} & set(flags)):
-        return False
-    try:
-        return bool(torch.ops.mkldnn._is_mkldnn_bf16_supported())
-    except (AttributeError, RuntimeError):
-        return False
+    from gp3_ros.core.cpu import bf16_native
+
+    return bf16_native()
 
 
 def resolve_precision(name: str) -> str:

@@ -432,15 +432,9 @@ def _compiler() -> str | None:
 
 
 def _cpu_flags() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("flags"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    import platform
+    from gp3_ros.core.cpu import cpu_flags
 
-    return platform.processor() or platform.machine()
+    return cpu_flags()
 
 
 def _build(cc: str) -> Path:
