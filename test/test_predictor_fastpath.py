@@ -16,6 +16,13 @@ from gp3_ros.prediction.graph.model import GraphTrajectron
 torch.set_num_threads(1)
 
 
+@pytest.fixture(autouse=True)
+def _forced(monkeypatch):
+    """The native passes on any CPU (``auto`` leaves them off without AVX-512), built anew."""
+    monkeypatch.setenv("GP3_NATIVE", "1")
+    monkeypatch.setattr(native, "_STATE", {})
+
+
 def _lib():
     lib = native.library()
     if lib is None:  # no compiler here: the fallback is covered by test_predictor_native

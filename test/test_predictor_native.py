@@ -12,6 +12,22 @@ from gp3_ros.prediction.graph.fast import _torch_cell
 torch.set_num_threads(1)
 
 
+@pytest.fixture(autouse=True)
+def _forced(monkeypatch):
+    """The native passes on any CPU (``auto`` leaves them off without AVX-512), built anew."""
+    monkeypatch.setenv("GP3_NATIVE", "1")
+    monkeypatch.setattr(native, "_STATE", {})
+
+
+def test_without_avx512_auto_leaves_the_native_passes_off(monkeypatch):
+    monkeypatch.delenv("GP3_NATIVE")
+    monkeypatch.setattr(native, "_cpu_flags", lambda: "fpu sse2 avx avx2 fma")
+    assert native.library() is None and "no AVX-512" in native.status()
+    monkeypatch.setattr(native, "_STATE", {})
+    monkeypatch.setenv("GP3_NATIVE", "1")  # forced: built and loaded where a compiler is
+    assert (native.library() is not None) == (native._compiler() is not None)
+
+
 def _lib():
     lib = native.library()
     if lib is None:  # no compiler on this machine: the fallback tests below still run

@@ -8,7 +8,9 @@ shared between machines never loads a library built for another CPU). It is call
 ``ctypes`` on the tensors' data pointers (float32, contiguous rows). Where it cannot be built or
 loaded (no compiler, a read-only cache, ``GP3_NATIVE=0``), :func:`library` returns None and the
 fast path keeps PyTorch's element-wise operations: the same function (checked to 1e-5 by
-``test_predictor_native``), a little slower.
+``test_predictor_native``), a little slower where the CPU has AVX-512. Without AVX-512 the C
+loops are scalar, and they measured slower than PyTorch's operations (an AVX2-only AMD EPYC:
+25.9 against 16.9 ms a scene), so there the library is not used unless ``GP3_NATIVE=1``.
 """
 
 from __future__ import annotations
@@ -472,8 +474,14 @@ def library():
         if "lib" in _STATE:
             return _STATE["lib"]
         lib, err = None, None
-        if os.environ.get("GP3_NATIVE", "1") == "0":
+        mode = os.environ.get("GP3_NATIVE", "auto")
+        if mode == "0":
             err = "disabled by GP3_NATIVE=0"
+        elif mode != "1" and "avx512f" not in _cpu_flags().split():
+            # measured on an AVX2-only AMD EPYC (2026-12-20): the scalar C loops made the
+            # predictor slower than PyTorch's own operations (25.9 against 16.9 ms a scene)
+            err = ("no AVX-512 on this CPU, where PyTorch's operations measured faster "
+                   "(GP3_NATIVE=1 forces the native passes)")
         else:
             cc = _compiler()
             if cc is None:
