@@ -28,6 +28,17 @@ def test_without_avx512_auto_leaves_the_native_passes_off(monkeypatch):
     assert (native.library() is not None) == (native._compiler() is not None)
 
 
+def test_torch_cell_runs_in_and_out_of_inference_mode():
+    """The fallback cell's scratch buffers: one made under inference mode (the predictor's) is
+    not reused outside it, where writing it would be an error."""
+    g = torch.randn(5, 16)
+    with torch.inference_mode():
+        _torch_cell(g.clone(), torch.zeros(5, 4), 4, torch.empty(5, 4))
+    c, h = torch.zeros(5, 4), torch.empty(5, 4)
+    _torch_cell(g.clone(), c, 4, h)
+    assert torch.isfinite(h).all() and not torch.equal(c, torch.zeros(5, 4))
+
+
 def _lib():
     lib = native.library()
     if lib is None:  # no compiler on this machine: the fallback tests below still run

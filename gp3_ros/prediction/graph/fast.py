@@ -52,14 +52,16 @@ _BUFFERS = threading.local()  # per-thread scratch tensors, reused across calls
 def _scratch(name: str, shape: tuple[int, ...], dtype: torch.dtype = torch.float32) -> torch.Tensor:
     """A reused scratch tensor (contents undefined). Fresh large allocations cost page faults
     on every call (measured: a third of the decoder's element-wise time); internal temporaries
-    only, never returned to the caller."""
+    only, never returned to the caller. Kept apart by inference mode: a tensor made under
+    ``torch.inference_mode()`` cannot be written outside it."""
     cache = getattr(_BUFFERS, "cache", None)
     if cache is None:
         cache = _BUFFERS.cache = {}
-    t = cache.get(name)
+    key = (name, torch.is_inference_mode_enabled())
+    t = cache.get(key)
     n = math.prod(shape)
     if t is None or t.numel() < n or t.dtype != dtype:
-        t = cache[name] = torch.empty(n, dtype=dtype)
+        t = cache[key] = torch.empty(n, dtype=dtype)
     return t[:n].view(shape)
 
 
