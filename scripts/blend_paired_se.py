@@ -43,8 +43,8 @@ def main(report_path: str, root: str, dirs: list[str], blend: str) -> None:
             return load_eth_ucy(root, split, "test", cfg.history, cfg.horizon, cfg.edge_radius,
                                 cfg.max_neighbours)
 
-        d, _ = ensemble_inputs_of([f"{m}/{split}.pt" for m in dirs], windows)
-        ws = windows(load_checkpoint(f"{dirs[0]}/{split}.pt")[1])
+        ws = windows(load_checkpoint(f"{dirs[0]}/{split}.pt")[1])  # loaded once, for ids too
+        d, _ = ensemble_inputs_of([f"{m}/{split}.pt" for m in dirs], lambda cfg: ws)
         cluster = ws.scene.astype(np.int64) * (1 << 32) + ws.agent
         w = learned_blend_weight(d, params)[..., None]
         err = np.linalg.norm(w * d["xy"] + (1 - w) * d["cv"] - d["fut"], axis=-1)

@@ -59,7 +59,7 @@ import json
 
 import numpy as np
 
-from gp3_ros.prediction.graph.cv_blend import FEATURES, CVBlend, features
+from gp3_ros.prediction.graph.cv_blend import FEATURES, CVBlend, features, observed_motion
 
 CHOICES = [("most_likely", 1), ("expected", 3), ("expected", 5), ("expected", 10),
            ("expected", 25)]
@@ -356,12 +356,10 @@ def gated_blend_inputs(model, ws, batch_size: int = 1024) -> dict[str, np.ndarra
             msig_t.append(sig[:, 0, -1].double().numpy())
     cv = baseline_outputs(ConstantVelocityPredictor(KinematicBaselineConfig(horizon=ws.horizon)),
                           ws, 1, np.random.default_rng(0))["xy"]
-    last = ws.node_xy[:, ws.history - 3:ws.history].astype(np.float64)
-    vel = np.diff(last, axis=1) / model.cfg.dt  # (N, 2, 2): the last two history velocities
+    _, speed, accel = observed_motion(ws.node_xy[:, :ws.history], model.cfg.dt)
     return {"xy": np.concatenate(xy), "cv": cv,
             "fut": ws.node_xy[:, ws.history:].astype(np.float64),
-            "speed": np.linalg.norm(vel[:, 1], axis=-1),
-            "accel": np.linalg.norm(vel[:, 1] - vel[:, 0], axis=-1) / model.cfg.dt,
+            "speed": speed, "accel": accel,
             "sigma_T": np.concatenate(sig_t), "spread_T": np.concatenate(spr_t),
             "mode_sigma_T": np.concatenate(msig_t)}
 
