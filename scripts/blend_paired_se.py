@@ -6,7 +6,7 @@ error sums each agent's residuals before squaring). The blend's test ADE recompu
 the report's.
 
 usage: python scripts/blend_paired_se.py REPORT.json ETH_UCY_ROOT MODELS_DIR [MODELS_DIR ...]
-       [--blend learned_blend | per_step_blend]
+       [--blend learned_blend | per_step_blend | per_step_axes_blend]
 (one MODELS_DIR of <split>.pt per ensemble member, as the report's --models-dir)
 """
 
@@ -18,7 +18,7 @@ import torch
 
 from gp3_ros.prediction.checkpoint import load_checkpoint
 from gp3_ros.prediction.datasets import ETH_UCY_SPLITS, load_eth_ucy
-from gp3_ros.prediction.graph.studies import ensemble_inputs_of, learned_blend_weight
+from gp3_ros.prediction.graph.studies import BLEND_KINDS, ensemble_inputs_of, learned_blend_xy
 
 
 def clustered_var(x: np.ndarray, cluster: np.ndarray) -> float:
@@ -37,7 +37,7 @@ def main(report_path: str, root: str, dirs: list[str], blend: str) -> None:
         params = report["splits"][split].get(blend)
         if params is None:
             raise SystemExit(f"{report_path}: split {split} has no {blend!r} (the report's "
-                             f"blends: learned_blend, per_step_blend where it was fitted)")
+                             f"blends: {', '.join(BLEND_KINDS)} where it was fitted)")
 
         def windows(cfg):
             return load_eth_ucy(root, split, "test", cfg.history, cfg.horizon, cfg.edge_radius,
@@ -46,8 +46,7 @@ def main(report_path: str, root: str, dirs: list[str], blend: str) -> None:
         ws = windows(load_checkpoint(f"{dirs[0]}/{split}.pt")[1])  # loaded once, for ids too
         d, _ = ensemble_inputs_of([f"{m}/{split}.pt" for m in dirs], lambda cfg: ws)
         cluster = ws.scene.astype(np.int64) * (1 << 32) + ws.agent
-        w = learned_blend_weight(d, params)[..., None]
-        err = np.linalg.norm(w * d["xy"] + (1 - w) * d["cv"] - d["fut"], axis=-1)
+        err = np.linalg.norm(learned_blend_xy(d, params) - d["fut"], axis=-1)
         cv = np.linalg.norm(d["cv"] - d["fut"], axis=-1)
         da, df = err.mean(1) - cv.mean(1), err[:, -1] - cv[:, -1]
         diffs.append((da.mean(), df.mean()))
@@ -74,7 +73,6 @@ if __name__ == "__main__":
     ap.add_argument("report")
     ap.add_argument("root")
     ap.add_argument("models_dirs", nargs="+")
-    ap.add_argument("--blend", default="learned_blend",
-                    choices=("learned_blend", "per_step_blend"))
+    ap.add_argument("--blend", default="learned_blend", choices=BLEND_KINDS)
     a = ap.parse_args()
     main(a.report, a.root, a.models_dirs, a.blend)

@@ -214,6 +214,27 @@ def test_bench_baseline_rev_times_an_earlier_revision_beside_this_tree():
         _baseline_rev(gp, make_scene(2, 1), "no-such-revision-xyz", 1)
 
 
+def test_bench_floor_counts_the_decoder_products_of_the_scene():
+    """``gp3 bench predictor --floor``: rows = targets x inference modes of the larger model
+    (the padding of ``decode_joint``), the FLOPs of 7 recurrent and one head product, and a
+    model missing from the scene is not counted."""
+    from gp3_ros.benchmarks.predictor import _products_floor, make_scene
+    from gp3_ros.prediction.graph import load_predictor_config
+    from gp3_ros.prediction.graph.predictor import GraphPredictor, ModelRunner
+
+    cfg = load_predictor_config()
+    gp = GraphPredictor(ModelRunner(GraphTrajectron(cfg.vehicle.model), "vehicle"),
+                        ModelRunner(GraphTrajectron(cfg.pedestrian.model), "pedestrian"), cfg)
+    r = _products_floor(gp, make_scene(50, 30), 2)
+    kv, kp = cfg.vehicle.model.inference_modes, cfg.pedestrian.model.inference_modes
+    sh = r["shapes"]
+    assert sh["models"] == 2 and sh["rows"] == max(50 * kv, 30 * kp) and sh["hidden"] == 128
+    want = 2 * 2 * sh["rows"] * 128 * (7 * 512 + 7 * sh["head_outputs"]) / 1e6
+    assert r["mflop"] == pytest.approx(want) and r["cpu_ms"] > 0 and r["gflop_per_s"] > 0
+    only_vehicles = _products_floor(gp, make_scene(50, 0), 2)["shapes"]
+    assert only_vehicles["models"] == 1 and only_vehicles["rows"] == 50 * kv
+
+
 @pytest.mark.parametrize("estimate,k", [("expected", 5), ("expected", 1), ("most_likely", 3)])
 def test_native_finish_equals_the_torch_combination(estimate, k, monkeypatch):
     _lib()

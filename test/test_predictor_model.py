@@ -602,6 +602,52 @@ def test_per_step_blend_learns_where_in_the_horizon_the_model_is_right():
         0.6 * learned_blend_errors(test, per_agent)["ade"]
 
 
+def test_axes_blend_keeps_the_speed_profile_and_drops_the_turn():
+    """Synthetic folds: the model gets the along-track part of the future exactly (people slow
+    down) and adds a random turn across it; constant velocity neither. One weight for the
+    whole departure must trade the one against the other; the blend with an across-track
+    weight learns w_along -> 1, w_across -> 0 and beats it on new windows. A still agent gets
+    one weight for both axes, and with equal weights the two blends are the same."""
+    from gp3_ros.prediction.graph.cv_blend import combine
+    from gp3_ros.prediction.graph.studies import (_errors, fit_learned_blend,
+                                                  learned_blend_errors, learned_blend_xy)
+
+    rng = np.random.default_rng(4)
+
+    def fold(n):
+        ang = rng.uniform(-np.pi, np.pi, n)
+        vel = np.stack([np.cos(ang), np.sin(ang)], -1) * rng.uniform(0.8, 1.6, n)[:, None]
+        k = np.arange(1, 8)[None, :, None] * 0.4
+        cv = vel[:, None] * k
+        slow = (1 - 0.08 * np.arange(1, 8))[None, :, None]  # the along-track truth
+        fut = cv * slow + rng.normal(0, 0.02, (n, 7, 2))
+        perp = np.stack([-vel[:, 1], vel[:, 0]], -1)
+        xy = cv * slow + perp[:, None] * k * rng.normal(0, 0.6, (n, 1, 1))
+        one = np.ones(n)
+        return {"xy": xy, "cv": cv, "fut": fut, "vel": vel, "sigma_T": one, "spread_T": one,
+                "mode_sigma_T": one, "speed": np.linalg.norm(vel, axis=-1), "accel": one}
+
+    folds = [fold(300) for _ in range(3)]
+    iso = fit_learned_blend(folds, steps=300, per_step=True)
+    axes = fit_learned_blend(folds, steps=300, per_step=True, axes=True)
+    assert len(axes["b_across"]) == 7 and "b_across" not in iso
+    assert axes["fit_score"] < iso["fit_score"]
+    test = fold(300)
+    assert learned_blend_errors(test, axes)["ade"] < 0.5 * min(
+        learned_blend_errors(test, iso)["ade"], _errors(test["cv"], test["fut"])["ade"])
+
+    xy, cv = test["xy"][:4], test["cv"][:4]
+    w = rng.uniform(0, 1, (4, 7))
+    vel = test["vel"][:4].copy()
+    assert np.allclose(combine(xy, cv, w, w, vel), combine(xy, cv, w, None, vel))
+    vel[0] = 0.0  # still: w for both parts, whatever w_across says
+    out = combine(xy, cv, w, np.zeros_like(w), vel)
+    assert np.allclose(out[0], combine(xy[:1], cv[:1], w[:1], None, vel[:1])[0])
+    assert not np.allclose(out[1], combine(xy[1:2], cv[1:2], w[1:2], None, vel[1:2])[0])
+    with pytest.raises(ValueError, match="last velocity"):
+        learned_blend_xy({k: v for k, v in test.items() if k != "vel"}, axes)
+
+
 def _walkers(seed: int):
     """ETH/UCY-like pedestrian windows of a few agents walking straight at random speeds."""
     from gp3_ros.prediction.datasets import extract_windows, grid_from_rows
@@ -619,10 +665,12 @@ def _walkers(seed: int):
     return extract_windows(g, 8, 7, 3.0, 8, PEDESTRIAN, [PEDESTRIAN])
 
 
-def test_checkpoint_cv_blend_is_what_every_inference_path_predicts(tmp_path):
-    """A checkpoint's fitted blend (``cv_blend``) changes the most likely trajectory exactly as
-    the study that fitted it scored it, in ``gp3 eval-predictor``'s path and in both paths of
-    ``GraphPredictor``; sigma and the modes stay the model's; a bad blend is a clear error."""
+@pytest.mark.parametrize("across", [False, True], ids=["isotropic", "along-across"])
+def test_checkpoint_cv_blend_is_what_every_inference_path_predicts(tmp_path, across):
+    """A checkpoint's fitted blend (``cv_blend``, with or without its across-track weight)
+    changes the most likely trajectory exactly as the study that fitted it scored it, in ``gp3
+    eval-predictor``'s path and in both paths of ``GraphPredictor``; sigma and the modes stay
+    the model's; a bad blend is a clear error."""
     from gp3_ros.prediction.graph.evaluation import model_outputs
     from gp3_ros.prediction.graph.studies import (_errors, gated_blend_inputs,
                                                   learned_blend_errors)
@@ -635,6 +683,8 @@ def test_checkpoint_cv_blend_is_what_every_inference_path_predicts(tmp_path):
                            "log accel", "log disagreement_T"],
               "mean": [0.0] * 6, "std": [1.0] * 6, "a": [0.3, -0.2, 0.1, 0.5, -0.4, -0.3],
               "b": np.linspace(-2, 2, 7).tolist()}
+    if across:
+        params.update(a_across=[-0.1, 0.2, 0.0, -0.5, 0.3, 0.1], b_across=[-1.5])
     save_checkpoint(tmp_path / "b.pt", "pedestrian", cfg, m, extra={"cv_blend": params})
     mb = load_checkpoint(tmp_path / "b.pt")[0]
     gen = torch.Generator().manual_seed(0)
@@ -669,7 +719,13 @@ def test_checkpoint_cv_blend_is_what_every_inference_path_predicts(tmp_path):
     for bad, field in (({**params, "b": [0.0, 1.0]}, "cv_blend.b"),
                        ({**params, "a": [float("nan")] * 6}, "cv_blend.a"),
                        ({**params, "std": [0.0] * 6}, "cv_blend.std"),
-                       ({**params, "features": ["speed"]}, "cv_blend.features")):
+                       ({**params, "features": ["speed"]}, "cv_blend.features"),
+                       ({**params, "a_across": [0.0] * 6, "b_across": None},
+                        "cv_blend.a_across is given without cv_blend.b_across"),
+                       ({**params, "a_across": [0.0] * 5, "b_across": [0.0]},
+                        "cv_blend.a_across has 5 values"),
+                       ({**params, "a_across": [0.0] * 6, "b_across": [0.0] * 3},
+                        "cv_blend.b_across has 3 values")):
         save_checkpoint(tmp_path / "bad.pt", "pedestrian", cfg, m, extra={"cv_blend": bad})
         with pytest.raises(InputError, match=field.replace(".", r"\.")):
             load_checkpoint(tmp_path / "bad.pt")
@@ -681,7 +737,7 @@ def test_nested_protocol_writes_blended_models_that_evaluate_as_reported(tmp_pat
     path of ``gp3 eval-predictor``) gives exactly the report's test figure for that blend."""
     from gp3_ros.prediction.datasets import ETH_UCY_SPLITS, load_eth_ucy
     from gp3_ros.prediction.graph.evaluation import model_outputs
-    from gp3_ros.prediction.graph.studies import ETH_UCY_SCENE_FILES, _errors, main
+    from gp3_ros.prediction.graph.studies import BLEND_KINDS, ETH_UCY_SCENE_FILES, _errors, main
 
     rng = np.random.default_rng(8)
     stems = {st: sc for sc, sts in ETH_UCY_SCENE_FILES.items() for st in sts}
@@ -723,9 +779,8 @@ def test_nested_protocol_writes_blended_models_that_evaluate_as_reported(tmp_pat
     for split in ETH_UCY_SPLITS:
         r = report["splits"][split]
         kind = r["written_blend"]["kind"]
-        assert kind in ("learned_blend", "per_step_blend")
-        assert r[kind]["fit_score"] <= min(r["learned_blend"]["fit_score"],
-                                           r["per_step_blend"]["fit_score"])
+        assert kind in BLEND_KINDS and "per_step_axes_blend" in r["test"]
+        assert r[kind]["fit_score"] <= min(r[k]["fit_score"] for k in BLEND_KINDS)
         m, _, _, obj = load_checkpoint(tmp_path / "blended" / f"{split}.pt")
         assert m.cv_blend is not None and obj["meta"]["cv_blend"]["kind"] == kind
         ws = load_eth_ucy(tmp_path / "eth_ucy", split, "test", cfg.history, cfg.horizon,

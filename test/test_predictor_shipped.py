@@ -51,6 +51,22 @@ def test_shipped_pedestrian_model_beats_constant_velocity():
     assert m["ade"] < cv["ade"] * 1.25
 
 
+def test_shipped_eth_split_model_blended_is_below_constant_velocity_on_eth():
+    """The ETH/UCY split model for ``eth`` (trained on the other four scenes) ships with the
+    along / across blend its nested folds chose (docs/predictor.md, "Issue 12, eighth
+    session"): on the slice of the eth scene, which it never saw, its most likely prediction
+    is below constant velocity in ADE and FDE, where the model alone is above it."""
+    r = _report(PRED / "eth_ucy" / "eth.pt", DATA / "eth_test_slice.npz")
+    m, cv = r["model"], r["constant_velocity"]
+    assert "blended" in r["model_most_likely"]
+    assert m["ade"] < cv["ade"] and m["fde"] < cv["fde"]
+    model, *_ = load_checkpoint(PRED / "eth_ucy" / "eth.pt")
+    model.cv_blend = None
+    alone = evaluate(model, WindowSet.load(DATA / "eth_test_slice.npz"), samples=20, seed=0)
+    assert alone["model"]["ade"] > cv["ade"]
+    assert alone["model"]["min_ade_20"] == pytest.approx(m["min_ade_20"])  # samples: the model's
+
+
 def test_shipped_vehicle_model_beats_constant_velocity():
     f = DATA / "sumo_vehicle_test_slice.npz"
     r = _report(PRED / "vehicle.pt", f)

@@ -15,7 +15,9 @@ interleaved too. ``decoder_precision`` (what ``auto`` resolved to on this CPU) a
 ``--variants`` adds the four fast-path variants (fp32 / bf16 decoder x native / PyTorch cell)
 timed in turns, process CPU time (the comparison that survives a shared machine);
 ``--baseline-rev REV`` the fast path of an earlier git revision beside this tree's, in turns
-(the before / after of a change under the same load). Target: under 5 ms.
+(the before / after of a change under the same load); ``--floor`` the decoder's dense products
+alone (``decoder_products``: their CPU time, FLOPs and rate), the part of the figure that only a
+smaller model or faster arithmetic lowers. Target: under 5 ms.
 """
 
 from __future__ import annotations
@@ -44,6 +46,10 @@ def register(sub) -> None:
                    help="also time the fast path of git revision REV (its graph/fast.py and "
                         "graph/predictor.py, loaded from git into temporary modules, on the same "
                         "models) interleaved with this tree's, process CPU time: 'baseline_rev'")
+    p.add_argument("--floor", action="store_true",
+                   help="also time the decoder's dense products alone (the recurrent and head "
+                        "products of the scene, fp32, the same calls as the fast path): the "
+                        "part no fast path of this model size goes under, 'decoder_products'")
     add_report_args(p)
     p.set_defaults(func=run)
 
@@ -89,6 +95,51 @@ def build_predictor():
             runners[name] = ModelRunner(GraphTrajectron(cfg.for_class(name).model), name)
             source[name] = "untrained (weights missing)"
     return GraphPredictor(runners["vehicle"], runners["pedestrian"], cfg), source
+
+
+def _products_floor(gp, scene, repeats: int) -> dict:
+    """Median process CPU ms of the decoder's dense products alone for ``scene``: per horizon
+    step the stacked recurrent ``baddbmm`` (models x rows x hidden -> 4 hidden) and once the
+    output head's (rows x horizon x hidden -> 5 K), fp32, at the shapes
+    :func:`.graph.fast.decode_joint` uses (rows = targets x inference modes, padded to the
+    largest model); their FLOPs and the rate reached."""
+    import torch
+
+    from gp3_ros.core.state import PEDESTRIAN, VEHICLE
+
+    rows = [int((scene.agent_class == c).sum()) * gp.runners[c].cfg.inference_modes
+            for c in (VEHICLE, PEDESTRIAN) if c in gp.runners and (scene.agent_class == c).any()]
+    if not rows:
+        return {}
+    cfg = next(iter(gp.runners.values())).cfg
+    hid, t_len, kk = cfg.decoder_hidden, cfg.horizon, cfg.gmm_components
+    g_n, n = len(rows), max(rows)
+    gen = torch.Generator().manual_seed(0)
+    gin, h = torch.randn(g_n, n, 4 * hid, generator=gen), torch.randn(g_n, n, hid, generator=gen)
+    w_hh = torch.randn(g_n, hid, 4 * hid, generator=gen) * 0.05
+    outs = torch.randn(g_n, n * t_len, hid, generator=gen)
+    head_w, head_b = torch.randn(g_n, hid, 5 * kk, generator=gen), torch.zeros(g_n, 1, 5 * kk)
+    g, p = torch.empty(g_n, n, 4 * hid), torch.empty(g_n, n * t_len, 5 * kk)
+
+    def products():
+        for _ in range(t_len):
+            torch.baddbmm(gin, h, w_hh, out=g)
+        torch.baddbmm(head_b, outs, head_w, out=p)
+
+    times = []
+    with torch.inference_mode():
+        for _ in range(10):
+            products()
+        for _ in range(repeats):
+            c0 = time.process_time()
+            products()
+            times.append(time.process_time() - c0)
+    flops = 2 * g_n * n * hid * (t_len * 4 * hid + t_len * 5 * kk)
+    ms = float(np.median(times) * 1e3)
+    return {"cpu_ms": ms, "cpu_ms_p10": float(np.percentile(times, 10) * 1e3),
+            "mflop": flops / 1e6, "gflop_per_s": flops / (ms * 1e-3) / 1e9,
+            "shapes": {"models": g_n, "rows": n, "hidden": hid, "horizon": t_len,
+                       "head_outputs": 5 * kk}}
 
 
 def _variants(gp, scene, repeats: int) -> dict:
@@ -242,6 +293,8 @@ def run(args) -> int:
         figures_v = _variants(gp, scene, args.repeats)
     if getattr(args, "baseline_rev", None):
         figures_b = _baseline_rev(gp, scene, args.baseline_rev, args.repeats)
+    if getattr(args, "floor", False):
+        figures_f = _products_floor(gp, scene, args.repeats)
     ms = np.asarray(times) * 1e3
     figures = {"ms_per_scene": float(np.median(ms)), "ms_p90": float(np.percentile(ms, 90)),
                "cpu_ms_per_scene": float(np.median(cpu) * 1e3),
@@ -255,6 +308,8 @@ def run(args) -> int:
         figures["variants_cpu_ms"] = figures_v
     if getattr(args, "baseline_rev", None):
         figures["baseline_rev"] = figures_b
+    if getattr(args, "floor", False):
+        figures["decoder_products"] = figures_f
     lines = [f"graph predictor: {figures['ms_per_scene']:.2f} ms per scene of {len(scene)} "
              f"agents (p90 {figures['ms_p90']:.2f} ms; decoder {gp.precision}, cell "
              f"{native.status()}; fp32 decoder {figures['fp32_ms_per_scene']:.2f} ms; "

@@ -9,7 +9,18 @@ to whichever is likely right:
 
 with six features per agent (:data:`FEATURES`): the model's own uncertainty at the final step
 (three measures), the observed speed and acceleration, and how far the model and constant
-velocity disagree at the final step. The parameters are fitted on leave-one-scene-out folds of
+velocity disagree at the final step.
+
+With a second set of slopes and intercepts (``a_across``, ``b_across``) the blend weighs the two
+parts of the model's departure from constant velocity apart: along the last observed velocity
+(the speed profile: people slow down) with ``w``, across it (a turn) with ``w_across``:
+
+    blend = CV + w * along * u + w_across * across * u_perp
+
+where ``u`` is the direction of the last observed velocity. On the ETH/UCY folds the model's
+gain over constant velocity lies in the speed profile, and its turns are what an unseen scene
+punishes (docs/predictor.md, "Issue 12"). An agent that does not move has no direction: there
+``w`` applies to both parts. The parameters are fitted on leave-one-scene-out folds of
 the model's own training scenes (``studies --nested-gate``), never on its test scene, and are
 stored in the checkpoint (key ``cv_blend``); a checkpoint without the key predicts as before.
 
@@ -69,15 +80,50 @@ def constant_velocity(node_xy: np.ndarray, horizon: int, dt: float) -> np.ndarra
     return node_xy[:, -1].astype(np.float64)[:, None] + v[:, None] * k
 
 
+#: below this observed speed (m/s) an agent has no direction and one weight applies
+STILL_SPEED = 1e-6
+
+
+def track_frame(vel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Unit direction ``u`` (N, 2) of the last observed velocity ``vel`` (N, 2), +x where the
+    agent does not move, and the mask (N,) of agents that move."""
+    speed = np.linalg.norm(vel, axis=-1)
+    moving = speed > STILL_SPEED
+    u = np.where(moving[:, None], vel / np.maximum(speed, STILL_SPEED)[:, None], [1.0, 0.0])
+    return u, moving
+
+
+def combine(xy: np.ndarray, cv: np.ndarray, w: np.ndarray, w_across: np.ndarray | None,
+            vel: np.ndarray | None) -> np.ndarray:
+    """The blend (N, T, 2) of the model's ``xy`` and constant velocity ``cv`` with weights
+    ``w`` (N, 1 or T) and, if given, ``w_across`` on the part across the last velocity ``vel``
+    (N, 2); without it ``w`` weighs the whole departure (the isotropic blend)."""
+    if w_across is None:
+        return w[..., None] * xy + (1.0 - w[..., None]) * cv
+    if vel is None:
+        raise ValueError("a blend with an across-track weight needs the last velocity")
+    u, moving = track_frame(vel)
+    perp = np.stack([-u[:, 1], u[:, 0]], axis=-1)
+    dx = xy - cv
+    along = (dx * u[:, None]).sum(-1)
+    across = (dx * perp[:, None]).sum(-1)
+    w, w_across = np.broadcast_arrays(w, w_across)
+    w_across = np.where(moving[:, None], w_across, w)
+    return cv + (w * along)[..., None] * u[:, None] + (w_across * across)[..., None] * perp[:, None]
+
+
 @dataclass(frozen=True)
 class CVBlend:
     """Fitted parameters: feature ``mean`` / ``std`` (6,), slopes ``a`` (6,), intercepts
-    ``b`` (1 or T,)."""
+    ``b`` (1 or T,); optionally ``a_across`` / ``b_across`` (the same shapes) for the part of
+    the departure across the last velocity."""
 
     mean: tuple[float, ...]
     std: tuple[float, ...]
     a: tuple[float, ...]
     b: tuple[float, ...]
+    a_across: tuple[float, ...] | None = None
+    b_across: tuple[float, ...] | None = None
 
     @classmethod
     def from_dict(cls, d, where: str, horizon: int | None = None) -> "CVBlend":
@@ -88,8 +134,14 @@ class CVBlend:
         if "features" in d and list(d["features"]) != list(FEATURES):
             raise InputError(f"{where}: cv_blend.features = {d['features']!r} must be "
                              f"{list(FEATURES)}")
+        keys = ["mean", "std", "a", "b"]
+        across = [k for k in ("a_across", "b_across") if d.get(k) is not None]
+        if len(across) == 1:
+            other = ({"a_across", "b_across"} - set(across)).pop()
+            raise InputError(f"{where}: cv_blend.{across[0]} is given without cv_blend.{other}")
+        keys += across
         vals = {}
-        for key in ("mean", "std", "a", "b"):
+        for key in keys:
             if key not in d:
                 raise InputError(f"{where}: cv_blend.{key} is missing")
             v = d[key]
@@ -102,27 +154,47 @@ class CVBlend:
             if not all(math.isfinite(x) for x in arr):
                 raise InputError(f"{where}: cv_blend.{key} = {d[key]!r} must be finite")
             vals[key] = tuple(arr)
-        for key in ("mean", "std", "a"):
+        for key in ("mean", "std", "a") + (("a_across",) if across else ()):
             if len(vals[key]) != len(FEATURES):
                 raise InputError(f"{where}: cv_blend.{key} has {len(vals[key])} values, "
                                  f"one per feature ({len(FEATURES)}) expected")
         if min(vals["std"]) <= 0:
             raise InputError(f"{where}: cv_blend.std = {d['std']!r} must be > 0")
-        nb = len(vals["b"])
-        if nb != 1 and (horizon is None or nb != horizon):
-            raise InputError(f"{where}: cv_blend.b has {nb} values: 1, or one per horizon "
-                             f"step ({horizon}) expected")
+        for key in ("b",) + (("b_across",) if across else ()):
+            nb = len(vals[key])
+            if nb != 1 and (horizon is None or nb != horizon):
+                raise InputError(f"{where}: cv_blend.{key} has {nb} values: 1, or one per "
+                                 f"horizon step ({horizon}) expected")
         return cls(**vals)
 
     def to_dict(self) -> dict:
-        return {"features": list(FEATURES), "mean": list(self.mean), "std": list(self.std),
-                "a": list(self.a), "b": list(self.b)}
+        d = {"features": list(FEATURES), "mean": list(self.mean), "std": list(self.std),
+             "a": list(self.a), "b": list(self.b)}
+        if self.a_across is not None:
+            d.update(a_across=list(self.a_across), b_across=list(self.b_across))
+        return d
 
     def weight(self, feats: np.ndarray) -> np.ndarray:
-        """(N, 1) or (N, T) weight on the model for features (N, 6)."""
+        """(N, 1) or (N, T) weight on the model for features (N, 6) (along the last velocity
+        where the blend has an ``across`` part)."""
+        return self._sigmoid(feats, self.a, self.b)
+
+    def weight_across(self, feats: np.ndarray) -> np.ndarray | None:
+        """(N, 1) or (N, T) weight on the model's part across the last velocity, or None
+        (an isotropic blend)."""
+        if self.a_across is None:
+            return None
+        return self._sigmoid(feats, self.a_across, self.b_across)
+
+    def _sigmoid(self, feats: np.ndarray, a, b) -> np.ndarray:
         f = (feats - np.asarray(self.mean)) / np.asarray(self.std)
-        z = (f @ np.asarray(self.a))[:, None] + np.asarray(self.b)[None, :]
+        z = (f @ np.asarray(a))[:, None] + np.asarray(b)[None, :]
         return 1.0 / (1.0 + np.exp(-z))
+
+    def blend(self, xy: np.ndarray, cv: np.ndarray, feats: np.ndarray,
+              vel: np.ndarray | None) -> np.ndarray:
+        """(N, T, 2) blend of ``xy`` and ``cv`` for features (N, 6) and last velocity (N, 2)."""
+        return combine(xy, cv, self.weight(feats), self.weight_across(feats), vel)
 
     def apply(self, xy: np.ndarray, sigma: np.ndarray, mode_xy: np.ndarray,
               mode_sigma: np.ndarray, mode_prob: np.ndarray, node_xy: np.ndarray,
@@ -135,11 +207,10 @@ class CVBlend:
         if len(xy) == 0:
             return xy
         cv = constant_velocity(node_xy, xy.shape[1], dt)
-        _, speed, accel = observed_motion(node_xy, dt)
+        vel, speed, accel = observed_motion(node_xy, dt)
         if node_valid is not None:
             accel = np.where(node_valid[:, -3], accel, 0.0)
         prob = mode_prob / mode_prob.sum(1, keepdims=True)
         f = features(xy, cv, sigma[:, -1], mode_spread(mode_xy, prob), mode_sigma[:, 0, -1],
                      speed, accel)
-        w = self.weight(f)[..., None]
-        return w * xy + (1.0 - w) * cv
+        return self.blend(xy, cv, f, vel)

@@ -45,7 +45,8 @@ own), measure what the test measures, a scene the model never saw; then the spli
 model on its test scene with its chosen setting, once. Several ``--nested-models`` directories
 (and as many ``--models-dir``) make each model an ensemble of seeds, their point estimates
 averaged (:func:`ensemble_inputs`). Beside the grid, two blends are fitted on the same folds
-(:func:`fit_learned_blend`): one weight per agent, and one with an intercept per horizon step.
+(:func:`fit_learned_blend`): one weight per agent, one with an intercept per horizon step, and
+one that also weighs the part of the model's departure across the last velocity apart.
 ``--write-blend DIR`` then writes each split's model with the blend its folds score best
 (:mod:`.cv_blend`, checkpoint key ``cv_blend``) as ``DIR/<split>.pt``, which ``gp3
 eval-predictor --benchmark eth-ucy --models-dir DIR`` evaluates as any model.
@@ -59,7 +60,8 @@ import json
 
 import numpy as np
 
-from gp3_ros.prediction.graph.cv_blend import FEATURES, CVBlend, features, observed_motion
+from gp3_ros.prediction.graph.cv_blend import (FEATURES, CVBlend, features, observed_motion,
+                                               track_frame)
 
 CHOICES = [("most_likely", 1), ("expected", 3), ("expected", 5), ("expected", 10),
            ("expected", 25)]
@@ -336,8 +338,8 @@ def gated_blend_inputs(model, ws, batch_size: int = 1024) -> dict[str, np.ndarra
     ``sigma_T`` (the total sigma of the estimate: modes' own variance plus their spread, what
     ``combine_modes`` returns), ``spread_T`` (only the p(z|x)-weighted spread of the top modes
     around their mean, per axis), ``mode_sigma_T`` (the most likely mode's own sigma), and
-    ``speed`` (N,), the observed speed over the last history step (m/s), and ``accel`` (N,),
-    the change of velocity over the last two (m/s^2)."""
+    ``vel`` (N, 2) and ``speed`` (N,), the observed velocity over the last history step (m/s),
+    and ``accel`` (N,), the change of velocity over the last two (m/s^2)."""
     import torch
 
     from gp3_ros.prediction.baselines import ConstantVelocityPredictor, KinematicBaselineConfig
@@ -356,10 +358,10 @@ def gated_blend_inputs(model, ws, batch_size: int = 1024) -> dict[str, np.ndarra
             msig_t.append(sig[:, 0, -1].double().numpy())
     cv = baseline_outputs(ConstantVelocityPredictor(KinematicBaselineConfig(horizon=ws.horizon)),
                           ws, 1, np.random.default_rng(0))["xy"]
-    _, speed, accel = observed_motion(ws.node_xy[:, :ws.history], model.cfg.dt)
+    vel, speed, accel = observed_motion(ws.node_xy[:, :ws.history], model.cfg.dt)
     return {"xy": np.concatenate(xy), "cv": cv,
             "fut": ws.node_xy[:, ws.history:].astype(np.float64),
-            "speed": speed, "accel": accel,
+            "vel": vel, "speed": speed, "accel": accel,
             "sigma_T": np.concatenate(sig_t), "spread_T": np.concatenate(spr_t),
             "mode_sigma_T": np.concatenate(msig_t)}
 
@@ -536,7 +538,7 @@ def learned_blend_features(d: dict) -> np.ndarray:
 
 
 def fit_learned_blend(folds: list[dict], steps: int = 400, seed: int = 0,
-                      per_step: bool = False) -> dict:
+                      per_step: bool = False, axes: bool = False) -> dict:
     """A logistic weight ``w = sigmoid(features . a + b)`` on the model (per agent), fitted on
     ``folds`` (each a :func:`gated_blend_inputs` dict) to minimise the mean over folds of
     ADE / ADE_CV + FDE / FDE_CV, the gate's own score: seven parameters, so a few folds of
@@ -544,7 +546,11 @@ def fit_learned_blend(folds: list[dict], steps: int = 400, seed: int = 0,
 
     ``per_step``: one intercept per horizon step (``b`` of length T, 6 + T parameters), so the
     weight can grow with the horizon: constant velocity is hard to beat at 0.4 s, where the
-    model's gain (the speed profile: people slow down) has not yet built up."""
+    model's gain (the speed profile: people slow down) has not yet built up.
+
+    ``axes``: a second weight (``a_across``, ``b_across``) on the part of the model's departure
+    from constant velocity across the last observed velocity (:func:`.cv_blend.combine`), so a
+    turn the folds do not trust can be dropped while the speed profile is kept."""
     import torch
 
     torch.manual_seed(seed)
@@ -552,40 +558,70 @@ def fit_learned_blend(folds: list[dict], steps: int = 400, seed: int = 0,
     allf = np.concatenate(feats)
     mu, sd = allf.mean(0), allf.std(0) + 1e-9
     cv = [_errors(d["cv"], d["fut"]) for d in folds]
-    t = [(torch.tensor((f - mu) / sd), torch.tensor(d["xy"] - d["cv"]),
-          torch.tensor(d["fut"] - d["cv"]), c["ade"], c["fde"])
-         for f, d, c in zip(feats, folds, cv)]
+    t = []
+    for f, d, c in zip(feats, folds, cv):
+        dx, df = d["xy"] - d["cv"], d["fut"] - d["cv"]
+        if axes:  # (along, across) the last velocity; still agents: +x, one weight (below)
+            u, moving = track_frame(d["vel"])
+            frame = np.stack([u, np.stack([-u[:, 1], u[:, 0]], -1)], 1)  # (N, 2, 2)
+            dx, df = np.einsum("nij,ntj->nti", frame, dx), np.einsum("nij,ntj->nti", frame, df)
+        else:
+            moving = np.zeros(len(f), bool)
+        t.append((torch.tensor((f - mu) / sd), torch.tensor(dx), torch.tensor(df),
+                  torch.tensor(moving)[:, None], c["ade"], c["fde"]))
     horizon = folds[0]["xy"].shape[1]
+    shape = horizon if per_step else ()
     a = torch.zeros(allf.shape[1], dtype=torch.float64, requires_grad=True)
-    b = torch.zeros(horizon if per_step else (), dtype=torch.float64, requires_grad=True)
-    opt = torch.optim.Adam([a, b], lr=0.05)
+    b = torch.zeros(shape, dtype=torch.float64, requires_grad=True)
+    a2 = torch.zeros(allf.shape[1], dtype=torch.float64, requires_grad=axes)
+    b2 = torch.zeros(shape, dtype=torch.float64, requires_grad=axes)
+    opt = torch.optim.Adam([a, b] + ([a2, b2] if axes else []), lr=0.05)
     for _ in range(steps):
         opt.zero_grad()
         loss = 0.0
-        for f, dx, df, ade_cv, fde_cv in t:
-            w = torch.sigmoid((f @ a)[:, None] + b)[..., None]  # (N, 1 or T, 1)
+        for f, dx, df, moving, ade_cv, fde_cv in t:
+            w = torch.sigmoid((f @ a)[:, None] + b)  # (N, 1 or T)
+            if axes:
+                w2 = torch.where(moving, torch.sigmoid((f @ a2)[:, None] + b2), w)
+                w = torch.stack(torch.broadcast_tensors(w, w2), -1)  # (N, 1 or T, 2)
+            else:
+                w = w[..., None]
             e = (w * dx - df).pow(2).sum(-1).add(1e-12).sqrt()  # (N, T) error of the blend
             loss = loss + e.mean() / ade_cv + e[:, -1].mean() / fde_cv
         (loss / len(t)).backward()
         opt.step()
-    return {"features": list(LEARNED_BLEND_FEATURES), "mean": mu.tolist(), "std": sd.tolist(),
-            "a": a.detach().tolist(), "b": b.detach().tolist(),
-            "fit_score": float(loss.detach()) / len(t)}
+    out = {"features": list(LEARNED_BLEND_FEATURES), "mean": mu.tolist(), "std": sd.tolist(),
+           "a": a.detach().tolist(), "b": b.detach().tolist()}
+    if axes:
+        out.update(a_across=a2.detach().tolist(), b_across=b2.detach().tolist())
+    out["fit_score"] = float(loss.detach()) / len(t)
+    return out
 
 
 def learned_blend_weight(d: dict, params: dict) -> np.ndarray:
     """(N, 1) weight on the model of the learned blend ``params`` (:func:`fit_learned_blend`),
-    or (N, T) where it has one intercept per horizon step."""
+    or (N, T) where it has one intercept per horizon step (along the last velocity where the
+    blend weighs the two axes apart)."""
     return CVBlend.from_dict(params, "learned blend", d["xy"].shape[1]).weight(
         learned_blend_features(d))
 
 
+def learned_blend_xy(d: dict, params: dict) -> np.ndarray:
+    """(N, T, 2) the learned blend ``params`` of the model and constant velocity on ``d``."""
+    blend = CVBlend.from_dict(params, "learned blend", d["xy"].shape[1])
+    return blend.blend(d["xy"], d["cv"], learned_blend_features(d), d.get("vel"))
+
+
 def learned_blend_errors(d: dict, params: dict) -> dict[str, float]:
     """ADE / FDE of the fitted learned blend on ``d``, and its mean weight on the model."""
-    w = learned_blend_weight(d, params)[..., None]
-    r = _errors(w * d["xy"] + (1 - w) * d["cv"], d["fut"])
-    r["mean_w"] = float(w.mean())
+    r = _errors(learned_blend_xy(d, params), d["fut"])
+    r["mean_w"] = float(learned_blend_weight(d, params).mean())
     return r
+
+
+#: the learned blends the nested protocol fits on each split's folds; ``--write-blend`` ships
+#: the one with the lowest fold score
+BLEND_KINDS = ("learned_blend", "per_step_blend", "per_step_axes_blend")
 
 
 def _fold_score(rows: list[dict], cv_rows: list[dict]) -> float:
@@ -652,6 +688,7 @@ def _nested_main(args) -> int:
         chosen = ranked[0]["setting"]
         learned = fit_learned_blend(fold_inputs)
         per_step = fit_learned_blend(fold_inputs, per_step=True)
+        axes = fit_learned_blend(fold_inputs, per_step=True, axes=True)
         del fold_inputs
         d, n_windows = ensemble_inputs_of(
             [m / f"{split}.pt" for m in mdirs], lambda cfg: load_eth_ucy(
@@ -663,8 +700,9 @@ def _nested_main(args) -> int:
                 "constant_velocity": 2.0, "model": _fold_score(shipped_rows, cv_rows),
                 "chosen": ranked[0]["score"], "fixed": fixed[0]["score"],
                 "learned_blend_fit": learned["fit_score"],
-                "per_step_blend_fit": per_step["fit_score"]},
-            "learned_blend": learned, "per_step_blend": per_step,
+                "per_step_blend_fit": per_step["fit_score"],
+                "per_step_axes_blend_fit": axes["fit_score"]},
+            "learned_blend": learned, "per_step_blend": per_step, "per_step_axes_blend": axes,
             "chosen": chosen, "chosen_name": ranked[0]["name"], "ranked": ranked[:10],
             "chosen_fixed_blend": a,
             "test": {"n_windows": n_windows, "constant_velocity": _errors(d["cv"], d["fut"]),
@@ -672,12 +710,12 @@ def _nested_main(args) -> int:
                      "gated": gated_blend_errors(d, chosen),
                      "learned_blend": learned_blend_errors(d, learned),
                      "per_step_blend": learned_blend_errors(d, per_step),
+                     "per_step_axes_blend": learned_blend_errors(d, axes),
                      "fixed": _errors(a * d["xy"] + (1 - a) * d["cv"], d["fut"])}}
         if args.write_blend:  # the split's model with the blend its folds score best
             from gp3_ros.prediction.checkpoint import save_with_cv_blend
 
-            kind = ("per_step_blend" if per_step["fit_score"] < learned["fit_score"]
-                    else "learned_blend")
+            kind = min(BLEND_KINDS, key=lambda k: report["splits"][split][k]["fit_score"])
             dst = Path(args.write_blend) / f"{split}.pt"
             dst.parent.mkdir(parents=True, exist_ok=True)
             save_with_cv_blend(mdirs[0] / f"{split}.pt", dst, report["splits"][split][kind], {
@@ -690,13 +728,13 @@ def _nested_main(args) -> int:
         print(f"{split}: chosen {ranked[0]['name']} (nested score {ranked[0]['score']:.4f}, "
               f"model alone {report['splits'][split]['nested_score']['model']:.4f})",
               flush=True)
-    keys = ("constant_velocity", "shipped", "gated", "learned_blend", "per_step_blend", "fixed")
+    keys = ("constant_velocity", "shipped", "gated") + BLEND_KINDS + ("fixed",)
     mean = {k: {m: float(np.mean([report["splits"][s]["test"][k][m] for s in ETH_UCY_SPLITS]))
                 for m in ("ade", "fde")} for k in keys}
     report["test_mean"] = mean
     report["target_met"] = {k: bool(mean[k]["ade"] < mean["constant_velocity"]["ade"]
                                     and mean[k]["fde"] < mean["constant_velocity"]["fde"])
-                            for k in ("gated", "learned_blend", "per_step_blend")}
+                            for k in ("gated",) + BLEND_KINDS}
     if args.out:
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
         Path(args.out).write_text(json.dumps(report, indent=1) + "\n")
