@@ -14,18 +14,28 @@ torch.set_num_threads(1)
 
 @pytest.fixture(autouse=True)
 def _forced(monkeypatch):
-    """The native passes on any CPU (``auto`` leaves them off without AVX-512), built anew."""
+    """The native passes on any CPU (``auto`` leaves them off where the loops are scalar),
+    built anew."""
     monkeypatch.setenv("GP3_NATIVE", "1")
     monkeypatch.setattr(native, "_STATE", {})
 
 
-def test_without_avx512_auto_leaves_the_native_passes_off(monkeypatch):
+def test_auto_uses_the_native_passes_only_where_their_loops_are_vectorised(monkeypatch):
+    """``GP3_NATIVE`` unset: on with AVX-512 or AVX2 + FMA, off where the C loops would be
+    scalar (measured slower than PyTorch's operations), unless forced with ``1``."""
+    assert native.vector_cpu("fpu sse2 avx512f avx512bw") and native.vector_cpu("sse2 avx2 fma")
+    assert not native.vector_cpu("fpu sse2 avx avx2") and not native.vector_cpu("sse2 avx fma")
     monkeypatch.delenv("GP3_NATIVE")
-    monkeypatch.setattr(native, "_cpu_flags", lambda: "fpu sse2 avx avx2 fma")
-    assert native.library() is None and "no AVX-512" in native.status()
+    monkeypatch.setattr(native, "_cpu_flags", lambda: "fpu sse2 avx")
+    assert native.library() is None and "neither AVX-512 nor AVX2" in native.status()
     monkeypatch.setattr(native, "_STATE", {})
     monkeypatch.setenv("GP3_NATIVE", "1")  # forced: built and loaded where a compiler is
     assert (native.library() is not None) == (native._compiler() is not None)
+
+
+#: the source's three code paths, each built on any x86 CPU that can run it (gcc flags)
+BUILDS = {"default": (), "avx2": ("-mno-avx512f",),
+          "scalar": ("-mno-avx512f", "-mno-avx2", "-mno-fma")}
 
 
 def test_torch_cell_runs_in_and_out_of_inference_mode():
@@ -39,16 +49,23 @@ def test_torch_cell_runs_in_and_out_of_inference_mode():
     assert torch.isfinite(h).all() and not torch.equal(c, torch.zeros(5, 4))
 
 
-def _lib():
+def _lib(build: str = "default"):
+    """The library as ``library()`` builds it for this CPU (AVX-512 or AVX2 intrinsics, or
+    scalar), or built with the AVX2 or the scalar loops whatever the CPU has."""
     lib = native.library()
     if lib is None:  # no compiler on this machine: the fallback tests below still run
         pytest.skip(f"native cell not available: {native.status()}")
-    return lib
+    if build == "default":
+        return lib
+    if build == "avx2" and not {"avx2", "fma"} <= set(native._cpu_flags().split()):
+        pytest.skip("this CPU cannot run AVX2 + FMA code")
+    return native.load(native._build(native._compiler(), BUILDS[build]))
 
 
-@pytest.mark.parametrize("hid", [128, 40, 7])  # AVX-512 blocks only, blocks + tail, tail only
-def test_native_cell_equals_the_torch_cell(hid):
-    lib = _lib()
+@pytest.mark.parametrize("build", list(BUILDS))
+@pytest.mark.parametrize("hid", [128, 40, 7])  # vector blocks only, blocks + tail, tail only
+def test_native_cell_equals_the_torch_cell(hid, build):
+    lib = _lib(build)
     g = torch.Generator().manual_seed(hid)
     rows = 37
     gates = torch.randn(rows, 4 * hid, generator=g) * 3
@@ -75,9 +92,11 @@ def test_native_cell_equals_the_torch_cell(hid):
         native.lstm_cell(lib, gates.double(), c2, h2)
 
 
-def test_decoder_with_and_without_the_native_cell_agree(monkeypatch):
-    """The fast predictor with the native cell equals its PyTorch fallback (fp32: to float32
-    rounding; bf16: the same bf16 products, so nearly the same)."""
+@pytest.mark.parametrize("build", list(BUILDS))
+def test_decoder_with_and_without_the_native_cell_agree(monkeypatch, build):
+    """The fast predictor with the native passes (each of the source's code paths) equals its
+    PyTorch fallback (fp32: to float32 rounding; bf16: the same bf16 products, so nearly the
+    same)."""
     from dataclasses import replace
 
     from gp3_ros.benchmarks.predictor import make_scene
@@ -85,7 +104,7 @@ def test_decoder_with_and_without_the_native_cell_agree(monkeypatch):
     from gp3_ros.prediction.graph.model import GraphTrajectron
     from gp3_ros.prediction.graph.predictor import GraphPredictor, ModelRunner
 
-    _lib()
+    monkeypatch.setitem(native._STATE, "lib", _lib(build))
     cfg = load_predictor_config()
     torch.manual_seed(0)
     veh = ModelRunner(GraphTrajectron(cfg.vehicle.model), "vehicle")

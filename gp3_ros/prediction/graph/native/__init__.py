@@ -8,9 +8,11 @@ shared between machines never loads a library built for another CPU). It is call
 ``ctypes`` on the tensors' data pointers (float32, contiguous rows). Where it cannot be built or
 loaded (no compiler, a read-only cache, ``GP3_NATIVE=0``), :func:`library` returns None and the
 fast path keeps PyTorch's element-wise operations: the same function (checked to 1e-5 by
-``test_predictor_native``), a little slower where the CPU has AVX-512. Without AVX-512 the C
-loops are scalar, and they measured slower than PyTorch's operations (an AVX2-only AMD EPYC:
-25.9 against 16.9 ms a scene), so there the library is not used unless ``GP3_NATIVE=1``.
+``test_predictor_native``), slower. The loops are AVX-512 intrinsics where the CPU has them,
+AVX2 + FMA intrinsics (8 lanes) where it has those (an AMD EPYC: 13.8 against 22.8 ms a scene
+for PyTorch's operations), and scalar otherwise; scalar they measured slower than PyTorch's
+operations (25.9 against 16.9 ms on that EPYC), so on a CPU with neither the library is not
+used unless ``GP3_NATIVE=1``.
 """
 
 from __future__ import annotations
@@ -36,7 +38,8 @@ SOURCE = r"""/* Fused LSTM cell step of the decoder (gp3_ros.prediction.graph.na
  * and, when `h_bf16` is not NULL, the same h rounded to bfloat16 (round to nearest even; row
  * stride `hb_stride`) for the next step's bf16 product and the head.
  * Plain C, no PyTorch headers: built by gcc in about a second; AVX-512 intrinsics where the
- * compiler targets them (-march=native), a scalar loop otherwise.
+ * compiler targets them (-march=native), else AVX2 + FMA intrinsics (8 lanes), else a scalar
+ * loop.
  */
 #include <math.h>
 #include <stdint.h>
@@ -104,6 +107,48 @@ static inline __m512 vtanh(__m512 x) {
     __m512 s = vrcp(_mm512_add_ps(_mm512_set1_ps(1.0f), vexp(_mm512_mul_ps(_mm512_set1_ps(-2.0f), x))));
     return _mm512_fmsub_ps(_mm512_set1_ps(2.0f), s, _mm512_set1_ps(1.0f));
 }
+#elif defined(__AVX2__) && defined(__FMA__)
+#include <immintrin.h>
+#define GP3_AVX2 1
+/* 8 lanes (AVX2 + FMA, e.g. AMD EPYC): the same polynomial, 2^n by adding n to the exponent
+ * bits (n in [-116, 116] after the clamp, so the result stays normal), 1/y by rcp and one
+ * Newton step (relative error about 1e-7) */
+static inline __m256 vexp8(__m256 x) {
+    x = _mm256_min_ps(_mm256_max_ps(x, _mm256_set1_ps(-80.0f)), _mm256_set1_ps(80.0f));
+    __m256 n = _mm256_round_ps(_mm256_mul_ps(x, _mm256_set1_ps(1.44269504088896341f)),
+                               _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC);
+    __m256 r = _mm256_fmadd_ps(n, _mm256_set1_ps(-0.693359375f), x);
+    r = _mm256_fmadd_ps(n, _mm256_set1_ps(2.12194440e-4f), r);
+    __m256 p = _mm256_set1_ps(1.9875691500e-4f);
+    p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(1.3981999507e-3f));
+    p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(8.3334519073e-3f));
+    p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(4.1665795894e-2f));
+    p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(1.6666665459e-1f));
+    p = _mm256_fmadd_ps(p, r, _mm256_set1_ps(5.0000001201e-1f));
+    p = _mm256_add_ps(_mm256_fmadd_ps(p, _mm256_mul_ps(r, r), r), _mm256_set1_ps(1.0f));
+    __m256i e = _mm256_slli_epi32(_mm256_cvtps_epi32(n), 23);
+    return _mm256_castsi256_ps(_mm256_add_epi32(_mm256_castps_si256(p), e));
+}
+static inline __m256 vrcp8(__m256 y) {
+    __m256 r = _mm256_rcp_ps(y);
+    return _mm256_mul_ps(r, _mm256_fnmadd_ps(y, r, _mm256_set1_ps(2.0f)));
+}
+static inline __m256 vsigm8(__m256 x) {
+    return vrcp8(_mm256_add_ps(_mm256_set1_ps(1.0f), vexp8(_mm256_sub_ps(_mm256_setzero_ps(), x))));
+}
+static inline __m256 vtanh8(__m256 x) {
+    __m256 s = vrcp8(_mm256_add_ps(_mm256_set1_ps(1.0f), vexp8(_mm256_mul_ps(_mm256_set1_ps(-2.0f), x))));
+    return _mm256_fmsub_ps(_mm256_set1_ps(2.0f), s, _mm256_set1_ps(1.0f));
+}
+/* 8 gate pre-activations: float32 `a`, plus the bfloat16 `b` when given */
+static inline __m256 vpre8(const float *a, const uint16_t *b) {
+    __m256 x = _mm256_loadu_ps(a);
+    if (b) {
+        __m128i v = _mm_loadu_si128((const __m128i *)b);
+        x = _mm256_add_ps(x, _mm256_castsi256_ps(_mm256_slli_epi32(_mm256_cvtepu16_epi32(v), 16)));
+    }
+    return x;
+}
 #endif
 
 static inline float from_bf16(uint16_t b) {
@@ -155,6 +200,16 @@ void gp3_lstm_cell(long rows, long hid, const float *gates, const uint16_t *gate
             _mm512_mask_storeu_ps(hr + j, m, _mm512_mul_ps(o, vtanh(cn)));
             j = hid;
         }
+#elif defined(GP3_AVX2)
+        for (; j + 8 <= hid; j += 8) {
+            __m256 i = vsigm8(vpre8(g + j, gb ? gb + j : 0));
+            __m256 f = vsigm8(vpre8(g + hid + j, gb ? gb + hid + j : 0));
+            __m256 o = vsigm8(vpre8(g + 2 * hid + j, gb ? gb + 2 * hid + j : 0));
+            __m256 gg = vtanh8(vpre8(g + 3 * hid + j, gb ? gb + 3 * hid + j : 0));
+            __m256 cn = _mm256_fmadd_ps(f, _mm256_loadu_ps(cr + j), _mm256_mul_ps(i, gg));
+            _mm256_storeu_ps(cr + j, cn);
+            _mm256_storeu_ps(hr + j, _mm256_mul_ps(o, vtanh8(cn)));
+        }
 #endif
         for (; j < hid; ++j) {
             float pre[4];
@@ -193,6 +248,10 @@ void gp3_dec_start(long b, long k, long hid, long n_pad, const float *a, const f
         for (; q + 16 <= hid; q += 16)
             _mm512_storeu_ps(hr + q, vtanh(_mm512_add_ps(_mm512_loadu_ps(ar + 4 * hid + q),
                                                          _mm512_loadu_ps(zr + 4 * hid + q))));
+#elif defined(GP3_AVX2)
+        for (; q + 8 <= hid; q += 8)
+            _mm256_storeu_ps(hr + q, vtanh8(_mm256_add_ps(_mm256_loadu_ps(ar + 4 * hid + q),
+                                                          _mm256_loadu_ps(zr + 4 * hid + q))));
 #endif
         for (; q < hid; ++q) hr[q] = tanh_(ar[4 * hid + q] + zr[4 * hid + q]);
         for (long q = 0; q < hid; ++q) cr[q] = ar[5 * hid + q] + zr[5 * hid + q];
@@ -238,6 +297,14 @@ void gp3_head_post(long rows, long t_len, long kk, const float *p, const float *
                                           _mm512_set1_ps(ls_max));
                 __m512 e = vexp(_mm512_mul_ps(ls, _mm512_set1_ps(2.0f)));
                 _mm512_storeu_ps(acc + q, _mm512_add_ps(_mm512_loadu_ps(acc + q), e));
+            }
+#elif defined(GP3_AVX2)
+            for (; q + 8 <= 4 * kk; q += 8) {
+                __m256 ls = _mm256_min_ps(_mm256_max_ps(_mm256_loadu_ps(pt + kk + q),
+                                                        _mm256_set1_ps(ls_min)),
+                                          _mm256_set1_ps(ls_max));
+                __m256 e = vexp8(_mm256_mul_ps(ls, _mm256_set1_ps(2.0f)));
+                _mm256_storeu_ps(acc + q, _mm256_add_ps(_mm256_loadu_ps(acc + q), e));
             }
 #endif
             for (; q < 4 * kk; ++q) {
@@ -439,12 +506,15 @@ def _cpu_flags() -> str:
     return cpu_flags()
 
 
-def _build(cc: str) -> Path:
+def _build(cc: str, extra_flags: tuple[str, ...] = ()) -> Path:
+    """The library built from ``SOURCE`` (cached by source, flags, compiler and CPU);
+    ``extra_flags`` after :data:`FLAGS` (the tests build each intrinsic path with them)."""
     from gp3_ros.core.paths import cache_dir
 
+    flags = [*FLAGS, *extra_flags]
     src = SOURCE.encode()
     ver = subprocess.run([cc, "--version"], capture_output=True, text=True, timeout=30).stdout
-    key = hashlib.sha256(src + " ".join(FLAGS).encode() + ver.encode()
+    key = hashlib.sha256(src + " ".join(flags).encode() + ver.encode()
                          + _cpu_flags().encode()).hexdigest()[:16]
     out_dir = cache_dir() / "native" / key
     lib = out_dir / "libgp3cell.so"
@@ -456,7 +526,7 @@ def _build(cc: str) -> Path:
     c_file = out_dir / f"lstm_cell.{os.getpid()}.c"
     c_file.write_text(SOURCE)
     try:
-        r = subprocess.run([cc, *FLAGS, "-o", tmp, str(c_file), "-lm"], capture_output=True,
+        r = subprocess.run([cc, *flags, "-o", tmp, str(c_file), "-lm"], capture_output=True,
                            text=True, timeout=120)
         if r.returncode != 0:
             raise OSError(f"{cc} failed: {r.stderr.strip()[-500:]}")
@@ -465,6 +535,39 @@ def _build(cc: str) -> Path:
         for f in (tmp, c_file):
             if os.path.exists(f):
                 os.unlink(f)
+    return lib
+
+
+def vector_cpu(flags: str) -> bool:
+    """Whether the C loops are vectorised on a CPU with these ``/proc/cpuinfo`` flags: AVX-512,
+    or AVX2 with FMA (the two intrinsic paths of ``SOURCE``)."""
+    f = set(flags.split())
+    return "avx512f" in f or {"avx2", "fma"} <= f
+
+
+def load(path) -> ctypes.CDLL:
+    """The built library at ``path`` with its functions' signatures."""
+    lib = ctypes.CDLL(str(path))
+    f = lib.gp3_lstm_cell
+    f.restype = None
+    f.argtypes = [ctypes.c_long, ctypes.c_long, ctypes.c_void_p, ctypes.c_void_p,
+                  ctypes.c_void_p, ctypes.c_void_p, ctypes.c_long, ctypes.c_void_p,
+                  ctypes.c_long]
+    f = lib.gp3_dec_start
+    f.restype = None
+    f.argtypes = [ctypes.c_long] * 4 + [ctypes.c_void_p] * 8
+    f = lib.gp3_scene_inputs
+    f.restype = None
+    f.argtypes = ([ctypes.c_long] * 4 + [ctypes.c_void_p] * 7
+                  + [ctypes.c_float, ctypes.c_int, ctypes.c_float, ctypes.c_float]
+                  + [ctypes.c_void_p] * 5)
+    f = lib.gp3_finish
+    f.restype = None
+    f.argtypes = [ctypes.c_long] * 3 + [ctypes.c_int] + [ctypes.c_void_p] * 8
+    f = lib.gp3_head_post
+    f.restype = None
+    f.argtypes = ([ctypes.c_long] * 3 + [ctypes.c_void_p] * 3 + [ctypes.c_float] * 3
+                  + [ctypes.c_void_p] * 2)
     return lib
 
 
@@ -477,38 +580,18 @@ def library():
         mode = os.environ.get("GP3_NATIVE", "auto")
         if mode == "0":
             err = "disabled by GP3_NATIVE=0"
-        elif mode != "1" and "avx512f" not in _cpu_flags().split():
+        elif mode != "1" and not vector_cpu(_cpu_flags()):
             # measured on an AVX2-only AMD EPYC (2026-12-20): the scalar C loops made the
             # predictor slower than PyTorch's own operations (25.9 against 16.9 ms a scene)
-            err = ("no AVX-512 on this CPU, where PyTorch's operations measured faster "
-                   "(GP3_NATIVE=1 forces the native passes)")
+            err = ("neither AVX-512 nor AVX2 + FMA on this CPU, where the scalar loops measured "
+                   "slower than PyTorch's operations (GP3_NATIVE=1 forces the native passes)")
         else:
             cc = _compiler()
             if cc is None:
                 err = "no C compiler (cc, gcc or $CC) on PATH"
             else:
                 try:
-                    lib = ctypes.CDLL(str(_build(cc)))
-                    f = lib.gp3_lstm_cell
-                    f.restype = None
-                    f.argtypes = [ctypes.c_long, ctypes.c_long, ctypes.c_void_p,
-                                  ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p,
-                                  ctypes.c_long, ctypes.c_void_p, ctypes.c_long]
-                    f = lib.gp3_dec_start
-                    f.restype = None
-                    f.argtypes = [ctypes.c_long] * 4 + [ctypes.c_void_p] * 8
-                    f = lib.gp3_scene_inputs
-                    f.restype = None
-                    f.argtypes = ([ctypes.c_long] * 4 + [ctypes.c_void_p] * 7
-                                  + [ctypes.c_float, ctypes.c_int, ctypes.c_float,
-                                     ctypes.c_float] + [ctypes.c_void_p] * 5)
-                    f = lib.gp3_finish
-                    f.restype = None
-                    f.argtypes = [ctypes.c_long] * 3 + [ctypes.c_int] + [ctypes.c_void_p] * 8
-                    f = lib.gp3_head_post
-                    f.restype = None
-                    f.argtypes = ([ctypes.c_long] * 3 + [ctypes.c_void_p] * 3
-                                  + [ctypes.c_float] * 3 + [ctypes.c_void_p] * 2)
+                    lib = load(_build(cc))
                 except (OSError, subprocess.SubprocessError, AttributeError) as e:
                     lib, err = None, f"{type(e).__name__}: {e}"
         _STATE["lib"], _STATE["error"] = lib, err
