@@ -242,13 +242,15 @@ def test_gp3_stack_ctrl_c_stops_every_node_and_closes_the_recording(policy, tmp_
     from mcap.reader import make_reader
 
     rec, run_dir = tmp_path / "ctrl_c.mcap", tmp_path / "run"
-    # far more routes than it drives before the interrupt: the test policy crashes within 16
-    # steps, and 50 routes could end before the recording showed 10 commands
+    # more routes than it drives before the interrupt (the test policy crashes within 16 steps)
     cmd = [str(Path(sys.executable).with_name("gp3")), "stack", "--checkpoint", str(policy),
            "--routes", "1000", "--seed", str(SEED), "--record", str(rec), "--run-dir",
            str(run_dir), "--json"]
+    # SIGINT as a terminal delivers it, also where this suite runs with SIGINT ignored (a
+    # background job): Python then installs no KeyboardInterrupt handler in the child
     proc = subprocess.Popen(cmd, env=ros_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True)
+                            text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         deadline, n = time.monotonic() + 300, 0
         while n < 10 and time.monotonic() < deadline and proc.poll() is None:

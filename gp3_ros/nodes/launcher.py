@@ -82,9 +82,16 @@ def start_node(name: str, params_file: Path, log_dir: Path, env: dict,
     cmd = [sys.executable, "-m", NODE_MODULES[name], "--ros-args", "--params-file",
            str(params_file)] + list(extra_ros_args or [])
     proc = subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT, env=env,
-                            start_new_session=True)
+                            start_new_session=True, preexec_fn=_default_sigint)
     out.close()
     return NodeProcess(name, proc, log)
+
+
+def _default_sigint() -> None:
+    """In a node's process before it runs: SIGINT back to its default, so that the SIGINT of
+    :func:`stop_nodes` shuts the node down even where the launcher itself was started with
+    SIGINT ignored (a background job of a shell), which a child would otherwise inherit."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 def stop_nodes(nodes: list[NodeProcess], grace_s: float = 15.0) -> None:
