@@ -259,8 +259,14 @@ def test_gp3_stack_ctrl_c_stops_every_node_and_closes_the_recording(policy, tmp_
         proc.send_signal(signal.SIGINT)  # what Ctrl-C sends
         out, err = proc.communicate(timeout=120)
     finally:
-        if proc.poll() is None:
+        if proc.poll() is None:  # a failed stop: no node may outlive the test
             proc.kill()
+            pids = run_dir / "pids.json"
+            for pid in (json.loads(pids.read_text()).values() if pids.is_file() else ()):
+                try:
+                    os.kill(pid, signal.SIGKILL)
+                except ProcessLookupError:
+                    pass
     assert n >= 10, err[-2000:]
     assert proc.returncode == 130, err[-2000:]
     assert json.loads(out)["routes"] is not None and "interrupted" in err
