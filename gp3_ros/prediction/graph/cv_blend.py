@@ -84,13 +84,14 @@ def constant_velocity(node_xy: np.ndarray, horizon: int, dt: float) -> np.ndarra
 STILL_SPEED = 1e-6
 
 
-def track_frame(vel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def track_frame(vel: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Unit direction ``u`` (N, 2) of the last observed velocity ``vel`` (N, 2), +x where the
-    agent does not move, and the mask (N,) of agents that move."""
+    agent does not move, its left normal ``perp`` (N, 2), and the mask (N,) of agents that
+    move."""
     speed = np.linalg.norm(vel, axis=-1)
     moving = speed > STILL_SPEED
     u = np.where(moving[:, None], vel / np.maximum(speed, STILL_SPEED)[:, None], [1.0, 0.0])
-    return u, moving
+    return u, np.stack([-u[:, 1], u[:, 0]], axis=-1), moving
 
 
 def combine(xy: np.ndarray, cv: np.ndarray, w: np.ndarray, w_across: np.ndarray | None,
@@ -102,8 +103,7 @@ def combine(xy: np.ndarray, cv: np.ndarray, w: np.ndarray, w_across: np.ndarray 
         return w[..., None] * xy + (1.0 - w[..., None]) * cv
     if vel is None:
         raise ValueError("a blend with an across-track weight needs the last velocity")
-    u, moving = track_frame(vel)
-    perp = np.stack([-u[:, 1], u[:, 0]], axis=-1)
+    u, perp, moving = track_frame(vel)
     dx = xy - cv
     along = (dx * u[:, None]).sum(-1)
     across = (dx * perp[:, None]).sum(-1)

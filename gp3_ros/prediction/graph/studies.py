@@ -562,8 +562,8 @@ def fit_learned_blend(folds: list[dict], steps: int = 400, seed: int = 0,
     for f, d, c in zip(feats, folds, cv):
         dx, df = d["xy"] - d["cv"], d["fut"] - d["cv"]
         if axes:  # (along, across) the last velocity; still agents: +x, one weight (below)
-            u, moving = track_frame(d["vel"])
-            frame = np.stack([u, np.stack([-u[:, 1], u[:, 0]], -1)], 1)  # (N, 2, 2)
+            u, perp, moving = track_frame(d["vel"])
+            frame = np.stack([u, perp], 1)  # (N, 2, 2)
             dx, df = np.einsum("nij,ntj->nti", frame, dx), np.einsum("nij,ntj->nti", frame, df)
         else:
             moving = np.zeros(len(f), bool)
@@ -613,9 +613,12 @@ def learned_blend_xy(d: dict, params: dict) -> np.ndarray:
 
 
 def learned_blend_errors(d: dict, params: dict) -> dict[str, float]:
-    """ADE / FDE of the fitted learned blend on ``d``, and its mean weight on the model."""
-    r = _errors(learned_blend_xy(d, params), d["fut"])
-    r["mean_w"] = float(learned_blend_weight(d, params).mean())
+    """ADE / FDE of the fitted learned blend on ``d``, and its mean weight on the model
+    (along the last velocity where the blend weighs the two axes apart)."""
+    blend = CVBlend.from_dict(params, "learned blend", d["xy"].shape[1])
+    feats = learned_blend_features(d)
+    r = _errors(blend.blend(d["xy"], d["cv"], feats, d.get("vel")), d["fut"])
+    r["mean_w"] = float(blend.weight(feats).mean())
     return r
 
 
