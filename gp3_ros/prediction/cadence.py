@@ -26,13 +26,28 @@ from gp3_ros.prediction.interface import PredictedTrajectories
 
 
 def check_cadence(every_steps: int, steps_rendered: int, horizon: int, step_s: float = 0.1,
-                  dt: float = 0.4) -> None:
+                  dt: float = 0.4, lag_steps: int = 0) -> None:
     """Refuse a cadence whose interpolation would need times past the predicted horizon."""
-    need = (every_steps - 1) * step_s + steps_rendered * dt
+    need = (every_steps - 1 + lag_steps) * step_s + steps_rendered * dt
     if need > horizon * dt + 1e-9:
-        raise ConfigError(f"prediction.every_steps = {every_steps}: O_f would need the prediction "
-                          f"{need:.1f} s ahead, past its horizon {horizon * dt:.1f} s "
-                          f"({horizon} x {dt:g} s)")
+        raise ConfigError(f"prediction.every_steps = {every_steps}"
+                          + (f", lag_steps = {lag_steps}" if lag_steps else "")
+                          + f": O_f would need the prediction {need:.1f} s ahead, past its "
+                          f"horizon {horizon * dt:.1f} s ({horizon} x {dt:g} s)")
+
+
+def prediction_step_for(step: int, every_steps: int, lag_steps: int = 0) -> int:
+    """Which prediction applies now: the step (counted from the episode's reset) whose fresh
+    prediction O_f of ``step`` draws, advanced to ``step``.
+
+    The newest step of the cadence at or before ``step - lag_steps``; the episode's first steps
+    (``step < lag_steps``) use step 0's. ``lag_steps = 0`` is the builder's cadence (a prediction
+    step draws its own fresh prediction); ``lag_steps = 1`` lets a prediction step draw the
+    previous prediction advanced by ``every_steps`` steps, so that a prediction is made while the
+    step it was made for is planned, off the command's critical path (the horizon must allow it:
+    :func:`check_cadence`). The observation builder, the future-mask node and the planner's
+    fallback all ask this one function."""
+    return every_steps * (max(step - lag_steps, 0) // every_steps)
 
 
 def advance_predictions(pred: PredictedTrajectories, elapsed_s: float,
