@@ -43,8 +43,10 @@ def test_objects_and_ego_cross_bit_for_bit():
     ego = EgoState(*RNG.normal(size=9).tolist(), length=4.4, width=1.8)
     got, step, episode, ns = M.ego_from_msg(wire(M.ego_to_msg(ego, 17, 3, 5)))
     assert (got, step, episode, ns) == (ego, 17, 3, 5)
-    assert M.measurements(got).tobytes() == np.array(
-        [ego.throttle, ego.brake, ego.steer, ego.vx, ego.vy], np.float32).tobytes()
+    # O_m as the env trained on it: controls clipped to their ranges, velocities to +-100 m/s
+    assert M.measurements(got).tobytes() == np.clip(np.array(
+        [ego.throttle, ego.brake, ego.steer, ego.vx, ego.vy], np.float32),
+        [0, 0, -1, -100, -100], [1, 1, 1, 100, 100]).astype(np.float32).tobytes()
 
 
 def test_predictions_cross_with_modes_and_origin():

@@ -4,7 +4,8 @@ A :class:`PolicyAgent` owns its observation builder, made for the town it drives
 its model was trained with (``LoadedPolicy.prediction``) and the model's own observation config,
 so every caller (``gp3 drive``, the evaluation suites, the planner node's offline twin) sees
 exactly what the trainer's env produced: ``builder.update(state)`` every step, then the model's
-deterministic action on ``(bev, measurements(state))``.
+deterministic action on ``(bev, measurements(state.ego))`` (O_m, the one definition in
+:mod:`gp3_ros.observation.measurements`).
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gp3_ros.env.driving_env import measurements
+from gp3_ros.observation.measurements import measurements
 from gp3_ros.policy import LoadedPolicy, load_policy
 from gp3_ros.policy.observation import make_policy_builder
 
@@ -43,4 +44,4 @@ class PolicyAgent:
         self.builder.update(state)
         obs = self.builder.build()
         self.last_observation = obs
-        return self.policy.act(obs.bev, measurements(state))
+        return self.policy.act(obs.bev, measurements(state.ego))

@@ -37,20 +37,10 @@ import numpy as np
 from gymnasium import spaces
 
 from gp3_ros.core.errors import InputError
+from gp3_ros.observation.measurements import MEASUREMENTS_SPACE, measurements  # noqa: F401
 from gp3_ros.world.world import DrivingWorld, WorldConfig, load_world_config
 
-#: [throttle, brake, steer, vx, vy]: controls in their ranges, body velocities within +-100 m/s.
-MEASUREMENTS_SPACE = spaces.Box(np.array([0.0, 0.0, -1.0, -100.0, -100.0], np.float32),
-                                np.array([1.0, 1.0, 1.0, 100.0, 100.0], np.float32), (5,),
-                                np.float32)
 EXPERTS = ("follower",)
-
-
-def measurements(state) -> np.ndarray:
-    """O_m = [throttle, brake, steer, vx, vy] of the ego (float32, clipped to the space)."""
-    e = state.ego
-    m = np.array([e.throttle, e.brake, e.steer, e.vx, e.vy], dtype=np.float32)
-    return np.clip(m, MEASUREMENTS_SPACE.low, MEASUREMENTS_SPACE.high)
 
 
 class DrivingEnv(gym.Env):
@@ -167,8 +157,8 @@ class DrivingEnv(gym.Env):
     def _obs(self, state) -> dict[str, np.ndarray]:
         if self.builder is not None:
             o = self.builder.build()
-            out = {"bev": o.bev, "measurements": measurements(state)}
+            out = {"bev": o.bev, "measurements": measurements(state.ego)}
         else:
-            out = {"measurements": measurements(state)}
+            out = {"measurements": measurements(state.ego)}
         self._last_obs = out
         return out

@@ -30,6 +30,7 @@ from gp3_ros.core.errors import InputError
 from gp3_ros.core.state import (CLASS_NAMES, PEDESTRIAN, VEHICLE, AgentArray, EgoState,
                                 StopLines, WorldState)
 from gp3_ros.nodes.contract import FRAME_BEV, FRAME_EGO, FRAME_MAP
+from gp3_ros.observation.measurements import measurements  # noqa: F401  (O_m, the planner's)
 from gp3_ros.prediction.interface import PredictedTrajectories
 
 # ----------------------------------------------------------------------------- tables
@@ -132,11 +133,6 @@ def ego_from_msg(msg: PointCloud2) -> tuple[EgoState, int, int, int]:
                    float(r["vx"]), float(r["vy"]), float(r["steer"]), float(r["throttle"]),
                    float(r["brake"]), float(r["length"]), float(r["width"]))
     return ego, int(r["step"]), int(r["episode"]), stamp_ns(msg.header.stamp)
-
-
-def measurements(ego: EgoState) -> np.ndarray:
-    """O_m exactly as the observation builder computes it."""
-    return np.array([ego.throttle, ego.brake, ego.steer, ego.vx, ego.vy], np.float32)
 
 
 def odometry_msg(ego: EgoState, ns: int) -> Odometry:

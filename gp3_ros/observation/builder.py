@@ -30,6 +30,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from gymnasium import spaces
 
 from gp3_ros.core.config import load_config, param, section
 from gp3_ros.core.errors import ConfigError, InputError
@@ -39,6 +40,8 @@ from gp3_ros.observation.bev import (BevConfig, BevGeometry, crop_static,
                                      RouteCache, cv2_thickness, draw_route, fill_fixed, fixed_px,
                                      polylines_by_state)
 from gp3_ros.observation.future_masks import FutureConfig, FutureMaskGenerator
+from gp3_ros.observation.measurements import (MEASUREMENT_NAMES,  # noqa: F401
+                                              MEASUREMENTS_SPACE, measurements)
 from gp3_ros.observation.static_map import LAYER_BITS, StaticMap, StaticMapConfig
 from gp3_ros.prediction.baselines import KinematicBaselineConfig
 from gp3_ros.prediction.cadence import advance_predictions, check_cadence, is_prediction_step
@@ -47,8 +50,6 @@ from gp3_ros.prediction.routing import (PREDICTOR_NAMES, PredictionRouter,  # no
                                         concat_predictions, resolve_predictor)
 
 _concat_predictions = concat_predictions  # the name older callers import
-
-MEASUREMENT_NAMES = ["throttle", "brake", "steer", "vx", "vy"]
 
 
 @dataclass
@@ -264,12 +265,10 @@ class ObservationBuilder:
 
     def observation_space(self):
         """The gymnasium Dict space of :meth:`Observation.as_dict`."""
-        from gymnasium import spaces
-
         h, w = self.geom.height, self.geom.width
         return spaces.Dict({
             "bev": spaces.Box(0, 255, (self.n_channels, h, w), np.uint8),
-            "measurements": spaces.Box(-np.inf, np.inf, (5,), np.float32),
+            "measurements": MEASUREMENTS_SPACE,
         })
 
     # ------------------------------------------------------------------------------ stream
@@ -353,8 +352,7 @@ class ObservationBuilder:
             if len(pred):
                 self.future.stamp(bev[self.n_channels - nf:], self.future.points(pred, m))
             t0 = self._tick("future_masks", t0)
-        meas = np.array([ego.throttle, ego.brake, ego.steer, ego.vx, ego.vy], np.float32)
-        return Observation(bev, meas, list(self.channels))
+        return Observation(bev, measurements(ego), list(self.channels))
 
     def context_past_layers(self) -> np.ndarray:
         """O_c and O_p of the last ``update``d state: the first ``n_channels - future
