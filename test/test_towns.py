@@ -22,17 +22,31 @@ REPO = Path(__file__).resolve().parent.parent
 
 
 @pytest.fixture(scope="session")
-def town_cache(tmp_path_factory):
-    """One cache for the whole session: every town is built once (about a second in all)."""
-    root = tmp_path_factory.mktemp("gp3_cache")
-    with pytest.MonkeyPatch.context() as mpatch:
-        mpatch.setenv("GP3_CACHE", str(root))
-        yield root
+def town_cache_root(tmp_path_factory):
+    """One cache directory for the whole session: every town is built once (about a second)."""
+    return tmp_path_factory.mktemp("gp3_cache")
+
+
+@pytest.fixture()
+def town_cache(town_cache_root, monkeypatch):
+    """GP3_CACHE pointed at the session's town cache for the requesting test only (a
+    session-wide setting would leak into every later test file and make results depend on the
+    order of the files)."""
+    monkeypatch.setenv("GP3_CACHE", str(town_cache_root))
+    return town_cache_root
 
 
 @pytest.fixture(scope="session")
-def built(town_cache):
-    return {name: T.get_town(name) for name in T.TOWN_NAMES}
+def built_towns(town_cache_root):
+    with pytest.MonkeyPatch.context() as mpatch:
+        mpatch.setenv("GP3_CACHE", str(town_cache_root))
+        return {name: T.get_town(name) for name in T.TOWN_NAMES}
+
+
+@pytest.fixture()
+def built(built_towns, town_cache):
+    """Every town, built once per session, with GP3_CACHE on their cache for this test."""
+    return built_towns
 
 
 def _sumolib_net(town):
@@ -374,3 +388,11 @@ def test_cli_towns_bad_input_exit_2(tmp_path, town_cache):
     assert res.returncode == 2 and "unknown density 'rush'" in res.stderr
     res = _gp3("--demand", "regular", "--seeds", "0", cache=town_cache)
     assert res.returncode == 2 and "--seeds" in res.stderr and "0 must be >= 1" in res.stderr
+
+
+def test_the_town_cache_setting_stays_with_the_tests_that_ask_for_it(built_towns,
+                                                                      town_cache_root):
+    # The towns are built (in the session cache) but this test did not ask for that cache:
+    # GP3_CACHE must be what it was before, for this and for every later test file.
+    assert os.environ.get("GP3_CACHE") != str(town_cache_root)
+    assert all(t.net_path.is_file() for t in built_towns.values())

@@ -323,8 +323,9 @@ def test_no_pedestrian_walks_on_a_lane_without_sidewalk(nets, cache):
     assert walks and all(set(w) <= safe for w in walks)
 
 
-def test_demand_shortfall_is_reported_and_warned(caplog):
-    from gp3_ros.world.demand import Demand
+def test_demand_shortfall_is_reported_and_warned(nets, cache, caplog):
+    from gp3_ros.core.paths import cache_dir
+    from gp3_ros.world.demand import Demand, _demand_key, make_demand
 
     d = Demand(Path("v.rou.xml"), Path("p.rou.xml"), 40, 50, "regular", 0,
                measured_vehicles=8.0, measured_pedestrians=49.0)
@@ -332,6 +333,21 @@ def test_demand_shortfall_is_reported_and_warned(caplog):
     rep = d.report()
     assert rep["target_vehicles"] == 40 and rep["measured_vehicles"] == 8.0
     assert dataclasses.replace(d, measured_vehicles=39.0).shortfalls() == []
+    # make_demand says so on the log, once per demand, when it hands out a short demand (here
+    # one already in the cache, as a calibration that fell short leaves it).
+    town = T.town_from_net(nets["tree"])
+    cfg = T.load_towns_config().demand
+    final = cache_dir() / "demand" / _demand_key(town, "regular", 0, cfg)
+    final.mkdir(parents=True)
+    (final / "v.rou.xml").write_text("<routes/>")
+    (final / "p.rou.xml").write_text("<routes/>")
+    (final / "demand.json").write_text(json.dumps(d.to_json()))
+    with caplog.at_level(logging.WARNING, logger="gp3_ros.demand"):
+        make_demand(town, "regular", 0, cfg)
+        make_demand(town, "regular", 0, cfg)
+    said = [r.getMessage() for r in caplog.records if r.name == "gp3_ros.demand"]
+    assert said == [f"demand for {town.name} (regular, seed 0): the network holds 8 of the 40 "
+                    f"vehicles targeted (20 %)"]
 
 
 def test_trajectories_twice_into_one_folder_keep_both_runs(tmp_path):

@@ -28,12 +28,9 @@ import hashlib
 import json
 import logging
 import math
-import os
 import re
-import shutil
 import subprocess
 import sys
-import tempfile
 import time
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
@@ -41,9 +38,11 @@ from pathlib import Path
 from typing import Any, Optional
 
 from gp3_ros.core.errors import InputError
+from gp3_ros.core.files import write_atomic, write_json_atomic
 from gp3_ros.core.paths import cache_dir
-from gp3_ros.world.towns import (DemandSection, Town, _sumo_env, file_lock, load_towns_config,
-                                 open_net, sumo_home, sumo_version)
+from gp3_ros.world.network import Town, allows, open_net
+from gp3_ros.world.sumo_tools import build_once, run_tool, sumo_env, sumo_home, sumo_version
+from gp3_ros.world.town_config import DemandSection, load_towns_config
 
 # Bump when the generation below changes its output for the same inputs.
 DEMAND_VERSION = 13
@@ -138,18 +137,6 @@ def target_counts(town: Town, density: str, cfg: DemandSection | None = None) ->
 # randomTrips / sumo helpers
 # --------------------------------------------------------------------------------------------
 
-def _run(args: list[str], cwd: Path, what: str, timeout_s: float = 600.0) -> None:
-    try:
-        res = subprocess.run(args, cwd=cwd, env=_sumo_env(), capture_output=True, text=True,
-                             timeout=timeout_s)
-    except subprocess.TimeoutExpired:
-        raise InputError(f"{what}: ran longer than {timeout_s} s") from None
-    if res.returncode != 0:
-        lines = [l.strip() for l in (res.stderr + res.stdout).splitlines() if l.strip()]
-        err = next((l for l in lines if "rror" in l), lines[-1] if lines else "no output")
-        raise InputError(f"{what}: {err}")
-
-
 def _random_trips(net: Path, out: Path, *, seed: int, begin: float, end: float, period: float,
                   prefix: str, persons: bool, min_distance: float, cfg: DemandSection,
                   random_departpos: bool, what: str) -> list[ET.Element]:
@@ -167,7 +154,7 @@ def _random_trips(net: Path, out: Path, *, seed: int, begin: float, end: float, 
                  "--trip-attributes", 'departLane="best" departSpeed="max"']
     if random_departpos:
         args += ["--random-departpos"]
-    _run(args, out, what)
+    run_tool(args, out, what, 600.0)
     if not routes.is_file():
         return []
     root = ET.parse(routes).getroot()
@@ -214,9 +201,8 @@ def _write_routes(path: Path, elements: list[ET.Element]) -> int:
     root.extend(vtypes[k] for k in sorted(vtypes))
     root.extend(agents)
     ET.indent(root, space="    ")
-    tmp = path.with_suffix(".tmp")
-    ET.ElementTree(root).write(tmp, encoding="UTF-8", xml_declaration=True)
-    os.replace(tmp, path)
+    write_atomic(path, lambda f: ET.ElementTree(root).write(f, encoding="UTF-8",
+                                                            xml_declaration=True))
     return len(agents)
 
 
@@ -230,15 +216,13 @@ def _walkable_edges(net: Path) -> set[str]:
     hit = _WALKABLE.get(key)
     if hit is not None:
         return hit
-    from gp3_ros.world.towns import _allows
-
     out: set[str] = set()
     for _, el in ET.iterparse(open_net(net)):
         if el.tag == "edge":
             fn = el.get("function", "normal")
             if fn in ("crossing", "walkingarea"):
                 out.add(el.get("id", ""))
-            elif fn == "normal" and any(_allows(ln, "pedestrian") and not _allows(ln, "passenger")
+            elif fn == "normal" and any(allows(ln, "pedestrian") and not allows(ln, "passenger")
                                         for ln in el.findall("lane")):
                 out.add(el.get("id", ""))
             el.clear()
@@ -364,7 +348,7 @@ def _simulate(net: Path, work: Path, route_files: list[Path], seed: int, end_s: 
             "--person-summary-output", psummary.name, "--duration-log.disable"]
     aborted = False
     with open(work / "sumo.log", "w") as log:
-        proc = subprocess.Popen(args, cwd=work, env=_sumo_env(), stdout=log, stderr=log)
+        proc = subprocess.Popen(args, cwd=work, env=sumo_env(), stdout=log, stderr=log)
         started = time.monotonic()
         try:
             while True:
@@ -614,24 +598,13 @@ def make_demand(town: Town, density: str, seed: int, config: DemandSection | Non
         raise InputError(f"seed = {seed!r} must be a non-negative integer")
     if not town.net_sha256:
         raise InputError(f"town {town.name}: no net hash (use get_town or town_from_net)")
-    root = cache_dir() / "demand"
-    root.mkdir(parents=True, exist_ok=True)
-    final = root / _demand_key(town, density, seed, cfg)
+    final = cache_dir() / "demand" / _demand_key(town, density, seed, cfg)
+
+    def build(tmp: Path) -> None:
+        write_json_atomic(tmp / "demand.json", _generate(town, density, seed, cfg, tmp).to_json())
+
+    build_once(final, lambda d: (d / "demand.json").is_file(), build)
     meta = final / "demand.json"
-    if not meta.is_file():
-        with file_lock(root / f".{final.name}.lock"):
-            if not meta.is_file():
-                tmp = Path(tempfile.mkdtemp(prefix=f".{final.name}-", dir=root))
-                try:
-                    demand = _generate(town, density, seed, cfg, tmp)
-                    (tmp / "demand.json").write_text(
-                        json.dumps(demand.to_json(), indent=1, sort_keys=True) + "\n")
-                    if final.exists():
-                        shutil.rmtree(final)
-                    os.replace(tmp, final)
-                finally:
-                    if tmp.exists():
-                        shutil.rmtree(tmp, ignore_errors=True)
     demand = Demand.from_json(json.loads(meta.read_text()), final)
     for short in demand.shortfalls():
         if (final.name, short) not in _WARNED:

@@ -28,6 +28,7 @@ from pathlib import Path
 from typing import Iterable, Sequence
 
 from gp3_ros.core.errors import InputError
+from gp3_ros.world.network import open_net
 
 #: the density label of routes driven with user demand files (results, tables)
 USER_DEMAND_LABEL = "routes-file"
@@ -52,8 +53,6 @@ SUMO_DEFAULT_TYPES = ("DEFAULT_VEHTYPE", "DEFAULT_PEDTYPE", "DEFAULT_BIKETYPE",
 @lru_cache(maxsize=16)
 def _net_ids(net_path: str, mtime: float) -> tuple[frozenset, frozenset]:
     """(ids of the normal edges (no internal, crossing or walking-area ones), junction ids) of a network (plain or gzip)."""
-    from gp3_ros.world.towns import open_net
-
     edges, junctions = set(), set()
     with open_net(Path(net_path)) as f:
         for _, el in ET.iterparse(f, events=("end",)):
@@ -175,17 +174,11 @@ def route_files_hash(paths: Iterable[str | Path]) -> str:
 def ego_base_type_file() -> Path:
     """A route file defining :data:`EGO_BASE_TYPE` (vClass passenger, every other parameter
     SUMO's default), written once into the cache."""
-    import os
-    import tempfile
-
+    from gp3_ros.core.files import write_atomic
     from gp3_ros.core.paths import cache_dir
 
     path = cache_dir() / "user_demand" / f"{EGO_BASE_TYPE}.rou.xml"
     text = f'<routes>\n    <vType id="{EGO_BASE_TYPE}" vClass="passenger"/>\n</routes>\n'
     if not path.is_file() or path.read_text() != text:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-        os.replace(tmp, path)
+        write_atomic(path, text)
     return path
