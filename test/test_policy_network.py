@@ -64,7 +64,7 @@ def test_network_shapes_and_paper_sizes():
     fcs = [l for l in m.encoder.fuse if isinstance(l, torch.nn.Linear)]
     assert [f.out_features for f in fcs] == [512, 256]
     assert m.alpha_head.out_features == 2 and m.beta_head.out_features == 2
-    bev = torch.randint(0, 256, (3, 21, 192, 192), dtype=torch.uint8)
+    bev = torch.randint(0, 256, (3, 192, 192, 21), dtype=torch.uint8)
     dist, v = m(bev, torch.zeros(3, 5))
     assert v.shape == (3,) and dist.alpha.shape == (3, 2)
     assert (dist.alpha > 1).all() and (dist.beta > 1).all()  # min_concentration 1
@@ -78,7 +78,7 @@ def test_bf16_autocast_matches_fp32_closely(monkeypatch):
     monkeypatch.setattr(network, "bf16_native", lambda: True)  # bf16 here even if emulated
     torch.manual_seed(1)
     m = GP3NetPolicy(PolicyConfig(), 21, 192, 192)
-    bev = torch.randint(0, 256, (4, 21, 192, 192), dtype=torch.uint8)
+    bev = torch.randint(0, 256, (4, 192, 192, 21), dtype=torch.uint8)
     meas = torch.rand(4, 5)
     d32, v32 = m(bev, meas)
     d16, v16 = m(bev, meas, autocast=True)
@@ -96,7 +96,7 @@ def test_bf16_autocast_is_fp32_where_the_cpu_would_emulate_it(monkeypatch):
     monkeypatch.setattr(network, "bf16_native", lambda: False)
     torch.manual_seed(1)
     m = GP3NetPolicy(_small_cfg(), 3, 32, 32)
-    bev = torch.randint(0, 256, (4, 3, 32, 32), dtype=torch.uint8)
+    bev = torch.randint(0, 256, (4, 32, 32, 3), dtype=torch.uint8)
     meas = torch.rand(4, 5)
     (d32, v32), (d16, v16) = m(bev, meas), m(bev, meas, autocast=True)
     assert torch.equal(v32, v16) and torch.equal(d32.alpha, d16.alpha)

@@ -105,14 +105,14 @@ def test_tiny_ppo_run_improves_return():
                     gamma=0.0, gae_lambda=0.0, target_kl=0.0, entropy_coef=0.0)
     opt = torch.optim.Adam(model.parameters(), lr=s.learning_rate)
     n = 4
-    buf = RolloutBuffer(s.rollout_steps, n, (1, 8, 8))
+    buf = RolloutBuffer(s.rollout_steps, n, (8, 8, 1))
     means = []
     for upd in range(12):
         for t in range(s.rollout_steps):
             target = rng.uniform(-0.8, 0.8, n).astype(np.float32)
             meas = np.zeros((n, 5), np.float32)
             meas[:, 3] = target
-            obs = {"bev": np.zeros((n, 1, 8, 8), np.uint8), "measurements": meas}
+            obs = {"bev": np.zeros((n, 8, 8, 1), np.uint8), "measurements": meas}
             a, lp, v = model.act(torch.from_numpy(obs["bev"]), torch.from_numpy(meas))
             a = a.numpy()
             buf.add(t, obs, np.ones(n), a, lp.numpy(), v.numpy())
@@ -138,7 +138,7 @@ def test_value_only_update_keeps_the_policy():
     torch.manual_seed(0)
     rng = np.random.default_rng(0)
     model = _tiny_model()
-    buf = RolloutBuffer(16, 2, (1, 8, 8))
+    buf = RolloutBuffer(16, 2, (8, 8, 1))
     buf.bev[:] = rng.integers(0, 256, buf.bev.shape)
     buf.actions[:] = rng.uniform(-0.9, 0.9, buf.actions.shape)
     buf.returns[:] = 80.0
@@ -164,7 +164,7 @@ def test_an_update_whose_minibatches_are_all_skipped_still_reports_every_figure(
     and the figures the trainer logs are there, as NaN, with the skip count."""
     rng = np.random.default_rng(0)
     model = _tiny_model()
-    buf = RolloutBuffer(8, 2, (1, 8, 8))
+    buf = RolloutBuffer(8, 2, (8, 8, 1))
     buf.returns[:] = np.nan
     before = {k: v.clone() for k, v in model.state_dict().items()}
     opt = torch.optim.Adam(model.parameters(), lr=1e-2)
@@ -183,7 +183,7 @@ def test_the_reference_kl_term_holds_the_policy_near_its_anchor():
     from gp3_ros.training.ppo import reference_densities
 
     rng = np.random.default_rng(0)
-    buf = RolloutBuffer(16, 2, (1, 8, 8))
+    buf = RolloutBuffer(16, 2, (8, 8, 1))
     buf.bev[:] = rng.integers(0, 256, buf.bev.shape)
     buf.actions[:] = 0.8
     buf.advantages[:] = 1.0 + rng.random(buf.advantages.shape)  # every sample: more of this action

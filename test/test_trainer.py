@@ -202,7 +202,7 @@ def test_previous_action_input_off_ignores_the_previous_action():
     import dataclasses
 
     torch.manual_seed(0)
-    bev = torch.randint(0, 255, (2, 21, 192, 192), dtype=torch.uint8)
+    bev = torch.randint(0, 255, (2, 192, 192, 21), dtype=torch.uint8)
     m1 = torch.tensor([[0.0, 0.0, 0.0, 3.0, 0.1]] * 2)
     m2 = torch.tensor([[1.0, 0.7, -0.5, 3.0, 0.1]] * 2)
     off = GP3NetPolicy(TINY_POLICY, 21, 192, 192).eval()
@@ -218,19 +218,40 @@ def test_labels_keep_their_prediction_mode_and_a_none_run_zeroes_their_future(tm
     from gp3_ros.core.errors import InputError
     from gp3_ros.training.dagger import LabelStore
 
-    bev = np.full((4, 2, 2), 200, np.uint8)
-    made = LabelStore((4, 2, 2), 10, prediction="cv")
+    bev = np.full((2, 2, 4), 200, np.uint8)  # (H, W, C): the network layout
+    made = LabelStore((2, 2, 4), 10, prediction="cv")
     made.add(bev, np.zeros(5), np.zeros(2), 0)
     made.save_round(tmp_path / "round_000.npz", 0)
-    none = LabelStore((4, 2, 2), 10, prediction="none", future_channels=2)
+    none = LabelStore((2, 2, 4), 10, prediction="none", future_channels=2)
     none.load_round(tmp_path / "round_000.npz")
     out = none.batch(np.array([0]))[0][0]
-    assert (out[:2] == 200).all() and (out[2:] == 0).all()  # O_c/O_p kept, O_f emptied
-    same = LabelStore((4, 2, 2), 10, prediction="cv", future_channels=2)
+    assert (out[..., :2] == 200).all() and (out[..., 2:] == 0).all()  # O_c/O_p kept, O_f emptied
+    same = LabelStore((2, 2, 4), 10, prediction="cv", future_channels=2)
     same.load_round(tmp_path / "round_000.npz")
     assert (same.batch(np.array([0]))[0] == 200).all()
     with pytest.raises(InputError, match="recorded with O_f from prediction 'cv'"):
-        LabelStore((4, 2, 2), 10, prediction="graph").load_round(tmp_path / "round_000.npz")
+        LabelStore((2, 2, 4), 10, prediction="graph").load_round(tmp_path / "round_000.npz")
+
+
+def test_channels_first_label_files_of_earlier_runs_load_in_the_network_layout(tmp_path):
+    """Label files written (C, H, W) before the store kept the network layout load converted,
+    pixel for pixel; a shape that is neither layout is refused in one line."""
+    from gp3_ros.core.errors import InputError
+    from gp3_ros.policy.layout import network_layout
+    from gp3_ros.training.dagger import LabelStore
+
+    rng = np.random.default_rng(0)
+    chw = rng.integers(0, 256, (3, 4, 5), dtype=np.uint8)
+    old = LabelStore((3, 4, 5), 10, prediction="cv")  # as an earlier run stored them
+    old.add(chw, np.zeros(5), np.zeros(2), 0)
+    old.save_round(tmp_path / "round_000.npz", 0)
+    store = LabelStore((4, 5, 3), 10, prediction="cv")
+    store.load_round(tmp_path / "round_000.npz")
+    got = store.batch(np.array([0]))[0][0]
+    assert np.array_equal(got, network_layout(chw))
+    assert np.array_equal(got[1, 2], chw[:, 1, 2])  # pixel (1, 2) holds the channels in order
+    with pytest.raises(InputError, match="bev_shape"):
+        LabelStore((5, 4, 3), 10, prediction="cv").load_round(tmp_path / "round_000.npz")
 
 
 def test_labels_of_the_first_follower_are_converted_exactly_to_the_stop_rule(tmp_path):
@@ -253,15 +274,15 @@ def test_labels_of_the_first_follower_are_converted_exactly_to_the_stop_rule(tmp
     assert (new[:, 1] == old[:, 1]).all()
     assert (upgrade_follower_labels(old, meas, RouteFollowerAgent.LABEL_VERSION) == old).all()
 
-    bev = np.zeros((1, 2, 2), np.uint8)
-    store = LabelStore((1, 2, 2), 100)
+    bev = np.zeros((2, 2, 1), np.uint8)
+    store = LabelStore((2, 2, 1), 100)
     for m, a in zip(meas, old):
         store.add(bev, m, a, 0)
     store.save_round(tmp_path / "round_000.npz", 0)
     with np.load(tmp_path / "round_000.npz") as z:  # a first-session file: no version key
         legacy = {k: z[k] for k in z.files if k != "expert_version"}
     np.savez(tmp_path / "round_001.npz", **legacy)
-    current, converted = LabelStore((1, 2, 2), 100), LabelStore((1, 2, 2), 100)
+    current, converted = LabelStore((2, 2, 1), 100), LabelStore((2, 2, 1), 100)
     current.load_round(tmp_path / "round_000.npz")
     converted.load_round(tmp_path / "round_001.npz")
     assert np.array_equal(np.stack(current.actions), old)

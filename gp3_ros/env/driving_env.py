@@ -8,7 +8,9 @@ Observation (``measurements`` is the same bounded box in both modes):
   to make one for the env's town, with O_f from ``prediction``: ``"cv"`` constant velocity,
   ``"graph"`` the learned graph predictor, ``"none"`` empty O_f; see
   :mod:`gp3_ros.policy.observation`): the GP3Net observation
-  ``{"bev": uint8 (C, H, W), "measurements": float32 (5,)}``;
+  ``{"bev": uint8 (C, H, W), "measurements": float32 (5,)}``; with ``bev_layout="hwc"`` the BEV
+  comes as (H, W, C), the policy network's layout (the trainer's: converted once, in the worker
+  that renders it, and stored and moved in that layout; :func:`gp3_ros.policy.network.network_layout`);
 - without one: ``{"measurements": float32 (5,)}`` = [throttle, brake, steer, vx, vy].
 
 ``state_in_info=True`` also puts the full :class:`WorldState` in ``info["state"]`` (off by
@@ -37,10 +39,12 @@ import numpy as np
 from gymnasium import spaces
 
 from gp3_ros.core.errors import InputError
+from gp3_ros.policy.layout import network_layout
 from gp3_ros.observation.measurements import MEASUREMENTS_SPACE, measurements  # noqa: F401
 from gp3_ros.world.world import DrivingWorld, WorldConfig, load_world_config
 
 EXPERTS = ("follower",)
+BEV_LAYOUTS = ("chw", "hwc")
 
 
 class DrivingEnv(gym.Env):
@@ -50,8 +54,12 @@ class DrivingEnv(gym.Env):
                  config: WorldConfig | str | Path | None = None, ego_driver: str = "policy",
                  observation_builder: Any = None, rules_config: Any = None,
                  state_in_info: bool = False, prediction: str = "cv",
-                 expert: str | None = None, render_mode: str | None = None) -> None:
+                 expert: str | None = None, render_mode: str | None = None,
+                 bev_layout: str = "chw") -> None:
         super().__init__()
+        if bev_layout not in BEV_LAYOUTS:
+            raise InputError(f"bev_layout = {bev_layout!r} must be one of {BEV_LAYOUTS}")
+        self.bev_layout = bev_layout
         if render_mode not in (None, "rgb_array"):
             raise InputError(f"render_mode = {render_mode!r} must be None or 'rgb_array'")
         if expert not in (None,) + EXPERTS:
@@ -86,6 +94,9 @@ class DrivingEnv(gym.Env):
         self.action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
         if self.builder is not None:
             bev = self.builder.observation_space()["bev"]
+            if bev_layout == "hwc":
+                c, h, w = bev.shape
+                bev = spaces.Box(0, 255, (h, w, c), np.uint8)
             self.observation_space = spaces.Dict({"bev": bev, "measurements": MEASUREMENTS_SPACE})
         else:
             self.observation_space = spaces.Dict({"measurements": MEASUREMENTS_SPACE})
@@ -140,6 +151,8 @@ class DrivingEnv(gym.Env):
             return None
         obs = b.build() if self._last_obs is None or "bev" not in self._last_obs else None
         bev = obs.bev if obs is not None else self._last_obs["bev"]
+        if obs is None and self.bev_layout == "hwc":
+            bev = np.moveaxis(bev, -1, 0)
         p = b.config.past
         lv = {"green": p.green_value, "yellow": p.yellow_value, "red": p.red_value}
         if not p.stop_signs_channel:
@@ -157,7 +170,8 @@ class DrivingEnv(gym.Env):
     def _obs(self, state) -> dict[str, np.ndarray]:
         if self.builder is not None:
             o = self.builder.build()
-            out = {"bev": o.bev, "measurements": measurements(state.ego)}
+            bev = o.bev if self.bev_layout == "chw" else network_layout(o.bev)
+            out = {"bev": bev, "measurements": measurements(state.ego)}
         else:
             out = {"measurements": measurements(state.ego)}
         self._last_obs = out

@@ -37,7 +37,8 @@ def _watch_parent(parent_pid: int, period_s: float = 1.0) -> None:
 
 def _make_worker_env(town: Any, density: str, seed: int, config: Any, ego_driver: str,
                      observation_builder: Any, parent_pid: int, rules_config: Any = None,
-                     prediction: str = "cv", expert: str | None = None):
+                     prediction: str = "cv", expert: str | None = None,
+                     bev_layout: str = "chw"):
     """Runs in the worker process: build the DrivingEnv there (libsumo imported here).
 
     gymnasium also calls it once in the parent for the spaces (no SUMO is started by that)."""
@@ -53,14 +54,16 @@ def _make_worker_env(town: Any, density: str, seed: int, config: Any, ego_driver
 
     return DrivingEnv(town=town, density=density, seed=seed, config=config, ego_driver=ego_driver,
                       observation_builder=observation_builder, rules_config=rules_config,
-                      state_in_info=False, prediction=prediction, expert=expert)
+                      state_in_info=False, prediction=prediction, expert=expert,
+                      bev_layout=bev_layout)
 
 
 def make_vector_env(towns: Sequence[Any] | str | None = None, n_envs: int = 2,
                     density: str = "regular", seed: int = 0, config: Any = None,
                     ego_driver: str = "policy", observation_builder: Any = None,
                     rules_config: Any = None, context: str = "spawn", prediction: str = "cv",
-                    expert: str | None = None, autoreset_mode: str = "NextStep"):
+                    expert: str | None = None, autoreset_mode: str = "NextStep",
+                    bev_layout: str = "chw"):
     """An ``AsyncVectorEnv`` of ``n_envs`` DrivingEnvs over ``towns`` (see module doc).
 
     ``observation_builder``: None (measurements only) or ``"default"`` (each worker makes the
@@ -69,6 +72,8 @@ def make_vector_env(towns: Sequence[Any] | str | None = None, n_envs: int = 2,
     YAML path. ``expert="follower"``: each step's info carries the expert's action.
     ``autoreset_mode``: gymnasium's ``"NextStep"`` (default) or ``"SameStep"`` (the trainer's:
     the final observation comes in ``info["final_obs"]`` and the reset one is returned).
+    ``bev_layout="hwc"``: each worker converts its BEV to the policy network's layout before
+    sending it (the trainer's; :mod:`gp3_ros.policy.layout`).
     """
     from gymnasium.vector import AsyncVectorEnv
 
@@ -95,7 +100,7 @@ def make_vector_env(towns: Sequence[Any] | str | None = None, n_envs: int = 2,
     pid = os.getpid()
     fns = [partial(_make_worker_env, resolved[i % len(resolved)], density,
                    seed + i * SEED_STRIDE, config, ego_driver, observation_builder, pid,
-                   rules_config, prediction, expert) for i in range(n_envs)]
+                   rules_config, prediction, expert, bev_layout) for i in range(n_envs)]
     from gymnasium.vector import AutoresetMode
 
     return AsyncVectorEnv(fns, context=context, shared_memory=False, daemon=True,

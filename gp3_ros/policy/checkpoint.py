@@ -23,6 +23,7 @@ from gp3_ros.core.config import from_dict, to_dict
 from gp3_ros.core.errors import ConfigError, InputError
 from gp3_ros.core.paths import share_dir
 from gp3_ros.policy.config import PolicyConfig
+from gp3_ros.policy.layout import network_layout
 
 FORMAT_VERSION = 1
 KIND = "gp3_ros.policy"
@@ -113,7 +114,8 @@ class LoadedPolicy:
         if meas.shape != (5,) or not np.isfinite(meas).all():
             raise InputError(f"policy input measurements = {meas!r} must be 5 finite values")
         with torch.inference_mode():
-            dist, _ = self.model(torch.from_numpy(bev[None]), torch.from_numpy(meas[None]))
+            dist, _ = self.model(torch.from_numpy(network_layout(bev)[None]),
+                                 torch.from_numpy(meas[None]))
             return dist.mode()[0].double().numpy()
 
 

@@ -1,10 +1,13 @@
 """The GP3Net AV network: state encoder (BEV CNN + O_m MLP -> FC 512 -> FC 256), Beta policy
 head and value head, trained end to end (paper, "State Encoder" and "Policy Network" tables).
 
-Input: ``bev`` uint8 (B, C, H, W) as the observation builder makes it (scaled to [0, 1] here) and
+Input: ``bev`` uint8 (B, H, W, C), the network layout (scaled to [0, 1] here), and
 ``measurements`` float32 (B, 5) = [throttle, brake, steer, vx, vy] (velocities divided by
-``speed_scale``; the previous action zeroed unless ``previous_action_input``). The CNN runs in ``channels_last`` (3x faster on this CPU's oneDNN) and, in
-training updates, under bf16 autocast (AMX; another 3x): the heads and the distribution stay fp32.
+``speed_scale``; the previous action zeroed unless ``previous_action_input``). The CNN runs in
+``channels_last`` (3x faster on these CPUs' oneDNN) and, in training updates, under bf16 autocast
+where the CPU has it natively: the heads and the distribution stay fp32.
+
+The layout and why: :mod:`gp3_ros.policy.layout`.
 """
 
 from __future__ import annotations
@@ -15,8 +18,10 @@ import torch
 from torch import nn
 
 from gp3_ros.core.cpu import bf16_native
+from gp3_ros.core.errors import InputError
 from gp3_ros.policy.config import PolicyConfig
 from gp3_ros.policy.distribution import BetaActions
+from gp3_ros.policy.layout import network_layout  # noqa: F401  (re-exported: the one conversion)
 
 N_MEASUREMENTS = 5
 N_ACTIONS = 2
@@ -71,14 +76,35 @@ class GP3NetPolicy(nn.Module):
                                         nn.ReLU(inplace=True), nn.Linear(cfg.value_hidden, 1))
         if cfg.channels_last:
             self.encoder.cnn.to(memory_format=torch.channels_last)
+        self._scratch: torch.Tensor | None = None  # the float input, reused across batches
+
+    def __getstate__(self) -> dict:
+        state = super().__getstate__()
+        return {**state, "_scratch": None}  # a copy (deepcopy, pickle) starts without it
 
     # ------------------------------------------------------------------ core
     def prepare(self, bev: torch.Tensor) -> torch.Tensor:
-        """uint8 (B, C, H, W) -> float in [0, 1], in the CNN's memory format."""
-        x = bev.float().mul_(1.0 / 255.0)
-        if self.cfg.channels_last:
-            x = x.contiguous(memory_format=torch.channels_last)
-        return x
+        """uint8 (B, H, W, C) -> float (B, C, H, W) in [0, 1], in the CNN's memory format.
+
+        From (B, H, W, C) storage the permuted view already has channels_last strides, so the
+        float copy is a straight elementwise pass. It goes into a buffer kept between calls: a
+        fresh 800 MB tensor per 256-batch costs its page faults every minibatch. (Autograd
+        refuses a backward through a buffer overwritten since: misuse fails loudly.)"""
+        c, h, w = self.input_shape
+        if bev.dim() != 4 or tuple(bev.shape[1:]) != (h, w, c) or bev.dtype != torch.uint8:
+            raise InputError(f"policy input bev has shape {tuple(bev.shape)} {bev.dtype}, "
+                             f"expected (B, {h}, {w}, {c}) uint8 (the network layout)")
+        x = bev.permute(0, 3, 1, 2)
+        if not self.cfg.channels_last:
+            return x.float().mul_(1.0 / 255.0).contiguous()
+        n = x.shape[0]
+        s = self._scratch
+        if s is None or s.shape[0] < n or s.device != x.device:
+            s = torch.empty((n, h, w, c), dtype=torch.float32, device=x.device)
+            self._scratch = s
+        out = s[:n].permute(0, 3, 1, 2)
+        out.copy_(x)
+        return out.mul_(1.0 / 255.0)
 
     def _autocast(self, enabled: bool):
         # bf16 only where the CPU multiplies it natively (AMX / AVX-512 bf16): emulated, it is
@@ -92,11 +118,20 @@ class GP3NetPolicy(nn.Module):
     def forward(self, bev: torch.Tensor, measurements: torch.Tensor, autocast: bool = False
                 ) -> tuple[BetaActions, torch.Tensor]:
         """(action distribution, value (B,)). ``autocast``: bf16 CNN (training batches)."""
+        return self.heads(self.features(bev, measurements, autocast))
+
+    def features(self, bev: torch.Tensor, measurements: torch.Tensor, autocast: bool = False
+                 ) -> torch.Tensor:
+        """The state encoder's output (B, state_dim): what the heads read. With a frozen
+        encoder it is computed once, at collection, and the update trains only the heads."""
         x = self.prepare(bev)
         with self._autocast(autocast):
             feat = self.encoder.cnn(x)
         m = self.encoder.measurement_mlp(measurements.float() * self.encoder.measurement_scale)
-        state = self.encoder.fuse(torch.cat([feat.float(), m], dim=1))
+        return self.encoder.fuse(torch.cat([feat.float(), m], dim=1))
+
+    def heads(self, state: torch.Tensor) -> tuple[BetaActions, torch.Tensor]:
+        """(action distribution, value (B,)) from the encoder's state vector."""
         h = self.policy_fc(state)
         c = self.cfg
         lo, hi = c.min_concentration + 1e-3, c.max_concentration

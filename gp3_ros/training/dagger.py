@@ -25,12 +25,14 @@ import numpy as np
 import torch
 
 from gp3_ros.agents.autopilot import RouteFollowerAgent
+from gp3_ros.policy.layout import network_layout
 from gp3_ros.training.config import DaggerSettings
 from gp3_ros.training.rollout import VectorCollector
 
 
 class LabelStore:
-    """Compressed observations with their expert action and value target."""
+    """Compressed observations (the network layout, (H, W, C) uint8) with their expert action
+    and value target. Label files of earlier runs, stored (C, H, W), are converted as they load."""
 
     def __init__(self, bev_shape: tuple[int, int, int], max_labels: int,
                  prediction: str = "graph", future_channels: int = 0) -> None:
@@ -75,7 +77,7 @@ class LabelStore:
             bev[j] = np.frombuffer(lz4.frame.decompress(self.bev[i]), np.uint8).reshape(
                 self.bev_shape)
         if self.future_channels:
-            bev[:, -self.future_channels:] = 0
+            bev[..., -self.future_channels:] = 0
         meas = np.stack([self.measurements[i] for i in idx])
         act = np.stack([self.actions[i] for i in idx])
         val = np.array([self.value_targets[i] for i in idx], np.float32)
@@ -111,7 +113,10 @@ class LabelStore:
 
     def load_round(self, path: Path) -> int:
         with np.load(path, allow_pickle=False) as z:
-            if tuple(z["bev_shape"].tolist()) != self.bev_shape:
+            saved_shape = tuple(z["bev_shape"].tolist())
+            h, w, c = self.bev_shape
+            channels_first = saved_shape == (c, h, w) and saved_shape != self.bev_shape
+            if saved_shape != self.bev_shape and not channels_first:
                 from gp3_ros.core.errors import InputError
 
                 raise InputError(f"labels {path}: bev_shape {z['bev_shape'].tolist()} differs "
@@ -129,7 +134,11 @@ class LabelStore:
             version = int(z["expert_version"]) if "expert_version" in z.files else 1
             actions = upgrade_follower_labels(z["actions"], z["measurements"], version)
             for k, e in enumerate(ends):
-                self.bev.append(data[e - lengths[k]:e])
+                blob = data[e - lengths[k]:e]
+                if channels_first:  # an earlier run's file: into the network layout, once
+                    chw = np.frombuffer(lz4.frame.decompress(blob), np.uint8).reshape(saved_shape)
+                    blob = lz4.frame.compress(network_layout(chw).tobytes())
+                self.bev.append(blob)
             self.measurements.extend(list(z["measurements"]))
             self.actions.extend(list(actions))
             self.value_targets.extend(z["value_targets"].tolist())

@@ -31,7 +31,8 @@ class _EnvWorker:
 
         self.env = DrivingEnv(town=town, density=density, seed=seed, config=config,
                               observation_builder="default", state_in_info=False,
-                              prediction=prediction, expert=expert)
+                              prediction=prediction, expert=expert,
+                              bev_layout="hwc")  # the trainer's (gp3_ros.policy.layout)
 
     def spaces(self):
         return self.env.observation_space, self.env.action_space

@@ -134,10 +134,11 @@ class Trainer:
 
         return make_vector_env(c.towns, c.n_envs, c.density, self.cfg.run.seed, wcfg,
                                observation_builder="default", prediction=c.prediction,
-                               expert=expert, autoreset_mode="SameStep")
+                               expert=expert, autoreset_mode="SameStep", bev_layout="hwc")
 
     def _observation_layout(self) -> tuple[tuple[int, int, int], int]:
-        """(BEV shape (C, H, W), number of O_f channels at its end) of the run's observation."""
+        """(BEV shape (C, H, W), number of O_f channels at its end) of the run's observation;
+        stored and batched as (H, W, C) (:mod:`gp3_ros.policy.layout`)."""
         from gp3_ros.policy.observation import make_policy_builder
 
         b = make_policy_builder(self.cfg.env.towns[0], "none", self.obs_cfg)
@@ -309,7 +310,7 @@ class Trainer:
         optimizer = torch.optim.Adam(model.parameters(), lr=s.learning_rate)
         if saved is not None and saved.get("optimizer_phase") == "dagger":
             optimizer.load_state_dict(saved["optimizer"])
-        store = LabelStore(bev_shape, s.max_labels, cfg.env.prediction, self._n_future)
+        store = LabelStore(_stored(bev_shape), s.max_labels, cfg.env.prediction, self._n_future)
         if self.warm_labels is not None:  # an earlier run's labels: data before round 0
             for p in sorted(self.warm_labels.glob("round_*.npz")):
                 n = store.load_round(p)
@@ -425,7 +426,7 @@ class Trainer:
             optimizer.load_state_dict(saved["optimizer"])
         if s.ref_kl_coef > 0.0:
             self._reference = self._frozen_reference(model, saved)
-        buf = RolloutBuffer(s.rollout_steps, collector.n, bev_shape)
+        buf = RolloutBuffer(s.rollout_steps, collector.n, _stored(bev_shape))
         total = cfg.run.ppo_updates * s.rollout_steps * collector.n
         bar = _bar(self.show_progress, total, "ppo")
         bar.update(self.state.ppo_updates_done * s.rollout_steps * collector.n)
@@ -510,6 +511,12 @@ class Trainer:
                      f" kl {stats['approx_kl']:.4f}, return "
                      f"{ep.get('episode_return', float('nan')):.1f}")
         bar.close()
+
+
+def _stored(bev_shape: tuple[int, int, int]) -> tuple[int, int, int]:
+    """The (H, W, C) storage shape of a (C, H, W) observation (:mod:`gp3_ros.policy.layout`)."""
+    c, h, w = bev_shape
+    return h, w, c
 
 
 def _bar(show: bool, total: int, desc: str):
