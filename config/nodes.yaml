@@ -22,6 +22,8 @@ sim_bridge_node:
     observation_config: ""  # observation.yaml the policy was trained with (empty: the shipped config/observation.yaml)
     routes_out: ""  # write the finished routes and the step latencies to this JSON file, rewritten atomically after every route (empty: none)
     publish_viz: true  # publish the object markers for viewers
+    clock_out: ""  # keep the current stamp and step count in this file, rewritten in place every step, for the launcher's reports of node exits (empty: none)
+    nice: 0  # launcher: the niceness the node runs at (0-19; higher yields the CPU to the nodes on the command's critical path)
 # tracked objects -> predictions
 trajectory_prediction_node:
   ros__parameters:
@@ -29,12 +31,18 @@ trajectory_prediction_node:
     observation_config: ""  # observation.yaml (prediction range, history, cadence; empty: shipped)
     torch_threads: 1  # torch intra-op threads of the learned predictor
     publish_viz: true  # publish the predicted paths as markers
+    respawn: true  # launcher: start the node again when it exits while the run goes on (launch_ros respawn)
+    respawn_delay: 1.0  # launcher: seconds between the exit and the new start (launch_ros respawn_delay)
+    nice: 0  # launcher: the niceness the node runs at (0-19; higher yields the CPU to the nodes on the command's critical path)
 # predictions + ego -> O_f layers
 future_mask_node:
   ros__parameters:
     observation_config: ""  # observation.yaml (crop, O_f, cadence; empty: shipped)
     match: exact  # exact: O_f of step t waits for the prediction of its cadence step (lockstep, bit for bit the offline O_f); latest: the newest prediction at or before t (realtime)
     publish_viz: true  # publish the O_f maximum as an OccupancyGrid
+    respawn: true  # launcher: start the node again when it exits while the run goes on (launch_ros respawn)
+    respawn_delay: 1.0  # launcher: seconds between the exit and the new start (launch_ros respawn_delay)
+    nice: 0  # launcher: the niceness the node runs at (0-19; higher yields the CPU to the nodes on the command's critical path)
 # layers + ego -> command
 planner_node:
   ros__parameters:
@@ -47,10 +55,20 @@ planner_node:
     torch_threads: 1  # torch intra-op threads of the policy
     publish_viz: true  # publish the BEV colour composite
     viz_every_steps: 5  # publish the composite every this many steps
+    respawn: false  # launcher: start the node again when it exits while the run goes on (launch_ros respawn)
+    respawn_delay: 1.0  # launcher: seconds between the exit and the new start (launch_ros respawn_delay)
+    nice: 0  # launcher: the niceness the node runs at (0-19; higher yields the CPU to the nodes on the command's critical path)
 # topics -> MCAP
 recorder_node:
   ros__parameters:
-    output: gp3_stack.mcap  # the MCAP file to write (rosbag2-compatible)
-    topics: ["*"]  # topics to record ('*': every topic of the contract)
+    output: gp3_stack.mcap  # a .mcap file, or a rosbag2 bag directory (any other path; split by max_bag_size / max_bag_duration)
+    topics: ["*"]  # regular expressions of the contract topics to record, matched against the whole name ('*': every topic; ros2 bag -e)
+    exclude: ""  # a regular expression of topics not to record, matched against the whole name (ros2 bag -x; empty: none)
+    compression: zstd  # chunk compression (zstd, lz4 or none)
+    max_bag_size: 0  # split a bag directory into a new file at this size (bytes, 0: never)
+    max_bag_duration: 0.0  # split a bag directory into a new file when a file spans this long (s, 0: never)
     flush_interval_s: 1.0  # end a chunk at least this often: a killed recorder leaves a file readable up to the last flush (s)
     chunk_size_kb: 1024  # end a chunk when it reaches this size (KiB)
+    respawn: true  # launcher: start the node again when it exits while the run goes on (launch_ros respawn)
+    respawn_delay: 1.0  # launcher: seconds between the exit and the new start (launch_ros respawn_delay)
+    nice: 10  # launcher: the niceness the node runs at (0-19; higher yields the CPU to the nodes on the command's critical path)

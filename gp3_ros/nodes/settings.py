@@ -17,6 +17,23 @@ from gp3_ros.core.config import load_config, param, section
 from gp3_ros.core.errors import ConfigError
 
 
+def respawn_param(default: bool):
+    """``respawn``: read by the launcher (``gp3 stack``, launch/gp3_stack.launch.py), as
+    launch_ros's ``Node(respawn=...)``; the node itself ignores it."""
+    return param(default, "launcher: start the node again when it exits while the run goes on "
+                 "(launch_ros respawn)")
+
+
+def respawn_delay_param(default: float = 1.0):
+    return param(default, "launcher: seconds between the exit and the new start (launch_ros "
+                 "respawn_delay)", lo=0.0, hi=3600.0)
+
+
+def nice_param(default: int = 0):
+    return param(default, "launcher: the niceness the node runs at (0-19; higher yields the CPU "
+                 "to the nodes on the command's critical path)", lo=0, hi=19)
+
+
 @dataclass
 class BridgeConfig:
     town: str = param("town01", "town to drive (see `gp3 towns`); ignored when net is set")
@@ -51,6 +68,10 @@ class BridgeConfig:
     routes_out: str = param("", "write the finished routes and the step latencies to this JSON "
                             "file, rewritten atomically after every route (empty: none)")
     publish_viz: bool = param(True, "publish the object markers for viewers")
+    clock_out: str = param("", "keep the current stamp and step count in this file, rewritten "
+                           "in place every step, for the launcher's reports of node exits "
+                           "(empty: none)")
+    nice: int = nice_param(0)
 
 
 @dataclass
@@ -62,6 +83,9 @@ class PredictionNodeConfig:
                                     "empty: shipped)")
     torch_threads: int = param(1, "torch intra-op threads of the learned predictor", lo=1, hi=64)
     publish_viz: bool = param(True, "publish the predicted paths as markers")
+    respawn: bool = respawn_param(True)
+    respawn_delay: float = respawn_delay_param()
+    nice: int = nice_param(0)
 
 
 @dataclass
@@ -71,6 +95,9 @@ class FutureMaskConfig:
                        "step (lockstep, bit for bit the offline O_f); latest: the newest "
                        "prediction at or before t (realtime)", choices=["exact", "latest"])
     publish_viz: bool = param(True, "publish the O_f maximum as an OccupancyGrid")
+    respawn: bool = respawn_param(True)
+    respawn_delay: float = respawn_delay_param()
+    nice: int = nice_param(0)
 
 
 @dataclass
@@ -93,6 +120,9 @@ class PlannerConfig:
     viz_every_steps: int = param(5, "publish the composite every this many steps", lo=1,
                                  hi=10000)
 
+    respawn: bool = respawn_param(False)
+    respawn_delay: float = respawn_delay_param()
+    nice: int = nice_param(0)
     def validate(self) -> None:
         if self.prediction_wait_s >= self.input_timeout_s:
             raise ConfigError(f"prediction_wait_s = {self.prediction_wait_s} must be below "
@@ -101,13 +131,26 @@ class PlannerConfig:
 
 @dataclass
 class RecorderConfig:
-    output: str = param("gp3_stack.mcap", "the MCAP file to write (rosbag2-compatible)")
-    topics: list[str] = param(["*"], "topics to record ('*': every topic of the contract)")
+    output: str = param("gp3_stack.mcap", "a .mcap file, or a rosbag2 bag directory (any other "
+                        "path; split by max_bag_size / max_bag_duration)")
+    topics: list[str] = param(["*"], "regular expressions of the contract topics to record, "
+                              "matched against the whole name ('*': every topic; ros2 bag -e)")
+    exclude: str = param("", "a regular expression of topics not to record, matched against the "
+                         "whole name (ros2 bag -x; empty: none)")
+    compression: str = param("zstd", "chunk compression (zstd, lz4 or none)",
+                             choices=["zstd", "lz4", "none"])
+    max_bag_size: int = param(0, "split a bag directory into a new file at this size (bytes, "
+                              "0: never)", lo=0)
+    max_bag_duration: float = param(0.0, "split a bag directory into a new file when a file "
+                                    "spans this long (s, 0: never)", lo=0.0)
     flush_interval_s: float = param(1.0, "end a chunk at least this often: a killed recorder "
                                     "leaves a file readable up to the last flush (s)",
                                     lo=0.01, hi=3600.0)
     chunk_size_kb: int = param(1024, "end a chunk when it reaches this size (KiB)", lo=1,
                                hi=1 << 20)
+    respawn: bool = respawn_param(True)
+    respawn_delay: float = respawn_delay_param()
+    nice: int = nice_param(10)
 
 
 def _ros(cls, doc):
