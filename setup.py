@@ -29,7 +29,8 @@ data_files = [
 setup(
     name=PACKAGE,
     version="0.2.1",
-    packages=find_packages(exclude=["test", "test.*"]),
+    # studies/ is research, run from the repository: never installed
+    packages=find_packages(exclude=["test", "test.*", "studies", "studies.*"]),
     data_files=data_files,
     install_requires=["setuptools"],
     zip_safe=False,

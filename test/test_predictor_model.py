@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-
 import numpy as np
 import pytest
 import torch
@@ -11,6 +10,10 @@ from gp3_ros.core.errors import InputError
 from gp3_ros.core.state import PEDESTRIAN, VEHICLE
 from gp3_ros.prediction.checkpoint import load_checkpoint, save_checkpoint
 from gp3_ros.prediction.graph import ModelConfig, TrainConfig
+from gp3_ros.prediction.graph.blend_fit import (ETH_UCY_SCENE_FILES, ade_fde, blend_inputs,
+                                                ensemble_inputs, fit_learned_blend,
+                                                learned_blend_errors, learned_blend_weight,
+                                                learned_blend_xy, nested_scene_roots)
 from gp3_ros.prediction.graph.model import GraphTrajectron, VelocityGMM, backward_states
 from gp3_ros.prediction.graph.predictor import GraphPredictor, ModelRunner
 from gp3_ros.prediction.graph.scene_graph import (edges_within_radius, modulating_filter,
@@ -267,78 +270,6 @@ def test_each_model_decodes_its_own_inference_modes():
     assert np.allclose(p.mode_xy[cand, 2], p.mode_xy[cand, 1])  # padded with its last mode
 
 
-def test_point_estimate_study_ends_of_the_blend_are_cv_and_the_shipped_choice():
-    from gp3_ros.prediction.datasets import extract_windows, grid_from_rows
-    from gp3_ros.prediction.graph.studies import point_estimate_study
-
-    rng = np.random.default_rng(2)
-    f, ids, xy = [], [], []
-    for a in range(6):
-        t = np.arange(0, 24)
-        f.append(t)
-        ids.append(np.full(t.size, a))
-        xy.append(rng.uniform(-3, 3, 2) + rng.normal(0, 1, 2) * t[:, None] * 0.4)
-    g = grid_from_rows(np.concatenate(f), np.concatenate(ids), np.concatenate(xy),
-                       np.full(6 * 24, PEDESTRIAN, np.uint8))
-    ws = extract_windows(g, 8, 7, 3.0, 8, PEDESTRIAN, [PEDESTRIAN])
-    m = _perturbed(small_config(neighbour_classes=["pedestrian"], inference_modes=3), 3)
-    r = point_estimate_study(m, ws)
-    blend = r["blend_with_constant_velocity"]
-    assert blend["0.00"] == pytest.approx(r["constant_velocity"])
-    assert blend["1.00"] == pytest.approx(r["choices"][r["shipped_choice"]])
-    assert r["shipped_choice"] == "mode/expected/3" and m.cfg.inference_modes == 3
-    assert len(r["choices"]) == 10 and r["choices"]["mode/most_likely/1"] != r["choices"][
-        "mode/expected/25"]
-
-
-def test_gated_blend_study_ends_are_the_shipped_estimate_and_cv():
-    from gp3_ros.prediction.datasets import extract_windows, grid_from_rows
-    from gp3_ros.prediction.graph.evaluation import model_outputs
-    from gp3_ros.prediction.graph.studies import (_errors, gate_grid, gate_weight,
-                                                  gated_blend_errors, gated_blend_inputs)
-
-    rng = np.random.default_rng(3)
-    f, ids, xy = [], [], []
-    for a in range(6):
-        t = np.arange(0, 24)
-        f.append(t)
-        ids.append(np.full(t.size, a))
-        xy.append(rng.uniform(-3, 3, 2) + rng.normal(0, 1, 2) * t[:, None] * 0.4)
-    g = grid_from_rows(np.concatenate(f), np.concatenate(ids), np.concatenate(xy),
-                       np.full(6 * 24, PEDESTRIAN, np.uint8))
-    ws = extract_windows(g, 8, 7, 3.0, 8, PEDESTRIAN, [PEDESTRIAN])
-    m = _perturbed(small_config(neighbour_classes=["pedestrian"], inference_modes=3), 3)
-    d = gated_blend_inputs(m, ws)
-    ref = model_outputs(m, ws, 1, torch.Generator(), with_nll=False, with_samples=False)
-    np.testing.assert_array_equal(d["xy"], ref["xy"])  # the shipped estimate
-    np.testing.assert_array_equal(d["sigma_T"], ref["sigma"][:, -1])
-    d7 = gated_blend_inputs(m, ws, batch_size=7)  # batches: the same up to float rounding
-    np.testing.assert_allclose(d7["xy"], d["xy"], atol=1e-5)
-    assert (d["spread_T"] <= d["sigma_T"] + 1e-9).all() and (d["mode_sigma_T"] > 0).all()
-    on = gated_blend_errors(d, {"measure": "sigma_T", "gate": "ramp", "s0": 1e6, "s1": 2e6})
-    off = gated_blend_errors(d, {"measure": "sigma_T", "gate": "ramp", "s0": -2.0, "s1": -1.0})
-    assert on["mean_w"] == 1.0 and off["mean_w"] == 0.0
-    assert on["ade"] == _errors(d["xy"], d["fut"])["ade"]
-    assert off["fde"] == pytest.approx(_errors(d["cv"], d["fut"])["fde"])
-    u = np.linspace(0, 3, 31)
-    v = np.linspace(0, 2, 31)
-    grid = gate_grid()
-    assert len(grid) > len(gate_grid(speed=False)) and any("v0" in g for g in grid)
-    for s in grid:  # every gate is in [0, 1], non-increasing in the uncertainty, non-decreasing
-        w = gate_weight(u, s, np.full_like(u, 1.0))  # in the speed
-        assert ((w >= 0) & (w <= 1)).all() and (np.diff(w) <= 0).all()
-        w = gate_weight(np.full_like(v, 0.2), s, v)
-        assert ((w >= 0) & (w <= 1)).all() and (np.diff(w) >= 0).all()
-    # the speed: over the last history step; a speed factor beyond every agent's speed is CV
-    np.testing.assert_allclose(d["speed"], np.linalg.norm(
-        ws.node_xy[:, 7] - ws.node_xy[:, 6], axis=-1) / 0.4, rtol=1e-6)
-    slow = gated_blend_errors(d, {"measure": "sigma_T", "gate": "ramp", "s0": 1e6, "s1": 2e6,
-                                  "v0": 1e6, "v1": 1e6})
-    assert slow["mean_w"] == 0.0 and slow["ade"] == pytest.approx(off["ade"])
-    with pytest.raises(ValueError, match="speed"):
-        gate_weight(u, {"measure": "sigma_T", "gate": "exp", "s": 1.0, "v0": 0.1, "v1": 0.2})
-
-
 # ----------------------------------------------------------------------------- training
 def test_short_training_run_lowers_the_loss(tmp_path):
     from gp3_ros.prediction.datasets import grid_from_rows, extract_windows
@@ -513,8 +444,6 @@ def test_nested_scene_folds_hold_each_training_scene_out_once(tmp_path):
     scene's train + val files, absent from its train and val parts; the split's own test scene
     is nowhere in its folds."""
     from gp3_ros.prediction.datasets import ETH_UCY_SPLITS
-    from gp3_ros.prediction.graph.studies import ETH_UCY_SCENE_FILES, nested_scene_roots
-
     stems = {st: sc for sc, sts in ETH_UCY_SCENE_FILES.items() for st in sts}
     always = ("crowds_zara03", "uni_examples")
     for split in ETH_UCY_SPLITS:
@@ -545,9 +474,6 @@ def test_learned_blend_learns_where_the_model_beats_constant_velocity():
     """Synthetic folds: the model is exact for fast agents and far off for slow ones, constant
     velocity the reverse; the fitted weight goes to the model where it is right, and the blend
     scores below both the model and constant velocity."""
-    from gp3_ros.prediction.graph.studies import (_errors, fit_learned_blend,
-                                                  learned_blend_errors)
-
     rng = np.random.default_rng(0)
 
     def fold(n):
@@ -565,8 +491,8 @@ def test_learned_blend_learns_where_the_model_beats_constant_velocity():
     params = fit_learned_blend(folds, steps=300)
     test = fold(400)
     r = learned_blend_errors(test, params)
-    assert r["ade"] < 0.5 * min(_errors(test["xy"], test["fut"])["ade"],
-                                _errors(test["cv"], test["fut"])["ade"])
+    assert r["ade"] < 0.5 * min(ade_fde(test["xy"], test["fut"])["ade"],
+                                ade_fde(test["cv"], test["fut"])["ade"])
     assert 0.3 < r["mean_w"] < 0.7
 
 
@@ -575,9 +501,6 @@ def test_per_step_blend_learns_where_in_the_horizon_the_model_is_right():
     constant velocity the reverse, the same for every agent (no feature can tell). One weight
     per agent cannot pick the better of the two per step; one intercept per step does, so its
     weight rises along the horizon and it beats the per-agent blend on new windows."""
-    from gp3_ros.prediction.graph.studies import (fit_learned_blend, learned_blend_errors,
-                                                  learned_blend_weight)
-
     rng = np.random.default_rng(2)
     early = np.arange(7) < 3
 
@@ -609,9 +532,6 @@ def test_axes_blend_keeps_the_speed_profile_and_drops_the_turn():
     weight learns w_along -> 1, w_across -> 0 and beats it on new windows. A still agent gets
     one weight for both axes, and with equal weights the two blends are the same."""
     from gp3_ros.prediction.graph.cv_blend import combine
-    from gp3_ros.prediction.graph.studies import (_errors, fit_learned_blend,
-                                                  learned_blend_errors, learned_blend_xy)
-
     rng = np.random.default_rng(4)
 
     def fold(n):
@@ -634,7 +554,7 @@ def test_axes_blend_keeps_the_speed_profile_and_drops_the_turn():
     assert axes["fit_score"] < iso["fit_score"]
     test = fold(300)
     assert learned_blend_errors(test, axes)["ade"] < 0.5 * min(
-        learned_blend_errors(test, iso)["ade"], _errors(test["cv"], test["fut"])["ade"])
+        learned_blend_errors(test, iso)["ade"], ade_fde(test["cv"], test["fut"])["ade"])
 
     xy, cv = test["xy"][:4], test["cv"][:4]
     w = rng.uniform(0, 1, (4, 7))
@@ -672,13 +592,10 @@ def test_checkpoint_cv_blend_is_what_every_inference_path_predicts(tmp_path, acr
     eval-predictor``'s path and in both paths of ``GraphPredictor``; sigma and the modes stay
     the model's; a bad blend is a clear error."""
     from gp3_ros.prediction.graph.evaluation import model_outputs
-    from gp3_ros.prediction.graph.studies import (_errors, gated_blend_inputs,
-                                                  learned_blend_errors)
-
     ws = _walkers(6)
     cfg = small_config(neighbour_classes=["pedestrian"], inference_modes=3)
     m = _perturbed(cfg, 7)
-    d = gated_blend_inputs(m, ws)
+    d = blend_inputs(m, ws)
     params = {"features": ["log sigma_T", "log spread_T", "log mode_sigma_T", "speed",
                            "log accel", "log disagreement_T"],
               "mean": [0.0] * 6, "std": [1.0] * 6, "a": [0.3, -0.2, 0.1, 0.5, -0.4, -0.3],
@@ -692,7 +609,7 @@ def test_checkpoint_cv_blend_is_what_every_inference_path_predicts(tmp_path, acr
         plain = model_outputs(m, ws, 1, gen, with_nll=False, with_samples=False)
         blended = model_outputs(mb, ws, 1, gen, with_nll=False, with_samples=False)
     fut = ws.node_xy[:, ws.history:].astype(np.float64)
-    assert _errors(blended["xy"], fut)["ade"] == pytest.approx(
+    assert ade_fde(blended["xy"], fut)["ade"] == pytest.approx(
         learned_blend_errors(d, params)["ade"], rel=1e-5)
     assert np.abs(blended["xy"] - plain["xy"]).max() > 1e-3  # the blend did something
     assert np.array_equal(blended["sigma"], plain["sigma"])
@@ -731,73 +648,9 @@ def test_checkpoint_cv_blend_is_what_every_inference_path_predicts(tmp_path, acr
             load_checkpoint(tmp_path / "bad.pt")
 
 
-def test_nested_protocol_writes_blended_models_that_evaluate_as_reported(tmp_path):
-    """``studies --nested-gate --write-blend DIR`` on a small ETH/UCY-shaped root: each split's
-    model is written with the blend its folds scored best, and evaluating that checkpoint (the
-    path of ``gp3 eval-predictor``) gives exactly the report's test figure for that blend."""
-    from gp3_ros.prediction.datasets import ETH_UCY_SPLITS, load_eth_ucy
-    from gp3_ros.prediction.graph.evaluation import model_outputs
-    from gp3_ros.prediction.graph.studies import BLEND_KINDS, ETH_UCY_SCENE_FILES, _errors, main
-
-    rng = np.random.default_rng(8)
-    stems = {st: sc for sc, sts in ETH_UCY_SCENE_FILES.items() for st in sts}
-
-    def walkers() -> str:
-        rows = []
-        for a in range(4):
-            p0, v = rng.uniform(-3, 3, 2), rng.normal(0, 1, 2)
-            for t in range(18):
-                x, y = p0 + v * t * 0.4 + rng.normal(0, 0.05, 2)
-                rows.append(f"{10 * t}\t{a}.0\t{x:.3f}\t{y:.3f}")
-        return "\n".join(sorted(rows, key=lambda r: int(r.split()[0]))) + "\n"
-
-    for split in ETH_UCY_SPLITS:
-        for part in ("train", "val", "test"):
-            d = tmp_path / "eth_ucy" / split / part
-            d.mkdir(parents=True)
-            for st, sc in stems.items():
-                if (sc == split) == (part == "test"):
-                    (d / f"{st}_{part}.txt").write_text(walkers())
-    cfg = small_config(neighbour_classes=["pedestrian"], edge_radius=3.0, inference_modes=3)
-    (tmp_path / "models").mkdir()
-    (tmp_path / "nested").mkdir()
-    for i, split in enumerate(ETH_UCY_SPLITS):
-        save_checkpoint(tmp_path / "models" / f"{split}.pt", "pedestrian", cfg,
-                        _perturbed(cfg, 20 + i))
-        for sc in ETH_UCY_SCENE_FILES:
-            if sc != split:
-                save_checkpoint(tmp_path / "nested" / f"{split}-{sc}.pt", "pedestrian", cfg,
-                                _perturbed(cfg, 40 + i))
-    out = tmp_path / "report.json"
-    assert main(["--nested-gate", "--eth-ucy", str(tmp_path / "eth_ucy"), "--nested-models",
-                 str(tmp_path / "nested"), "--models-dir", str(tmp_path / "models"),
-                 "--nested-roots", str(tmp_path / "roots"), "--out", str(out),
-                 "--write-blend", str(tmp_path / "blended")]) == 0
-    import json
-
-    report = json.loads(out.read_text())
-    for split in ETH_UCY_SPLITS:
-        r = report["splits"][split]
-        kind = r["written_blend"]["kind"]
-        assert kind in BLEND_KINDS and "per_step_axes_blend" in r["test"]
-        assert r[kind]["fit_score"] <= min(r[k]["fit_score"] for k in BLEND_KINDS)
-        m, _, _, obj = load_checkpoint(tmp_path / "blended" / f"{split}.pt")
-        assert m.cv_blend is not None and obj["meta"]["cv_blend"]["kind"] == kind
-        ws = load_eth_ucy(tmp_path / "eth_ucy", split, "test", cfg.history, cfg.horizon,
-                          cfg.edge_radius, cfg.max_neighbours)
-        with torch.inference_mode():
-            xy = model_outputs(m, ws, 1, torch.Generator().manual_seed(0), with_nll=False,
-                               with_samples=False)["xy"]
-        got = _errors(xy, ws.node_xy[:, ws.history:].astype(np.float64))
-        assert got["ade"] == pytest.approx(r["test"][kind]["ade"], rel=1e-5)
-        assert got["fde"] == pytest.approx(r["test"][kind]["fde"], rel=1e-5)
-
-
 def test_ensemble_inputs_average_the_members_and_count_their_disagreement():
     """An ensemble's point estimate is its members' mean, its total sigma grows with how far
     the members disagree, and a one-member ensemble is that member unchanged."""
-    from gp3_ros.prediction.graph.studies import _errors, ensemble_inputs
-
     rng = np.random.default_rng(1)
     n = 50
     fut = rng.normal(0, 1, (n, 7, 2)).cumsum(1)
@@ -811,7 +664,7 @@ def test_ensemble_inputs_average_the_members_and_count_their_disagreement():
     a, b = member(e), member(-e)  # opposite errors: their mean is exact
     ens = ensemble_inputs([a, b])
     np.testing.assert_allclose(ens["xy"], fut)
-    assert _errors(ens["xy"], fut)["ade"] < 1e-12 < _errors(a["xy"], fut)["ade"]
+    assert ade_fde(ens["xy"], fut)["ade"] < 1e-12 < ade_fde(a["xy"], fut)["ade"]
     assert (ens["sigma_T"] > 1.0).all()  # the disagreement adds to the members' own sigma
     np.testing.assert_allclose(ens["sigma_T"], np.sqrt(1.0 + (e[:, -1] ** 2).sum(-1) / 2))
     np.testing.assert_array_equal(ens["spread_T"], a["spread_T"])

@@ -28,6 +28,7 @@ SUBCOMMANDS = [
     "collect",
     "train_predictor",
     "eval_predictor",
+    "fit_blend",
     "train",
     "curves",
     "bench",

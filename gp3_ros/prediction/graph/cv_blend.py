@@ -20,12 +20,12 @@ parts of the model's departure from constant velocity apart: along the last obse
 where ``u`` is the direction of the last observed velocity. On the ETH/UCY folds the model's
 gain over constant velocity lies in the speed profile, and its turns are what an unseen scene
 punishes (docs/predictor.md, "Issue 12"). An agent that does not move has no direction: there
-``w`` applies to both parts. The parameters are fitted on leave-one-scene-out folds of
-the model's own training scenes (``studies --nested-gate``), never on its test scene, and are
-stored in the checkpoint (key ``cv_blend``); a checkpoint without the key predicts as before.
+``w`` applies to both parts. The parameters are fitted on leave-one-scene-out folds of the
+model's own training scenes (``gp3 fit-blend``, :mod:`.blend_fit`), never on its test scene, and
+are stored in the checkpoint (key ``cv_blend``); a checkpoint without the key predicts as before.
 
 Pure numpy in the world frame, applied after either inference path (reference or fast), so
-every caller of a model (``gp3 eval-predictor``, ``GraphPredictor``, the studies) gets the same
+every caller of a model (``gp3 eval-predictor``, ``GraphPredictor``, the fit) gets the same
 figures. Only the most likely trajectory changes: its sigma, the modes and the samples are the
 model's.
 """

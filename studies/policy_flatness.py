@@ -2,7 +2,7 @@
 deterministic action is ~0, coasting) on labelled states, and how far its action is from the
 expert's there (docs/policy.md, "Undecided acceleration").
 
-usage: python scripts/policy_flatness.py LABELS.npz N CHECKPOINT [CHECKPOINT ...]
+usage: python -m studies.policy_flatness LABELS.npz N CHECKPOINT [CHECKPOINT ...]
 """
 
 import sys

@@ -1,6 +1,10 @@
-"""Validation studies of the point estimate of a trained model (no retraining).
+"""Research: validation studies of the point estimate of a trained model (no retraining).
 
-``python -m gp3_ros.prediction.graph.studies --eth-ucy ROOT --split eth [--part val] [--json]``
+Not part of the installed package: run from the repository root (``python -m studies.predictor
+...``). What a shipped model depends on, the blend fit of ``cv_blend``, is product code
+(:mod:`gp3_ros.prediction.graph.blend_fit`, ``gp3 fit-blend``); these studies import it.
+
+``python -m studies.predictor --eth-ucy ROOT --split eth [--part val] [--json]``
 
 On one split's windows (the validation part by default: never choose on test), the ADE / FDE
 of the most likely trajectory for each inference-time choice of the existing model:
@@ -9,23 +13,23 @@ most likely z, or the p(z|x)-weighted average of the top 3, 5, 10, 25 z), and a 
 ``a * model + (1 - a) * constant velocity``; constant velocity alone for reference. Used to
 check whether a cheaper or better point estimate exists (docs/predictor.md, "ETH/UCY").
 
-``python -m gp3_ros.prediction.graph.studies --precision --eth-ucy ROOT`` (the five splits'
+``python -m studies.predictor --precision --eth-ucy ROOT`` (the five splits'
 test windows with their shipped models) or ``--precision --data DIR [--model vehicle]`` (a
 ``gp3 collect`` output's test part): the most likely trajectory of ``GraphPredictor``'s fast
 path in float32 and with the bf16 decoder recurrence, beside the reference path of model.py
 (what ``gp3 eval-predictor`` measures): ADE / FDE of each, and the bf16 - fp32 difference per
 window with its standard error (docs/predictor.md "Speed").
 
-``python -m gp3_ros.prediction.graph.studies --combinations --eth-ucy ROOT [--part val]
+``python -m studies.predictor --combinations --eth-ucy ROOT [--part val]
 [--models-dir DIR]``: other combinations of a model's modes (polar mean, direction / length
 swaps with constant velocity, blends) on the five splits.
 
-``python -m gp3_ros.prediction.graph.studies --scenes --eth-ucy ROOT`` (or ``--scenes --data
+``python -m studies.predictor --scenes --eth-ucy ROOT`` (or ``--scenes --data
 DIR``): the same on whole test scenes through ``GraphPredictor.predict`` (every agent present
 at a frame predicted in one call, the run-time path with the native scene-graph inputs), fast
 fp32 / bf16 beside the reference path.
 
-``python -m gp3_ros.prediction.graph.studies --gated-blend --eth-ucy ROOT [--json]
+``python -m studies.predictor --gated-blend --eth-ucy ROOT [--json]
 [--out FILE]``: a blend with constant velocity gated by the model's own uncertainty, per agent
 ``w * model + (1 - w) * CV`` with ``w = g(u)``, ``u`` the model's predicted spread at the final
 step (its total sigma, or only the spread between its modes, or the top mode's own sigma) and
@@ -37,19 +41,18 @@ smallest mean of ADE / ADE_CV + FDE / FDE_CV), and only that setting (beside con
 the shipped estimate, the fixed blend chosen the same way and the best setting without the
 speed factor) is then evaluated on test, once.
 
-``python -m gp3_ros.prediction.graph.studies --nested-gate --eth-ucy ROOT --nested-models DIR
+``python -m studies.predictor --nested-gate --eth-ucy ROOT --nested-models DIR
 [--nested-roots DIR] [--out FILE]``: the same grid chosen per split on nested leave-one-scene-out
 folds of the split's own training scenes (:func:`nested_scene_roots`: a sub-model trained
 without one of them, scored on it), which, unlike the validation parts (the training scenes'
 own), measure what the test measures, a scene the model never saw; then the split's shipped
 model on its test scene with its chosen setting, once. Several ``--nested-models`` directories
 (and as many ``--models-dir``) make each model an ensemble of seeds, their point estimates
-averaged (:func:`ensemble_inputs`). Beside the grid, two blends are fitted on the same folds
-(:func:`fit_learned_blend`): one weight per agent, one with an intercept per horizon step, and
-one that also weighs the part of the model's departure across the last velocity apart.
-``--write-blend DIR`` then writes each split's model with the blend its folds score best
-(:mod:`.cv_blend`, checkpoint key ``cv_blend``) as ``DIR/<split>.pt``, which ``gp3
-eval-predictor --benchmark eth-ucy --models-dir DIR`` evaluates as any model.
+averaged (``blend_fit.ensemble_inputs``). Beside the grid, the three blends of ``gp3
+fit-blend`` are fitted on the same folds (``blend_fit.fit_split_blends``: one weight per agent,
+one with an intercept per horizon step, and one that also weighs the part of the model's
+departure across the last velocity apart) and scored on test; ``gp3 fit-blend`` writes each
+split's model with the blend its folds score best.
 """
 
 from __future__ import annotations
@@ -57,27 +60,37 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+from pathlib import Path
 
 import numpy as np
+import torch  # a research script: it runs models, so torch is needed from the start
 
-from gp3_ros.prediction.graph.cv_blend import (FEATURES, CVBlend, features, observed_motion,
-                                               track_frame)
+from gp3_ros.core.files import write_json_atomic
+from gp3_ros.core.paths import models_dir
+from gp3_ros.prediction.baselines import ConstantVelocityPredictor, KinematicBaselineConfig
+from gp3_ros.prediction.checkpoint import load_checkpoint
+from gp3_ros.prediction.datasets import (CLASS_IDS, ETH_UCY_SPLITS, episode_dirs, eth_ucy_files,
+                                         load_collect, load_eth_ucy, read_episode,
+                                         read_eth_ucy_file)
+from gp3_ros.prediction.graph import load_predictor_config
+from gp3_ros.prediction.graph.blend_fit import (BLEND_KINDS, ade_fde, blend_inputs,
+                                                fit_split_blends, fold_score,
+                                                learned_blend_errors, nested_fold_inputs,
+                                                nested_scene_roots, split_test_inputs,
+                                                top_mode_batches)
+from gp3_ros.prediction.graph.evaluation import baseline_outputs, model_outputs, window_tensors
+from gp3_ros.prediction.graph.fast import FastInference, decode_joint
+from gp3_ros.prediction.graph.predictor import GraphPredictor, ModelRunner
+from gp3_ros.prediction.interface import AgentHistories
+
 
 CHOICES = [("most_likely", 1), ("expected", 3), ("expected", 5), ("expected", 10),
            ("expected", 25)]
 BLENDS = [0.0, 0.25, 0.5, 0.75, 0.9, 1.0]
 
 
-def _errors(xy: np.ndarray, fut: np.ndarray) -> dict[str, float]:
-    e = np.linalg.norm(xy - fut, axis=-1)
-    return {"ade": float(e.mean()), "fde": float(e[:, -1].mean())}
-
-
 def point_estimate_study(model, ws, batch_size: int = 1024) -> dict:
     """ADE / FDE per point-estimate choice on the windows ``ws`` (see the module doc)."""
-    from gp3_ros.prediction.baselines import ConstantVelocityPredictor, KinematicBaselineConfig
-    from gp3_ros.prediction.graph.evaluation import baseline_outputs
-
     fut = ws.node_xy[:, ws.history:].astype(np.float64)
     cfg0 = model.cfg
 
@@ -86,31 +99,27 @@ def point_estimate_study(model, ws, batch_size: int = 1024) -> dict:
 
     cv = baseline_outputs(ConstantVelocityPredictor(KinematicBaselineConfig(horizon=ws.horizon)),
                           ws, 1, np.random.default_rng(0))["xy"]
-    out = {"n_windows": len(ws), "constant_velocity": _errors(cv, fut), "choices": {},
+    out = {"n_windows": len(ws), "constant_velocity": ade_fde(cv, fut), "choices": {},
            "blend_with_constant_velocity": {}}
     try:
         for comp in ("mode", "mean"):
             for lat, modes in CHOICES:
                 model.cfg = dataclasses.replace(cfg0, component_estimate=comp,
                                                 latent_estimate=lat, inference_modes=modes)
-                out["choices"][f"{comp}/{lat}/{modes}"] = _errors(predict(), fut)
+                out["choices"][f"{comp}/{lat}/{modes}"] = ade_fde(predict(), fut)
     finally:
         model.cfg = cfg0
     shipped = predict()
     out["shipped_choice"] = (f"{cfg0.component_estimate}/{cfg0.latent_estimate}/"
                              f"{cfg0.inference_modes}")
     for a in BLENDS:
-        out["blend_with_constant_velocity"][f"{a:.2f}"] = _errors(a * shipped + (1 - a) * cv,
+        out["blend_with_constant_velocity"][f"{a:.2f}"] = ade_fde(a * shipped + (1 - a) * cv,
                                                                    fut)
     return out
 
 
 def _reference_xy(model, ws, batch_size: int) -> np.ndarray:
     """Most likely trajectories (N, T, 2) of the reference evaluation path, in batches."""
-    import torch
-
-    from gp3_ros.prediction.graph.evaluation import model_outputs
-
     with torch.no_grad():
         return np.concatenate([
             model_outputs(model, ws.subset(np.arange(s, min(s + batch_size, len(ws)))), 1,
@@ -124,9 +133,6 @@ def along_track_study(model, ws, batch_size: int = 1024) -> dict:
     model is better than constant velocity: people slow down) and the part across it (where
     it is worse on held-out scenes), ``along + b * across``, for agents faster than
     ``v_min``; slower agents get ``a * model + (1 - a) * CV``. ADE / FDE per (b, v_min, a)."""
-    from gp3_ros.prediction.baselines import ConstantVelocityPredictor, KinematicBaselineConfig
-    from gp3_ros.prediction.graph.evaluation import baseline_outputs
-
     fut = ws.node_xy[:, ws.history:].astype(np.float64)
     ml = _reference_xy(model, ws, batch_size)
     cv = baseline_outputs(ConstantVelocityPredictor(KinematicBaselineConfig(horizon=ws.horizon)),
@@ -139,33 +145,16 @@ def along_track_study(model, ws, batch_size: int = 1024) -> dict:
     d = ml - now[:, None]
     along = (d * u[:, None]).sum(-1, keepdims=True) * u[:, None]
     across = d - along
-    out = {"n_windows": len(ws), "constant_velocity": _errors(cv, fut),
-           "model": _errors(ml, fut), "variants": {}}
+    out = {"n_windows": len(ws), "constant_velocity": ade_fde(cv, fut),
+           "model": ade_fde(ml, fut), "variants": {}}
     for b in (0.0, 0.25, 0.5, 0.75, 1.0):
         for v_min in (0.0, 0.3, 0.6):
             for a in (0.0, 0.5, 1.0):
                 fast = now[:, None] + along + b * across
                 slow = a * ml + (1 - a) * cv
                 xy = np.where((speed >= max(v_min, 1e-6))[:, None, None], fast, slow)
-                out["variants"][f"b={b:.2f} v_min={v_min:.1f} a={a:.1f}"] = _errors(xy, fut)
+                out["variants"][f"b={b:.2f} v_min={v_min:.1f} a={a:.1f}"] = ade_fde(xy, fut)
     return out
-
-
-def _top_mode_batches(model, ws, batch_size: int):
-    """(prepared inputs, top-mode means, sigmas, log-probabilities) of ``model`` (reference
-    path, top ``inference_modes`` modes) over the windows ``ws``, ``batch_size`` at a time."""
-    import torch
-
-    from gp3_ros.prediction.graph.evaluation import window_tensors
-
-    for s in range(0, len(ws), batch_size):
-        t = window_tensors(ws.subset(np.arange(s, min(s + batch_size, len(ws)))))
-        inp = model.prepare(t["node_xy"], t["node_valid"], t["nb_xy"], t["nb_valid"],
-                            t["nb_class"])
-        x = model.encode(inp)
-        lpz = torch.log_softmax(model.p_z(x), -1)
-        mu, sig, lp = model.top_modes(x, lpz, inp.v_now, model.cfg.inference_modes)
-        yield inp, mu, sig, lp
 
 
 def combination_study(model, ws, batch_size: int = 1024) -> dict:
@@ -174,14 +163,12 @@ def combination_study(model, ws, batch_size: int = 1024) -> dict:
     the modes' distances from the current position (averaging divergent modes shortens the
     mean path; this keeps the length); the model's direction with constant velocity's length
     and the reverse; blends ``a * expected + (1 - a) * CV``. ADE / FDE of each."""
-    import torch
-
     fut = ws.node_xy[:, ws.history:].astype(np.float64)
     outs: dict[str, list] = {}
     cfg = model.cfg
     steps = torch.arange(1, cfg.horizon + 1)[None, :, None] * cfg.dt
     with torch.inference_mode():
-        for inp, mu, _, lp in _top_mode_batches(model, ws, batch_size):
+        for inp, mu, _, lp in top_mode_batches(model, ws, batch_size):
             w = torch.softmax(lp, -1)[..., None, None]
             mean = (w * mu).sum(1)
             r = (w[..., 0] * mu.norm(dim=-1)).sum(1)[..., None]
@@ -199,16 +186,10 @@ def combination_study(model, ws, batch_size: int = 1024) -> dict:
             for k, v in cands.items():
                 outs.setdefault(k, []).append(model.to_world(inp, v).double().numpy())
     return {"n_windows": len(ws),
-            "variants": {k: _errors(np.concatenate(v), fut) for k, v in outs.items()}}
+            "variants": {k: ade_fde(np.concatenate(v), fut) for k, v in outs.items()}}
 
 
 def _combinations_main(args) -> int:
-    from pathlib import Path
-
-    from gp3_ros.core.paths import models_dir
-    from gp3_ros.prediction.checkpoint import load_checkpoint
-    from gp3_ros.prediction.datasets import ETH_UCY_SPLITS, load_eth_ucy
-
     mdir = Path(args.models_dir) if args.models_dir else models_dir() / "predictor" / "eth_ucy"
     report = {}
     for split in ETH_UCY_SPLITS:
@@ -285,130 +266,13 @@ def gate_weight(u: np.ndarray, g: dict, speed: np.ndarray | None = None) -> np.n
     return w
 
 
-#: the test scene(s) of each ETH/UCY split, by file-name stem (crowds_zara03 and uni_examples are
-#: in every split's training part and never a test scene)
-ETH_UCY_SCENE_FILES = {"eth": ("biwi_eth",), "hotel": ("biwi_hotel",),
-                       "univ": ("students001", "students003"), "zara1": ("crowds_zara01",),
-                       "zara2": ("crowds_zara02",)}
-
-
-def nested_scene_roots(root, out) -> list[tuple[str, str, "Path"]]:
-    """Nested leave-one-scene-out folds inside each split's own training scenes, as ETH/UCY
-    roots of symbolic links: for split X and each of its four training scenes S,
-    ``out/X-S/X/{train,val}`` are X's train / val files without S's, and ``X-S/X/test`` is S's
-    train and val files (scene S unseen by a model trained there). Choosing on these folds uses
-    only split X's own training and validation data, and measures what X's test measures: a
-    scene the model never saw. Returns (split, held-out scene, root) per fold."""
-    from pathlib import Path
-
-    from gp3_ros.prediction.datasets import ETH_UCY_SPLITS
-
-    root, out = Path(root).resolve(), Path(out)
-
-    def of_scene(f, scene):
-        return any(f.stem == st or f.stem.startswith(st + "_")
-                   for st in ETH_UCY_SCENE_FILES[scene])
-
-    folds = []
-    for split in ETH_UCY_SPLITS:
-        for scene in ETH_UCY_SPLITS:
-            if scene == split:
-                continue
-            fold = out / f"{split}-{scene}" / split
-            parts = {"train": [], "val": [], "test": []}
-            for part in ("train", "val"):
-                for f in sorted((root / split / part).glob("*.txt")):
-                    parts["test" if of_scene(f, scene) else part].append(f)
-            if not parts["test"]:
-                raise ValueError(f"split {split}: no files of scene {scene} in {root / split}")
-            for part, files in parts.items():
-                d = fold / part
-                d.mkdir(parents=True, exist_ok=True)
-                for f in files:
-                    link = d / f.name
-                    if not link.exists():
-                        link.symlink_to(f)
-            folds.append((split, scene, fold.parent))
-    return folds
-
-
-def gated_blend_inputs(model, ws, batch_size: int = 1024) -> dict[str, np.ndarray]:
-    """World-frame shipped point estimate ``xy`` (N, T, 2) (as ``model_outputs``), constant
-    velocity ``cv``, the future ``fut`` and the uncertainty measures (N,) at the final step:
-    ``sigma_T`` (the total sigma of the estimate: modes' own variance plus their spread, what
-    ``combine_modes`` returns), ``spread_T`` (only the p(z|x)-weighted spread of the top modes
-    around their mean, per axis), ``mode_sigma_T`` (the most likely mode's own sigma), and
-    ``vel`` (N, 2) and ``speed`` (N,), the observed velocity over the last history step (m/s),
-    and ``accel`` (N,), the change of velocity over the last two (m/s^2)."""
-    import torch
-
-    from gp3_ros.prediction.baselines import ConstantVelocityPredictor, KinematicBaselineConfig
-    from gp3_ros.prediction.graph.evaluation import baseline_outputs
-
-    xy, sig_t, spr_t, msig_t = [], [], [], []
-    with torch.inference_mode():
-        for inp, mu, sig, lp in _top_mode_batches(model, ws, batch_size):
-            ml, ml_sig = model.combine_modes(mu, sig, lp)
-            w = torch.softmax(lp, -1)  # (B, M)
-            mean = (w[..., None, None] * mu).sum(1)
-            spread = (w * ((mu[:, :, -1] - mean[:, None, -1]) ** 2).sum(-1) / 2).sum(1)
-            xy.append(model.to_world(inp, ml).double().numpy())
-            sig_t.append(ml_sig[:, -1].double().numpy())
-            spr_t.append(spread.sqrt().double().numpy())
-            msig_t.append(sig[:, 0, -1].double().numpy())
-    cv = baseline_outputs(ConstantVelocityPredictor(KinematicBaselineConfig(horizon=ws.horizon)),
-                          ws, 1, np.random.default_rng(0))["xy"]
-    vel, speed, accel = observed_motion(ws.node_xy[:, :ws.history], model.cfg.dt)
-    return {"xy": np.concatenate(xy), "cv": cv,
-            "fut": ws.node_xy[:, ws.history:].astype(np.float64),
-            "vel": vel, "speed": speed, "accel": accel,
-            "sigma_T": np.concatenate(sig_t), "spread_T": np.concatenate(spr_t),
-            "mode_sigma_T": np.concatenate(msig_t)}
-
-
 def gated_blend_errors(d: dict, g: dict) -> dict[str, float]:
-    """ADE / FDE of the gated blend ``g`` on the inputs ``d`` of :func:`gated_blend_inputs`,
+    """ADE / FDE of the gated blend ``g`` on the inputs ``d`` of :func:`blend_inputs`,
     and the mean weight on the model."""
     w = gate_weight(d[g["measure"]], g, d.get("speed"))
-    r = _errors(w[:, None, None] * d["xy"] + (1 - w[:, None, None]) * d["cv"], d["fut"])
+    r = ade_fde(w[:, None, None] * d["xy"] + (1 - w[:, None, None]) * d["cv"], d["fut"])
     r["mean_w"] = float(w.mean())
     return r
-
-
-def ensemble_inputs(members: list[dict]) -> dict[str, np.ndarray]:
-    """:func:`gated_blend_inputs` of an ensemble from those of its members (models of the same
-    split trained with different seeds, on the same windows): the point estimate is the mean
-    of the members' ``xy``; ``sigma_T`` adds the members' disagreement at the final step to
-    their mean variance; the other spreads are the members' means. One member: itself."""
-    if len(members) == 1:
-        return members[0]
-    xy = np.mean([m["xy"] for m in members], axis=0)
-    dis = np.mean([((m["xy"][:, -1] - xy[:, -1]) ** 2).sum(-1) / 2 for m in members], axis=0)
-    out = dict(members[0])
-    out["xy"] = xy
-    out["sigma_T"] = np.sqrt(np.mean([m["sigma_T"] ** 2 for m in members], axis=0) + dis)
-    for k in ("spread_T", "mode_sigma_T"):
-        out[k] = np.mean([m[k] for m in members], axis=0)
-    return out
-
-
-def ensemble_inputs_of(paths: list, load_windows) -> tuple[dict, int]:
-    """Ensemble :func:`gated_blend_inputs` of the checkpoints ``paths`` on the windows that
-    ``load_windows(cfg)`` loads (the first member's config; every member must share its
-    history, horizon and edge radius), and the window count."""
-    from gp3_ros.prediction.checkpoint import load_checkpoint
-
-    members, ws, first = [], None, None
-    for path in paths:
-        model, cfg, _, _ = load_checkpoint(path)
-        key = (cfg.history, cfg.horizon, cfg.edge_radius, cfg.max_neighbours)
-        if first is None:
-            first, ws = key, load_windows(cfg)
-        elif key != first:
-            raise ValueError(f"ensemble member {path}: history / horizon / edge radius / "
-                             f"max neighbours {key} differ from the first member's {first}")
-        members.append(gated_blend_inputs(model.eval(), ws))
-    return ensemble_inputs(members), len(ws)
 
 
 def _mean_over(report: dict, splits, key: str) -> dict[str, float]:
@@ -418,12 +282,6 @@ def _mean_over(report: dict, splits, key: str) -> dict[str, float]:
 
 def _gated_main(args) -> int:
     """Grid on validation, choice there, test for the chosen setting only (module doc)."""
-    from pathlib import Path
-
-    from gp3_ros.core.paths import models_dir
-    from gp3_ros.prediction.checkpoint import load_checkpoint
-    from gp3_ros.prediction.datasets import ETH_UCY_SPLITS, load_eth_ucy
-
     mdir = Path(args.models_dir) if args.models_dir else models_dir() / "predictor" / "eth_ucy"
     grid = gate_grid()
     models, val = {}, {}
@@ -432,13 +290,13 @@ def _gated_main(args) -> int:
         models[split] = (model.eval(), cfg)
         ws = load_eth_ucy(args.eth_ucy, split, "val", cfg.history, cfg.horizon,
                           cfg.edge_radius, cfg.max_neighbours)
-        d = gated_blend_inputs(model.eval(), ws)
-        r = {"n_windows": len(ws), "constant_velocity": _errors(d["cv"], d["fut"]),
-             "shipped": _errors(d["xy"], d["fut"]),
+        d = blend_inputs(model.eval(), ws)
+        r = {"n_windows": len(ws), "constant_velocity": ade_fde(d["cv"], d["fut"]),
+             "shipped": ade_fde(d["xy"], d["fut"]),
              "uncertainty_median": {m: float(np.median(d[m])) for m in GATE_MEASURES},
              "fixed": {}, "gated": {}}
         for a in FIXED_BLENDS:
-            r["fixed"][f"a={a:.2f}"] = _errors(a * d["xy"] + (1 - a) * d["cv"], d["fut"])
+            r["fixed"][f"a={a:.2f}"] = ade_fde(a * d["xy"] + (1 - a) * d["cv"], d["fut"])
         for g in grid:
             r["gated"][gate_name(g)] = gated_blend_errors(d, g)
         val[split] = r
@@ -488,12 +346,12 @@ def _gated_main(args) -> int:
         model, cfg = models[split]
         ws = load_eth_ucy(args.eth_ucy, split, "test", cfg.history, cfg.horizon,
                           cfg.edge_radius, cfg.max_neighbours)
-        d = gated_blend_inputs(model, ws)
+        d = blend_inputs(model, ws)
         report["test"][split] = {
-            "n_windows": len(ws), "constant_velocity": _errors(d["cv"], d["fut"]),
-            "shipped": _errors(d["xy"], d["fut"]), "gated": gated_blend_errors(d, chosen),
+            "n_windows": len(ws), "constant_velocity": ade_fde(d["cv"], d["fut"]),
+            "shipped": ade_fde(d["xy"], d["fut"]), "gated": gated_blend_errors(d, chosen),
             "gated_without_speed": gated_blend_errors(d, no_speed["setting"]),
-            "fixed": _errors(chosen_fixed * d["xy"] + (1 - chosen_fixed) * d["cv"], d["fut"]),
+            "fixed": ade_fde(chosen_fixed * d["xy"] + (1 - chosen_fixed) * d["cv"], d["fut"]),
             "uncertainty_median": {m: float(np.median(d[m])) for m in GATE_MEASURES}}
         print(f"test {split}: {len(ws)} windows", flush=True)
     report["test"]["mean"] = {k: _mean_over(report["test"], ETH_UCY_SPLITS, k)
@@ -503,8 +361,7 @@ def _gated_main(args) -> int:
     report["target_met"] = bool(tm["gated"]["ade"] < tm["constant_velocity"]["ade"]
                                 and tm["gated"]["fde"] < tm["constant_velocity"]["fde"])
     if args.out:
-        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.out).write_text(json.dumps(report, indent=1) + "\n")
+        write_json_atomic(args.out, report, sort_keys=False)
     if args.json:
         print(json.dumps(report, indent=1))
     else:
@@ -526,122 +383,10 @@ def _gated_main(args) -> int:
     return 0
 
 
-#: inputs of the learned blend: the gate's measures, the speed and the model's disagreement with
-#: constant velocity at the final step (:mod:`.cv_blend`, which applies a fitted blend)
-LEARNED_BLEND_FEATURES = FEATURES
-
-
-def learned_blend_features(d: dict) -> np.ndarray:
-    """(N, F) features of :data:`LEARNED_BLEND_FEATURES` from :func:`gated_blend_inputs`."""
-    return features(d["xy"], d["cv"], d["sigma_T"], d["spread_T"], d["mode_sigma_T"],
-                    d["speed"], d["accel"])
-
-
-def fit_learned_blend(folds: list[dict], steps: int = 400, seed: int = 0,
-                      per_step: bool = False, axes: bool = False) -> dict:
-    """A logistic weight ``w = sigmoid(features . a + b)`` on the model (per agent), fitted on
-    ``folds`` (each a :func:`gated_blend_inputs` dict) to minimise the mean over folds of
-    ADE / ADE_CV + FDE / FDE_CV, the gate's own score: seven parameters, so a few folds of
-    thousands of windows cannot be memorised. Features standardised on the folds.
-
-    ``per_step``: one intercept per horizon step (``b`` of length T, 6 + T parameters), so the
-    weight can grow with the horizon: constant velocity is hard to beat at 0.4 s, where the
-    model's gain (the speed profile: people slow down) has not yet built up.
-
-    ``axes``: a second weight (``a_across``, ``b_across``) on the part of the model's departure
-    from constant velocity across the last observed velocity (:func:`.cv_blend.combine`), so a
-    turn the folds do not trust can be dropped while the speed profile is kept."""
-    import torch
-
-    torch.manual_seed(seed)
-    feats = [learned_blend_features(d) for d in folds]
-    allf = np.concatenate(feats)
-    mu, sd = allf.mean(0), allf.std(0) + 1e-9
-    cv = [_errors(d["cv"], d["fut"]) for d in folds]
-    t = []
-    for f, d, c in zip(feats, folds, cv):
-        dx, df = d["xy"] - d["cv"], d["fut"] - d["cv"]
-        if axes:  # (along, across) the last velocity; still agents: +x, one weight (below)
-            u, perp, moving = track_frame(d["vel"])
-            frame = np.stack([u, perp], 1)  # (N, 2, 2)
-            dx, df = np.einsum("nij,ntj->nti", frame, dx), np.einsum("nij,ntj->nti", frame, df)
-        else:
-            moving = np.zeros(len(f), bool)
-        t.append((torch.tensor((f - mu) / sd), torch.tensor(dx), torch.tensor(df),
-                  torch.tensor(moving)[:, None], c["ade"], c["fde"]))
-    horizon = folds[0]["xy"].shape[1]
-    shape = horizon if per_step else ()
-    a = torch.zeros(allf.shape[1], dtype=torch.float64, requires_grad=True)
-    b = torch.zeros(shape, dtype=torch.float64, requires_grad=True)
-    a2 = torch.zeros(allf.shape[1], dtype=torch.float64, requires_grad=axes)
-    b2 = torch.zeros(shape, dtype=torch.float64, requires_grad=axes)
-    opt = torch.optim.Adam([a, b] + ([a2, b2] if axes else []), lr=0.05)
-    for _ in range(steps):
-        opt.zero_grad()
-        loss = 0.0
-        for f, dx, df, moving, ade_cv, fde_cv in t:
-            w = torch.sigmoid((f @ a)[:, None] + b)  # (N, 1 or T)
-            if axes:
-                w2 = torch.where(moving, torch.sigmoid((f @ a2)[:, None] + b2), w)
-                w = torch.stack(torch.broadcast_tensors(w, w2), -1)  # (N, 1 or T, 2)
-            else:
-                w = w[..., None]
-            e = (w * dx - df).pow(2).sum(-1).add(1e-12).sqrt()  # (N, T) error of the blend
-            loss = loss + e.mean() / ade_cv + e[:, -1].mean() / fde_cv
-        (loss / len(t)).backward()
-        opt.step()
-    out = {"features": list(LEARNED_BLEND_FEATURES), "mean": mu.tolist(), "std": sd.tolist(),
-           "a": a.detach().tolist(), "b": b.detach().tolist()}
-    if axes:
-        out.update(a_across=a2.detach().tolist(), b_across=b2.detach().tolist())
-    out["fit_score"] = float(loss.detach()) / len(t)
-    return out
-
-
-def learned_blend_weight(d: dict, params: dict) -> np.ndarray:
-    """(N, 1) weight on the model of the learned blend ``params`` (:func:`fit_learned_blend`),
-    or (N, T) where it has one intercept per horizon step (along the last velocity where the
-    blend weighs the two axes apart)."""
-    return CVBlend.from_dict(params, "learned blend", d["xy"].shape[1]).weight(
-        learned_blend_features(d))
-
-
-def learned_blend_xy(d: dict, params: dict) -> np.ndarray:
-    """(N, T, 2) the learned blend ``params`` of the model and constant velocity on ``d``."""
-    blend = CVBlend.from_dict(params, "learned blend", d["xy"].shape[1])
-    return blend.blend(d["xy"], d["cv"], learned_blend_features(d), d.get("vel"))
-
-
-def learned_blend_errors(d: dict, params: dict) -> dict[str, float]:
-    """ADE / FDE of the fitted learned blend on ``d``, and its mean weight on the model
-    (along the last velocity where the blend weighs the two axes apart)."""
-    blend = CVBlend.from_dict(params, "learned blend", d["xy"].shape[1])
-    feats = learned_blend_features(d)
-    r = _errors(blend.blend(d["xy"], d["cv"], feats, d.get("vel")), d["fut"])
-    r["mean_w"] = float(blend.weight(feats).mean())
-    return r
-
-
-#: the learned blends the nested protocol fits on each split's folds; ``--write-blend`` ships
-#: the one with the lowest fold score
-BLEND_KINDS = ("learned_blend", "per_step_blend", "per_step_axes_blend")
-
-
-def _fold_score(rows: list[dict], cv_rows: list[dict]) -> float:
-    """Mean over folds of ADE / ADE_CV + FDE / FDE_CV (2 = constant velocity)."""
-    return float(np.mean([r["ade"] / c["ade"] + r["fde"] / c["fde"]
-                          for r, c in zip(rows, cv_rows)]))
-
-
 def _nested_main(args) -> int:
     """The gated blend chosen per split on nested leave-one-scene-out folds of its own training
     scenes (:func:`nested_scene_roots`; sub-models ``--nested-models DIR/<split>-<scene>.pt``),
     then the split's shipped model on its test scene with that setting, once."""
-    from pathlib import Path
-
-    from gp3_ros.core.paths import models_dir
-    from gp3_ros.prediction.datasets import ETH_UCY_SPLITS, load_eth_ucy
-
     nested = [Path(d) for d in args.nested_models]  # one directory per ensemble member
     roots = Path(args.nested_roots) if args.nested_roots else nested[0] / "roots"
     folds = nested_scene_roots(args.eth_ucy, roots)
@@ -658,76 +403,37 @@ def _nested_main(args) -> int:
                            "FDE / FDE_CV; the split's test scene is not used while choosing",
               "grid_size": len(grid), "fixed_blends": list(FIXED_BLENDS), "splits": {}}
     for split in ETH_UCY_SPLITS:
-        fold_rows, cv_rows, fixed_rows, fold_info = {gate_name(g): [] for g in grid}, [], {
-            a: [] for a in FIXED_BLENDS}, []
-        shipped_rows, fold_inputs = [], []
-        for sp, scene, root in folds:
-            if sp != split:
-                continue
-            paths = [m / f"{split}-{scene}.pt" for m in nested]
-            for path in paths:
-                if not path.is_file():
-                    raise FileNotFoundError(f"nested sub-model {path} is missing (train it with "
-                                            f"gp3 train-predictor --eth-ucy {root} --split "
-                                            f"{split})")
-            d, n_windows = ensemble_inputs_of(paths, lambda cfg: load_eth_ucy(
-                root, split, "test", cfg.history, cfg.horizon, cfg.edge_radius,
-                cfg.max_neighbours))
-            fold_inputs.append(d)
-            cv_rows.append(_errors(d["cv"], d["fut"]))
-            shipped_rows.append(_errors(d["xy"], d["fut"]))
-            for g in grid:
-                fold_rows[gate_name(g)].append(gated_blend_errors(d, g))
-            for a in FIXED_BLENDS:
-                fixed_rows[a].append(_errors(a * d["xy"] + (1 - a) * d["cv"], d["fut"]))
-            fold_info.append({"held_out_scene": scene, "n_windows": n_windows,
-                              "constant_velocity": cv_rows[-1], "model": shipped_rows[-1]})
-            print(f"{split}: fold without {scene}, {n_windows} windows", flush=True)
+        fold_inputs, fold_info = nested_fold_inputs(args.eth_ucy, split, folds, nested,
+                                                    lambda m: print(m, flush=True))
+        cv_rows = [f["constant_velocity"] for f in fold_info]
+        shipped_rows = [f["model"] for f in fold_info]
+        fold_rows = {gate_name(g): [gated_blend_errors(d, g) for d in fold_inputs]
+                     for g in grid}
+        fixed_rows = {a: [ade_fde(a * d["xy"] + (1 - a) * d["cv"], d["fut"])
+                          for d in fold_inputs] for a in FIXED_BLENDS}
         ranked = sorted(({"setting": g, "name": gate_name(g),
-                          "score": _fold_score(fold_rows[gate_name(g)], cv_rows)}
+                          "score": fold_score(fold_rows[gate_name(g)], cv_rows)}
                          for g in grid), key=lambda r: r["score"])
-        fixed = sorted(({"a": a, "score": _fold_score(fixed_rows[a], cv_rows)}
+        fixed = sorted(({"a": a, "score": fold_score(fixed_rows[a], cv_rows)}
                         for a in FIXED_BLENDS), key=lambda r: r["score"])
         chosen = ranked[0]["setting"]
-        learned = fit_learned_blend(fold_inputs)
-        per_step = fit_learned_blend(fold_inputs, per_step=True)
-        axes = fit_learned_blend(fold_inputs, per_step=True, axes=True)
+        blends = fit_split_blends(fold_inputs)  # what gp3 fit-blend fits and writes
         del fold_inputs
-        d, n_windows = ensemble_inputs_of(
-            [m / f"{split}.pt" for m in mdirs], lambda cfg: load_eth_ucy(
-                args.eth_ucy, split, "test", cfg.history, cfg.horizon, cfg.edge_radius,
-                cfg.max_neighbours))
+        d, n_windows = split_test_inputs(args.eth_ucy, split, mdirs)
         a = fixed[0]["a"]
         report["splits"][split] = {
             "folds": fold_info, "nested_score": {
-                "constant_velocity": 2.0, "model": _fold_score(shipped_rows, cv_rows),
+                "constant_velocity": 2.0, "model": fold_score(shipped_rows, cv_rows),
                 "chosen": ranked[0]["score"], "fixed": fixed[0]["score"],
-                "learned_blend_fit": learned["fit_score"],
-                "per_step_blend_fit": per_step["fit_score"],
-                "per_step_axes_blend_fit": axes["fit_score"]},
-            "learned_blend": learned, "per_step_blend": per_step, "per_step_axes_blend": axes,
+                **{f"{k}_fit": blends[k]["fit_score"] for k in BLEND_KINDS}},
+            **blends,
             "chosen": chosen, "chosen_name": ranked[0]["name"], "ranked": ranked[:10],
             "chosen_fixed_blend": a,
-            "test": {"n_windows": n_windows, "constant_velocity": _errors(d["cv"], d["fut"]),
-                     "shipped": _errors(d["xy"], d["fut"]),
+            "test": {"n_windows": n_windows, "constant_velocity": ade_fde(d["cv"], d["fut"]),
+                     "shipped": ade_fde(d["xy"], d["fut"]),
                      "gated": gated_blend_errors(d, chosen),
-                     "learned_blend": learned_blend_errors(d, learned),
-                     "per_step_blend": learned_blend_errors(d, per_step),
-                     "per_step_axes_blend": learned_blend_errors(d, axes),
-                     "fixed": _errors(a * d["xy"] + (1 - a) * d["cv"], d["fut"])}}
-        if args.write_blend:  # the split's model with the blend its folds score best
-            from gp3_ros.prediction.checkpoint import save_with_cv_blend
-
-            kind = min(BLEND_KINDS, key=lambda k: report["splits"][split][k]["fit_score"])
-            dst = Path(args.write_blend) / f"{split}.pt"
-            dst.parent.mkdir(parents=True, exist_ok=True)
-            save_with_cv_blend(mdirs[0] / f"{split}.pt", dst, report["splits"][split][kind], {
-                "kind": kind, "fold_score": report["splits"][split][kind]["fit_score"],
-                "fitted_on": f"nested leave-one-scene-out folds of {split}'s training scenes "
-                             f"(sub-models {nested[0]}), never its test scene",
-                "command": "python -m gp3_ros.prediction.graph.studies --nested-gate "
-                           "--write-blend DIR (docs/predictor.md)"})
-            report["splits"][split]["written_blend"] = {"kind": kind, "path": str(dst)}
+                     **{k: learned_blend_errors(d, blends[k]) for k in BLEND_KINDS},
+                     "fixed": ade_fde(a * d["xy"] + (1 - a) * d["cv"], d["fut"])}}
         print(f"{split}: chosen {ranked[0]['name']} (nested score {ranked[0]['score']:.4f}, "
               f"model alone {report['splits'][split]['nested_score']['model']:.4f})",
               flush=True)
@@ -739,8 +445,7 @@ def _nested_main(args) -> int:
                                     and mean[k]["fde"] < mean["constant_velocity"]["fde"])
                             for k in ("gated",) + BLEND_KINDS}
     if args.out:
-        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.out).write_text(json.dumps(report, indent=1) + "\n")
+        write_json_atomic(args.out, report, sort_keys=False)
     if args.json:
         print(json.dumps(report, indent=1))
     else:
@@ -757,11 +462,6 @@ def _nested_main(args) -> int:
 def fast_path_xy(model, ws, precision: str, batch_size: int = 1024) -> np.ndarray:
     """World-frame most likely trajectories (N, T, 2) of GraphPredictor's fast path
     (:mod:`.fast`, joint decoder at ``precision``) on windows ``ws``."""
-    import torch
-
-    from gp3_ros.prediction.graph.evaluation import window_tensors
-    from gp3_ros.prediction.graph.fast import FastInference, decode_joint
-
     fi = FastInference(model)
     out = []
     with torch.inference_mode():
@@ -785,11 +485,11 @@ def precision_study(model, ws, batch_size: int = 1024) -> dict:
 
     fut = ws.node_xy[:, ws.history:].astype(np.float64)
     ref = _reference_xy(model, ws, batch_size)
-    res = {"n_windows": len(ws), "reference": _errors(ref, fut)}
+    res = {"n_windows": len(ws), "reference": ade_fde(ref, fut)}
     per = {}
     for prec in ("fp32", "bf16"):
         xy = fast_path_xy(model, ws, prec, batch_size)
-        res[prec] = _errors(xy, fut)
+        res[prec] = ade_fde(xy, fut)
         dev = np.abs(xy - ref).max(-1).max(-1)  # per window, metres
         res[prec]["max_abs_vs_reference_m"] = float(dev.max())
         res[prec]["share_over_0.1m"] = float((dev > 0.1).mean())
@@ -814,12 +514,6 @@ def scene_study(runner, agent_class: str, grids: list, horizon: int, frame_strid
     reference path of model.py. ADE / FDE over the agents of ``agent_class`` with a full
     history and future, the per-agent bf16 - fp32 and fp32 - reference differences (mean and
     standard error), and the largest deviation from the reference over all agents."""
-    import torch
-
-    from gp3_ros.prediction.graph import load_predictor_config
-    from gp3_ros.prediction.graph.predictor import GraphPredictor
-    from gp3_ros.prediction.interface import AgentHistories
-
     cfg = load_predictor_config()
     h = runner.cfg.history
     kw = {"vehicle": None, "pedestrian": None, agent_class: runner}
@@ -831,7 +525,6 @@ def scene_study(runner, agent_class: str, grids: list, horizon: int, frame_strid
     errs = {k: [] for k in preds}
     dev = {"fp32": 0.0, "bf16": 0.0}
     n_scenes = n_agents = 0
-    from gp3_ros.prediction.datasets import CLASS_IDS
 
     cls_id = CLASS_IDS[agent_class]
     with torch.inference_mode():
@@ -885,11 +578,6 @@ def scene_study(runner, agent_class: str, grids: list, horizon: int, frame_strid
 
 
 def _scenes_main(args) -> int:
-    from gp3_ros.core.paths import models_dir
-    from gp3_ros.prediction.datasets import (ETH_UCY_SPLITS, episode_dirs, eth_ucy_files,
-                                             read_episode, read_eth_ucy_file)
-    from gp3_ros.prediction.graph.predictor import ModelRunner
-
     report = {}
     if args.data:
         runner = ModelRunner.from_file(args.model or models_dir() / "predictor" / "vehicle.pt")
@@ -921,12 +609,6 @@ def _scenes_main(args) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    import torch
-
-    from gp3_ros.core.paths import models_dir
-    from gp3_ros.prediction.checkpoint import load_checkpoint
-    from gp3_ros.prediction.datasets import ETH_UCY_SPLITS, load_eth_ucy
-
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--eth-ucy", help="ETH/UCY root (<split>/<part>/*.txt)")
     ap.add_argument("--precision", action="store_true",
@@ -955,10 +637,6 @@ def main(argv: list[str] | None = None) -> int:
                     "per member, the members' point estimates averaged)")
     ap.add_argument("--nested-roots", help="with --nested-gate: where the folds' symlinked "
                     "ETH/UCY roots are made (default NESTED_MODELS/roots)")
-    ap.add_argument("--write-blend", metavar="DIR", help="with --nested-gate (one member): "
-                    "write each split's model with the blend its folds score best (per agent "
-                    "or per step) as DIR/<split>.pt, what gp3 eval-predictor --models-dir DIR "
-                    "then evaluates")
     ap.add_argument("--out", help="with --gated-blend / --nested-gate: also write the JSON "
                     "report here")
     ap.add_argument("--models-dir", nargs="+", help="directory of <split>.pt (default "
@@ -988,9 +666,6 @@ def main(argv: list[str] | None = None) -> int:
     if args.nested_gate:
         if not (args.eth_ucy and args.nested_models):
             ap.error("--nested-gate needs --eth-ucy ROOT and --nested-models DIR")
-        if args.write_blend and len(args.nested_models) > 1:
-            ap.error("--write-blend writes one checkpoint per split: give one --nested-models "
-                     f"directory, not {len(args.nested_models)} (an ensemble)")
         return _nested_main(args)
     if args.gated_blend:
         if not args.eth_ucy:
@@ -1020,10 +695,6 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _along_main(args) -> int:
-    from gp3_ros.core.paths import models_dir
-    from gp3_ros.prediction.checkpoint import load_checkpoint
-    from gp3_ros.prediction.datasets import ETH_UCY_SPLITS, load_eth_ucy
-
     report = {}
     for split in ETH_UCY_SPLITS:
         model, cfg, _, _ = load_checkpoint(models_dir() / "predictor" / "eth_ucy" / f"{split}.pt")
@@ -1046,10 +717,6 @@ def _along_main(args) -> int:
 
 
 def _precision_main(args) -> int:
-    from gp3_ros.core.paths import models_dir
-    from gp3_ros.prediction.checkpoint import load_checkpoint
-    from gp3_ros.prediction.datasets import ETH_UCY_SPLITS, load_collect, load_eth_ucy
-
     report = {}
     if args.data:
         path = args.model or models_dir() / "predictor" / "vehicle.pt"

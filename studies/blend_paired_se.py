@@ -1,11 +1,11 @@
 """Paired difference per test window, a nested blend minus constant velocity, with its standard
-error, for a nested-protocol report of ``studies --nested-gate`` (docs/predictor.md, "Issue 12").
-Two standard errors: windows treated as independent (``*_se``), and clustered by agent
+error, for a nested-protocol report (``python -m studies.predictor --nested-gate --out`` or
+``gp3 fit-blend --report``; docs/predictor.md). Two standard errors: windows treated as independent (``*_se``), and clustered by agent
 (``*_se_agent``: the windows of one agent overlap, so they are not independent; the clustered
 error sums each agent's residuals before squaring). The blend's test ADE recomputed here equals
 the report's.
 
-usage: python scripts/blend_paired_se.py REPORT.json ETH_UCY_ROOT MODELS_DIR [MODELS_DIR ...]
+usage: python -m studies.blend_paired_se REPORT.json ETH_UCY_ROOT MODELS_DIR [MODELS_DIR ...]
        [--blend learned_blend | per_step_blend | per_step_axes_blend]
 (one MODELS_DIR of <split>.pt per ensemble member, as the report's --models-dir)
 """
@@ -18,7 +18,7 @@ import torch
 
 from gp3_ros.prediction.checkpoint import load_checkpoint
 from gp3_ros.prediction.datasets import ETH_UCY_SPLITS, load_eth_ucy
-from gp3_ros.prediction.graph.studies import BLEND_KINDS, ensemble_inputs_of, learned_blend_xy
+from gp3_ros.prediction.graph.blend_fit import BLEND_KINDS, ensemble_inputs_of, learned_blend_xy
 
 
 def clustered_var(x: np.ndarray, cluster: np.ndarray) -> float:
