@@ -180,7 +180,7 @@ def test_the_reference_kl_term_holds_the_policy_near_its_anchor():
     ends closer (in KL) to the frozen reference, and the figure is logged either way."""
     import copy
 
-    from gp3_ros.training.ppo import reference_densities
+    from gp3_ros.training.ppo import densities
 
     rng = np.random.default_rng(0)
     buf = RolloutBuffer(16, 2, (8, 8, 1))
@@ -204,8 +204,7 @@ def test_the_reference_kl_term_holds_the_policy_near_its_anchor():
         stats = ppo_update(model, opt, buf, s, torch.device("cpu"), np.random.default_rng(1),
                            reference=ref)
         assert np.isfinite(stats["ref_kl"])
-        a, b = reference_densities(ref, buf.flat("bev"), buf.flat("measurements"),
-                                   torch.device("cpu"))
+        a, b = densities(ref, buf, torch.device("cpu"))
         from gp3_ros.policy.distribution import BetaActions
 
         with torch.no_grad():

@@ -398,3 +398,62 @@ def test_a_failed_close_terminates_the_workers_and_marks_the_env_closed(tmp_path
     assert t.envs.closed and logs == ["closing the environment workers: EOFError (ignored)"]
     assert [p.terminated for p in t.envs.processes] == [True, False]
     assert all(p.joined for p in t.envs.processes)
+
+
+def _heads_cfg(ppo_updates):
+    """The frozen-encoder method on the tiny run: heads-only updates, overlapped collection,
+    the actor's learning-rate ramp after a value warm-up, an anchor that halves every update."""
+    return load_train_config(profile="cpu", overrides={
+        "env": {"towns": ["town02"], "n_envs": 1, "density": "empty", "prediction": "cv",
+                "max_episode_steps": 40},
+        "dagger": {"rounds": 0},
+        "ppo": {"rollout_steps": 12, "minibatch_size": 6, "epochs": 2, "value_warmup_updates": 1,
+                "freeze_encoder": True, "overlap_collection": True, "actor_lr_ramp_updates": 2,
+                "ref_kl_coef": 1.0, "ref_kl_halflife_updates": 1.0, "target_kl": 0.0},
+        "run": {"ppo_updates": ppo_updates, "seed": 3, "torch_threads": 1}})
+
+
+def test_frozen_encoder_trains_the_heads_from_features_and_resumes_from_a_small_state(tmp_path):
+    from gp3_ros.core.errors import InputError
+
+    warm = tmp_path / "warm"
+    Trainer(_cfg(0), warm, TINY_POLICY, show_progress=False, log=lambda s: None).run()
+    init = warm / "imitation.pt"
+    start = load_policy(init).model.state_dict()
+
+    full = tmp_path / "full"
+    Trainer(_heads_cfg(3), full, TINY_POLICY, init_checkpoint=init, show_progress=False,
+            log=lambda s: None).run()
+    end = load_policy(full / "policy.pt").model.state_dict()
+    enc = [k for k in start if k.startswith("encoder.")]
+    assert enc and all(torch.equal(start[k], end[k]) for k in enc)  # the encoder is frozen
+    assert not torch.equal(start["value_head.0.weight"], end["value_head.0.weight"])
+    assert not torch.equal(start["alpha_head.weight"], end["alpha_head.weight"])  # after warm-up
+    st = _state(full)
+    assert not any(k.startswith("encoder.") for k in st["state_dict"])  # heads only
+    assert not any(k.startswith("encoder.") for k in st["reference_state_dict"])
+    assert st["frozen_encoder"]["path"] == str(init)
+    recs = [json.loads(x) for x in (full / "progress.jsonl").read_text().splitlines()]
+    assert [r["lagged"] for r in recs] == [False, True, True]  # overlap: one update behind
+    lr = _heads_cfg(3).ppo.learning_rate  # warm-up (actor still), then the ramp over 2 updates
+    assert [r["actor_lr"] for r in recs] == pytest.approx([0.0, 0.5 * lr, lr])
+    assert [r["ref_kl_coef"] for r in recs] == pytest.approx([1.0, 0.5, 0.25])
+    assert all(np.isfinite(r["lag_weight_mean"]) for r in recs[1:])
+    assert np.isnan(recs[0]["lag_weight_mean"])
+
+    part = tmp_path / "part"
+    Trainer(_heads_cfg(2), part, TINY_POLICY, init_checkpoint=init, show_progress=False,
+            log=lambda s: None).run()
+    other = tmp_path / "other.pt"
+    other.write_bytes(init.read_bytes() + b"")  # same bytes: accepted
+    Trainer(_heads_cfg(3), part, TINY_POLICY, init_checkpoint=other, resume=True,
+            show_progress=False, log=lambda s: None).run()
+    assert _state(part)["train_state"]["ppo_updates_done"] == 3
+    with pytest.raises(InputError, match="pass it again as --init"):
+        Trainer(_heads_cfg(4), part, TINY_POLICY, resume=True, show_progress=False,
+                log=lambda s: None).run()
+    Trainer(_cfg(1), tmp_path / "warm2", TINY_POLICY, show_progress=False,
+            log=lambda s: None).run()
+    with pytest.raises(InputError, match="is not the frozen encoder's"):
+        Trainer(_heads_cfg(4), part, TINY_POLICY, resume=True, show_progress=False,
+                init_checkpoint=tmp_path / "warm2" / "policy.pt", log=lambda s: None).run()

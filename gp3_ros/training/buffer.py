@@ -1,8 +1,10 @@
 """Rollout storage for PPO: preallocated, uint8 observations, float conversion per minibatch.
 
-One observation is 774 KB (21 x 192 x 192 uint8), so the buffer is allocated once per run and
-never copied or converted as a whole: minibatches are gathered by index and turned into float
-inside the network (docs/policy.md, memory).
+One observation is 774 KB (21 x 192 x 192 uint8, stored (H, W, C): the network's layout), so the
+buffer is allocated once per run and never copied or converted as a whole: minibatches are
+gathered by index and turned into float inside the network (docs/policy.md, memory). With a
+frozen encoder the buffer keeps the encoder's output instead (``feature_dim`` floats a state,
+1 KB): the update never sees an image.
 """
 
 from __future__ import annotations
@@ -14,10 +16,19 @@ class RolloutBuffer:
     """``T`` steps of ``N`` workers. ``episode_starts[t, i]`` = obs ``t`` of worker ``i`` is the
     first of an episode (CleanRL's ``dones``)."""
 
-    def __init__(self, steps: int, n_envs: int, bev_shape: tuple[int, int, int]) -> None:
+    def __init__(self, steps: int, n_envs: int, bev_shape: tuple[int, int, int] | None = None,
+                 feature_dim: int | None = None) -> None:
+        if (bev_shape is None) == (feature_dim is None):
+            raise ValueError("a rollout buffer stores either observations (bev_shape) or "
+                             "encoder features (feature_dim)")
         T, N = int(steps), int(n_envs)
         self.steps, self.n_envs = T, N
-        self.bev = np.zeros((T, N) + tuple(bev_shape), np.uint8)
+        self.bev = None if bev_shape is None else np.zeros((T, N) + tuple(bev_shape), np.uint8)
+        self.features = (None if feature_dim is None
+                         else np.zeros((T, N, int(feature_dim)), np.float32))
+        #: True when the rollout was collected with weights older than the learner's (overlapped
+        #: collection): the update then corrects for the lag (gp3_ros.training.ppo)
+        self.lagged = False
         self.measurements = np.zeros((T, N, 5), np.float32)
         self.actions = np.zeros((T, N, 2), np.float32)
         self.log_probs = np.zeros((T, N), np.float32)
@@ -31,10 +42,13 @@ class RolloutBuffer:
         self.expert_actions = np.full((T, N, 2), np.nan, np.float32)
 
     def add(self, t: int, obs: dict, episode_start: np.ndarray, action: np.ndarray,
-            log_prob: np.ndarray, value: np.ndarray, expert_action: np.ndarray | None = None
-            ) -> None:
+            log_prob: np.ndarray, value: np.ndarray, expert_action: np.ndarray | None = None,
+            features: np.ndarray | None = None) -> None:
         self.expert_actions[t] = np.nan if expert_action is None else expert_action
-        self.bev[t] = obs["bev"]
+        if self.bev is not None:
+            self.bev[t] = obs["bev"]
+        else:
+            self.features[t] = features
         self.measurements[t] = obs["measurements"]
         self.episode_starts[t] = episode_start
         self.actions[t] = action

@@ -64,6 +64,27 @@ class PPOSettings:
                                "move the policy where the return says so, but every nat it "
                                "moves from the imitation policy is paid for (docs/policy.md, "
                                "\"PPO anchored to the warm start\")", lo=0.0, hi=100.0)
+    freeze_encoder: bool = param(False, "the state encoder (CNN, O_m MLP, FCs) is frozen at "
+                                 "its warm start: collection stores its 256-wide output instead "
+                                 "of the 774 KB observation, and the update trains only the "
+                                 "policy and value heads (0.1 ms a sample against 6-14); the "
+                                 "resume state is the heads and their optimizer (ours, "
+                                 "docs/policy.md, \"Fine-tuning methods\")")
+    overlap_collection: bool = param(False, "collect the next rollout while the update runs "
+                                     "(both cores work): the collector acts with a copy of the "
+                                     "weights synced after each update, so each rollout is one "
+                                     "update old; the update corrects that lag (decoupled PPO: "
+                                     "clipping around the learner's own policy at the update's "
+                                     "start, importance weight to the behaviour policy)")
+    lag_weight_clip: float = param(1.0, "with overlap_collection: the importance weight "
+                                   "pi_prox / pi_behaviour is truncated at this (V-trace's "
+                                   "rho-bar)", lo=0.0, hi=100.0)
+    actor_lr_ramp_updates: int = param(0, "after the value warm-up, the actor's learning rate "
+                                       "rises linearly from 0 to learning_rate over this many "
+                                       "updates (PIRLNav); 0 = no ramp", lo=0, hi=10**6)
+    ref_kl_halflife_updates: float = param(0.0, "ref_kl_coef halves every this many PPO updates "
+                                           "(an anchor that decays); 0 = constant", lo=0.0,
+                                           hi=10**7)
     continue_episodes: bool = param(False, "episodes run on across updates instead of "
                                     "restarting each update (false: every update is reproducible "
                                     "on its own, so a resumed run is bit-identical; true: routes "

@@ -8,6 +8,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from gp3_ros.policy.distribution import BetaActions
 from gp3_ros.training.buffer import RolloutBuffer
 from gp3_ros.training.config import PPOSettings
 
@@ -15,18 +16,22 @@ from gp3_ros.training.config import PPOSettings
 def ppo_losses(new_log_prob: torch.Tensor, old_log_prob: torch.Tensor, advantages: torch.Tensor,
                new_value: torch.Tensor, returns: torch.Tensor, entropy: torch.Tensor,
                clip_ratio: float, value_coef: float, entropy_coef: float,
-               value_scale: float = 1.0) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
+               value_scale: float = 1.0, weights: torch.Tensor | None = None
+               ) -> tuple[torch.Tensor, dict[str, torch.Tensor]]:
     """The paper's L = -(clipped surrogate) + c1 * value loss - c2 * entropy (to minimise).
 
     The value loss compares values and returns in units of ``value_scale`` (the policy
-    config's: what the value head predicts)."""
+    config's: what the value head predicts). ``weights`` (per sample): the decoupled objective
+    of a lagged rollout (Hilton et al. 2022), ``old_log_prob`` then being the proximal policy's
+    (the learner's at the update's start) and ``weights`` = pi_prox / pi_behaviour, truncated."""
     # A concentrated Beta makes log-probabilities steep: bound the log-ratio so that one extreme
     # sample cannot overflow exp() (the clipped objective ignores such ratios anyway).
     log_ratio = (new_log_prob - old_log_prob).clamp(-20.0, 20.0)
     ratio = log_ratio.exp()
     pg1 = -advantages * ratio
     pg2 = -advantages * ratio.clamp(1.0 - clip_ratio, 1.0 + clip_ratio)
-    policy_loss = torch.max(pg1, pg2).mean()
+    per_sample = torch.max(pg1, pg2)
+    policy_loss = (per_sample if weights is None else weights * per_sample).mean()
     value_loss = 0.5 * ((new_value - returns) / value_scale).pow(2).mean()
     entropy_mean = entropy.mean()
     loss = policy_loss + value_coef * value_loss - entropy_coef * entropy_mean
@@ -50,16 +55,26 @@ def imitation_loss(dist, expert_actions: torch.Tensor, label_eps: float) -> torc
     return nll[has].mean()
 
 
+def evaluate(policy, buf: RolloutBuffer, idx, device: torch.device, autocast: bool = True):
+    """(distribution, value) of ``policy`` at the buffer's states ``idx`` (an index array or a
+    slice): the whole network on stored observations, or only its heads on stored encoder
+    features (a frozen encoder)."""
+    if buf.features is not None:
+        return policy.heads(torch.from_numpy(buf.flat("features")[idx]).to(device))
+    return policy(torch.from_numpy(buf.flat("bev")[idx]).to(device),
+                  torch.from_numpy(buf.flat("measurements")[idx]).to(device), autocast=autocast)
+
+
 @torch.no_grad()
-def reference_densities(reference, bev: np.ndarray, meas: np.ndarray, device: torch.device,
-                        chunk: int = 256) -> tuple[torch.Tensor, torch.Tensor]:
-    """The frozen reference policy's Beta parameters (alpha, beta), each (N, A), at every
-    rollout state: computed once per update, since the reference does not change while the
-    epochs run."""
+def densities(policy, buf: RolloutBuffer, device: torch.device, chunk: int = 256
+              ) -> tuple[torch.Tensor, torch.Tensor]:
+    """``policy``'s Beta parameters (alpha, beta), each (N, A), at every rollout state: for a
+    policy that does not change while the epochs run (the frozen reference; the proximal policy
+    of a lagged rollout), computed once per update."""
+    n = buf.steps * buf.n_envs
     alphas, betas = [], []
-    for i in range(0, len(bev), chunk):
-        dist, _ = reference(torch.from_numpy(bev[i:i + chunk]).to(device),
-                            torch.from_numpy(meas[i:i + chunk]).to(device), autocast=True)
+    for i in range(0, n, chunk):
+        dist, _ = evaluate(policy, buf, slice(i, i + chunk), device)
         alphas.append(dist.alpha.cpu())
         betas.append(dist.beta.cpu())
     return torch.cat(alphas), torch.cat(betas)
@@ -67,21 +82,32 @@ def reference_densities(reference, bev: np.ndarray, meas: np.ndarray, device: to
 
 def ppo_update(policy, optimizer, buf: RolloutBuffer, s: PPOSettings, device: torch.device,
                generator: np.random.Generator, value_only: bool = False,
-               label_eps: float = 0.02, reference=None) -> dict[str, float]:
+               label_eps: float = 0.02, reference=None, ref_kl_coef: float | None = None,
+               lag_weight_clip: float | None = None) -> dict[str, float]:
     """Epochs of minibatch updates over ``buf``; stops early when the mean approximate KL of an
     epoch exceeds ``target_kl``. ``value_only``: only the value head learns (critic warm-up).
     ``s.bc_coef > 0`` adds ``bc_coef * imitation_loss`` (labels pulled ``label_eps`` inside the
     action box, as in the DAgger phase). ``reference`` (a frozen policy) with
     ``s.ref_kl_coef > 0`` adds ``ref_kl_coef * KL(pi || pi_ref)``, analytic for the Betas, and
-    logs it as ``ref_kl`` (also when its weight is 0, as a diagnostic)."""
-    from gp3_ros.policy.distribution import BetaActions
+    logs it as ``ref_kl`` (also when its weight is 0, as a diagnostic); ``ref_kl_coef`` (when
+    given) replaces ``s.ref_kl_coef`` (a decaying anchor). A ``buf.lagged`` rollout is corrected
+    for its policy lag (decoupled PPO; ``lag_weight_clip`` defaults to ``s.lag_weight_clip``).
+    ``buf.features``: only the heads are evaluated (a frozen encoder)."""
+    ref_kl_coef = s.ref_kl_coef if ref_kl_coef is None else float(ref_kl_coef)
+    lag_weight_clip = s.lag_weight_clip if lag_weight_clip is None else float(lag_weight_clip)
 
     n = buf.steps * buf.n_envs
-    bev, meas = buf.flat("bev"), buf.flat("measurements")
-    ref = None if reference is None else reference_densities(reference, bev, meas, device)
+    ref = None if reference is None else densities(reference, buf, device)
     expert = torch.from_numpy(buf.flat("expert_actions"))
     actions = torch.from_numpy(buf.flat("actions"))
     old_lp = torch.from_numpy(buf.flat("log_probs"))
+    lag_w = None
+    if buf.lagged:  # collected with the weights before the last update: clip around the
+        # learner's own policy now (the proximal one) and weigh by pi_prox / pi_behaviour
+        prox = BetaActions(*densities(policy, buf, device))
+        prox_lp = prox.log_prob(actions)
+        lag_w = (prox_lp - old_lp).clamp(max=20.0).exp().clamp(max=lag_weight_clip)
+        old_lp = prox_lp
     adv_all = torch.from_numpy(buf.flat("advantages"))
     ret_all = torch.from_numpy(buf.flat("returns"))
     old_v = buf.flat("values")
@@ -96,8 +122,7 @@ def ppo_update(policy, optimizer, buf: RolloutBuffer, s: PPOSettings, device: to
         kls = []
         for start in range(0, n - mb + 1, mb):
             idx = np.sort(order[start:start + mb])
-            dist, value = policy(torch.from_numpy(bev[idx]).to(device),
-                                 torch.from_numpy(meas[idx]).to(device), autocast=True)
+            dist, value = evaluate(policy, buf, idx, device)
             adv = adv_all[idx].to(device)
             if s.normalize_advantages:
                 adv = (adv - adv.mean()) / (adv.std() + 1e-8)
@@ -105,7 +130,8 @@ def ppo_update(policy, optimizer, buf: RolloutBuffer, s: PPOSettings, device: to
             returns = ret_all[idx].to(device)
             loss, d = ppo_losses(new_lp, old_lp[idx].to(device), adv, value, returns,
                                  dist.entropy(), s.clip_ratio, s.value_coef, s.entropy_coef,
-                                 policy.cfg.value_scale)
+                                 policy.cfg.value_scale,
+                                 None if lag_w is None else lag_w[idx].to(device))
             if s.bc_coef > 0.0 and not value_only:
                 bc = imitation_loss(dist, expert[idx].to(device), label_eps)
                 if bc is not None:
@@ -115,8 +141,8 @@ def ppo_update(policy, optimizer, buf: RolloutBuffer, s: PPOSettings, device: to
                 ref_kl = dist.kl(BetaActions(ref[0][idx].to(device), ref[1][idx].to(device)))
                 ref_kl = ref_kl.mean()
                 d["ref_kl"] = ref_kl.detach()
-                if s.ref_kl_coef > 0.0 and not value_only:
-                    loss = loss + s.ref_kl_coef * ref_kl
+                if ref_kl_coef > 0.0 and not value_only:
+                    loss = loss + ref_kl_coef * ref_kl
             if value_only:  # critic warm-up: only the value head learns; the policy is kept
                 loss = 0.5 * ((value - returns) / policy.cfg.value_scale).pow(2).mean()
             if not torch.isfinite(loss):  # never let one bad minibatch poison the weights
@@ -153,6 +179,7 @@ def ppo_update(policy, optimizer, buf: RolloutBuffer, s: PPOSettings, device: to
     var_y = float(np.var(buf.flat("returns")))
     out["explained_variance"] = (float("nan") if var_y == 0 else
                                  1.0 - float(np.var(buf.flat("returns") - old_v)) / var_y)
+    out["lag_weight_mean"] = float("nan") if lag_w is None else float(lag_w.mean())
     out["epochs"] = float(epochs_done)
     out["stopped_early"] = float(stopped_early)
     out["minibatches"] = float(count)

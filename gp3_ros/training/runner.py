@@ -148,16 +148,28 @@ class Trainer:
         return self.run_dir / "state.pt"
 
     def _save_state(self, model, optimizer, phase: str) -> None:
+        # A frozen encoder is the --init checkpoint's: the state keeps the heads and their
+        # optimizer only (2 MB against 22), and the encoder's source with its hash.
+        frozen = phase == "ppo" and self.cfg.ppo.freeze_encoder
+        if frozen and self.init_checkpoint is None:
+            raise InputError("ppo.freeze_encoder needs --init (the encoder to freeze)")
+
+        def kept(sd: dict) -> dict:
+            return {k: v.detach().cpu().clone() for k, v in sd.items()
+                    if not (frozen and k.startswith("encoder."))}
+
         obj = {"format_version": STATE_VERSION, "kind": STATE_KIND,
                "config": to_dict(self.cfg), "policy_config": to_dict(self.policy_cfg),
                "observation_config": to_dict(self.obs_cfg),
                "input_shape": list(model.input_shape),
-               "state_dict": {k: v.detach().cpu().clone() for k, v in model.state_dict().items()},
+               "state_dict": kept(model.state_dict()),
                "optimizer": optimizer.state_dict(), "optimizer_phase": phase,
                "train_state": dataclasses.asdict(self.state), "meta": {}}
+        if frozen:
+            obj["frozen_encoder"] = {"path": str(self.init_checkpoint),
+                                     "sha256": _sha256(self.init_checkpoint)}
         if self._reference is not None:  # the frozen PPO anchor: a resumed run keeps the same
-            obj["reference_state_dict"] = {k: v.detach().cpu().clone()
-                                           for k, v in self._reference.state_dict().items()}
+            obj["reference_state_dict"] = kept(self._reference.state_dict())
         save_atomic(self._state_path(), obj)
 
     def _load_state(self) -> dict:
@@ -246,8 +258,12 @@ class Trainer:
             saved = self._load_state()
             self.policy_cfg = from_dict(PolicyConfig, saved["policy_config"], "policy_config")
             model = GP3NetPolicy(self.policy_cfg, *saved["input_shape"]).to(self.device)
-            check_state_dict(model, saved["state_dict"], self._state_path(), "training state")
-            model.load_state_dict(saved["state_dict"])
+            weights = saved["state_dict"]
+            if "frozen_encoder" in saved:  # a heads-only state: the encoder is the warm start's
+                weights = {**self._frozen_encoder_weights(model, saved["frozen_encoder"]),
+                           **weights}
+            check_state_dict(model, weights, self._state_path(), "training state")
+            model.load_state_dict(weights)
             self.state = TrainState(**saved["train_state"])
             self.log(f"resumed {self.run_dir}: {self.state.dagger_rounds_done} DAgger rounds, "
                      f"{self.state.ppo_updates_done} PPO updates, {self.state.env_steps} env steps")
@@ -416,101 +432,240 @@ class Trainer:
             if saved is None or "reference_state_dict" not in saved:
                 raise InputError(f"--resume {self._state_path()}: ppo.ref_kl_coef needs the "
                                  "reference policy saved with the run, and this state has none")
-            ref.load_state_dict(saved["reference_state_dict"])
+            weights = saved["reference_state_dict"]
+            if "frozen_encoder" in saved:  # heads only: the encoder is the one both share
+                weights = {**{k: v for k, v in model.state_dict().items()
+                              if k.startswith("encoder.")}, **weights}
+            ref.load_state_dict(weights)
         return ref
 
-    def _run_ppo(self, model, collector, bev_shape, saved) -> None:
+    def _frozen_encoder_weights(self, model, source: dict) -> dict:
+        """The encoder weights of a heads-only resume state: those of the ``--init`` checkpoint
+        it was started from, which must be the same file (its sha256 is in the state)."""
+        from gp3_ros.policy.checkpoint import build_policy, read_policy
+
+        if self.init_checkpoint is None:
+            raise InputError(f"--resume {self._state_path()}: the run froze the encoder of "
+                             f"{source['path']}; pass it again as --init")
+        digest = _sha256(self.init_checkpoint)
+        if digest != source["sha256"]:
+            raise InputError(f"--init {self.init_checkpoint}: sha256 {digest[:12]}... is not "
+                             f"the frozen encoder's {source['sha256'][:12]}... "
+                             f"({source['path']})")
+        init_model, _, _ = build_policy(read_policy(self.init_checkpoint), self.init_checkpoint)
+        return {k: v for k, v in init_model.state_dict().items() if k.startswith("encoder.")}
+
+    def _ppo_optimizer(self, model):
+        """Adam over what PPO trains: every weight, or with a frozen encoder only the heads.
+        With an actor learning-rate ramp the actor and the critic are separate groups."""
+        s = self.cfg.ppo
+        if s.freeze_encoder:
+            model.encoder.requires_grad_(False)
+        if s.actor_lr_ramp_updates == 0:
+            params = [p for p in model.parameters() if p.requires_grad]
+            return torch.optim.Adam(params, lr=s.learning_rate, eps=1e-5)
+        critic = [p for n, p in model.named_parameters()
+                  if p.requires_grad and n.startswith("value_head.")]
+        actor = [p for n, p in model.named_parameters()
+                 if p.requires_grad and not n.startswith("value_head.")]
+        return torch.optim.Adam([{"params": actor, "name": "actor"},
+                                 {"params": critic, "name": "critic"}],
+                                lr=s.learning_rate, eps=1e-5)
+
+    def _schedule(self, optimizer, upd: int) -> float:
+        """The update's actor learning rate (PIRLNav's ramp after the value warm-up) and
+        anchor weight (halving every ``ref_kl_halflife_updates``); returns the anchor weight."""
+        s = self.cfg.ppo
+        if s.actor_lr_ramp_updates > 0:
+            k = upd - s.value_warmup_updates + 1
+            frac = min(max(k / s.actor_lr_ramp_updates, 0.0), 1.0)
+            for g in optimizer.param_groups:
+                g["lr"] = s.learning_rate * (frac if g.get("name") == "actor" else 1.0)
+        if s.ref_kl_halflife_updates > 0:
+            return s.ref_kl_coef * 0.5 ** (upd / s.ref_kl_halflife_updates)
+        return s.ref_kl_coef
+
+    def _collect_rollout(self, actor, collector, buf: RolloutBuffer, upd: int, bar,
+                         stop: threading.Event | None = None) -> dict:
+        """One rollout of ``rollout_steps`` per worker into ``buf`` with ``actor``'s weights,
+        its GAE included (values of the same actor). The one rollout loop of PPO, run in the
+        main thread or, with ``overlap_collection``, beside the update in a thread of its own."""
         cfg, s = self.cfg, self.cfg.ppo
-        optimizer = torch.optim.Adam(model.parameters(), lr=s.learning_rate, eps=1e-5)
+        t0 = time.perf_counter()
+        if upd == self._first_update or not s.continue_episodes:
+            collector.reset(derived_seeds(cfg.run.seed, PHASE_PPO, upd, collector.n))
+        torch.manual_seed(_torch_seed(cfg.run.seed, PHASE_PPO, upd))
+        actor.eval()
+        episodes, agree = [], []
+        steps0, busy0 = collector.env_steps, collector.busy_s
+        frozen = buf.features is not None
+
+        def evaluate_obs(obs):
+            bev = torch.from_numpy(obs["bev"]).to(self.device)
+            meas = torch.from_numpy(obs["measurements"]).to(self.device)
+            feats = actor.features(bev, meas)
+            return feats, actor.heads(feats)
+
+        for t in range(s.rollout_steps):
+            if stop is not None and stop.is_set():
+                return {}
+            obs = collector.obs
+            with torch.no_grad():
+                feats, (dist, value) = evaluate_obs(obs)
+                action = dist.sample()
+                log_prob = dist.log_prob(action)
+            a = action.cpu().numpy()
+            lab = collector.labels
+            buf.add(t, obs, collector.episode_start, a, log_prob.cpu().numpy(),
+                    value.cpu().numpy(), lab, feats.cpu().numpy() if frozen else None)
+            if not np.isnan(lab).all():
+                agree.append(float(np.nanmean(np.abs(a - lab))))
+            out = collector.step(a)
+            reward = out.reward.copy()
+            for i in np.flatnonzero(out.truncated & ~out.terminated):
+                fo = out.final_obs[i]  # bootstrap a cut episode with the critic
+                if fo is not None:
+                    with torch.no_grad():
+                        _, (_, v) = evaluate_obs({k: fo[k][None] for k in ("bev",
+                                                                            "measurements")})
+                    reward[i] += s.gamma * float(v[0])
+            buf.rewards[t] = reward
+            episodes.extend(out.episodes)
+            bar.update(collector.n)
+        with torch.no_grad():
+            _, (_, next_value) = evaluate_obs(collector.obs)
+        adv, ret = compute_gae(buf.rewards, buf.values, buf.episode_starts,
+                               next_value.cpu().numpy(), collector.episode_start, s.gamma,
+                               s.gae_lambda)
+        buf.advantages[:], buf.returns[:] = adv, ret
+        t_collect = time.perf_counter() - t0
+        return {"episodes": episodes, "agree": agree, "t_collect": t_collect,
+                "env_steps": collector.env_steps - steps0,
+                "busy": (collector.busy_s - busy0) / max(t_collect, 1e-9)}
+
+    def _run_ppo(self, model, collector, bev_shape, saved) -> None:
+        import copy
+
+        cfg, s = self.cfg, self.cfg.ppo
+        optimizer = self._ppo_optimizer(model)
         if saved is not None and saved.get("optimizer_phase") == "ppo":
             optimizer.load_state_dict(saved["optimizer"])
         if s.ref_kl_coef > 0.0:
             self._reference = self._frozen_reference(model, saved)
-        buf = RolloutBuffer(s.rollout_steps, collector.n, _stored(bev_shape))
+        n_bufs = 2 if s.overlap_collection else 1
+        if s.freeze_encoder:
+            bufs = [RolloutBuffer(s.rollout_steps, collector.n,
+                                  feature_dim=self.policy_cfg.state_dim) for _ in range(n_bufs)]
+        else:
+            bufs = [RolloutBuffer(s.rollout_steps, collector.n, _stored(bev_shape))
+                    for _ in range(n_bufs)]
+        # the collector's own copy of the weights when it runs beside the update
+        actor = copy.deepcopy(model) if s.overlap_collection else model
         total = cfg.run.ppo_updates * s.rollout_steps * collector.n
         bar = _bar(self.show_progress, total, "ppo")
         bar.update(self.state.ppo_updates_done * s.rollout_steps * collector.n)
-        first = self.state.ppo_updates_done
-        for upd in range(first, cfg.run.ppo_updates):
-            t0 = time.perf_counter()
-            if upd == first or not s.continue_episodes:
-                collector.reset(derived_seeds(cfg.run.seed, PHASE_PPO, upd, collector.n))
-            torch.manual_seed(_torch_seed(cfg.run.seed, PHASE_PPO, upd))
-            model.eval()
-            episodes, agree = [], []
-            steps0, busy0 = collector.env_steps, collector.busy_s
-            # ---- rollout
-            for t in range(s.rollout_steps):
-                obs = collector.obs
-                bev = torch.from_numpy(obs["bev"]).to(self.device)
-                meas = torch.from_numpy(obs["measurements"]).to(self.device)
-                action, log_prob, value = model.act(bev, meas)
-                a = action.cpu().numpy()
-                lab = collector.labels
-                buf.add(t, obs, collector.episode_start, a, log_prob.cpu().numpy(),
-                        value.cpu().numpy(), lab)
-                if not np.isnan(lab).all():
-                    agree.append(float(np.nanmean(np.abs(a - lab))))
-                out = collector.step(a)
-                reward = out.reward.copy()
-                for i in np.flatnonzero(out.truncated & ~out.terminated):
-                    fo = out.final_obs[i]  # bootstrap a cut episode with the critic
-                    if fo is not None:
-                        with torch.no_grad():
-                            _, v = model(torch.from_numpy(fo["bev"][None]).to(self.device),
-                                         torch.from_numpy(fo["measurements"][None]).to(
-                                             self.device))
-                        reward[i] += s.gamma * float(v[0])
-                buf.rewards[t] = reward
-                episodes.extend(out.episodes)
-                bar.update(collector.n)
-            with torch.no_grad():
-                _, next_value = model(torch.from_numpy(collector.obs["bev"]).to(self.device),
-                                      torch.from_numpy(collector.obs["measurements"]).to(
-                                          self.device))
-            adv, ret = compute_gae(buf.rewards, buf.values, buf.episode_starts,
-                                   next_value.cpu().numpy(), collector.episode_start, s.gamma,
-                                   s.gae_lambda)
-            buf.advantages[:], buf.returns[:] = adv, ret
-            t_collect = time.perf_counter() - t0
-            n_env_steps = collector.env_steps - steps0
-            # ---- update
-            t1 = time.perf_counter()
-            model.train()
-            stats = ppo_update(model, optimizer, buf, s, self.device,
-                               _rng(cfg.run.seed, PHASE_PPO, upd, 1),
-                               value_only=upd < s.value_warmup_updates,
-                               label_eps=cfg.dagger.action_eps, reference=self._reference)
-            model.eval()
-            t_update = time.perf_counter() - t1
-            self.state.ppo_updates_done = upd + 1
-            self.state.count("ppo", n_env_steps, time.perf_counter() - t0)
-            ep = summarize_episodes(episodes)
-            rec = {"phase": "ppo", "index": upd, "env_steps": self.state.env_steps,
-                   "ppo_env_steps": self.state.ppo_env_steps, "wall_s": self.state.wall_s,
-                   **ep, **stats, "rollout_reward_mean": float(buf.rewards.mean()),
-                   "expert_action_mae": float(np.mean(agree)) if agree else float("nan"),
-                   "collect_steps_per_s": n_env_steps / max(t_collect, 1e-9),
-                   "env_busy_fraction": (collector.busy_s - busy0) / max(t_collect, 1e-9),
-                   "update_samples_per_s": stats["minibatches"] * min(
-                       s.minibatch_size, buf.steps * buf.n_envs) / max(t_update, 1e-9),
-                   "value_only": upd < s.value_warmup_updates}
-            if (upd + 1) % cfg.run.checkpoint_every == 0 or upd + 1 == cfg.run.ppo_updates:
-                self._commit(rec, model, optimizer, "ppo")
-                self._export(model, "policy.pt", {"phase": "ppo"})
-            else:
-                self._commit(rec)
-            self._scalars({f"ppo/{k}": float(v) for k, v in rec.items()
-                           if k != "phase" and isinstance(v, (int, float, bool))},
-                          cfg.dagger.rounds + upd)
-            bar.set_postfix_str(f"ret {ep.get('episode_return', float('nan')):.1f} prog "
-                                f"{ep.get('route_progress', float('nan')):.2f} kl "
-                                f"{stats['approx_kl']:.4f} clip {stats['clip_fraction']:.2f}")
-            self.log(f"ppo update {upd}: {n_env_steps / max(t_collect, 1e-9):.0f} env steps/s, "
-                     f"{rec['update_samples_per_s']:.0f} samples/s, epochs {stats['epochs']:.0f},"
-                     f" kl {stats['approx_kl']:.4f}, return "
-                     f"{ep.get('episode_return', float('nan')):.1f}")
-        bar.close()
+        first = self._first_update = self.state.ppo_updates_done
+        pending: _Background | None = None
+        try:
+            for upd in range(first, cfg.run.ppo_updates):
+                t0 = time.perf_counter()
+                buf = bufs[(upd - first) % n_bufs]
+                if pending is None:  # the first rollout (or no overlap): collected now
+                    got = self._collect_rollout(model, collector, buf, upd, bar)
+                    buf.lagged = False
+                else:
+                    got = pending.result()
+                    buf.lagged = True  # collected with the weights before the last update
+                pending = None
+                if s.overlap_collection and upd + 1 < cfg.run.ppo_updates:
+                    actor.load_state_dict(model.state_dict())
+                    nxt = bufs[(upd + 1 - first) % n_bufs]
+                    pending = _Background(self._collect_rollout, actor, collector, nxt,
+                                          upd + 1, bar)
+                # ---- update
+                t1 = time.perf_counter()
+                model.train()
+                ref_kl_coef = self._schedule(optimizer, upd)
+                stats = ppo_update(model, optimizer, buf, s, self.device,
+                                   _rng(cfg.run.seed, PHASE_PPO, upd, 1),
+                                   value_only=upd < s.value_warmup_updates,
+                                   label_eps=cfg.dagger.action_eps, reference=self._reference,
+                                   ref_kl_coef=ref_kl_coef)
+                model.eval()
+                t_update = time.perf_counter() - t1
+                wall = time.perf_counter() - t0  # with overlap: the update and the wait
+                self.state.ppo_updates_done = upd + 1
+                self.state.count("ppo", got["env_steps"], wall)
+                ep = summarize_episodes(got["episodes"])
+                rec = {"phase": "ppo", "index": upd, "env_steps": self.state.env_steps,
+                       "ppo_env_steps": self.state.ppo_env_steps, "wall_s": self.state.wall_s,
+                       **ep, **stats, "rollout_reward_mean": float(buf.rewards.mean()),
+                       "expert_action_mae": float(np.mean(got["agree"])) if got["agree"]
+                       else float("nan"),
+                       "collect_steps_per_s": got["env_steps"] / max(got["t_collect"], 1e-9),
+                       "env_busy_fraction": got["busy"],
+                       "update_samples_per_s": stats["minibatches"] * min(
+                           s.minibatch_size, buf.steps * buf.n_envs) / max(t_update, 1e-9),
+                       "ppo_steps_per_s": got["env_steps"] / max(wall, 1e-9),
+                       "ref_kl_coef": ref_kl_coef, "lagged": buf.lagged,
+                       "actor_lr": optimizer.param_groups[0]["lr"],
+                       "value_only": upd < s.value_warmup_updates}
+                if (upd + 1) % cfg.run.checkpoint_every == 0 or upd + 1 == cfg.run.ppo_updates:
+                    self._commit(rec, model, optimizer, "ppo")
+                    self._export(model, "policy.pt", {"phase": "ppo"})
+                else:
+                    self._commit(rec)
+                self._scalars({f"ppo/{k}": float(v) for k, v in rec.items()
+                               if k != "phase" and isinstance(v, (int, float, bool))},
+                              cfg.dagger.rounds + upd)
+                bar.set_postfix_str(f"ret {ep.get('episode_return', float('nan')):.1f} prog "
+                                    f"{ep.get('route_progress', float('nan')):.2f} kl "
+                                    f"{stats['approx_kl']:.4f} clip {stats['clip_fraction']:.2f}")
+                self.log(f"ppo update {upd}: {rec['ppo_steps_per_s']:.0f} PPO steps/s "
+                         f"(collection {rec['collect_steps_per_s']:.0f} env steps/s, update "
+                         f"{rec['update_samples_per_s']:.0f} samples/s), epochs "
+                         f"{stats['epochs']:.0f}, kl {stats['approx_kl']:.4f}, return "
+                         f"{ep.get('episode_return', float('nan')):.1f}")
+        finally:
+            if pending is not None:  # interrupted: the rollout in flight is dropped
+                pending.cancel()
+            bar.close()
+
+
+class _Background:
+    """A rollout collected in a thread beside the update (torch runs each thread's operations
+    on that thread, so collection and update use one core each). ``result`` re-raises what the
+    thread raised; ``cancel`` asks it to stop at its next step and waits for it."""
+
+    def __init__(self, fn, *args) -> None:
+        self._stop = threading.Event()
+        self._out: dict | None = None
+        self._err: BaseException | None = None
+        self._thread = threading.Thread(target=self._main, args=(fn, args), daemon=True,
+                                        name="ppo-collect")
+        self._thread.start()
+
+    def _main(self, fn, args) -> None:
+        try:
+            self._out = fn(*args, stop=self._stop)
+        except BaseException as e:  # noqa: BLE001 - handed to the main thread
+            self._err = e
+
+    def result(self) -> dict:
+        self._thread.join()
+        if self._err is not None:
+            raise self._err
+        return self._out
+
+    def cancel(self, timeout_s: float = 60.0) -> None:
+        self._stop.set()
+        self._thread.join(timeout_s)
+
+
+def _sha256(path) -> str:
+    import hashlib
+
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
 def _stored(bev_shape: tuple[int, int, int]) -> tuple[int, int, int]:
