@@ -106,3 +106,211 @@ def test_bad_use_is_a_one_line_error(tmp_path):
         qos_yaml(reliability="sometimes")
     w.close()
     assert read_bag(Path(tmp_path / "x.mcap")) == {}
+
+
+# --------------------------------------------------------------------------- issue 24
+def three_readers(path: Path) -> dict[str, list[int]]:
+    """topic -> Image widths, read by rosbags, by mcap (CRCs checked) + mcap_ros2's decoder and
+    by rclpy's deserializer; the three must agree."""
+    from mcap_ros2.decoder import DecoderFactory
+    from rclpy.serialization import deserialize_message
+    from rosbags.highlevel import AnyReader
+
+    paths = [path] if path.is_file() else [path]
+    with AnyReader(paths) as reader:
+        a: dict[str, list[int]] = {}
+        for conn, _, raw in reader.messages():
+            a.setdefault(conn.topic, []).append(reader.deserialize(raw, conn.msgtype).width)
+    files = [path] if path.is_file() else sorted(path.glob("*.mcap"),
+                                                 key=lambda p: int(p.stem.rsplit("_", 1)[1]))
+    b: dict[str, list[int]] = {}
+    c: dict[str, list[int]] = {}
+    for f in files:
+        with open(f, "rb") as fh:
+            reader = make_reader(fh, validate_crcs=True, decoder_factories=[DecoderFactory()])
+            for _, channel, message, decoded in reader.iter_decoded_messages(log_time_order=True):
+                b.setdefault(channel.topic, []).append(decoded.width)
+                c.setdefault(channel.topic, []).append(
+                    deserialize_message(message.data, Image).width)
+    assert a == b == c
+    return a
+
+
+@pytest.mark.parametrize("compression", ["zstd", "lz4", "none"])
+def test_compressed_chunks_read_back_in_three_readers(tmp_path, compression):
+    path = tmp_path / "c.mcap"
+    big = bytes(200_000)  # compresses well: the chunks must be far smaller than the messages
+    with McapBagWriter(path, chunk_size=300_000, compression=compression) as w:
+        w.add_topic("/img", "sensor_msgs/msg/Image")
+        for i in range(20):
+            w.write("/img", serialize_message(Image(width=i, data=big)), 1000 + i)
+    assert three_readers(path) == {"/img": list(range(20))}
+    with open(path, "rb") as f:
+        chunks = make_reader(f).get_summary().chunk_indexes
+    assert {c.compression for c in chunks} == {"" if compression == "none" else compression}
+    size = path.stat().st_size
+    assert (size < 200_000) if compression != "none" else (size > 20 * 200_000)
+
+
+def test_a_failed_write_changes_nothing_and_the_next_flush_writes_it(tmp_path, monkeypatch):
+    """The writer's state changes only after its write succeeded (issue 24: an interrupted flush
+    left a chunk index pointing where close() then put the metadata)."""
+    import os as _os
+
+    path = tmp_path / "f.mcap"
+    w = McapBagWriter(path, flush_interval_s=3600)
+    w.add_topic("/img", "sensor_msgs/msg/Image")
+    for i in range(5):
+        w.write("/img", serialize_message(Image(width=i)), 100 + i)
+    w.flush()
+    for i in range(5, 9):
+        w.write("/img", serialize_message(Image(width=i)), 100 + i)
+    real = _os.pwrite
+    monkeypatch.setattr("gp3_ros.recording.writer.os.pwrite",
+                        lambda *a: (_ for _ in ()).throw(KeyboardInterrupt()))
+    with pytest.raises(KeyboardInterrupt):
+        w.flush()
+    monkeypatch.setattr("gp3_ros.recording.writer.os.pwrite", real)
+    assert w.flushed_count == 5 and w.message_count == 9
+    assert three_readers(path) == {"/img": list(range(5))}  # the file on disk is untouched
+    w.close()
+    assert three_readers(path) == {"/img": list(range(9))}
+    with open(path, "rb") as f:
+        reader = make_reader(f, validate_crcs=True)
+        summary = reader.get_summary()
+        assert summary.statistics.message_count == 9
+        for ci in summary.chunk_indexes:  # every chunk index points at a chunk
+            f.seek(ci.chunk_start_offset)
+            assert f.read(1) == b"\x06"
+
+
+def test_a_partial_pwrite_is_completed(tmp_path, monkeypatch):
+    import os as _os
+
+    real = _os.pwrite
+    monkeypatch.setattr("gp3_ros.recording.writer.os.pwrite",
+                        lambda fd, data, off: real(fd, bytes(data[:max(1, len(data) // 3)]), off))
+    path = tmp_path / "p.mcap"
+    with McapBagWriter(path, chunk_size=5000) as w:
+        w.add_topic("/img", "sensor_msgs/msg/Image")
+        for i in range(30):
+            w.write("/img", serialize_message(Image(width=i, data=bytes(900))), i)
+    monkeypatch.setattr("gp3_ros.recording.writer.os.pwrite", real)
+    assert three_readers(path) == {"/img": list(range(30))}
+
+
+def test_split_bag_directory_reads_as_one_bag(tmp_path):
+    from gp3_ros.recording import BagRecorder, TopicSpec, read_state
+
+    out = tmp_path / "run"
+    bag = BagRecorder(out, [TopicSpec("/img", "sensor_msgs/msg/Image")], max_bag_size=60_000,
+                      chunk_size=20_000)
+    import os as _os
+    for i in range(40):  # random payloads: zstd cannot shrink them, so the size splits
+        bag.write("/img", serialize_message(Image(width=i, data=_os.urandom(10_000))),
+                  1_000 + i * 100_000_000)
+    bag.close()
+    files = sorted(out.glob("run_*.mcap"))
+    assert len(files) > 3
+    meta = yaml.safe_load((out / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert meta["relative_file_paths"] == [f"run_{i}.mcap" for i in range(len(files))]
+    assert meta["message_count"] == 40 and meta["version"] == 9
+    assert sum(f["message_count"] for f in meta["files"]) == 40
+    assert meta["topics_with_message_count"][0]["message_count"] == 40
+    assert three_readers(out) == {"/img": list(range(40))}
+    assert read_state(out)["state"] == "closed"
+
+
+def test_split_by_duration(tmp_path):
+    from gp3_ros.recording import BagRecorder, TopicSpec
+
+    out = tmp_path / "d"
+    bag = BagRecorder(out, [TopicSpec("/img", "sensor_msgs/msg/Image")], max_bag_duration_s=1.0)
+    for i in range(25):  # 0.1 s apart: 2.4 s -> three files
+        bag.write("/img", serialize_message(Image(width=i)), i * 100_000_000)
+    bag.close()
+    assert bag.files == ["d_0.mcap", "d_1.mcap", "d_2.mcap"]
+    assert three_readers(out) == {"/img": list(range(25))}
+
+
+def test_topic_selection_is_regular_expressions_like_ros2_bag(tmp_path):
+    from gp3_ros.recording import select_topics
+
+    names = ["/clock", "/gp3/bev/future", "/gp3/bev/context_past", "/gp3/viz/bev"]
+    assert select_topics(names, ["*"], []) == names
+    assert select_topics(names, ["/gp3/bev/.*"], []) == names[1:3]
+    assert select_topics(names, ["*"], ["/gp3/(bev|viz)/.*"]) == ["/clock"]
+    with pytest.raises(InputError, match="matches no topic"):
+        select_topics(names, ["/nope"], [])
+    with pytest.raises(InputError, match="exclude.*not a regular expression"):
+        select_topics(names, ["*"], ["(("])
+    with pytest.raises(InputError, match="leave no topic"):
+        select_topics(names, ["/clock"], ["/clock"])
+
+
+def test_a_recorder_on_a_dead_recorders_output_continues_into_a_new_file(tmp_path):
+    """Never overwrite what is recorded: a new file of the same recording, the gap recorded."""
+    import json
+
+    from gp3_ros.recording import BagRecorder, TopicSpec, read_state, state_path
+
+    out = tmp_path / "run.mcap"
+    spec = [TopicSpec("/img", "sensor_msgs/msg/Image")]
+    first = BagRecorder(out, spec)
+    for i in range(10):
+        first.write("/img", serialize_message(Image(width=i)), 1_000_000_000 + i)
+    first.flush()
+    state = read_state(out)
+    assert state["state"] == "recording"
+    state["pid"] = 2 ** 22 + 12345  # beyond pid_max: a recorder that is gone
+    state_path(out).write_text(json.dumps(state))
+    logs = []
+    second = BagRecorder(out, spec, log=logs.append)
+    for i in range(10, 15):
+        second.write("/img", serialize_message(Image(width=i)), 5_000_000_000 + i)
+    second.close()
+    assert three_readers(out) == {"/img": list(range(10))}  # untouched
+    assert three_readers(tmp_path / "run_1.mcap") == {"/img": list(range(10, 15))}
+    state = read_state(out)
+    assert state["files"] == ["run.mcap", "run_1.mcap"] and state["state"] == "closed"
+    gap = state["gaps"][0]
+    assert (gap["start_ns"], gap["end_ns"]) == (1_000_000_009, 5_000_000_010)
+    assert gap["duration_s"] == 4.0 and any("died" in m for m in logs)
+    assert state["topic_counts"] == {"/img": 15}
+    # a live recorder's output is refused; a finished recording is replaced by a new run
+    live = BagRecorder(tmp_path / "live.mcap", spec)
+    state = read_state(tmp_path / "live.mcap")
+    state["pid"] = __import__("os").getppid()
+    state_path(tmp_path / "live.mcap").write_text(json.dumps(state))
+    with pytest.raises(InputError, match="being recorded by pid"):
+        BagRecorder(tmp_path / "live.mcap", spec)
+    live.close()
+    again = BagRecorder(out, spec)
+    again.close()
+    assert not (tmp_path / "run_1.mcap").exists() and read_state(out)["files"] == ["run.mcap"]
+
+
+def test_recording_output_errors_are_one_line(tmp_path):
+    from gp3_ros.recording import BagRecorder, TopicSpec
+
+    spec = [TopicSpec("/img", "sensor_msgs/msg/Image")]
+    with pytest.raises(InputError, match="splitting .* needs a bag directory"):
+        BagRecorder(tmp_path / "x.mcap", spec, max_bag_size=1000)
+    (tmp_path / "full").mkdir()
+    (tmp_path / "full" / "other.txt").write_text("x")
+    with pytest.raises(InputError, match="not empty"):
+        BagRecorder(tmp_path / "full", spec)
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o500)
+    try:
+        if not __import__("os").access(ro, __import__("os").W_OK):  # root writes anyway
+            with pytest.raises(InputError, match="cannot write"):
+                McapBagWriter(ro / "x.mcap")
+    finally:
+        ro.chmod(0o700)
+    (tmp_path / "x.txt").write_text("")
+    with pytest.raises(InputError, match="cannot write"):  # a file where a directory should be
+        McapBagWriter(tmp_path / "x.txt" / "y.mcap")
+    with pytest.raises(InputError, match="compression"):
+        McapBagWriter(tmp_path / "z.mcap", compression="gzip")

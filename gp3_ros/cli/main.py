@@ -24,6 +24,7 @@ SUBCOMMANDS = [
     "evaluate",
     "report",
     "stack",
+    "bag",
     "render",
     "collect",
     "train_predictor",

@@ -211,8 +211,9 @@ class BagRecorder:
             return False
         if self.max_bag_size and w.size >= self.max_bag_size:
             return True
-        return bool(self.max_bag_duration_ns
-                    and log_ns - (w.start_ns or log_ns) >= self.max_bag_duration_ns)
+        start = w.start_ns
+        return bool(self.max_bag_duration_ns and start is not None
+                    and log_ns - start >= self.max_bag_duration_ns)
 
     def _split(self) -> None:
         w = self.writer
@@ -241,25 +242,28 @@ class BagRecorder:
 
     @property
     def message_count(self) -> int:
-        return sum(self.closed_counts.values()) + self.writer.message_count
+        return sum(self.topic_counts().values())
 
     def topic_counts(self) -> dict[str, int]:
+        """topic -> messages written (acknowledged) in every file of the recording."""
         counts = dict(self.closed_counts)
-        for name, n in self.writer.topic_counts().items():
-            counts[name] = counts.get(name, 0) + n
+        if self.writer is not None:
+            for name, n in self.writer.topic_counts().items():
+                counts[name] = counts.get(name, 0) + n
         return counts
 
     @property
     def files(self) -> list[str]:
-        return [f["path"] for f in self.closed_files] + [self.writer.path.name]
+        open_file = [self.writer.path.name] if self.writer is not None else []
+        return [f["path"] for f in self.closed_files] + open_file
 
     def close(self) -> None:
         if self.writer is None:
             return
         w = self.writer
         self._retire(w)
-        self._save_state("closed", files=[f["path"] for f in self.closed_files])
         self.writer = None
+        self._save_state("closed", files=[f["path"] for f in self.closed_files])
 
     # --------------------------------------------------------------- metadata
     def _metadata_yaml(self, writers: list) -> str:
@@ -275,7 +279,7 @@ class BagRecorder:
     def _save_state(self, state: str, files: list[str] | None = None) -> None:
         if files is None:
             files = self.files
-        counts = self.topic_counts() if self.writer is not None else dict(self.closed_counts)
+        counts = self.topic_counts()
         write_json_atomic(state_path(self.output), {
             "format_version": STATE_VERSION, "state": state, "pid": os.getpid(),
             "output": str(self.output), "files": files, "closed_files": self.closed_files,
