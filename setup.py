@@ -31,6 +31,8 @@ setup(
     version="0.2.1",
     # studies/ is research, run from the repository: never installed
     packages=find_packages(exclude=["test", "test.*", "studies", "studies.*"]),
+    # the native passes' C source, compiled on first use (gp3_ros/prediction/graph/native)
+    package_data={"gp3_ros.prediction.graph.native": ["*.c"]},
     data_files=data_files,
     install_requires=["setuptools"],
     zip_safe=False,

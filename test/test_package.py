@@ -78,6 +78,11 @@ def test_colcon_build_installs_working_executables(tmp_path):
 
     assert set(NODE_EXECUTABLES) <= set(executables)  # `ros2 run gp3_ros planner_node`
     assert (share / "launch" / "gp3_stack.launch.py").is_file()
+    # the native passes' C source is package data (compiled on first use); research is not shipped
+    site = next((tmp_path / "install" / "gp3_ros" / "lib").glob("python3*/site-packages"))
+    c_src = Path("gp3_ros") / "prediction" / "graph" / "native" / "gp3cell.c"
+    assert (site / c_src).read_bytes() == (ROOT / c_src).read_bytes()
+    assert not (site / "studies").exists() and (site / "gp3_ros").is_dir()
     setup = tmp_path / "install" / "setup.bash"
     for exe in executables:
         # what `ros2 run gp3_ros <exe> --help` executes, after sourcing the workspace

@@ -26,7 +26,7 @@ def test_auto_uses_the_native_passes_only_where_their_loops_are_vectorised(monke
     assert native.vector_cpu("fpu sse2 avx512f avx512bw") and native.vector_cpu("sse2 avx2 fma")
     assert not native.vector_cpu("fpu sse2 avx avx2") and not native.vector_cpu("sse2 avx fma")
     monkeypatch.delenv("GP3_NATIVE")
-    monkeypatch.setattr(native, "_cpu_flags", lambda: "fpu sse2 avx")
+    monkeypatch.setattr(native, "cpu_flags", lambda: "fpu sse2 avx")
     assert native.library() is None and "neither AVX-512 nor AVX2" in native.status()
     monkeypatch.setattr(native, "_STATE", {})
     monkeypatch.setenv("GP3_NATIVE", "1")  # forced: built and loaded where a compiler is
@@ -57,7 +57,7 @@ def _lib(build: str = "default"):
         pytest.skip(f"native cell not available: {native.status()}")
     if build == "default":
         return lib
-    if build == "avx2" and not {"avx2", "fma"} <= set(native._cpu_flags().split()):
+    if build == "avx2" and not {"avx2", "fma"} <= set(native.cpu_flags().split()):
         pytest.skip("this CPU cannot run AVX2 + FMA code")
     return native.load(native._build(native._compiler(), BUILDS[build]))
 
