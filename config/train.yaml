@@ -23,6 +23,11 @@ ppo:
   value_warmup_updates: 0  # updates that train only the value head
   bc_coef: 0.0  # imitation term -log pi(expert action) on the rollout's states (ours; 0 = paper)
   ref_kl_coef: 0.0  # KL(pi || the policy frozen as PPO starts) weight (ours; 0 = paper): anchors a warm-started policy
+  freeze_encoder: false  # frozen state encoder: features stored at collection, heads-only update (ours)
+  overlap_collection: false  # collect the next rollout while the update runs (lag corrected: decoupled PPO)
+  lag_weight_clip: 1.0  # truncation of pi_prox / pi_behaviour for a lagged rollout
+  actor_lr_ramp_updates: 0  # after the value warm-up the actor's lr ramps 0 -> learning_rate (PIRLNav); 0 = none
+  ref_kl_halflife_updates: 0.0  # ref_kl_coef halves every this many updates; 0 = constant
   continue_episodes: false  # episodes run on across updates (true: routes past rollout_steps; resume restarts them)
 dagger:
   rounds: 6  # round 0: the expert drives (behaviour cloning data); then the student drives more
