@@ -88,15 +88,22 @@ def test_flags_are_range_checked(args, fragment):
     assert p.stdout == ""
 
 
-def test_ctrl_c_prints_the_finished_routes():
+def test_ctrl_c_prints_the_finished_routes(tmp_path):
     import signal
     import time
 
+    logs = tmp_path / "trajectories"  # one directory appears per finished episode
     proc = subprocess.Popen([sys.executable, "-m", "gp3_ros.cli.main", "drive", "--agent",
-                             "random", "--density", "empty", "--routes", "100000", "--json"],
+                             "random", "--density", "empty", "--routes", "100000",
+                             "--trajectories", str(logs), "--json"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
-    time.sleep(8.0)  # start-up and a few hundred random routes
+    deadline = time.monotonic() + 120
+    while proc.poll() is None and time.monotonic() < deadline and not (
+            logs.is_dir() and any(p.is_dir() and not p.name.startswith(".")
+                                  for p in logs.iterdir())):
+        time.sleep(0.05)  # wait until a route has ended
+    assert proc.poll() is None, proc.communicate()[1]
     proc.send_signal(signal.SIGINT)
     stdout, stderr = proc.communicate(timeout=120)
     assert proc.returncode == 130, stderr

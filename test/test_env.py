@@ -1,12 +1,11 @@
 """Gymnasium API of DrivingEnv and the multi-process vector env."""
 
+import gymnasium as gym
 import numpy as np
 import pytest
 
-gym = pytest.importorskip("gymnasium")
-
-from gp3_ros.core.state import WorldState  # noqa: E402
-from gp3_ros.env import DrivingEnv, make_vector_env  # noqa: E402
+from gp3_ros.core.state import WorldState
+from gp3_ros.env import DrivingEnv, make_vector_env
 
 
 @pytest.fixture(scope="module")
@@ -132,7 +131,6 @@ def test_vector_env_workers_exit_when_the_parent_dies(tmp_path):
 
 def test_observation_builder_plugs_in():
     """With the GP3Net observation builder the observation is {"bev", "measurements"}."""
-    pytest.importorskip("gp3_ros.observation.builder")
     e = DrivingEnv(town="town01", density="empty", seed=0, observation_builder="default")
     try:
         obs, info = e.reset(seed=1)

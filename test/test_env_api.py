@@ -3,9 +3,7 @@
 import numpy as np
 import pytest
 
-gym = pytest.importorskip("gymnasium")
-
-from gp3_ros.env import ENV_ID, MEASUREMENTS_SPACE, DrivingEnv  # noqa: E402
+from gp3_ros.env import ENV_ID, MEASUREMENTS_SPACE, DrivingEnv
 
 
 def test_check_env_default_arguments_measurements_mode():

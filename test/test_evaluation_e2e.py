@@ -274,8 +274,26 @@ def test_a_routes_file_replaces_the_demand_and_a_changed_file_drives_again(tmp_p
     assert changed["route_files_hash"] != s["route_files_hash"]
 
 
+def _worker_pids(pid: int) -> list[int]:
+    """The evaluation's route workers among ``pid``'s children: the processes multiprocessing
+    spawned with ``spawn_main``, not its resource tracker (also a child)."""
+    with open(f"/proc/{pid}/task/{pid}/children") as f:
+        children = [int(c) for c in f.read().split()]
+    workers = []
+    for c in children:
+        try:
+            with open(f"/proc/{c}/cmdline", "rb") as f:
+                cmdline = f.read().replace(b"\0", b" ")
+        except FileNotFoundError:
+            continue
+        if b"spawn_main" in cmdline:
+            workers.append(c)
+    return workers
+
+
 def test_a_dead_worker_fails_only_its_route(tiny):
-    """libsumo can segfault: a worker killed mid-run costs at most the route it drove."""
+    """libsumo can segfault: a worker killed mid-route costs that route and nothing else; the
+    next run drives it again and completes the suite."""
     out = tiny / "dead_worker"
     cfg = tiny / "many.yaml"
     cfg.write_text(TINY.replace("routes: 2", "routes: 30").replace("seeds: 2", "seeds: 1"))
@@ -284,19 +302,20 @@ def test_a_dead_worker_fails_only_its_route(tiny):
             "--workers", "2", "--json"]
     proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 240
-    children = []
-    while time.monotonic() < deadline and proc.poll() is None and not children:
-        if len(list((out / "routes").rglob("*.json"))) >= 2:
-            with open(f"/proc/{proc.pid}/task/{proc.pid}/children") as f:
-                children = [int(c) for c in f.read().split()]
+    workers = []
+    while time.monotonic() < deadline and proc.poll() is None and not workers:
+        if len(list((out / "routes").rglob("*.json"))) >= 2:  # workers are driving routes
+            workers = _worker_pids(proc.pid)
         time.sleep(0.05)
-    assert children, "no worker to kill"
-    os.kill(children[0], signal.SIGKILL)
+    assert workers, "no route worker to kill"
+    os.kill(workers[0], signal.SIGKILL)
     stdout, stderr = proc.communicate(timeout=240)
     s = json.loads(stdout)
-    assert proc.returncode in (0, 1) and len(s["failed"]) == (proc.returncode == 1)
-    assert s["n_routes_done"] + len(s["failed"]) == 30
-    if s["failed"]:
-        assert "worker process died (exit code -9" in s["failed"][0]["error"]
+    assert proc.returncode == 1, stderr
+    assert len(s["failed"]) == 1, s["failed"]
+    assert "worker process died (exit code -9" in s["failed"][0]["error"]
+    assert s["n_routes_done"] == 29 and not s["complete"]
     p = subprocess.run(args, capture_output=True, text=True, timeout=240)
-    assert p.returncode == 0 and json.loads(p.stdout)["complete"], p.stderr
+    assert p.returncode == 0, p.stderr
+    again = json.loads(p.stdout)
+    assert again["complete"] and again["routes_driven"] == 1 and again["routes_reused"] == 29

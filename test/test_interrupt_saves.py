@@ -4,7 +4,6 @@ import os
 import signal
 import subprocess
 import sys
-import time
 
 import numpy as np
 
@@ -28,15 +27,19 @@ def _write_eth_ucy_like(root, split="zara1"):
 def test_sigterm_saves_training_state_and_resume_continues(tmp_path):
     _write_eth_ucy_like(tmp_path / "eth_ucy")
     out = tmp_path / "model.pt"
+    cfg = tmp_path / "predictor.yaml"  # validate every 5 steps: a log line says it trains
+    cfg.write_text("pedestrian:\n  train:\n    val_every: 5\n")
     cmd = [sys.executable, "-m", "gp3_ros.cli.main", "train-predictor", "--class", "pedestrian",
            "--eth-ucy", str(tmp_path / "eth_ucy"), "--split", "zara1", "--out", str(out),
-           "--steps", "1000000", "--no-progress"]
+           "--config", str(cfg), "--steps", "1000000", "--no-progress"]
     proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True, env=dict(os.environ))
     try:
-        for line in proc.stderr:  # wait until the training loop runs
-            if "training from step" in line:
+        seen = []
+        for line in proc.stderr:  # wait until the loop has taken steps (its first validation)
+            seen.append(line)
+            if line.startswith("step 5: val"):
                 break
-        time.sleep(3.0)
+        assert seen and seen[-1].startswith("step 5: val"), "".join(seen)
         proc.send_signal(signal.SIGTERM)
         rest = proc.communicate(timeout=120)[1]
     finally:

@@ -247,7 +247,6 @@ def test_channel_doc_lists_the_default_table(smap):
 def test_driving_env_hook_end_to_end_is_deterministic(tmp_path, monkeypatch):
     """DrivingEnv(observation_builder=...) on a small user net: valid samples, and the same seed
     gives the same observations bit for bit (world + builder)."""
-    pytest.importorskip("libsumo")
     from test_observation_geometry import _netgenerate
 
     from gp3_ros.env.driving_env import DrivingEnv

@@ -41,11 +41,18 @@ def test_eth_ucy_windows_targets_and_neighbours(tmp_path):
     for k in np.flatnonzero(i1):
         pts = ws.nb_xy[k][ws.nb_valid[k]]
         assert np.all(np.abs(pts - np.array([100, 100])).sum(-1) > 50)
-    # neighbour histories are the contiguous recent part (agent 2 appears at frame 50)
-    k = np.flatnonzero(i1 & (ws.frame == 7 * 10))[0] if np.any(i1 & (ws.frame == 70)) else None
-    if k is not None:
-        v = ws.nb_valid[k][ws.nb_valid[k].any(-1)]
-        assert v[0].tolist() == [False] * 5 + [True] * 3
+    # Neighbours come nearest first (distance now), each with the contiguous recent part of its
+    # history. Frame index 7 (raw frame 70) is agent 1's first target frame: agent 4 rides 1 m
+    # beside it with its whole history, agent 2 (2.2 m away) appeared at index 5 (raw 50).
+    (k,) = np.flatnonzero(i1 & (ws.frame == 7))
+    valid = ws.nb_valid[k][ws.nb_valid[k].any(-1)]
+    assert valid.tolist() == [[True] * 8, [False] * 5 + [True] * 3]
+    assert np.allclose(ws.nb_xy[k, 0, -1], [2.8, -1.0], atol=0.01)  # agent 4 now
+    assert np.allclose(ws.nb_xy[k, 1, -1], [0.8, 1.0], atol=0.01)  # agent 2 now
+    # At index 10 agent 4 is gone (last seen at 9): only agent 2 is left, with 6 steps.
+    (k,) = np.flatnonzero(i1 & (ws.frame == 10))
+    valid = ws.nb_valid[k][ws.nb_valid[k].any(-1)]
+    assert valid.tolist() == [[False] * 2 + [True] * 6]
 
 
 def test_eth_ucy_bad_inputs(tmp_path):

@@ -4,6 +4,8 @@ their PyTorch fallbacks."""
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 import torch
@@ -189,7 +191,27 @@ def test_encode_joint_equals_each_models_own_encoder():
                 assert float(refs[0].abs().max()) > 1e-3
 
 
-def test_bench_baseline_rev_times_an_earlier_revision_beside_this_tree():
+# Appended to a revision's predictor.py: its predictions move 1 m in x, so a baseline that ran
+# this tree's code instead of the revision's would show no difference.
+_SHIFT_ONE_METRE = """
+
+_gp3_test_unshifted_predict = GraphPredictor.predict
+
+
+def _gp3_test_shifted_predict(self, *args, **kwargs):
+    out = _gp3_test_unshifted_predict(self, *args, **kwargs)
+    out.xy[..., 0] += 1.0
+    return out
+
+
+GraphPredictor.predict = _gp3_test_shifted_predict
+"""
+
+
+def test_bench_baseline_rev_times_the_revisions_own_code_beside_this_tree(tmp_path, monkeypatch):
+    """``--baseline-rev REV`` runs REV's ``fast.py`` / ``predictor.py`` from git: a revision whose
+    predictor is this tree's gives the same predictions, one whose predictor shifts them by 1 m
+    gives exactly that difference; an unknown revision is a one-line error."""
     import shutil
     import subprocess
     from pathlib import Path
@@ -199,17 +221,39 @@ def test_bench_baseline_rev_times_an_earlier_revision_beside_this_tree():
     from gp3_ros.prediction.graph import load_predictor_config
     from gp3_ros.prediction.graph.predictor import GraphPredictor, ModelRunner
 
-    root = Path(__file__).resolve().parents[1]
-    if shutil.which("git") is None or subprocess.run(
-            ["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True).returncode:
-        pytest.skip("not a git checkout")
+    if shutil.which("git") is None:
+        pytest.skip("git is not installed")
+    graph = Path(__file__).resolve().parents[1] / "gp3_ros" / "prediction" / "graph"
+    repo = tmp_path / "repo"
+    inside = repo / "gp3_ros" / "prediction" / "graph"
+    inside.mkdir(parents=True)
+
+    def git(*args):
+        subprocess.run(["git", "-C", str(repo), *args], check=True, capture_output=True,
+                       env={**os.environ, "GIT_AUTHOR_NAME": "t", "GIT_AUTHOR_EMAIL": "t@t",
+                            "GIT_COMMITTER_NAME": "t", "GIT_COMMITTER_EMAIL": "t@t"})
+
+    git("init", "-q")
+    for name in ("fast.py", "predictor.py"):
+        shutil.copy(graph / name, inside / name)
+    git("add", "-A")
+    git("commit", "-q", "-m", "this tree")
+    git("tag", "same")
+    (inside / "predictor.py").write_text((graph / "predictor.py").read_text() + _SHIFT_ONE_METRE)
+    git("commit", "-q", "-am", "shifted")
+    git("tag", "shifted")
+    monkeypatch.setenv("GIT_DIR", str(repo / ".git"))  # the bench's `git show` reads this repo
+
     cfg = load_predictor_config()
     torch.manual_seed(0)
     gp = GraphPredictor(ModelRunner(GraphTrajectron(cfg.vehicle.model), "vehicle"),
                         ModelRunner(GraphTrajectron(cfg.pedestrian.model), "pedestrian"), cfg)
-    r = _baseline_rev(gp, make_scene(6, 4, seed=2), "HEAD", 3)
-    assert r["rev"] == "HEAD" and r["this_tree_cpu_ms"] > 0 and r["baseline_cpu_ms"] > 0
-    assert r["max_abs_xy_this_tree_vs_baseline_m"] < 1e-2  # the same function
+    scene = make_scene(6, 4, seed=2)
+    same = _baseline_rev(gp, scene, "same", 3)
+    assert same["rev"] == "same" and same["this_tree_cpu_ms"] > 0 and same["baseline_cpu_ms"] > 0
+    assert same["max_abs_xy_this_tree_vs_baseline_m"] < 1e-4  # the same function
+    shifted = _baseline_rev(gp, scene, "shifted", 3)
+    assert shifted["max_abs_xy_this_tree_vs_baseline_m"] == pytest.approx(1.0, abs=1e-4)
     with pytest.raises(InputError, match="baseline-rev"):
         _baseline_rev(gp, make_scene(2, 1), "no-such-revision-xyz", 1)
 
