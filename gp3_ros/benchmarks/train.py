@@ -6,7 +6,14 @@
 - ``update_samples_per_s``: samples per second through one PPO minibatch update (forward,
   backward, Adam) with the shipped settings (channels_last + bf16 autocast), next to the same in
   fp32 / default layout (``update_samples_per_s_fp32_nchw``) to show the lever on this CPU;
-- ``policy_ms``: one observation through the policy (deterministic action) on one core.
+- ``policy_ms``: one observation through the policy (deterministic action) on one core;
+- ``ppo_steps_per_s``: whole PPO updates (collection + update) through the trainer itself, with
+  a training profile's settings (default ``cpu-ppo-kl-big``, the long-run profile: 4 workers x
+  2,048 steps, minibatch 256, the KL stop, one learner thread) from the shipped model, over
+  ``--updates`` updates (>= 2): the figure is the steady state (updates after the first, whose
+  rollout cannot overlap an update), with ``collect_only_steps_per_s`` (the first rollout, alone)
+  and ``update_only_steps_per_s`` (env steps per second of update time) beside it; the floor is
+  the slower of those two when both run at once on their own core. ``--no-ppo`` skips it.
 Reports, never asserts. Other processes sharing the cores change every figure: compare figures of
 one run with each other.
 """
@@ -37,8 +44,69 @@ def register(sub) -> None:
     p.add_argument("--prediction", choices=["graph", "cv", "none"], default="graph",
                    help="O_f during collection (default graph)")
     p.add_argument("--town", default="town01", help="collection town (default town01)")
+    p.add_argument("--no-ppo", action="store_true", help="skip the whole-update measurement")
+    p.add_argument("--profile", default="cpu-ppo-kl-big",
+                   help="training profile of the whole-update measurement (default "
+                        "cpu-ppo-kl-big, the long-run profile)")
+    p.add_argument("--updates", type=_at_least_two, default=3,
+                   help="PPO updates timed (>= 2; default 3)")
+    p.add_argument("--rollout-steps", type=positive_int, default=None,
+                   help="steps per worker per update (default: the profile's)")
+    p.add_argument("--overlap", choices=["on", "off", "profile"], default="on",
+                   help="collection beside the update: on (default), off, or as the profile says")
+    p.add_argument("--init", default="gp3", help="warm start (default: the shipped gp3)")
     add_report_args(p)
     p.set_defaults(func=run)
+
+
+def _at_least_two(text: str) -> int:
+    import argparse
+
+    n = positive_int(text)
+    if n < 2:
+        raise argparse.ArgumentTypeError(f"--updates {n}: at least 2 (the first cannot overlap)")
+    return n
+
+
+def ppo_throughput(profile: str, updates: int, rollout_steps: int | None, overlap: str,
+                   init: str, prediction: str) -> dict:
+    """Whole PPO updates through :class:`gp3_ros.training.runner.Trainer` in a temporary run
+    directory; the figures of its progress lines."""
+    import json
+    import tempfile
+    from pathlib import Path
+
+    from gp3_ros.policy.checkpoint import SHIPPED_POLICIES, policy_path
+    from gp3_ros.training.config import load_train_config
+    from gp3_ros.training.runner import Trainer
+
+    ppo: dict = {}
+    if rollout_steps is not None:
+        ppo["rollout_steps"] = rollout_steps
+    if overlap != "profile":
+        ppo["overlap_collection"] = overlap == "on"
+    cfg = load_train_config(profile=profile, overrides={
+        "ppo": ppo, "env": {"prediction": prediction}, "run": {"ppo_updates": updates}})
+    init_path = policy_path(init) if init in SHIPPED_POLICIES else Path(init)
+    with tempfile.TemporaryDirectory(prefix="gp3_bench_train_") as d:
+        Trainer(cfg, Path(d) / "run", init_checkpoint=init_path, show_progress=False,
+                log=lambda m: None).run()
+        recs = [json.loads(x) for x in (Path(d) / "run" / "progress.jsonl").read_text()
+                .splitlines()]
+    recs = [r for r in recs if r["phase"] == "ppo"]
+    steady = recs[1:]
+    steps = sum(r["ppo_env_steps"] - p["ppo_env_steps"] for p, r in zip(recs, steady))
+    wall = sum(r["wall_s"] - p["wall_s"] for p, r in zip(recs, steady))
+    per_update = recs[0]["ppo_env_steps"]
+    return {"ppo_steps_per_s": steps / max(wall, 1e-9),
+            "ppo_steps_per_s_each": [round(r["ppo_steps_per_s"], 2) for r in recs],
+            "collect_only_steps_per_s": recs[0]["collect_steps_per_s"],
+            "update_only_steps_per_s": per_update * len(recs) / max(
+                sum(r["update_s"] for r in recs), 1e-9),
+            "update_epochs": [r["epochs"] for r in recs],
+            "profile": profile, "updates": updates, "steps_per_update": per_update,
+            "overlap_collection": cfg.ppo.overlap_collection,
+            "freeze_encoder": cfg.ppo.freeze_encoder, "ppo_n_envs": cfg.env.n_envs}
 
 
 def _update_rate(policy_cfg, batch: int, repeats: int = 4) -> float:
@@ -49,7 +117,7 @@ def _update_rate(policy_cfg, batch: int, repeats: int = 4) -> float:
     torch.manual_seed(0)
     m = GP3NetPolicy(policy_cfg, 21, 192, 192)
     opt = torch.optim.Adam(m.parameters(), 3e-5)
-    bev = torch.randint(0, 256, (batch, 21, 192, 192), dtype=torch.uint8)
+    bev = torch.randint(0, 256, (batch, 192, 192, 21), dtype=torch.uint8)
     meas = torch.rand(batch, 5)
     act = torch.rand(batch, 2) * 1.8 - 0.9
     times = []
@@ -77,7 +145,7 @@ def run(args) -> int:
     # --- policy inference, one observation, one core
     torch.set_num_threads(1)
     model = GP3NetPolicy(pcfg, 21, 192, 192).eval()
-    bev1 = torch.randint(0, 256, (1, 21, 192, 192), dtype=torch.uint8)
+    bev1 = torch.randint(0, 256, (1, 192, 192, 21), dtype=torch.uint8)
     m1 = torch.zeros(1, 5)
     for _ in range(5):
         model.act(bev1, m1, deterministic=True)
@@ -95,7 +163,7 @@ def run(args) -> int:
     # --- collection
     envs = make_vector_env([args.town], args.n_envs, "regular", 0, None,
                            observation_builder="default", prediction=args.prediction,
-                           autoreset_mode="SameStep")
+                           autoreset_mode="SameStep", bev_layout="hwc")
     try:
         obs, _ = envs.reset(seed=list(range(args.n_envs)))
         for _ in range(10):  # warm-up: predictor weights, oneDNN kernels
@@ -123,4 +191,11 @@ def run(args) -> int:
              f"update: {upd:.0f} samples/s (channels_last + {bf16}), {upd_fp32:.0f} fp32 NCHW "
              f"({figures['update_speedup']:.1f}x)",
              f"policy: {policy_ms:.2f} ms for one observation on one core (target < 5)"]
+    if not args.no_ppo:
+        figures.update(ppo_throughput(args.profile, args.updates, args.rollout_steps,
+                                      args.overlap, args.init, args.prediction))
+        lines.append(f"PPO: {figures['ppo_steps_per_s']:.1f} PPO steps/s over whole updates "
+                     f"({args.profile}, overlap {figures['overlap_collection']}; collection "
+                     f"alone {figures['collect_only_steps_per_s']:.0f}, update alone "
+                     f"{figures['update_only_steps_per_s']:.0f} env steps/s)")
     return finish(args, "train", figures, lines)

@@ -607,6 +607,7 @@ class Trainer:
                        "update_samples_per_s": stats["minibatches"] * min(
                            s.minibatch_size, buf.steps * buf.n_envs) / max(t_update, 1e-9),
                        "ppo_steps_per_s": got["env_steps"] / max(wall, 1e-9),
+                       "collect_s": got["t_collect"], "update_s": t_update,
                        "ref_kl_coef": ref_kl_coef, "lagged": buf.lagged,
                        "actor_lr": optimizer.param_groups[0]["lr"],
                        "value_only": upd < s.value_warmup_updates}
