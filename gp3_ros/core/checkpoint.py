@@ -9,35 +9,26 @@ Loading uses ``torch.load(weights_only=True)``, so no code from the file is ever
 than tensors and plain data are refused), then checks the kind, the format version and, against a
 freshly built model, every state_dict key and shape. Every failure is one
 :class:`~gp3_ros.core.errors.InputError` line naming the file and the problem. Writes are atomic
-(temp file in the same directory, then ``os.replace``), so an interrupted save never leaves a
+(:func:`gp3_ros.core.files.write_atomic`), so an interrupted save never leaves a
 half-written checkpoint behind.
 """
 
 from __future__ import annotations
 
-import os
-import tempfile
+import pickle
+import zipfile
 from pathlib import Path
 from typing import Any
 
 from gp3_ros.core.errors import InputError
+from gp3_ros.core.files import write_atomic
 
 
 def save_atomic(path: str | Path, obj: dict[str, Any]) -> None:
     """``torch.save(obj)`` to ``path`` atomically, readable by all (a shipped model)."""
-    import torch
+    import torch  # heavy: core modules stay importable without it
 
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
-    os.close(fd)
-    try:
-        torch.save(obj, tmp)
-        os.chmod(tmp, 0o644)  # mkstemp makes 0600
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    write_atomic(path, lambda f: torch.save(obj, f), mode=0o644)
 
 
 def read_checked(path: str | Path, kind: str, format_version: int, what: str,
@@ -45,11 +36,7 @@ def read_checked(path: str | Path, kind: str, format_version: int, what: str,
     """The raw dict of a checkpoint, loaded safely, with its header checked (no model built).
 
     ``what`` names the file in messages, e.g. ``"policy checkpoint"``."""
-    import pickle
-
-    import torch
-
-    import zipfile
+    import torch  # heavy: core modules stay importable without it
 
     path = Path(path)
     if not path.is_file():
@@ -79,7 +66,7 @@ def read_checked(path: str | Path, kind: str, format_version: int, what: str,
 def check_state_dict(model, state_dict: dict[str, Any], path: str | Path, what: str,
                      key: str = "state_dict") -> None:
     """Every key and shape of ``state_dict`` matches ``model``'s (else one InputError line)."""
-    import torch
+    import torch  # heavy: core modules stay importable without it
 
     expected = model.state_dict()
     missing = sorted(set(expected) - set(state_dict))

@@ -24,7 +24,9 @@ from typing import Any
 from gp3_ros.core.checkpoint import check_state_dict, read_checked, save_atomic
 from gp3_ros.core.config import from_dict, to_dict
 from gp3_ros.core.errors import ConfigError, InputError
-from gp3_ros.prediction.graph import CLASS_BY_NAME, ModelConfig
+from gp3_ros.prediction.graph.config import CLASS_BY_NAME, ModelConfig
+from gp3_ros.prediction.graph.cv_blend import CVBlend
+from gp3_ros.prediction.graph.model import GraphTrajectron
 
 FORMAT_VERSION = 1
 KIND = "gp3_ros.predictor"
@@ -34,7 +36,7 @@ WHAT = "predictor checkpoint"
 def save_checkpoint(path: str | Path, agent_class: str, config: ModelConfig, model,
                     meta: dict[str, Any] | None = None,
                     extra: dict[str, Any] | None = None) -> None:
-    """Write atomically (temp file in the same directory, then ``os.replace``)."""
+    """Write atomically (:func:`gp3_ros.core.files.write_atomic`)."""
     obj = {"format_version": FORMAT_VERSION, "kind": KIND, "class": agent_class,
            "config": to_dict(config),
            "state_dict": {k: v.detach().cpu().clone() for k, v in model.state_dict().items()},
@@ -55,8 +57,6 @@ def read_checkpoint(path: str | Path) -> dict[str, Any]:
 
 def load_checkpoint(path: str | Path):
     """Build the model from a checkpoint: returns ``(model, ModelConfig, class name, raw dict)``."""
-    from gp3_ros.prediction.graph.model import GraphTrajectron
-
     obj = read_checkpoint(path)
     try:
         cfg = from_dict(ModelConfig, obj["config"], "config")
@@ -66,8 +66,6 @@ def load_checkpoint(path: str | Path):
     check_state_dict(model, obj["state_dict"], path, WHAT)
     model.load_state_dict(obj["state_dict"])
     if obj.get("cv_blend") is not None:
-        from gp3_ros.prediction.graph.cv_blend import CVBlend
-
         model.cv_blend = CVBlend.from_dict(obj["cv_blend"], f"{WHAT} {path}", cfg.horizon)
     model.eval()
     return model, cfg, obj["class"], obj
@@ -78,8 +76,6 @@ def save_with_cv_blend(src: str | Path, dst: str | Path, blend: dict,
     """Copy the checkpoint ``src`` to ``dst`` with a fitted constant-velocity blend
     (:mod:`.graph.cv_blend`, validated here) and ``note`` (how it was fitted) in its meta;
     the weights and config are ``src``'s. ``src``'s own blend, if any, is replaced."""
-    from gp3_ros.prediction.graph.cv_blend import CVBlend
-
     obj = read_checkpoint(src)
     horizon = obj.get("config", {}).get("horizon")
     obj["cv_blend"] = CVBlend.from_dict(blend, f"blend for {src}", horizon).to_dict()

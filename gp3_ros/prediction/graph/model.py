@@ -37,7 +37,7 @@ from dataclasses import dataclass
 import torch
 from torch import nn
 
-from gp3_ros.prediction.graph import CLASS_BY_NAME, ModelConfig
+from gp3_ros.prediction.graph.config import CLASS_BY_NAME, ModelConfig
 from gp3_ros.prediction.graph.scene_graph import (edges_within_radius, modulating_filter,
                                                   neighbour_sums)
 

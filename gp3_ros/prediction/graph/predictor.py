@@ -25,7 +25,8 @@ from gp3_ros.core.paths import share_dir
 from gp3_ros.core.state import PEDESTRIAN, VEHICLE
 from gp3_ros.prediction.baselines import ConstantVelocityPredictor
 from gp3_ros.prediction.checkpoint import load_checkpoint
-from gp3_ros.prediction.graph import CLASS_BY_NAME, PredictorConfig, load_predictor_config
+from gp3_ros.prediction.graph.config import (CLASS_BY_NAME, PredictorConfig,
+                                             load_predictor_config)
 from gp3_ros.prediction.interface import AgentHistories, PredictedTrajectories
 
 

@@ -26,7 +26,7 @@ from gp3_ros.core.config import to_dict
 from gp3_ros.core.errors import InputError
 from gp3_ros.prediction.checkpoint import read_checkpoint, save_checkpoint
 from gp3_ros.prediction.datasets import WindowSet
-from gp3_ros.prediction.graph import ModelConfig, TrainConfig
+from gp3_ros.prediction.graph.config import ModelConfig, TrainConfig
 from gp3_ros.prediction.graph.evaluation import evaluate, window_tensors
 from gp3_ros.prediction.graph.model import GraphTrajectron
 
