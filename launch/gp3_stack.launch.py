@@ -5,8 +5,10 @@ Arguments: ``town`` (town01), ``routes`` (5), ``policy`` (gp3, or a checkpoint p
 recorder), ``run_dir`` (where the run's parameter file goes). The parameter file is made by the
 same code as ``gp3 stack`` (gp3_ros.nodes.launcher.prepare_run: config/nodes.yaml plus the run's
 values, the policy's observation config and O_f mode), and the Fast DDS profile with a large
-shared-memory segment is set for every node. The launch ends when the bridge has driven its
-routes.
+shared-memory segment is set for every node. Each node gets ``respawn``, ``respawn_delay`` and its
+niceness (``nice``, as a ``nice -n`` prefix) from its section of the run's parameter file, as
+``gp3 stack`` supervises them (gp3_ros.nodes.supervisor). The launch ends when the bridge has
+driven its routes.
 """
 
 import os
@@ -27,6 +29,7 @@ ARGUMENTS = {"town": "town01", "routes": "5", "policy": "gp3", "seed": "0", "den
 def _nodes(context):
     from gp3_ros.core.paths import config_dir
     from gp3_ros.nodes.launcher import prepare_run
+    from gp3_ros.nodes.settings import load_nodes_config
 
     arg = {k: LaunchConfiguration(k).perform(context) for k in ARGUMENTS}
     run_dir = arg["run_dir"] or tempfile.mkdtemp(prefix="gp3_stack_")
@@ -37,8 +40,17 @@ def _nodes(context):
     actions = [SetEnvironmentVariable("FASTRTPS_DEFAULT_PROFILES_FILE",
                                       os.environ.get("FASTRTPS_DEFAULT_PROFILES_FILE",
                                                      str(config_dir() / "fastdds_shm.xml")))]
-    nodes = {n: Node(package="gp3_ros", executable=n, name=n, parameters=[str(params)],
-                     output="screen") for n in names}
+    cfg = load_nodes_config(params)
+
+    def node(name):
+        p = getattr(cfg, name).ros__parameters
+        nice = int(getattr(p, "nice", 0))
+        return Node(package="gp3_ros", executable=name, name=name, parameters=[str(params)],
+                    output="screen", respawn=bool(getattr(p, "respawn", False)),
+                    respawn_delay=float(getattr(p, "respawn_delay", 0.0)),
+                    prefix=f"nice -n {nice}" if nice else None)
+
+    nodes = {n: node(n) for n in names}
     actions += list(nodes.values())
     actions.append(RegisterEventHandler(OnProcessExit(
         target_action=nodes["sim_bridge_node"],

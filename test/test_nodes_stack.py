@@ -19,6 +19,8 @@ from gp3_ros.nodes import messages as M
 from gp3_ros.nodes.launcher import run_stack, stack_env, start_node, stop_nodes, tail
 from ros_helpers import make_policy, read_bag, ros_env, stamp
 
+pytestmark = pytest.mark.slow  # every test here starts node processes (seconds to a minute)
+
 HERE = Path(__file__).resolve().parent
 SEED = 3
 TIMEOUT = 400  # s, per stack run (generous: 2 busy cores)
@@ -107,10 +109,13 @@ def test_stack_drives_a_route_to_its_end_with_the_offline_observation_and_action
         env.close()
 
 
-def test_killed_prediction_node_means_fallback_and_a_stopped_bridge_a_safe_stop(policy,
-                                                                                tmp_path):
+def test_killed_prediction_node_is_reported_respawned_and_the_planner_recovers(policy, tmp_path):
+    """SIGKILL of the prediction node: the launcher reports it and starts it again; the planner
+    drives on the fallback meanwhile and leaves it with a recovery status; each transition is one
+    status, the rest 1 Hz of sim time; after the bridge stopped, the watchdog's safe stop."""
     rec = tmp_path / "fault.mcap"
     killed = {}
+    said = []
 
     def kill_prediction_when_driving(nodes):
         if killed:
@@ -121,22 +126,45 @@ def test_killed_prediction_node_means_fallback_and_a_stopped_bridge_a_safe_stop(
             node.proc.send_signal(signal.SIGKILL)
             killed["after"] = n
 
-    steps = 120
+    steps = 300
     result = run_stack(tmp_path / "run", policy=str(policy), town="town01", seed=SEED + 1,
                        max_steps=steps, record=rec, env=ros_env(), timeout_s=TIMEOUT,
                        on_sample=kill_prediction_when_driving, sample_s=0.2, linger_s=4.0,
+                       say=said.append,
                        overrides={"recorder_node": {"flush_interval_s": 0.2},
+                                  "trajectory_prediction_node": {"respawn": True,
+                                                                 "respawn_delay": 0.2},
                                   "planner_node": {"input_timeout_s": 1.0,
                                                    "prediction_wait_s": 0.3}})
     assert killed, "the stack never got going"
-    assert killed["after"] < steps - 40, f"killed too late to see the fallback: {killed}"
     assert result.bridge_exit == 0 and result.steps == steps  # the planner kept commanding
-    assert result.usage["trajectory_prediction_node"]["exit_code"] == -signal.SIGKILL
+    exits = [e for e in result.node_events if e["event"] == "exited"]
+    assert [(e["node"], e["signal"], e["exit_code"], e["respawn"]) for e in exits] == [
+        ("trajectory_prediction_node", "SIGKILL", None, True)]
+    assert exits[0]["sim_time_s"] > 0 and exits[0]["wall_time"]
+    assert [e["node"] for e in result.node_events if e["event"] == "respawned"] == [
+        "trajectory_prediction_node"]
+    assert any("trajectory_prediction_node" in line and "SIGKILL" in line for line in said)
+    assert json.loads((tmp_path / "run" / "node_events.json").read_text()) == \
+        result.node_events
+    assert result.lost == [] and result.usage["trajectory_prediction_node"]["restarts"] == 1
+
     bag = read_bag(rec)
-    diags = [(m.status[0].level, m.status[0].name, m.status[0].message)
-             for _, m in bag[C.DIAGNOSTICS.name]]
-    fallback = [d for d in diags if "constant-velocity fallback" in d[2]]
-    assert fallback and fallback[0][0] == 1 and fallback[0][1] == "gp3/planner_node"
+    planner = [(stamp(m), m.status[0]) for _, m in bag[C.DIAGNOSTICS.name]
+               if m.status[0].name == "gp3/planner_node"]
+    messages = [s.message for _, s in planner]
+    entered = [i for i, m in enumerate(messages) if m.startswith("O_f missing")
+               and (i == 0 or messages[i - 1] != m)]
+    assert entered and planner[entered[0]][1].level == 1
+    back = [i for i, m in enumerate(messages) if m == "predictions are back: driving"]
+    assert back and back[0] > entered[0], messages  # resumed, and said so
+    values = {kv.key: kv.value for kv in planner[-1][1].values}
+    assert int(values["fallback_steps"]) > 0 and int(values["recoveries"]) >= 1
+    # 1 Hz of sim time plus the transitions, never one per step on the fallback
+    transitions = sum(1 for i in range(1, len(messages)) if messages[i] != messages[i - 1]) + 1
+    assert len(planner) <= steps * 0.1 + transitions + 2
+    on_fallback = [m for m in messages if m.startswith("O_f missing")]
+    assert len(on_fallback) < int(values["fallback_steps"])
     commands = bag[C.COMMAND.name]
     last_state = max(stamp(m) for _, m in bag[C.EGO_STATE.name])
     driven = [m for _, m in commands if stamp(m) <= last_state]
@@ -144,7 +172,8 @@ def test_killed_prediction_node_means_fallback_and_a_stopped_bridge_a_safe_stop(
     # After the bridge stopped (max_steps), the planner's watchdog commands a safe stop.
     stops = [m for _, m in commands if (m.vector.x, m.vector.y) == (-1.0, 0.0)]
     assert stops, "no safe stop after the bridge stopped"
-    assert any(level == 2 and "safe stop: no ego state" in text for level, _, text in diags)
+    assert any(s.level == 2 and s.message.startswith("safe stop: no ego state")
+               for _, s in planner)
 
 
 def test_realtime_mode_steps_on_the_wall_clock_with_the_latest_command(policy, tmp_path):

@@ -6,7 +6,13 @@ routes with a shipped policy in lockstep (or ``--mode realtime``), stops every n
 (Ctrl-C too: the routes finished so far are kept and the recording is closed) and prints the
 per-route metrics table; ``--json`` prints the same object as ``gp3 drive``
 (``{"town", "agent", "density", "seed", "routes": [...], "aggregate": {...}}``) plus ``record``,
-``mode`` and ``run_dir`` (the nodes' logs and parameter file). Episode k uses seed ``--seed + k``.
+``mode``, ``run_dir`` (the nodes' logs and parameter file), ``node_events`` (every node exit and
+respawn during the run: node, exit code or signal, sim time, wall time; also in
+``run_dir/node_events.json``) and ``lost``. A node's exit is reported on stderr at once; a node
+with ``respawn`` in config/nodes.yaml starts again. The exit code is 1 when the run lost something
+it was asked for (a recording with a missing span, a planner that never drove, a node that stayed
+down). ``--compose`` runs every node in one process and one executor (a component container).
+Episode k uses seed ``--seed + k``.
 """
 
 from __future__ import annotations
@@ -44,6 +50,9 @@ def register(sub) -> None:
                    help="record every topic of the contract to this .mcap file")
     p.add_argument("--nodes-config", type=Path, default=None,
                    help="nodes.yaml overrides (default: the shipped config/nodes.yaml)")
+    p.add_argument("--compose", action="store_true",
+                   help="every node in one process and one executor (like a component "
+                        "container) instead of one process each")
     p.add_argument("--run-dir", type=Path, default=None,
                    help="where the nodes' logs and parameter file go (default: a new folder "
                         "under the gp3 cache)")
@@ -73,24 +82,31 @@ def run(args) -> int:
                        net=str(town.net_path) if args.net is not None else None,
                        density=args.density, seed=args.seed, routes=args.routes,
                        max_steps=args.max_steps, mode=args.mode, record=args.record,
-                       nodes_config=args.nodes_config, on_route=on_route)
+                       nodes_config=args.nodes_config, on_route=on_route,
+                       compose=args.compose)
     records = [RouteRecord.from_dict(r) for r in result.records]
     if result.bridge_exit not in (0, None) and not result.interrupted:
-        last = tail(run_dir / "sim_bridge_node.log", 1) or "(no log)"
-        raise InputError(f"sim_bridge_node stopped with exit code {result.bridge_exit} after "
-                         f"{len(records)} routes: {last.strip()} (logs in {run_dir})")
+        bridge_log = run_dir / ("gp3_container.log" if args.compose else "sim_bridge_node.log")
+        last = tail(bridge_log, 1).strip() or "(no log)"
+        result.lost.insert(0, f"sim_bridge_node stopped with exit code {result.bridge_exit} "
+                              f"after {len(records)} of {args.routes} routes: {last} (logs in "
+                              f"{run_dir})")
     agg = aggregate(records) if records else {}
     if records:
         log(format_table(records, agg))
     if args.record is not None:
-        log(f"recording: {args.record}")
+        gap = any("recording" in x for x in result.lost)
+        log(f"recording: {args.record}" + (" (INCOMPLETE: a span is missing)" if gap else ""))
+    for what in result.lost:
+        log(f"gp3 stack: lost: {what}")
     if args.json:
         emit_json({"town": town.name, "agent": policy, "density": args.density,
-                   "seed": args.seed, "mode": args.mode,
+                   "seed": args.seed, "mode": args.mode, "compose": bool(args.compose),
                    "routes": [route_metrics(r) for r in records], "aggregate": agg,
                    "steps": result.steps,
                    "record": str(args.record) if args.record is not None else None,
-                   "run_dir": str(run_dir)})
+                   "run_dir": str(run_dir), "node_events": result.node_events,
+                   "lost": result.lost})
     if result.interrupted:
         raise KeyboardInterrupt
-    return 0
+    return 1 if result.lost else 0

@@ -1,6 +1,8 @@
 """What every gp3_ros node shares: parameters from config/nodes.yaml, QoS from the contract,
-rejected-input reporting on /diagnostics, and ``main`` (``--help`` without a ROS graph, a
-one-line error and exit code 2 for a bad parameter, clean shutdown on Ctrl-C / SIGTERM)."""
+its status on /diagnostics (a :class:`~gp3_ros.nodes.status.StatusReporter`: 1 Hz and on
+transitions), rejected-input reporting, the ego state + objects feed of a step, and ``main``
+(``--help`` without a ROS graph, a one-line error and exit code 2 for a bad parameter, clean
+shutdown on Ctrl-C / SIGTERM)."""
 
 from __future__ import annotations
 
@@ -19,10 +21,13 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.task import Future
 
 from gp3_ros.core.config import flatten, from_dict, unflatten
-from gp3_ros.core.errors import ConfigError, Gp3Error
+from gp3_ros.core.errors import ConfigError, Gp3Error, InputError
+from gp3_ros.nodes import contract as C
 from gp3_ros.nodes import messages
 from gp3_ros.nodes.contract import DIAGNOSTICS, Topic
 from gp3_ros.nodes.settings import node_defaults
+from gp3_ros.nodes.status import StatusReporter
+from gp3_ros.nodes.sync import StepFeed, StepInputs
 
 
 def qos(t: Topic, depth: int | None = None) -> QoSProfile:
@@ -70,7 +75,11 @@ def declare_config(node: Node, defaults: Any) -> Any:
 
 
 class Gp3Node(Node):
-    """A Node with the gp3 parameters, diagnostics and a ``finished`` future for ``main``."""
+    """A Node with the gp3 parameters, its status, and a ``finished`` future for ``main``."""
+
+    #: True: the status is ticked with the stamps of the inputs (sim time); False: the 1 Hz
+    #: wall-clock timer ticks it (a node without stamped inputs, such as the recorder)
+    stamped_status = False
 
     def __init__(self, name: str):
         super().__init__(name)
@@ -80,7 +89,13 @@ class Gp3Node(Node):
         self._diag = self.create_publisher(message_class(DIAGNOSTICS.type_name),
                                            DIAGNOSTICS.name, qos(DIAGNOSTICS))
         self._last_reject: dict[str, float] = {}
-        self.rejected = 0
+        self.status = StatusReporter(self._emit_status, 1.0, self.status_values)
+        if not self.stamped_status:
+            self.create_timer(1.0, lambda: self.status.tick(time.time_ns()))
+
+    @property
+    def rejected(self) -> int:
+        return self.status.rejected
 
     def publisher(self, t: Topic):
         return self.create_publisher(message_class(t.type_name), t.name, qos(t))
@@ -89,17 +104,52 @@ class Gp3Node(Node):
         return self.create_subscription(message_class(t.type_name), t.name, callback, qos(t),
                                         raw=raw)
 
-    def diagnose(self, level: str, message: str, ns: int = 0, **values) -> None:
+    def subscribe_steps(self, on_step: Callable[[StepInputs], None] | None = None,
+                        on_ego: Callable | None = None) -> StepFeed | None:
+        """Subscribe to the ego state (``on_ego(ns, ego, step, episode)``) and, with
+        ``on_step``, to the objects too: ``on_step(StepInputs)`` once per complete step."""
+        feed = StepFeed(on_step) if on_step is not None else None
+
+        def ego_msg(msg) -> None:
+            try:
+                ego, step, episode, ns = messages.ego_from_msg(msg)
+            except InputError as e:
+                self.reject("ego state", e)
+                return
+            self.status.tick(ns)
+            if on_ego is not None:
+                on_ego(ns, ego, step, episode)
+            if feed is not None:
+                feed.put("ego", ns, (ego, step, episode))
+
+        def objects_msg(msg) -> None:
+            try:
+                vehicles, pedestrians, ns = messages.objects_from_msg(msg)
+            except InputError as e:
+                self.reject("objects", e)
+                return
+            feed.put("objects", ns, (vehicles, pedestrians))
+
+        self.subscribe(C.EGO_STATE, ego_msg)
+        if feed is not None:
+            self.subscribe(C.OBJECTS, objects_msg)
+        return feed
+
+    def _emit_status(self, level: str, message: str, ns: int, values: dict) -> None:
         self._diag.publish(messages.diagnostic_msg(self.get_name(), level, message, ns, values))
 
+    def status_values(self) -> dict:
+        """The node's counters, in the key-values of every status."""
+        return {}
+
     def reject(self, what: str, error: Exception, ns: int = 0) -> None:
-        """A malformed input: log why (at most once a second per kind) and tell /diagnostics."""
-        self.rejected += 1
+        """A malformed input: log why (at most once a second per kind) and count it in the
+        status (a status at once for the first of its kind in a period)."""
         now = time.monotonic()
         if now - self._last_reject.get(what, -1e9) >= 1.0:
             self._last_reject[what] = now
             self.get_logger().warning(f"rejected {what}: {error}")
-        self.diagnose("warn", f"rejected {what}: {error}", ns, rejected=self.rejected)
+        self.status.rejected_input(what, str(error))
 
     def finish(self, code: int = 0) -> None:
         self.exit_code = code

@@ -1,8 +1,8 @@
 """future_mask_node: predicted trajectories + ego state -> the future occupancy layers O_f.
 
 For the ego state of step t it draws, with the offline builder's FutureMaskGenerator, the
-prediction of t's cadence step t_p advanced to t (``gp3_ros.prediction.cadence``), so O_f equals the
-offline observation's bit for bit. ``match: exact`` waits for that prediction (lockstep);
+prediction of the step t_p that ``gp3_ros.prediction.cadence.prediction_step_for`` names, advanced
+to t (``advance_predictions``), so O_f equals the offline observation's bit for bit. ``match: exact`` waits for that prediction (lockstep);
 ``match: latest`` uses the newest one made at or before t (realtime). Steps whose prediction never
 comes get no O_f here: the planner's watchdog decides what then happens.
 """
@@ -21,12 +21,14 @@ MAX_PENDING = 64
 
 
 class FutureMaskNode(Gp3Node):
+    stamped_status = True
+
     def __init__(self) -> None:
         super().__init__("future_mask_node")
         from gp3_ros.observation.bev import BevGeometry
         from gp3_ros.observation.builder import load_observation_config
         from gp3_ros.observation.future_masks import FutureMaskGenerator
-        from gp3_ros.prediction.cadence import advance_predictions
+        from gp3_ros.prediction.cadence import advance_predictions, prediction_step_for
 
         p = self.params
         self.ocfg = c = load_observation_config(p.observation_config or None)
@@ -34,23 +36,24 @@ class FutureMaskNode(Gp3Node):
         self.gen = FutureMaskGenerator(c.future, c.bev, self.dt)
         self.geom = BevGeometry(c.bev)
         self.every = c.prediction.every_steps
+        self.lag = getattr(c.prediction, "lag_steps", 0)
         self.steps = c.future.steps
         self._advance = advance_predictions
+        self._applies = prediction_step_for
         self.egos: OrderedDict[int, tuple] = OrderedDict()  # ns -> (ego, step, episode)
         self.step_ns: dict[tuple[int, int], int] = {}  # (episode, step) -> ns
         self.preds: OrderedDict[int, object] = OrderedDict()  # ns -> PredictedTrajectories
         self.rendered = 0
         self.pub = self.publisher(C.FUTURE)
         self.viz = self.publisher(C.VIZ_FUTURE) if p.publish_viz else None
-        self.subscribe(C.EGO_STATE, self._on_ego)
+        self.subscribe_steps(on_ego=self._on_ego)
         self.subscribe(C.PREDICTIONS, self._on_predictions)
+        self.status.set_state("ok", "drawing O_f")
 
-    def _on_ego(self, msg) -> None:
-        try:
-            ego, step, episode, ns = M.ego_from_msg(msg)
-        except InputError as e:
-            self.reject("ego state", e)
-            return
+    def status_values(self) -> dict:
+        return {"rendered": getattr(self, "rendered", 0)}
+
+    def _on_ego(self, ns: int, ego, step: int, episode: int) -> None:
         self.egos[ns] = (ego, step, episode)
         self.step_ns[(episode, step)] = ns
         while len(self.egos) > MAX_PENDING:
@@ -73,7 +76,7 @@ class FutureMaskNode(Gp3Node):
 
     def _prediction_for(self, ns: int, step: int, episode: int):
         if self.params.match == "exact":
-            made = self.step_ns.get((episode, step - step % self.every))
+            made = self.step_ns.get((episode, self._applies(step, self.every, self.lag)))
             return (made, self.preds[made]) if made in self.preds else (None, None)
         made = max((t for t in self.preds if t <= ns), default=None)
         return (made, self.preds[made]) if made is not None else (None, None)

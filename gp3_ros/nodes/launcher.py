@@ -1,12 +1,17 @@
-"""Start the stack's nodes as separate processes and stop them cleanly (no rclpy here).
+"""Start the stack's nodes as separate processes, supervise them and stop them cleanly (no rclpy).
 
 ``gp3 stack``, ``gp3 bench stack`` and the tests use :func:`run_stack`: it resolves the policy
 (which O_f and which observation config it was trained with), writes one ROS parameter file for
 every node of the run (``<run_dir>/nodes.yaml``: config/nodes.yaml with the run's values), starts
 the recorder, prediction, future-mask and planner nodes and then the bridge (which waits until
-all of them are subscribed), waits until the bridge has driven its routes, then stops the others
-with SIGINT (the recorder closes its file), escalating to SIGTERM / SIGKILL after a grace time. CPU
-time and resident memory of every node are sampled from /proc while it runs.
+all of them are subscribed), supervises them while the bridge drives (a
+:class:`~gp3_ros.nodes.supervisor.Supervisor`: an exit is reported at once and recorded in
+``node_events``; a node with ``respawn`` starts again), then stops the others with SIGINT (the
+recorder closes its file), escalating to SIGTERM / SIGKILL after a grace time. ``compose=True``
+runs every node in one process and one executor instead (``gp3_ros.nodes.container``). CPU time
+and resident memory of every node are sampled from /proc while it runs. What the run lost
+(a recording with a missing span, a planner that never drove, a node that stayed down) is in
+:attr:`StackResult.lost`; ``gp3 stack`` then exits 1.
 """
 
 from __future__ import annotations
@@ -25,16 +30,22 @@ from typing import Callable
 import yaml
 
 from gp3_ros.core.config import from_dict, to_dict
+from gp3_ros.core.console import log
 from gp3_ros.core.errors import InputError
+from gp3_ros.core.files import write_atomic
 from gp3_ros.core.paths import config_dir
 from gp3_ros.nodes import contract as C
 from gp3_ros.nodes.settings import NodesConfig, load_nodes_config
+from gp3_ros.nodes.sim_clock import read_sim_clock
+from gp3_ros.nodes.supervisor import RespawnPolicy, Supervisor, wall_time_iso
 
 NODE_MODULES = {"sim_bridge_node": "gp3_ros.nodes.sim_bridge",
                 "trajectory_prediction_node": "gp3_ros.nodes.trajectory_prediction",
                 "future_mask_node": "gp3_ros.nodes.future_mask",
                 "planner_node": "gp3_ros.nodes.planner",
                 "recorder_node": "gp3_ros.nodes.recorder"}
+#: the one process of a composed run (every node in one executor)
+CONTAINER = "gp3_container"
 _PAGE = os.sysconf("SC_PAGE_SIZE")
 _TICK = os.sysconf("SC_CLK_TCK")
 
@@ -76,15 +87,29 @@ class NodeProcess:
 
 
 def start_node(name: str, params_file: Path, log_dir: Path, env: dict,
-               extra_ros_args: list[str] | None = None) -> NodeProcess:
+               extra_ros_args: list[str] | None = None, nice: int = 0, append: bool = False,
+               module: str | None = None, args: list[str] | None = None) -> NodeProcess:
+    """Start node ``name`` (``python -m <its module>``) with the run's parameter file; its output
+    goes to ``<log_dir>/<name>.log`` (appended to for a respawn)."""
     log = log_dir / f"{name}.log"
-    out = open(log, "w")
-    cmd = [sys.executable, "-m", NODE_MODULES[name], "--ros-args", "--params-file",
-           str(params_file)] + list(extra_ros_args or [])
+    out = open(log, "a" if append else "w")
+    if append:
+        out.write(f"\n---- {name} started again ----\n")
+        out.flush()
+    cmd = ([sys.executable, "-m", module or NODE_MODULES[name]] + list(args or [])
+           + ["--ros-args", "--params-file", str(params_file)] + list(extra_ros_args or []))
     proc = subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT, env=env,
-                            start_new_session=True, preexec_fn=_default_sigint)
+                            start_new_session=True, preexec_fn=_child_setup(nice))
     out.close()
     return NodeProcess(name, proc, log)
+
+
+def _child_setup(nice: int) -> Callable[[], None]:
+    def setup() -> None:
+        _default_sigint()
+        if nice:
+            os.nice(nice)
+    return setup
 
 
 def _default_sigint() -> None:
@@ -123,6 +148,10 @@ class StackResult:
     run_dir: Path
     bridge_exit: int | None
     interrupted: bool = False
+    node_events: list[dict] = field(default_factory=list)
+    lost: list[str] = field(default_factory=list)  # what the run was asked for and lost
+    commands: int = 0  # steps whose own command reached the bridge
+    deadline_misses: int = 0  # realtime: steps stepped without their own command
 
 
 def await_lists(nodes: list[str]) -> tuple[list[str], list[str]]:
@@ -139,11 +168,7 @@ def await_lists(nodes: list[str]) -> tuple[list[str], list[str]]:
 
 
 def write_run_config(run_dir: Path, cfg: NodesConfig) -> Path:
-    path = run_dir / "nodes.yaml"
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text(yaml.safe_dump(to_dict(cfg), sort_keys=False))
-    os.replace(tmp, path)
-    return path
+    return write_atomic(run_dir / "nodes.yaml", yaml.safe_dump(to_dict(cfg), sort_keys=False))
 
 
 def policy_inputs(policy: str, run_dir: Path) -> tuple[str, Path]:
@@ -151,10 +176,8 @@ def policy_inputs(policy: str, run_dir: Path) -> tuple[str, Path]:
     from gp3_ros.policy import load_policy
 
     lp = load_policy(policy)
-    path = run_dir / "observation.yaml"
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text(yaml.safe_dump(to_dict(lp.observation_config), sort_keys=False))
-    os.replace(tmp, path)
+    path = write_atomic(run_dir / "observation.yaml",
+                        yaml.safe_dump(to_dict(lp.observation_config), sort_keys=False))
     return lp.prediction, path
 
 
@@ -180,7 +203,7 @@ def prepare_run(run_dir: str | Path, *, policy: str = "gp3", town: str | None = 
                   density=density, seed=int(seed), routes=int(routes), max_steps=int(max_steps),
                   mode=mode, observation_config=str(obs_yaml),
                   routes_out=str(run_dir / "routes.json"), await_subscribers=subs,
-                  await_publishers=pubs)
+                  await_publishers=pubs, clock_out=str(run_dir / "sim_clock"))
     values = {"sim_bridge_node": bridge,
               "trajectory_prediction_node": dict(predictor=prediction,
                                                  observation_config=str(obs_yaml)),
@@ -198,62 +221,188 @@ def prepare_run(run_dir: str | Path, *, policy: str = "gp3", town: str | None = 
     return write_run_config(run_dir, cfg), names + ["sim_bridge_node"]
 
 
+def respawn_policies(cfg: NodesConfig, names: list[str]) -> dict[str, RespawnPolicy]:
+    out = {}
+    for n in names:
+        p = getattr(cfg, n).ros__parameters
+        out[n] = RespawnPolicy(bool(getattr(p, "respawn", False)),
+                               float(getattr(p, "respawn_delay", 0.0)))
+    return out
+
+
 def run_stack(run_dir: str | Path, *, env: dict | None = None, timeout_s: float | None = None,
               on_route: Callable[[dict], None] | None = None,
               on_sample: Callable[[list[NodeProcess]], None] | None = None,
-              sample_s: float = 0.5, linger_s: float = 1.0, **run) -> StackResult:
+              sample_s: float = 0.5, linger_s: float = 1.0, compose: bool = False,
+              say: Callable[[str], None] = log, **run) -> StackResult:
     """Drive ``routes`` routes (or ``max_steps`` steps) with the nodes as processes (``run``:
     the keyword arguments of :func:`prepare_run`). ``on_sample(nodes)`` is called every
-    ``sample_s`` while the bridge runs; the other nodes are stopped ``linger_s`` after it ended
-    (default 1 s: the messages of the bridge's last step still reach the recorder; with none, a
-    realtime run's recording once missed its last ego state)."""
+    ``sample_s`` while the bridge runs (the nodes now running); the other nodes are stopped
+    ``linger_s`` after it ended (default 1 s: the messages of the bridge's last step still reach
+    the recorder; with none, a realtime run's recording once missed its last ego state). Exits
+    are checked every 0.1 s and reported with ``say`` (stderr)."""
     run_dir = Path(run_dir)
     params, names = prepare_run(run_dir, **run)
+    cfg = load_nodes_config(params)
     routes_out = run_dir / "routes.json"
-    if routes_out.exists():
-        routes_out.unlink()
+    events_path = run_dir / "node_events.json"
+    for stale in (routes_out, events_path, run_dir / "sim_clock"):
+        if stale.exists():
+            stale.unlink()
     env = stack_env(env)
-    nodes = [start_node(n, params, run_dir, env) for n in names]
-    bridge_proc = nodes[-1]
-    (run_dir / "pids.json").write_text(json.dumps({n.name: n.proc.pid for n in nodes}))
+
+    def nice_of(name: str) -> int:
+        return int(getattr(getattr(cfg, name).ros__parameters, "nice", 0))
+
+    if compose:
+        def start(name: str, restart: bool) -> NodeProcess:
+            return start_node(CONTAINER, params, run_dir, env, append=restart,
+                              module="gp3_ros.nodes.container", args=["--nodes", ",".join(names)])
+        order, bridge_name = [CONTAINER], CONTAINER
+        policies = {CONTAINER: RespawnPolicy(False)}
+    else:
+        def start(name: str, restart: bool) -> NodeProcess:
+            return start_node(name, params, run_dir, env, nice=nice_of(name), append=restart)
+        order, bridge_name = names, "sim_bridge_node"
+        policies = respawn_policies(cfg, names[:-1])
+
+    def sim_time() -> float | None:
+        got = read_sim_clock(run_dir / "sim_clock")
+        return None if got is None else got[0] / 1e9
+
+    sup = Supervisor(policies, start, sim_time, say, events_path, ends_run=bridge_name)
+    for n in order:
+        sup.start(n)
+
+    def current() -> list[NodeProcess]:
+        return list(sup.nodes.values())
+
+    all_procs: list[NodeProcess] = list(current())
+    write_atomic(run_dir / "pids.json", json.dumps({n.name: n.proc.pid for n in all_procs}))
     interrupted = False
     seen = 0
     t0 = time.monotonic()
+    next_sample = 0.0
+    bridge = sup.nodes[bridge_name]
     try:
-        while bridge_proc.proc.poll() is None:
-            for n in nodes:
-                n.sample()
-            if on_route is not None:
-                got = _read_routes(routes_out)
-                for r in got.get("routes", [])[seen:]:
-                    on_route(r)
-                seen = len(got.get("routes", []))
-            if on_sample is not None:
-                on_sample(nodes)
-            for n in nodes[:-1]:
-                if n.proc.poll() == 2:  # a bad parameter or input: the run cannot work
+        while bridge.proc.poll() is None:
+            for ev in sup.poll():
+                if ev["event"] == "respawned":
+                    all_procs.append(sup.nodes[ev["node"]])
+                    write_atomic(run_dir / "pids.json",
+                                 json.dumps({n.name: n.proc.pid for n in current()}))
+            now = time.monotonic()
+            if now >= next_sample:
+                next_sample = now + sample_s
+                for n in current():
+                    n.sample()
+                if on_route is not None:
+                    got = _read_routes(routes_out)
+                    for r in got.get("routes", [])[seen:]:
+                        on_route(r)
+                    seen = len(got.get("routes", []))
+                if on_sample is not None:
+                    on_sample(current())
+            for n in current():
+                if n is not bridge and n.proc.poll() == 2 and not sup.restarts.get(n.name):
+                    # a bad parameter or input: the run cannot work
                     raise InputError(f"{n.name}: {tail(n.log, 1).strip() or 'exit code 2'}")
-            if timeout_s is not None and time.monotonic() - t0 > timeout_s:
+            if timeout_s is not None and now - t0 > timeout_s:
                 raise TimeoutError(f"the stack did not finish within {timeout_s} s")
-            time.sleep(sample_s)
-        bridge_proc.ended = time.monotonic()
+            time.sleep(0.1)
+        bridge.ended = time.monotonic()
+        sup.poll()  # an exit in the last 0.1 s is still an event
     except KeyboardInterrupt:
         interrupted = True
     finally:
-        stop_nodes([bridge_proc])
+        if not interrupted and bridge.proc.returncode not in (0, None):
+            sup.poll()  # the bridge's own failure is an event too
+        sup.stop()
+        stop_nodes([bridge])
+        others = [n for n in current() if n is not bridge]
         end = time.monotonic() + (0.0 if interrupted else linger_s)
         while time.monotonic() < end:
-            for n in nodes[:-1]:
+            for n in others:
                 n.sample()
             time.sleep(min(sample_s, max(0.0, end - time.monotonic())))
-        stop_nodes(nodes[:-1])
+        stop_nodes(others)
     got = _read_routes(routes_out)
     if on_route is not None:
         for r in got.get("routes", [])[seen:]:
             on_route(r)
-    return StackResult(got.get("routes", []), got.get("latency_ms", []), got.get("steps", 0),
-                       {n.name: n.usage() for n in nodes}, run_dir, bridge_proc.proc.returncode,
-                       interrupted)
+    usage = {n.name: n.usage() for n in current()}
+    for name in usage:
+        usage[name]["restarts"] = sup.restarts.get(name, 0)
+    result = StackResult(got.get("routes", []), got.get("latency_ms", []), got.get("steps", 0),
+                         usage, run_dir, bridge.proc.returncode, interrupted,
+                         list(sup.events), [], int(got.get("commands", len(got.get(
+                             "latency_ms", [])))), int(got.get("deadline_misses", 0)))
+    result.lost = run_losses(result, sup, record=run.get("record"), composed=compose)
+    if result.lost:
+        sup.add_event({"node": "-", "event": "lost", "lost": list(result.lost),
+                       "wall_time": None, "sim_time_s": None, "run_time_s": None})
+        result.node_events = list(sup.events)
+    return result
+
+
+def run_losses(result: StackResult, sup: Supervisor, record: str | Path | None,
+               composed: bool) -> list[str]:
+    """What the run was asked for and did not get (``gp3 stack`` exits 1 when any)."""
+    lost = []
+    if result.interrupted:
+        return lost
+    if result.steps > 0 and result.commands == 0:
+        lost.append("the planner never drove: no step got its command")
+    if composed:
+        return lost
+    for name in sup.down_at_end():
+        if name == "recorder_node":
+            continue
+        ev = sup.exits_of(name)[-1]
+        lost.append(f"{name} exited at sim {ev['sim_time_s']} s and was not running at the end")
+    if record:
+        gaps = recording_gaps(record)
+        for gap in gaps:
+            sup.add_event({"node": "recorder_node", "event": "recording_gap", **gap,
+                           "wall_time": None, "sim_time_s": None, "run_time_s": None})
+        for ev in sup.exits_of("recorder_node"):
+            back = [e for e in sup.events if e["node"] == "recorder_node"
+                    and e["event"] == "respawned" and e["run_time_s"] >= ev["run_time_s"]]
+            if not back:
+                lost.append(f"the recording {record} stopped early: recorder_node exited at "
+                            f"sim {ev['sim_time_s']} s and was not restarted")
+        for gap in gaps:
+            lost.append(f"the recording {record} misses a span: {gap['words']}")
+        if not gaps and sup.exits_of("recorder_node") and \
+                any(e["event"] == "respawned" and e["node"] == "recorder_node"
+                    for e in sup.events):
+            lost.append(f"the recording {record} misses a span: recorder_node exited and "
+                        "was restarted (its recording state names no gap)")
+    return lost
+
+
+def recording_gaps(record: str | Path) -> list[dict]:
+    """The missing spans the recorder wrote in its recording's state file (gp3_ros.recording:
+    a recorder continuing a dead one's recording records the span from the last message flushed
+    to its own first one), each with ``words`` for the report."""
+    from gp3_ros.core.errors import Gp3Error
+    from gp3_ros.recording import read_state
+
+    try:
+        state = read_state(record) or {}
+    except Gp3Error as e:
+        return [{"words": f"its recording state is unreadable ({e})"}]
+    out = []
+    for gap in state.get("gaps", []):
+        start, end = gap.get("start_ns"), gap.get("end_ns")
+
+        def when(ns):
+            return "an unknown time" if ns is None else wall_time_iso(ns / 1e9)
+        words = (f"log time {when(start)} .. {when(end) if end is not None else 'the end'}"
+                 + (f" ({gap['duration_s']} s)" if gap.get("duration_s") is not None else "")
+                 + f", between {gap.get('after_file')} and {gap.get('before_file')}")
+        out.append({**gap, "words": words})
+    return out
 
 
 def _read_routes(path: Path) -> dict:

@@ -12,14 +12,15 @@ from __future__ import annotations
 
 import sys
 
-from gp3_ros.core.errors import InputError
 from gp3_ros.nodes import contract as C
 from gp3_ros.nodes import messages as M
 from gp3_ros.nodes.common import Gp3Node, node_main
-from gp3_ros.nodes.sync import StampSync
+from gp3_ros.nodes.sync import StepInputs, feed_histories
 
 
 class TrajectoryPredictionNode(Gp3Node):
+    stamped_status = True
+
     def __init__(self) -> None:
         super().__init__("trajectory_prediction_node")
         from gp3_ros.observation.builder import load_observation_config
@@ -38,45 +39,23 @@ class TrajectoryPredictionNode(Gp3Node):
             c.prediction, c.future, predictor_for(p.predictor))
         self.every = c.prediction.every_steps
         self._is_due = is_prediction_step
-        self.sync = StampSync(["ego", "objects"])
-        self.episode = None
         self.predictions = 0
         self.pub = self.publisher(C.PREDICTIONS)
         self.viz = self.publisher(C.VIZ_PREDICTIONS) if p.publish_viz else None
-        self.subscribe(C.EGO_STATE, self._on_ego)
-        self.subscribe(C.OBJECTS, self._on_objects)
+        self.subscribe_steps(self._on_step)
+        self.status.set_state("ok", "predicting")
 
-    def _on_ego(self, msg) -> None:
-        try:
-            ego, step, episode, ns = M.ego_from_msg(msg)
-        except InputError as e:
-            self.reject("ego state", e)
-            return
-        self._put("ego", ns, (ego, step, episode))
+    def status_values(self) -> dict:
+        return {"predictions": getattr(self, "predictions", 0)}
 
-    def _on_objects(self, msg) -> None:
-        try:
-            vehicles, pedestrians, ns = M.objects_from_msg(msg)
-        except InputError as e:
-            self.reject("objects", e)
-            return
-        self._put("objects", ns, (vehicles, pedestrians))
-
-    def _put(self, key: str, ns: int, value) -> None:
-        got = self.sync.put(key, ns, value)
-        if got is None:
-            return
-        ego, step, episode = got["ego"]
-        if step == 0 or episode != self.episode:
-            self.router.reset()
-            self.episode = episode
-        self.router.push(*got["objects"])
-        if self._is_due(step, self.every):
-            pred = self.router.predict((ego.x, ego.y))
-            self.pub.publish(M.predictions_to_msg(pred, ns))
+    def _on_step(self, s: StepInputs) -> None:
+        feed_histories(self.router, s)
+        if self._is_due(s.step, self.every):
+            pred = self.router.predict((s.ego.x, s.ego.y))
+            self.pub.publish(M.predictions_to_msg(pred, s.ns))
             self.predictions += 1
             if self.viz is not None:
-                self.viz.publish(M.prediction_markers(pred, ns))
+                self.viz.publish(M.prediction_markers(pred, s.ns))
 
 
 main = node_main(TrajectoryPredictionNode, "trajectory_prediction_node", __doc__.split("\n")[0])

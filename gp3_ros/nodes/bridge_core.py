@@ -1,0 +1,189 @@
+"""The simulator bridge's logic, without DDS: the start-up handshake, stepping, the episode loop.
+
+``sim_bridge_node`` converts and calls: the graph counts go to :class:`StartupGate`, commands to
+:meth:`BridgeLoop.on_command`, its timers to :meth:`BridgeLoop.realtime_tick` /
+:meth:`BridgeLoop.overdue`; :class:`BridgeLoop` calls back ``publish(state, step, episode, ns)``
+for every new world state and ``route_ended(record, metrics, ns)`` for every finished route.
+Lockstep (default) advances the world when the command stamped with the current step arrives;
+realtime advances on the wall clock with the latest command (a safe stop until one has come) and
+counts the steps whose own command had not come in time (deadline misses). Episodes run back to
+back (episode k uses seed + k); stamps continue across episodes so that they only grow.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any, Callable
+
+import numpy as np
+
+from gp3_ros.core.files import write_json_atomic
+
+STEP_NS = 100_000_000
+STOP_ACTION = np.array([-1.0, 0.0])
+
+
+def time_to_ns(t: float) -> int:
+    return int(round(float(t) * 1e9))
+
+
+class StartupGate:
+    """Start the world only when the whole stack is up: every awaited topic has its count of
+    subscribers and publishers, and has kept it for ``settle_s`` (so that every match has
+    completed); give up after ``timeout_s``."""
+
+    def __init__(self, subscribers: dict[str, int], publishers: dict[str, int], settle_s: float,
+                 timeout_s: float, now: float):
+        self.subscribers, self.publishers = dict(subscribers), dict(publishers)
+        self.settle_s, self.timeout_s = float(settle_s), float(timeout_s)
+        self.started = now
+        self._ready_at: float | None = None
+
+    def check(self, count_subscribers: Callable[[str], int],
+              count_publishers: Callable[[str], int], now: float) -> str:
+        """``"go"``, ``"wait"`` or ``"timeout"``."""
+        ready = (all(count_subscribers(t) >= n for t, n in self.subscribers.items())
+                 and all(count_publishers(t) >= n for t, n in self.publishers.items()))
+        if not ready:
+            self._ready_at = None
+            return "timeout" if now - self.started > self.timeout_s else "wait"
+        if self._ready_at is None:
+            self._ready_at = now
+        return "go" if now - self._ready_at >= self.settle_s else "wait"
+
+    def missing(self, count_subscribers, count_publishers) -> dict[str, str]:
+        out = {t: f"{count_subscribers(t)}/{n} subscribers" for t, n in self.subscribers.items()}
+        out.update({t: f"{count_publishers(t)}/{n} publishers"
+                    for t, n in self.publishers.items()})
+        return out
+
+
+class BridgeLoop:
+    """Steps ``world`` (a :class:`~gp3_ros.world.world.DrivingWorld`) and keeps ``builder``'s
+    past frames in step; see the module docstring. ``params``: the bridge's
+    :class:`~gp3_ros.nodes.settings.BridgeConfig`."""
+
+    def __init__(self, world, builder, params, town_name: str,
+                 publish: Callable[[Any, int, int, int], None],
+                 route_ended: Callable[[dict, dict, int], None] = lambda rec, m, ns: None,
+                 clock: Callable[[], float] = time.monotonic, sim_clock=None):
+        self.world, self.builder, self.params = world, builder, params
+        self.town_name = town_name
+        self._publish_cb, self._route_ended_cb = publish, route_ended
+        self._clock = clock
+        self.sim_clock = sim_clock  # a SimClockWriter (the launcher reads it) or None
+        self.records: list = []
+        self.latencies_ms: list[float] = []
+        self.commands = 0  # steps whose own command arrived
+        self.deadline_misses = 0  # realtime: steps advanced without their own command
+        self.episode = -1
+        self.steps_total = 0
+        self.done = False
+        self._offset_ns = 0  # added to world time: stamps continue across episodes
+        self._last_ns = -STEP_NS
+        self._waiting_ns: int | None = None
+        self._sent_at = 0.0
+        self._latest: np.ndarray | None = None
+        self._taken = 0
+
+    # ------------------------------------------------------------------ episodes
+    def start(self) -> None:
+        self._new_episode()
+
+    def _new_episode(self) -> None:
+        self.episode += 1
+        state = self.world.reset(seed=self.params.seed + self.episode)
+        self._offset_ns = self._last_ns + STEP_NS - time_to_ns(state.time)
+        self._taken = 0
+        self.builder.reset()
+        self.builder.update(state)
+        self._publish(state, 0)
+
+    def _publish(self, state, step: int) -> None:
+        ns = time_to_ns(state.time) + self._offset_ns
+        self._last_ns = ns
+        self._waiting_ns = ns
+        self._sent_at = self._clock()
+        if self.sim_clock is not None:
+            self.sim_clock.write(ns, self.steps_total)
+        self._publish_cb(state, step, self.episode, ns)
+
+    @property
+    def waiting_ns(self) -> int | None:
+        """Stamp of the step whose command has not come yet (None: it came)."""
+        return self._waiting_ns
+
+    # ------------------------------------------------------------------ commands
+    def on_command(self, action: np.ndarray, ns: int) -> None:
+        if self.done:
+            return
+        if self.params.mode == "realtime":
+            self._latest = action
+            if ns == self._waiting_ns:
+                self._took_command()
+            return
+        if ns != self._waiting_ns:
+            return  # a command for another step (late, repeated): lockstep waits for its own
+        self._took_command()
+        self.advance(action)
+
+    def _took_command(self) -> None:
+        self.latencies_ms.append((self._clock() - self._sent_at) * 1e3)
+        self.commands += 1
+        self._waiting_ns = None
+
+    def realtime_tick(self) -> None:
+        if self.done:
+            return
+        if self._waiting_ns is not None:
+            self.deadline_misses += 1
+        self.advance(self._latest if self._latest is not None else STOP_ACTION)
+
+    def overdue(self) -> bool:
+        """Lockstep: the awaited command has not come within ``command_timeout_s``."""
+        return (self._waiting_ns is not None
+                and self._clock() - self._sent_at > self.params.command_timeout_s)
+
+    # ------------------------------------------------------------------ step
+    def advance(self, action: np.ndarray) -> None:
+        if self.done:
+            return
+        r = self.world.step(np.asarray(action, np.float64))
+        self.steps_total += 1
+        self.builder.update(r.state)
+        logs = self.world.route_logs
+        for rl in logs[self._taken:]:
+            self._route_ended(rl, time_to_ns(r.state.time) + self._offset_ns)
+        self._taken = len(logs)
+        p = self.params
+        if (p.routes and len(self.records) >= p.routes) or \
+                (p.max_steps and self.steps_total >= p.max_steps):
+            self.done = True
+            self.write_routes()
+            return
+        if r.terminated or r.truncated:
+            self._last_ns = time_to_ns(r.state.time) + self._offset_ns
+            self._new_episode()
+        else:
+            self._publish(r.state, self.world.steps)
+
+    def _route_ended(self, route_log, ns: int) -> None:
+        from gp3_ros.metrics.driving import route_metrics
+
+        if self.params.routes and len(self.records) >= self.params.routes:
+            return
+        rec = route_log.to_record(self.town_name)
+        self.records.append(rec)
+        self._route_ended_cb(rec.to_dict(), route_metrics(rec), ns)
+        self.write_routes()
+
+    def summary(self) -> dict:
+        p = self.params
+        return {"town": self.town_name, "density": p.density, "seed": p.seed, "mode": p.mode,
+                "steps": self.steps_total, "commands": self.commands,
+                "deadline_misses": self.deadline_misses,
+                "routes": [r.to_dict() for r in self.records], "latency_ms": self.latencies_ms}
+
+    def write_routes(self) -> None:
+        if self.params.routes_out:
+            write_json_atomic(self.params.routes_out, self.summary(), indent=None)
