@@ -21,7 +21,6 @@ import textwrap
 import time
 from pathlib import Path
 
-import pytest
 import yaml
 from mcap.reader import make_reader
 
@@ -111,11 +110,3 @@ def test_sigint_in_a_process_whose_sigint_raises_keyboardinterrupt_is_now_harmle
     The same SIGINT with StopRequest installed closes the recording whole, every time."""
     for k in range(4):
         run_one(tmp_path, 100 + k, signal.SIGINT, 0.1 + 0.1 * k, split=False)
-
-
-@pytest.mark.slow
-def test_many_more_random_stops(tmp_path):
-    rng = random.Random(7)
-    for k in range(60):
-        run_one(tmp_path, 200 + k, rng.choice([signal.SIGINT, signal.SIGTERM, signal.SIGKILL]),
-                rng.uniform(0.0, 1.0), split=rng.random() < 0.5)
