@@ -132,3 +132,30 @@ def test_a_cadence_past_the_horizon_is_refused(smap):
     with pytest.raises(ConfigError, match="every_steps = 6"):
         builder(smap, prediction={"every_steps": 6})
     assert builder(smap, prediction={"every_steps": 8}, future={"steps": 5}).n_channels == 20
+
+
+def test_the_scheduler_predicts_on_the_cadence_and_advances_in_between():
+    """Fresh predictions at steps 0, 4, 8 (and at the first step asked after a reset, whatever
+    it is); in between, the last one advanced by the elapsed steps; a reset forgets it."""
+    from gp3_ros.prediction.cadence import PredictionScheduler
+
+    made = []
+    xy = np.cumsum(np.full((1, 7, 2), 0.4), axis=1)  # 1 m/s along x and y
+
+    def predict():
+        made.append(step)
+        return PredictedTrajectories(np.array([1]), np.array([VEHICLE], np.uint8), xy + step,
+                                     np.full((1, 7), 0.5), 0.4, origin_xy=np.full((1, 2),
+                                                                                  float(step)))
+
+    sched = PredictionScheduler(every_steps=4, steps_rendered=6)
+    for step in range(10):
+        out = sched.prediction_for(step, predict)
+        base = 4 * (step // 4)
+        np.testing.assert_allclose(out.xy[0, 0], base + 0.4 + (step - base) * 0.1)
+        assert sched.last[0] == base
+    assert made == [0, 4, 8]
+    sched.reset()
+    for step in (3, 4, 5):
+        sched.prediction_for(step, predict)
+    assert made == [0, 4, 8, 3, 4] and sched.last[0] == 4

@@ -13,9 +13,10 @@ FutureMaskGenerator and :func:`gp3_ros.prediction.cadence.advance_predictions`):
 ``update`` keeps a ring buffer of the past frames O_p needs (k frames, ``stride_steps`` apart;
 before k frames exist the oldest frame is repeated, as Roach does) and feeds the
 :class:`~gp3_ros.prediction.routing.PredictionRouter` (per-class track histories, range filter,
-one batch per predictor). Without ``predictions``, ``build`` predicts itself at the cadence
-``prediction.every_steps`` (see :mod:`gp3_ros.prediction.cadence`); predictions passed in are
-drawn as they are (made for the current state). ``build`` draws everything in the CURRENT ego frame
+one batch per predictor). The builder renders; when to predict is the
+:class:`~gp3_ros.prediction.cadence.PredictionScheduler`'s call (the cadence
+``prediction.every_steps``), used when ``build`` gets no ``predictions``; predictions passed in
+are drawn as they are (made for the current state); the FutureMaskGenerator draws O_f. ``build`` draws everything in the CURRENT ego frame
 (past agents included), so the CNN sees motion relative to where the ego is now. Pure numpy +
 OpenCV: the same state sequence gives the same observation bit for bit.
 """
@@ -44,7 +45,7 @@ from gp3_ros.observation.measurements import (MEASUREMENT_NAMES,  # noqa: F401
                                               MEASUREMENTS_SPACE, measurements)
 from gp3_ros.observation.static_map import LAYER_BITS, StaticMap, StaticMapConfig
 from gp3_ros.prediction.baselines import KinematicBaselineConfig
-from gp3_ros.prediction.cadence import advance_predictions, check_cadence, is_prediction_step
+from gp3_ros.prediction.cadence import PredictionScheduler, check_cadence
 from gp3_ros.prediction.interface import PredictedTrajectories
 from gp3_ros.prediction.routing import (PREDICTOR_NAMES, PredictionRouter,  # noqa: F401
                                         concat_predictions, resolve_predictor)
@@ -230,7 +231,8 @@ class ObservationBuilder:
         self.router = PredictionRouter.from_config(c.prediction, c.future, predictor)
         self._frames: deque[_Frame] = deque(maxlen=(c.past.frames - 1) * c.past.stride_steps + 1)
         self._state: WorldState | None = None
-        self._last_pred: tuple[int, PredictedTrajectories] | None = None  # (step, prediction)
+        # when to predict: the one cadence (prediction.every_steps), in core
+        self.scheduler = PredictionScheduler(c.prediction.every_steps, c.future.steps)
         self._route_cache = RouteCache(c.context.route_width_m)
         ppm = c.bev.px_per_m
         self._line_px = cv2_thickness(c.past.stop_line_width_m * ppm)
@@ -277,7 +279,7 @@ class ObservationBuilder:
         self._frames.clear()
         self.router.reset()
         self._state = None
-        self._last_pred = None
+        self.scheduler.reset()
 
     def update(self, state: WorldState) -> None:
         """Record one 0.1 s step (copies what it keeps: the caller may reuse its arrays)."""
@@ -321,20 +323,14 @@ class ObservationBuilder:
         return self.router.predict((st.ego.x, st.ego.y))
 
     def cadenced_prediction(self) -> PredictedTrajectories:
-        """What O_f draws now: a fresh prediction on the cadence's steps, else the last one
-        advanced to now (see :mod:`gp3_ros.prediction.cadence`)."""
-        step = self.step
-        every = self.config.prediction.every_steps
-        if self._last_pred is None or (self._last_pred[0] != step
-                                       and is_prediction_step(step, every)):
-            self._last_pred = (step, self.predict())
-        made, pred = self._last_pred
-        return advance_predictions(pred, (step - made) * 0.1, self.config.future.steps)
+        """What O_f draws now, as the :class:`~gp3_ros.prediction.cadence.PredictionScheduler`
+        decides: a fresh prediction on the cadence's steps, else the last one advanced to now."""
+        return self.scheduler.prediction_for(self.step, self.predict)
 
     @property
     def last_prediction(self) -> tuple[int, PredictedTrajectories] | None:
         """(step it was made at, the prediction) of the last fresh prediction, if any."""
-        return self._last_pred
+        return self.scheduler.last
 
     def build(self, predictions: PredictedTrajectories | None = None) -> Observation:
         """The observation for the last ``update``d state; O_f from ``predictions`` (made for

@@ -19,6 +19,8 @@ from ROS stamps (integer nanoseconds) gives the same interpolation weights.
 
 from __future__ import annotations
 
+from typing import Callable
+
 import numpy as np
 
 from gp3_ros.core.errors import ConfigError, InputError
@@ -95,4 +97,27 @@ def advance_predictions(pred: PredictedTrajectories, elapsed_s: float,
 
 def is_prediction_step(step: int, every_steps: int) -> bool:
     """True on the steps (counted from the episode's reset, 0 first) that predict afresh."""
-    return step % every_steps == 0
+    return prediction_step_for(step, every_steps) == step
+
+
+class PredictionScheduler:
+    """Decides when to predict, for a caller that draws O_f itself (the observation builder):
+    a fresh prediction on the steps :func:`prediction_step_for` names (and on the first asked
+    after a reset), else the last one advanced to now (:func:`advance_predictions`)."""
+
+    def __init__(self, every_steps: int, steps_rendered: int, step_s: float = 0.1) -> None:
+        self.every_steps, self.steps_rendered, self.step_s = every_steps, steps_rendered, step_s
+        self.last: tuple[int, PredictedTrajectories] | None = None  # (step made at, prediction)
+
+    def reset(self) -> None:
+        """A new episode: forget the last prediction."""
+        self.last = None
+
+    def prediction_for(self, step: int,
+                       predict: Callable[[], PredictedTrajectories]) -> PredictedTrajectories:
+        """What O_f draws at ``step`` (steps since the reset); ``predict()`` makes a fresh one."""
+        if self.last is None or (self.last[0] != step
+                                 and prediction_step_for(step, self.every_steps) == step):
+            self.last = (step, predict())
+        made, pred = self.last
+        return advance_predictions(pred, (step - made) * self.step_s, self.steps_rendered)
