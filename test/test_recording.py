@@ -314,3 +314,33 @@ def test_recording_output_errors_are_one_line(tmp_path):
         McapBagWriter(tmp_path / "x.txt" / "y.mcap")
     with pytest.raises(InputError, match="compression"):
         McapBagWriter(tmp_path / "z.mcap", compression="gzip")
+
+
+def test_a_respawn_after_a_clean_exit_continues_and_a_new_run_replaces(tmp_path):
+    """Same parent (a launcher's respawn): continue; another parent (a new run): replace."""
+    from gp3_ros.recording import read_state
+
+    out = tmp_path / "run.mcap"
+    script = textwrap.dedent(f"""
+        import sys
+        from rclpy.serialization import serialize_message
+        from sensor_msgs.msg import Image
+        from gp3_ros.recording import BagRecorder, TopicSpec
+        bag = BagRecorder({str(out)!r}, [TopicSpec("/img", "sensor_msgs/msg/Image")])
+        base = int(sys.argv[1])
+        for i in range(base, base + 3):
+            bag.write("/img", serialize_message(Image(width=i)), 1000 + i)
+        bag.close()
+    """)
+    for base in (0, 10):  # both children of this process: the second is a respawn
+        subprocess.run([sys.executable, "-c", script, str(base)], check=True, timeout=60)
+    state = read_state(out)
+    assert state["files"] == ["run.mcap", "run_1.mcap"] and len(state["gaps"]) == 1
+    assert state["topic_counts"] == {"/img": 6}
+    # a new run (another parent: the shell) replaces the finished recording
+    subprocess.run(["sh", "-c", f"{sys.executable} -c \"$0\" 20; true", script], check=True,
+                   timeout=60)
+    state = read_state(out)
+    assert state["files"] == ["run.mcap"] and state["gaps"] == []
+    assert not (tmp_path / "run_1.mcap").exists()
+    assert [m.width for _, m in read_bag(out)["/img"]] == [20, 21, 22]

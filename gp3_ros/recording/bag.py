@@ -6,10 +6,11 @@ Output ``run.mcap`` is one file (the default); any other path is a bag directory
 split when a file reaches ``max_bag_size`` bytes or spans ``max_bag_duration_s``.
 
 Every recording keeps a state file beside its data (:func:`state_path`: ``run.mcap.recorder.json``
-or ``run/recorder.json``, written atomically) with the recorder's pid, its files, its counts and
-``gaps``. A recorder that finds its output's state still ``recording`` under a pid that is gone
-(its predecessor died: SIGKILL, a crash, a respawn by the launcher) never overwrites or truncates
-what was recorded: it continues into a new file of the same recording (``run_1.mcap`` beside
+or ``run/recorder.json``, written atomically) with the recorder's pid and parent pid, its files,
+its counts and ``gaps``. A recorder that finds its output's state still ``recording`` under a pid
+that is gone (its predecessor died: SIGKILL, a crash), or ``closed`` by a predecessor with the same
+parent (a launcher's respawn after any exit), never overwrites or truncates what was recorded: it
+continues into a new file of the same recording (``run_1.mcap`` beside
 ``run.mcap``, or the next file of the bag directory) and records the missing time span, from the
 last message the dead recorder flushed to the first one it writes itself, in the state file's
 ``gaps`` (and in ``metadata.yaml``'s ``custom_data`` for a directory).
@@ -150,7 +151,10 @@ class BagRecorder:
             if state is None and any(self.output.iterdir()):
                 raise InputError(f"output {self.output}: a directory that is not empty and no "
                                  "recording of ours (ros2 bag record refuses it too)")
-        if state is None or state.get("state") == "closed":
+        respawn = (state is not None and state.get("state") == "closed"
+                   and state.get("pid") != os.getpid() and os.getppid() != 1
+                   and state.get("parent_pid") == os.getppid())
+        if state is None or (state.get("state") == "closed" and not respawn):
             if state is not None and not self.single:
                 raise InputError(f"output {self.output}: a finished recording is there already")
             if state is not None:  # our own finished recording at that path: a new run
@@ -158,7 +162,7 @@ class BagRecorder:
                     (self.output.parent / name).unlink(missing_ok=True)
             return 0
         pid = int(state.get("pid", 0))
-        if _alive(pid):
+        if _alive(pid) and not respawn:
             raise InputError(f"output {self.output} is being recorded by pid {pid}")
         files = list(state.get("files", []))
         base = self.output.parent if self.single else self.output
@@ -178,7 +182,8 @@ class BagRecorder:
                           "before_file": self._file(index).name, "start_ns": start,
                           "end_ns": None, "previous_pid": pid}
         self.gaps.append(self._open_gap)
-        self.log(f"the recorder of {self.output} (pid {pid}) died: continuing into "
+        self.log(f"the recorder of {self.output} (pid {pid}) "
+                 f"{'exited' if respawn else 'died'}: continuing into "
                  f"{self._file(index).name}; messages after "
                  f"{'an unknown time' if start is None else f'log time {start} ns'} are missing "
                  "until this recorder's first message")
@@ -282,6 +287,7 @@ class BagRecorder:
         counts = self.topic_counts()
         write_json_atomic(state_path(self.output), {
             "format_version": STATE_VERSION, "state": state, "pid": os.getpid(),
+            "parent_pid": os.getppid(),
             "output": str(self.output), "files": files, "closed_files": self.closed_files,
             "next_index": self._index + 1, "message_count": sum(counts.values()),
             "topic_counts": counts, "gaps": self.gaps, "updated": time.time()})
