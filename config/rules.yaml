@@ -17,6 +17,8 @@ infractions:
   pedestrian_min_size_m: 0.5
   # a pedestrian off crossings and normal lanes (sidewalk, walking area, junction corner) counts as hit only by the ego box shrunk by this on each side, m [0.0, 1.0]
   pedestrian_kerb_inset_m: 0.5
+  # a vehicle contact counts when the boxes still overlap with both shrunk by this on each side (cars are not sharp-cornered rectangles; SUMO's driver waits at merges with its corner a few cm into the foe's path, which SUMO does not count), m [0.0, 0.5]
+  vehicle_contact_tolerance_m: 0.1
   # distance to the route centre line that ends the episode (paper: 3.5 m) [0.5, 50.0]
   route_deviation_m: 3.5
   # heading vs lane tangent difference counted as wrong way, deg [60.0, 180.0]

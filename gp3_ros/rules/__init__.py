@@ -10,8 +10,10 @@ Typical use by the world, every 0.1 s step::
     monitor = InfractionMonitor(index, cfg); monitor.reset(route)   # counters are per route
     proj = route.project(ego.xy, hint_index=prev.index)
     lights = index.light_states(tls_states)          # (M,) LIGHT_* per light line
+    turns = index.light_stops(tls_states)            # (M,) bool: a turn on red (stop, then go)
     v_a = assigned_speed(index, route, proj, ego, vehicles, pedestrians, lights, cfg,
-                         distance_since_stop=monitor.distance_since_stop)
+                         distance_since_stop=monitor.distance_since_stop,
+                         light_stops_by_line=turns)
     infr = monitor.step(StepInput(t, ego, ego_lane, vehicles, pedestrians, tls_states, proj, v_a,
                                   pedestrian_lanes=lambda i: person_lane(i)))  # optional
     r, terms = compute_reward(cfg, ego, proj, v_a, cfg.assigned_speed.v_max_mps, steer,
@@ -46,6 +48,11 @@ class InfractionConfig:
                                            "(sidewalk, walking area, junction corner) counts as "
                                            "hit only by the ego box shrunk by this on each side, "
                                            "m", 0.0, 1.0)
+    vehicle_contact_tolerance_m: float = param(
+        0.1, "a vehicle contact counts when the boxes still overlap with both shrunk by this on "
+             "each side (cars are not sharp-cornered rectangles; SUMO's driver waits at merges "
+             "with its corner a few cm into the foe's path, which SUMO does not count), m",
+        0.0, 0.5)
     route_deviation_m: float = param(3.5, "distance to the route centre line that ends the "
                                      "episode (paper: 3.5 m)", 0.5, 50.0)
     wrong_way_angle_deg: float = param(120.0, "heading vs lane tangent difference counted as "
@@ -183,7 +190,7 @@ from gp3_ros.rules.route import MissionRoute, RouteProjection, RouteEvent, plan_
 from gp3_ros.rules.infractions import (  # noqa: E402
     INFRACTION_KINDS, COLLISION_KINDS, Infraction, InfractionMonitor, StepInput, boxes_overlap)
 from gp3_ros.rules.assigned_speed import (assigned_speed, assigned_speed_detail,  # noqa: E402
-                                          obeyed_stop_lines)
+                                          obeyed_stop_lines, turn_on_red_lines)
 from gp3_ros.rules.reward import compute_reward  # noqa: E402
 
 __all__ = [
@@ -191,5 +198,5 @@ __all__ = [
     "load_rules_config", "RoadIndex", "LaneInfo", "light_states_from_tls", "MissionRoute",
     "RouteProjection", "RouteEvent", "plan_route", "INFRACTION_KINDS", "COLLISION_KINDS",
     "Infraction", "InfractionMonitor", "StepInput", "boxes_overlap", "assigned_speed",
-    "assigned_speed_detail", "obeyed_stop_lines", "compute_reward",
+    "assigned_speed_detail", "obeyed_stop_lines", "turn_on_red_lines", "compute_reward",
 ]

@@ -27,7 +27,8 @@ measured effect are in docs/reward_and_infractions.md:
   be after ``pedestrian_predict_s`` at their velocity. One at the front bumper gives d = 0.
 - light: a route stop line (``route.light_events``) whose current colour is red (or yellow, with
   ``yellow_is_hazard``), not yet passed by the ego front; d = s_line - s_front.
-- stop sign: a route stop-sign line not yet passed and not yet obeyed; it counts as obeyed when
+- stop sign: a route stop-sign line (or a light line showing a turn on red, ``s``) not yet
+  passed and not yet obeyed; it counts as obeyed when
   ``distance_since_stop + d <= infractions.stop_approach_m`` (the ego stopped within the approach
   distance of the line: the same rule the infraction monitor applies), ``distance_since_stop``
   being :attr:`InfractionMonitor.distance_since_stop`.
@@ -230,10 +231,12 @@ def _pedestrians_in_the_way(index: RoadIndex | None, samples: _Samples, found,
 def assigned_speed_detail(index: RoadIndex, route: MissionRoute, projection: RouteProjection,
                           ego: EgoState, vehicles: AgentArray, pedestrians: AgentArray,
                           light_states_by_line: np.ndarray, config,
-                          distance_since_stop: float = float("inf")
+                          distance_since_stop: float = float("inf"),
+                          light_stops_by_line: np.ndarray | None = None
                           ) -> tuple[float, str, float]:
     """``(v_assigned, limiting cause, its distance)``; cause in limit (speed limit or v_max),
-    turn, vehicle, yield, pedestrian, light, stop_sign."""
+    turn, vehicle, yield, pedestrian, light, stop_sign. ``light_stops_by_line`` (bool (M,),
+    ``RoadIndex.light_stops``): light lines showing a turn on red, stop lines like a sign's."""
     c = config.assigned_speed
     i = min(projection.index + 1, len(route.speed_limit) - 1)
     v_lim = float(min(route.speed_limit[i], c.v_max_mps))
@@ -270,6 +273,12 @@ def assigned_speed_detail(index: RoadIndex, route: MissionRoute, projection: Rou
             hazard |= states == LIGHT_YELLOW
         sel = hazard & (d >= 0.0) & (d < c.light_slow_m)
         consider("light", d[sel], c.light_stop_m, c.light_slow_m)
+        if light_stops_by_line is not None and len(light_stops_by_line):
+            # A turn on red: stop at the line, then go when clear (as at a stop sign).
+            stop = np.asarray(light_stops_by_line)[route.light_line]
+            sel = stop & (d >= 0.0) & (d < c.stop_sign_slow_m) & \
+                ~_stop_obeyed(d, distance_since_stop, config)
+            consider("stop_sign", d[sel], c.stop_sign_stop_m, c.stop_sign_slow_m)
 
     if len(route.stop_s):
         d = route.stop_s - s_front
@@ -337,10 +346,28 @@ def obeyed_stop_lines(route: MissionRoute, projection: RouteProjection, ego: Ego
     return route.stop_line[_stop_obeyed(d, distance_since_stop, config)]
 
 
+def turn_on_red_lines(route: MissionRoute, projection: RouteProjection, ego: EgoState,
+                      distance_since_stop: float, config, light_stops_by_line: np.ndarray
+                      ) -> tuple[np.ndarray, np.ndarray]:
+    """``(rows, obeyed)``: the rows of ``RoadIndex.light_lines`` showing a turn on red now
+    (``light_stops_by_line``), and for each whether the ego has obeyed it as a stop line (the
+    rule that releases v_assigned; only the route's own lines can be obeyed). The world draws
+    the unobeyed ones as stop-sign lines over the light."""
+    rows = np.flatnonzero(np.asarray(light_stops_by_line, bool))
+    obeyed = np.zeros(len(rows), bool)
+    if len(rows) and len(route.light_s):
+        d = route.light_s - (projection.s + ego.length / 2.0)
+        done = route.light_line[_stop_obeyed(d, distance_since_stop, config)]
+        obeyed = np.isin(rows, done)
+    return rows, obeyed
+
+
 def assigned_speed(index: RoadIndex, route: MissionRoute, projection: RouteProjection,
                    ego: EgoState, vehicles: AgentArray, pedestrians: AgentArray,
                    light_states_by_line: np.ndarray, config,
-                   distance_since_stop: float = float("inf")) -> float:
+                   distance_since_stop: float = float("inf"),
+                   light_stops_by_line: np.ndarray | None = None) -> float:
     """v_assigned in m/s (formula in the module doc). ``config`` is a RulesConfig."""
     return assigned_speed_detail(index, route, projection, ego, vehicles, pedestrians,
-                                 light_states_by_line, config, distance_since_stop)[0]
+                                 light_states_by_line, config, distance_since_stop,
+                                 light_stops_by_line)[0]

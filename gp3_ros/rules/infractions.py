@@ -8,7 +8,8 @@ id, the other kinds when their condition becomes true (again) after having been 
 Definitions (constants in ``config/rules.yaml``, section ``infractions``):
 
 - ``collision_vehicle`` / ``collision_pedestrian``: the ego's oriented box overlaps (or touches)
-  an agent's box, separating-axis test over the 4 box axes, vectorised over all agents after a
+  an agent's box (vehicles: both boxes less ``vehicle_contact_tolerance_m`` on every side, so a
+  corner grazing a few cm, where SUMO's own driver waits at a merge, is no collision), separating-axis test over the 4 box axes, vectorised over all agents after a
   bounding-circle pre-filter. Agents near a grade crossing (bridge) that cross the ego's heading
   at more than 30 deg are on the other level and ignored (``RoadIndex.grade_separated``).
   Pedestrian boxes are at least ``pedestrian_min_size_m`` square. A pedestrian whose centre is
@@ -32,7 +33,8 @@ Definitions (constants in ``config/rules.yaml``, section ``infractions``):
   lane to a signalised via-lane: since SUMO may map a moved ego to any via-lane leaving that lane,
   it is a violation only if every signalised link from that approach lane is red.
 - ``stop_sign``: the same entering test for via-lanes of ``allway_stop`` (state ``w``) and
-  ``priority_stop`` (state ``s``) links, violated unless the ego had speed < ``stop_speed_mps``
+  ``priority_stop`` (state ``s``) links, and for signalised links showing a turn on red (``s``
+  at a ``traffic_light_right_on_red`` junction: stop, then go), violated unless the ego had speed < ``stop_speed_mps``
   within the last ``stop_approach_m`` metres driven (:attr:`distance_since_stop`).
 - ``route_deviation``: ``projection.deviation`` >= ``route_deviation_m`` (3.5 m): the distance
   to the route centre line, measured outside the band of same-direction lanes of the route's
@@ -53,6 +55,7 @@ corridor within ``vehicle_halt_gap_m`` ahead).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -60,7 +63,7 @@ import numpy as np
 
 from gp3_ros.core.state import AgentArray, EgoState
 from gp3_ros.rules.assigned_speed import corridor_gaps
-from gp3_ros.rules.road_index import RED_STATES, RoadIndex
+from gp3_ros.rules.road_index import RED_STATES, STOP_ON_RED_STATE, RoadIndex
 from gp3_ros.rules.route import MissionRoute, RouteProjection
 
 INFRACTION_KINDS = ("collision_vehicle", "collision_pedestrian", "collision_layout", "red_light",
@@ -188,6 +191,12 @@ class InfractionMonitor:
         ego = inp.ego
         length = np.maximum(agents.length, min_size)
         width = np.maximum(agents.width, min_size)
+        if kind == "collision_vehicle" and self.cfg.vehicle_contact_tolerance_m > 0:
+            tol = self.cfg.vehicle_contact_tolerance_m
+            length = np.maximum(length - 2 * tol, 0.0)
+            width = np.maximum(width - 2 * tol, 0.0)
+            ego = dataclasses.replace(ego, length=max(ego.length - 2 * tol, 0.0),
+                                      width=max(ego.width - 2 * tol, 0.0))
         r_ego = 0.5 * np.hypot(ego.length, ego.width)
         reach = r_ego + 0.5 * np.hypot(length, width)
         d = np.hypot(agents.xy[:, 0] - ego.x, agents.xy[:, 1] - ego.y)
@@ -241,20 +250,28 @@ class InfractionMonitor:
                 chars.append(state[link] if link < len(state) else "?")
             tls, link = self.index.via_tls[via]
             ch = chars[links.index(via)] if via in links else chars[0]
+            if ch == STOP_ON_RED_STATE:  # a turn on red: a stop line, judged as a stop sign
+                return self._judge_stop(via, inp, f"turn on red at tls {tls} link {link}, {how}")
             self.counters["lights_met"] += 1
             if all(c in RED_STATES for c in chars):
                 return Infraction("red_light", inp.time, ego.x, ego.y,
                                   f"entered {via} (tls {tls} link {link}) on '{ch}' ({how})")
             self.counters["lights_passed"] += 1
         if via in self.index.via_stop:
-            self.counters["stop_signs_met"] += 1
-            if self.distance_since_stop > self.cfg.stop_approach_m:
-                dss = self.distance_since_stop
-                return Infraction("stop_sign", inp.time, ego.x, ego.y,
-                                  f"entered {via} without stopping (last stop "
-                                  f"{'never' if not np.isfinite(dss) else f'{dss:.1f} m'} "
-                                  f"before, {how})")
-            self.counters["stop_signs_passed"] += 1
+            return self._judge_stop(via, inp, how)
+        return None
+
+    def _judge_stop(self, via: str, inp: StepInput, how: str) -> Infraction | None:
+        """A stop line (a stop sign, or a light showing a turn on red): entered without having
+        stopped within ``stop_approach_m`` is ``stop_sign``."""
+        self.counters["stop_signs_met"] += 1
+        if self.distance_since_stop > self.cfg.stop_approach_m:
+            dss = self.distance_since_stop
+            return Infraction("stop_sign", inp.time, inp.ego.x, inp.ego.y,
+                              f"entered {via} without stopping (last stop "
+                              f"{'never' if not np.isfinite(dss) else f'{dss:.1f} m'} "
+                              f"before, {how})")
+        self.counters["stop_signs_passed"] += 1
         return None
 
     # -------------------------------------------------------------------------- step

@@ -59,6 +59,9 @@ ROAD_CLASSES = ("passenger", "private", "taxi", "bus", "coach", "delivery", "tru
 #: SUMO link-state characters that forbid entering the junction (red, red-yellow, off-blocking).
 RED_STATES = frozenset("rRu")
 YELLOW_STATES = frozenset("yY")
+#: The link-state character of a turn on red (``traffic_light_right_on_red``): stop, then go
+#: when clear, as at a stop sign (SUMO's driver does exactly that).
+STOP_ON_RED_STATE = "s"
 _GRID_CELL_M = 20.0
 #: Radius around a grade crossing (bridge) inside which crossing traffic is on another level.
 GRADE_ZONE_M = 10.0
@@ -507,19 +510,29 @@ class RoadIndex:
         """int8 (M,) LIGHT_* colour of every light line from ``{tls_id: state string}``.
 
         A tls missing from ``tls_states`` (or a link index past its string) counts as green
-        (i.e. unknown, not a hazard).
+        (i.e. unknown, not a hazard). A turn on red (``s``) is green here: it is a stop line
+        (:meth:`light_stops`), not a light that holds the ego.
         """
+        return _STATE_LUT[self.light_chars(tls_states)]
+
+    def light_stops(self, tls_states: dict[str, str]) -> np.ndarray:
+        """bool (M,): light lines whose link shows a turn on red now (``s``: stop, then go)."""
+        return self.light_chars(tls_states) == ord(STOP_ON_RED_STATE)
+
+    def light_chars(self, tls_states: dict[str, str]) -> np.ndarray:
+        """uint8 (M,): the link-state character (ASCII code) of every light line now; ``G``
+        where the tls or its link is missing."""
         if not self.tls_ids:
-            return np.zeros(0, np.int8)
+            return np.zeros(0, np.uint8)
         try:
             joined = "".join([tls_states[t] for t in self.tls_ids])
         except KeyError:
             joined = None
         if joined is not None and len(joined) == self._joined_len:
             codes = np.frombuffer(joined.encode("ascii", "replace"), np.uint8)
-            return _STATE_LUT[codes[self._joined_pos]]
+            return codes[self._joined_pos]
         # First call (learn the string lengths) or missing / resized programs: per tls.
-        out = np.full(len(self.light_lines), LIGHT_GREEN, np.int8)
+        out = np.full(len(self.light_lines), ord("G"), np.uint8)
         lengths = {}
         for tls, (rows, links) in self._tls_rows.items():
             s = tls_states.get(tls)
@@ -528,7 +541,7 @@ class RoadIndex:
             lengths[tls] = len(s)
             codes = np.frombuffer(s.encode("ascii", "replace"), np.uint8)
             ok = links < len(codes)
-            out[rows[ok]] = _STATE_LUT[codes[links[ok]]]
+            out[rows[ok]] = codes[links[ok]]
         if len(lengths) == len(self.tls_ids):
             off, pos = 0, np.zeros(len(self.light_lines), np.int64)
             for t in self.tls_ids:

@@ -2,7 +2,7 @@
 
 ``plan_route(index, rng, min_length_m, start_edge=None, start_xy=None, start_yaw=None)`` draws a
 source (unless ``start_edge`` / ``start_xy`` fixes it) among the planning edges, runs one Dijkstra
-from it over the :class:`PlanningGraph` and draws the destination among the planning edges whose
+(networkx) from it over the :class:`PlanningGraph` and draws the destination among the planning edges whose
 shortest path is at least ``min_length_m`` long (at most ``max_tries`` draws, then ``InputError``).
 
 The planning graph links vehicle edges (a lane allowing vClass ``passenger``) by their passenger
@@ -42,6 +42,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import networkx as nx
 import numpy as np
 
 from gp3_ros.core.errors import InputError
@@ -440,54 +441,6 @@ def vehicle_edges(index: RoadIndex) -> list[str]:
             if (e.getFunction() or "") == "" and _vehicle_lanes(e)]
 
 
-def _strongly_connected(nodes: list[str], succ: dict[str, list[str]]) -> list[list[str]]:
-    """Tarjan's strongly connected components, iterative (no recursion limit on city nets)."""
-    index_of: dict[str, int] = {}
-    low: dict[str, int] = {}
-    on_stack: set[str] = set()
-    stack: list[str] = []
-    out: list[list[str]] = []
-    counter = 0
-    for root in nodes:
-        if root in index_of:
-            continue
-        work = [(root, iter(succ.get(root, ())))]
-        index_of[root] = low[root] = counter
-        counter += 1
-        stack.append(root)
-        on_stack.add(root)
-        while work:
-            v, it = work[-1]
-            pushed = False
-            for w in it:
-                if w not in index_of:
-                    index_of[w] = low[w] = counter
-                    counter += 1
-                    stack.append(w)
-                    on_stack.add(w)
-                    work.append((w, iter(succ.get(w, ()))))
-                    pushed = True
-                    break
-                if w in on_stack:
-                    low[v] = min(low[v], index_of[w])
-            if pushed:
-                continue
-            work.pop()
-            if work:
-                u = work[-1][0]
-                low[u] = min(low[u], low[v])
-            if low[v] == index_of[v]:
-                comp = []
-                while True:
-                    w = stack.pop()
-                    on_stack.discard(w)
-                    comp.append(w)
-                    if w == v:
-                        break
-                out.append(comp)
-    return out
-
-
 @dataclass
 class PlanningGraph:
     """Vehicle edges linked by passenger connections (module doc), with the planning set."""
@@ -499,34 +452,33 @@ class PlanningGraph:
     mode: str  # "scc" (largest strongly connected component) or "open" (whole graph)
     note: str  # one line saying which, for logs and `gp3 towns --net`
     _dijkstra: dict = field(default_factory=dict, repr=False)
+    _graph: "nx.DiGraph | None" = field(default=None, repr=False)
 
     def shortest_from(self, src: str) -> tuple[dict[str, float], dict[str, str]]:
         """(distance, predecessor) of every edge reachable from ``src`` (distance = the lengths
-        of the edges after ``src``). Memoised per source (bounded)."""
+        of the edges after ``src``). Among equally short paths the predecessor is the one with
+        the smallest (distance, edge id), so routes do not depend on the search order.
+        Memoised per source (bounded)."""
         hit = self._dijkstra.get(src)
         if hit is not None:
             return hit
-        import heapq
-
-        dist = {src: 0.0}
-        pred: dict[str, str] = {}
-        heap = [(0.0, src)]
-        done: set[str] = set()
-        while heap:
-            d, u = heapq.heappop(heap)
-            if u in done:
-                continue
-            done.add(u)
-            for w in self.succ.get(u, ()):
-                nd = d + self.length[w]
-                if nd < dist.get(w, float("inf")):
-                    dist[w] = nd
-                    pred[w] = u
-                    heapq.heappush(heap, (nd, w))
+        length = self.length
+        preds, dist = nx.dijkstra_predecessor_and_distance(
+            self.digraph(), src, weight=lambda u, v, _: length[v])
+        pred = {w: min(us, key=lambda u: (dist[u], u)) for w, us in preds.items() if us}
         if len(self._dijkstra) >= 512:
             self._dijkstra.pop(next(iter(self._dijkstra)))
         self._dijkstra[src] = (dist, pred)
         return dist, pred
+
+    def digraph(self) -> "nx.DiGraph":
+        """The graph as a networkx DiGraph (vehicle edges as nodes, built once)."""
+        if self._graph is None:
+            g = nx.DiGraph()
+            g.add_nodes_from(self.edges)
+            g.add_edges_from((u, w) for u in self.edges for w in self.succ.get(u, ()))
+            self._graph = g
+        return self._graph
 
     def path(self, src: str, dst: str) -> list[str] | None:
         dist, pred = self.shortest_from(src)
@@ -570,10 +522,12 @@ def planning_graph(index: RoadIndex, allow_turnaround: bool = False) -> Planning
                     continue
                 nxt.append(to)
         succ[eid] = nxt
-    comps = _strongly_connected(edges, succ)
+    g = PlanningGraph(edges=edges, succ=succ, length=length, planning=[], mode="", note="")
     order = {e: i for i, e in enumerate(edges)}
-    best = max(comps, key=lambda c: (sum(length[e] for e in c), -min(order[e] for e in c))) \
-        if comps else []
+    # Each component in network order, so that its length is summed in one fixed order.
+    comps = [sorted(c, key=order.__getitem__)
+             for c in nx.strongly_connected_components(g.digraph())]
+    best = max(comps, key=lambda c: (sum(length[e] for e in c), -order[c[0]])) if comps else []
     total = sum(length.values()) or 1.0
     share = sum(length[e] for e in best) / total
     if len(best) >= 2 and share >= MIN_SCC_SHARE:
@@ -587,8 +541,7 @@ def planning_graph(index: RoadIndex, allow_turnaround: bool = False) -> Planning
         note = (f"no strongly connected component holds {100 * MIN_SCC_SHARE:.0f} % of the road "
                 f"(largest: {len(best)} edges, {100 * share:.0f} %): routes on all "
                 f"{len(edges)} vehicle edges, an episode ends where its route cannot go on")
-    g = PlanningGraph(edges=edges, succ=succ, length=length, planning=planning, mode=mode,
-                      note=note)
+    g.planning, g.mode, g.note = planning, mode, note
     cache[allow_turnaround] = g
     return g
 

@@ -174,12 +174,21 @@ def _random_trips(net: Path, out: Path, *, seed: int, begin: float, end: float, 
 def _draw(net: Path, out: Path, *, seed: int, begin: float, end: float, period: float,
           prefix: str, persons: bool, cfg: DemandSection, random_departpos: bool,
           what: str) -> list[ET.Element]:
-    """Like :func:`_random_trips`, halving the minimum trip distance until trips can be drawn."""
+    """Like :func:`_random_trips`, halving the minimum trip distance until trips can be drawn
+    (too few, or none: randomTrips then fails)."""
     dist = cfg.min_trip_m
     while True:
-        els = _random_trips(net, out, seed=seed, begin=begin, end=end, period=period,
-                            prefix=prefix, persons=persons, min_distance=dist, cfg=cfg,
-                            random_departpos=random_departpos, what=what)
+        try:
+            els = _random_trips(net, out, seed=seed, begin=begin, end=end, period=period,
+                                prefix=prefix, persons=persons, min_distance=dist, cfg=cfg,
+                                random_departpos=random_departpos, what=what)
+        except InputError:
+            # randomTrips gives up when no trip of that length fits the network (a network
+            # smaller than min_trip_m): shorter trips, as for a network that yields too few.
+            if dist < 10.0:
+                raise
+            dist /= 2.0
+            continue
         agents = [e for e in els if e.tag != "vType"]
         wanted = int((end - begin) / period)
         if len(agents) >= 0.5 * wanted or dist < 10.0:

@@ -327,9 +327,14 @@ class DrivingWorld:
             hazard_route, hazard_proj = self._ahead, self._ahead_proj
         else:
             hazard_route, hazard_proj = route, proj
-        v_assigned = self.rules.assigned_speed(state, hazard_route, hazard_proj)
+        v_assigned = self.rules.assigned_speed(state, hazard_route, hazard_proj,
+                                               self._light_stops)
         state.stop_signs = self._stop_sign_states(
             self.rules.obeyed_stop_lines(state, hazard_route, hazard_proj))
+        if self._light_stops.any():
+            state.stop_signs = self._with_turns_on_red(
+                state.stop_signs, *self.rules.turn_on_red_lines(state, hazard_route, hazard_proj,
+                                                                self._light_stops))
         infractions = self.rules.infractions(state, lane, self._tls, proj, v_assigned,
                                              self._person_lane)
         reward, terms = self.rules.reward(ego, proj, v_assigned, u.steer, self._prev_steer,
@@ -561,6 +566,7 @@ class DrivingWorld:
         lane = ts.vehicle.getLaneID(EGO_ID)
         self._tls = ses.tls_states()
         lights = StopLines(self.index.light_lines, self.index.light_states(self._tls))
+        self._light_stops = self.index.light_stops(self._tls)
         state = WorldState(time=ses.time, town=self.town.name, ego=ego, vehicles=veh.agents,
                            pedestrians=per.agents, lights=lights, stop_signs=self._stop_signs,
                            route_xy=self.route.xy)
@@ -574,6 +580,15 @@ class DrivingWorld:
         st = self._stop_signs.state.copy()
         st[obeyed] = LIGHT_GREEN
         return StopLines(self._stop_signs.segments, st)
+
+    def _with_turns_on_red(self, stops: StopLines, rows: np.ndarray, obeyed: np.ndarray
+                           ) -> StopLines:
+        """The stop-sign lines plus the light lines showing a turn on red (``s``: stop, then
+        go): drawn as stop-sign lines over the light until the ego obeyed them, as signs are."""
+        seg = np.concatenate([stops.segments, self.index.light_lines[rows]])
+        st = np.concatenate([stops.state, np.where(obeyed, LIGHT_GREEN, LIGHT_RED)
+                             .astype(np.int8)])
+        return StopLines(seg, st)
 
     def _person_lane(self, i: int) -> str:
         """SUMO lane of the i-th pedestrian of the current state (asked only for the few that
@@ -722,11 +737,17 @@ class _Rules:
     def reset(self, route) -> None:
         self.monitor.reset(route)
 
-    def assigned_speed(self, state: WorldState, route, proj) -> float:
+    def assigned_speed(self, state: WorldState, route, proj, light_stops=None) -> float:
         return float(self.mod.assigned_speed(
             self.index, route, proj, state.ego, state.vehicles, state.pedestrians,
             state.lights.state, self.cfg,
-            distance_since_stop=self.monitor.distance_since_stop))
+            distance_since_stop=self.monitor.distance_since_stop,
+            light_stops_by_line=light_stops))
+
+    def turn_on_red_lines(self, state: WorldState, route, proj, light_stops):
+        return self.mod.turn_on_red_lines(route, proj, state.ego,
+                                          self.monitor.distance_since_stop, self.cfg,
+                                          light_stops)
 
     def obeyed_stop_lines(self, state: WorldState, route, proj) -> np.ndarray:
         """Stop-sign lines the ego has obeyed, by the rule (and the distance since the last
