@@ -9,9 +9,10 @@ summary: pedestrian model of the ETH/UCY leave-one-out split zara1, with the alo
 command:
 - gp3 train-predictor --class pedestrian --eth-ucy ../shared/datasets/eth_ucy --split zara1 --out .cache/train_runs/eth_ucy/zara1.pt
   --steps 8000 --seed 0
-- 'python -m gp3_ros.prediction.graph.studies --nested-gate --eth-ucy ../shared/datasets/eth_ucy --nested-models
-  .cache/train_runs/nested8k --nested-roots .cache/gp3_ros/nested --write-blend .cache/blend --out reports/predictor_nested_axes_eth_ucy.json   (the
-  blend; the 10 nested sub-models: docs/predictor.md)'
+- 'gp3 fit-blend --eth-ucy ../shared/datasets/eth_ucy --nested-models .cache/train_runs/nested8k --nested-roots
+  .cache/gp3_ros/nested --out .cache/blend --report reports/predictor_nested_axes_eth_ucy.json   (the blend, written
+  into a copy of the split model; the 10 nested sub-models: docs/predictor.md; the checkpoint''s meta names the
+  earlier research command of the same fit)'
 data:
   source: eth_ucy
   split: zara1
@@ -47,6 +48,6 @@ metrics:
     - 0.0005
   commands:
   - gp3 eval-predictor --benchmark eth-ucy --data ../shared/datasets/eth_ucy --kde-samples 0 --json   (reports/predictor_eth_ucy_blended.json)
-  - python scripts/blend_paired_se.py reports/predictor_nested_axes_eth_ucy.json ../shared/datasets/eth_ucy models/predictor/eth_ucy
+  - python -m studies.blend_paired_se reports/predictor_nested_axes_eth_ucy.json ../shared/datasets/eth_ucy models/predictor/eth_ucy
     --blend per_step_axes_blend   (reports/predictor_nested_axes_paired_se.json)
 docs: docs/predictor.md
