@@ -80,6 +80,19 @@ def test_cli_errors_are_one_line(tmp_path):
     assert r.returncode == 2 and "atlantis" in r.stderr
     r = gp3("train", "--run-dir", str(tmp_path / "x"), "--seed", "-5")
     assert r.returncode == 2
+    (tmp_path / "file").write_text("")
+    for run_dir, says in (("/proc/forbidden", "--run-dir /proc/forbidden: cannot create it"),
+                          (str(tmp_path / "file"), "not a directory"),
+                          (str(tmp_path / "file" / "sub"), "cannot create it")):
+        r = gp3("train", "--run-dir", run_dir, "--ppo-updates", "1")
+        assert r.returncode == 2 and says in r.stderr, r.stderr
+        assert len(r.stderr.strip().splitlines()) == 1, r.stderr
+    for args, says in ((("--device", "tpu"), "--device 'tpu'"),
+                       (("--device", "cuda:x"), "--device 'cuda:x'"),
+                       (("--init", str(tmp_path / "none.pt")), "no such file")):
+        r = gp3("train", "--run-dir", str(tmp_path / "y"), *args)
+        assert r.returncode == 2 and says in r.stderr, r.stderr
+        assert len(r.stderr.strip().splitlines()) == 1, r.stderr
 
 
 def test_ray_backend_two_local_workers(tmp_path):

@@ -24,6 +24,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import os
 import signal
 import threading
 import time
@@ -98,9 +99,17 @@ class Trainer:
         self.run_dir = Path(run_dir)
         self.policy_cfg = policy_cfg or PolicyConfig()
         self.obs_cfg = observation_config or load_observation_config()
-        if device.startswith("cuda") and not torch.cuda.is_available():
+        try:
+            self.device = torch.device(device)
+        except (RuntimeError, TypeError):
+            raise InputError(f"--device {device!r}: not a device (cpu, cuda, cuda:N)") from None
+        if self.device.type not in ("cpu", "cuda"):
+            raise InputError(f"--device {device!r}: the trainer runs on cpu or cuda")
+        if self.device.type == "cuda" and not torch.cuda.is_available():
             raise InputError(f"--device {device}: no CUDA device is available")
-        self.device = torch.device(device)
+        _check_run_dir(self.run_dir)
+        if init_checkpoint is not None and not Path(init_checkpoint).is_file():
+            raise InputError(f"--init {init_checkpoint}: no such file")
         self.resume = resume
         self.init_checkpoint = init_checkpoint
         self.warm_labels = Path(warm_labels) if warm_labels is not None else None
@@ -661,6 +670,19 @@ class _Background:
     def cancel(self, timeout_s: float = 60.0) -> None:
         self._stop.set()
         self._thread.join(timeout_s)
+
+
+def _check_run_dir(run_dir: Path) -> None:
+    """The run directory exists or can be made, and is writable: else one line, before any
+    work (a run that trains for an hour and then cannot save has lost the hour)."""
+    if run_dir.exists() and not run_dir.is_dir():
+        raise InputError(f"--run-dir {run_dir}: not a directory")
+    try:
+        run_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise InputError(f"--run-dir {run_dir}: cannot create it ({e.strerror})") from None
+    if not os.access(run_dir, os.W_OK | os.X_OK):
+        raise InputError(f"--run-dir {run_dir}: not writable")
 
 
 def _sha256(path) -> str:
