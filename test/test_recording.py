@@ -92,8 +92,8 @@ def test_a_writer_killed_with_sigkill_leaves_everything_up_to_the_last_flush(tmp
         if proc.poll() is None:
             proc.kill()
     assert proc.returncode == -signal.SIGKILL
-    bag = read_bag(path)  # rosbags refuses a file without a valid footer: this one has one
-    assert [m.width for _, m in bag["/img"]] == list(range(20))
+    # rosbags refuses a file without a valid footer: this one (zstd chunks) has one
+    assert three_readers(path) == {"/img": list(range(20))}
 
 
 def test_bad_use_is_a_one_line_error(tmp_path):
