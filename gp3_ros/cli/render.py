@@ -10,6 +10,7 @@ from pathlib import Path
 
 from gp3_ros.cli.common import (add_json_flag, add_quiet_flag, add_seed, emit_json, log,
                                 non_negative_int, progress)
+from gp3_ros.prediction.routing import PREDICTOR_NAMES
 
 
 def register(sub) -> None:
@@ -26,10 +27,10 @@ def register(sub) -> None:
                    "picture (default 80)")
     p.add_argument("--agent", default="autopilot", choices=["autopilot", "random"],
                    help="who drives the ego (default autopilot)")
-    p.add_argument("--predictor", default="constant_velocity",
-                   choices=["constant_velocity", "graph"],
-                   help="who predicts the future masks (default constant_velocity; graph = the "
-                        "learned model with its shipped weights)")
+    p.add_argument("--predictor", default="cv", choices=PREDICTOR_NAMES,
+                   help="who predicts the future masks (default cv: constant velocity; graph = "
+                        "the learned model with its shipped weights; none = no future masks; "
+                        "constant_velocity = cv)")
     p.add_argument("--busiest", action="store_true",
                    help="picture the step with the most agents/lights/future mass in view "
                         "instead of the last one")

@@ -453,8 +453,9 @@ def make_observation_builder(town_or_net_path: str | Path, config: ObservationCo
                              None = None, predictor: Any = None) -> ObservationBuilder:
     """A builder for a town name (``gp3_ros.world.towns``), a ``Town`` or a ``.net.xml`` path.
 
-    ``predictor``: None (constant velocity), a predictor object, a per-class dict, or a name:
-    ``"constant_velocity"`` or ``"graph"`` (the learned GraphPredictor with its shipped weights).
+    ``predictor``: None (constant velocity), a predictor object, a per-class dict, or a name of
+    the one vocabulary (:func:`gp3_ros.prediction.routing.resolve_predictor`): ``"graph"`` (the
+    learned GraphPredictor with its shipped weights), ``"cv"`` or ``"none"``.
     """
     if config is None or isinstance(config, (str, Path)):
         config = load_observation_config(config)

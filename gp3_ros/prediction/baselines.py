@@ -72,3 +72,17 @@ class ConstantAccelerationPredictor(ConstantVelocityPredictor):
         xy = h.xy[:, -1][:, None, :] + v[:, None, :] * t + 0.5 * a[:, None, :] * t ** 2
         return PredictedTrajectories(h.ids.copy(), h.agent_class.copy(), xy,
                                      self._sigma(n, h.dt), h.dt)
+
+
+class NoPrediction:
+    """A predictor that predicts nobody: O_f is left empty (the no-prediction ablation,
+    prediction mode ``none``)."""
+
+    name = "none"
+
+    def __init__(self, horizon: int = 7, dt: float = 0.4) -> None:
+        self.horizon = int(horizon)
+        self.dt = float(dt)
+
+    def predict(self, histories: AgentHistories) -> PredictedTrajectories:
+        return PredictedTrajectories.empty(self.horizon, self.dt)

@@ -24,22 +24,36 @@ import numpy as np
 
 from gp3_ros.core.errors import ConfigError, InputError
 from gp3_ros.core.state import PEDESTRIAN, VEHICLE, AgentArray
-from gp3_ros.prediction.baselines import ConstantVelocityPredictor, KinematicBaselineConfig
+from gp3_ros.prediction.baselines import (ConstantVelocityPredictor, KinematicBaselineConfig,
+                                        NoPrediction)
 from gp3_ros.prediction.history import TrackHistory
 from gp3_ros.prediction.interface import AgentHistories, PredictedTrajectories
 
-PREDICTOR_NAMES = ("constant_velocity", "graph")
+#: the one vocabulary of predictors (a policy's prediction mode, the prediction node's
+#: ``predictor`` parameter, ``gp3 render --predictor``): O_f from the learned graph predictor with
+#: its shipped weights, from constant velocity, or none (empty O_f)
+PREDICTION_MODES = ("graph", "cv", "none")
+#: the names :func:`resolve_predictor` accepts: the modes, and ``constant_velocity`` (the older
+#: spelling of ``cv``)
+PREDICTOR_NAMES = PREDICTION_MODES + ("constant_velocity",)
 
 
-def resolve_predictor(predictor: Any) -> Any:
-    """A predictor name becomes the object (``"constant_velocity"``: None, the default);
-    anything else is passed through."""
+def resolve_predictor(predictor: Any, cv: Any = None) -> Any:
+    """A predictor name (:data:`PREDICTOR_NAMES`) becomes its object; anything else (an object,
+    a per-class dict, None) is passed through.
+
+    ``"cv"``: ``cv``, the caller's constant-velocity predictor, whose config lives in the
+    observation config; None leaves the choice to the caller (the router's default, which is
+    constant velocity): so None and ``"cv"`` are the same predictor. ``"none"``:
+    :class:`~gp3_ros.prediction.baselines.NoPrediction`. ``"graph"``: a GraphPredictor."""
     if not isinstance(predictor, str):
         return predictor
-    if predictor == "constant_velocity":
-        return None  # the router's default
+    if predictor in ("cv", "constant_velocity"):
+        return cv
+    if predictor == "none":
+        return NoPrediction()
     if predictor == "graph":
-        from gp3_ros.prediction.graph.predictor import GraphPredictor  # imports torch
+        from gp3_ros.prediction.graph.predictor import GraphPredictor  # imports torch: on demand
 
         return GraphPredictor()
     raise InputError(f"predictor = {predictor!r} is not known (known: "
@@ -50,8 +64,8 @@ def per_class_predictors(predictor: Any, baseline: KinematicBaselineConfig,
                          min_horizon: int = 0) -> dict[int, Any]:
     """``{VEHICLE: p, PEDESTRIAN: p}`` from None (constant velocity), one object for both, or a
     dict ``{"vehicle": p, "pedestrian": p}`` (a missing class gets constant velocity)."""
-    predictor = resolve_predictor(predictor)
     base = ConstantVelocityPredictor(baseline)
+    predictor = resolve_predictor(predictor, base)
     if predictor is None:
         out = {VEHICLE: base, PEDESTRIAN: base}
     elif isinstance(predictor, dict):
@@ -59,8 +73,8 @@ def per_class_predictors(predictor: Any, baseline: KinematicBaselineConfig,
         if unknown:
             raise InputError(f"predictor class {sorted(unknown)[0]!r} is not known "
                              "(vehicle, pedestrian)")
-        out = {VEHICLE: resolve_predictor(predictor.get("vehicle")) or base,
-               PEDESTRIAN: resolve_predictor(predictor.get("pedestrian")) or base}
+        out = {VEHICLE: resolve_predictor(predictor.get("vehicle"), base) or base,
+               PEDESTRIAN: resolve_predictor(predictor.get("pedestrian"), base) or base}
     else:
         out = {VEHICLE: predictor, PEDESTRIAN: predictor}
     for p in out.values():
