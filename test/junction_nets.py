@@ -114,7 +114,7 @@ def osm_like_city(directory: Path, edges: int = 8000, seed: int = 1) -> Path:
     directory.mkdir(parents=True, exist_ok=True)
     rng = random.Random(seed)
     gen = directory / "city_gen"
-    iterations = max(10, int(edges / 1.45))
+    iterations = max(10, int(edges / 2.9))  # netgenerate makes about 2.9 road edges per iteration
     subprocess.run([_sumo_bin("netgenerate"), "--rand", "--rand.iterations", str(iterations),
                     "--seed", str(seed), "--bidi-probability", "0.85", "--rand.min-distance",
                     "60", "--rand.max-distance", "160", "--default.speed", "13.89",

@@ -2,7 +2,8 @@
 
 Without ``--build`` only towns already in the cache show their figures (building is cheap but
 writes to the cache); ``--net PATH`` describes a user's network instead, with the same checks the
-other commands apply to ``--net``.
+other commands apply to ``--net``. Each row lists the junction types found and how the rules
+drive each (``junction_types``: ``[{type, count, handled, how}]``).
 """
 
 from __future__ import annotations
@@ -40,6 +41,8 @@ def register(sub) -> None:
 
 def _row(town, demand_cfg) -> dict:
     from gp3_ros.world.demand import target_counts
+    from gp3_ros.world.net_checks import junction_handling
+    from gp3_ros.world.network import junction_type_counts
 
     row = {"name": town.name, "built": True}
     d = town.to_json()
@@ -54,6 +57,9 @@ def _row(town, demand_cfg) -> dict:
         "crossings": town.n_crossings, "on_ramps": town.n_on_ramps,
         "off_ramps": town.n_off_ramps, "pedestrians": town.has_pedestrians,
         "net_path": d["net_path"],
+        # every junction type found, and how the rules drive it (gp3_ros.world.net_checks)
+        "junction_types": junction_handling(town.junction_types
+                                            or junction_type_counts(town.net_path)),
         "demand": {name: dict(zip(("vehicles", "pedestrians"),
                                   target_counts(town, name, demand_cfg)))
                    for name in demand_cfg.densities},

@@ -21,8 +21,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
-import tempfile
 import threading
 from collections import OrderedDict
 from dataclasses import asdict, dataclass
@@ -32,6 +30,8 @@ import numpy as np
 
 from gp3_ros.core.config import param
 from gp3_ros.core.errors import ConfigError, InputError
+from gp3_ros.core.files import write_atomic
+from gp3_ros.rules.road_index import offset_polyline  # the one lane-border offset
 
 # One bit per layer in the packed raster.
 LAYER_BITS = {
@@ -67,22 +67,6 @@ def _file_hash(path: Path) -> str:
         for chunk in iter(lambda: f.read(1 << 20), b""):
             h.update(chunk)
     return h.hexdigest()[:16]
-
-
-def _offset_polyline(pts: np.ndarray, d: float) -> np.ndarray:
-    """Offset a polyline (P, 2) by ``d`` metres to its left (negative: right), miter joins."""
-    seg = np.diff(pts, axis=0)
-    length = np.linalg.norm(seg, axis=1, keepdims=True)
-    seg = seg / np.maximum(length, 1e-9)
-    normal = np.stack([-seg[:, 1], seg[:, 0]], axis=1)  # left normal per segment
-    vn = np.empty_like(pts)
-    vn[0], vn[-1] = normal[0], normal[-1]
-    if len(pts) > 2:
-        m = normal[:-1] + normal[1:]
-        m /= np.maximum(np.linalg.norm(m, axis=1, keepdims=True), 1e-9)
-        cos = np.sum(m * normal[1:], axis=1, keepdims=True)
-        vn[1:-1] = m / np.maximum(cos, 0.5)  # miter, length capped at 2x
-    return pts + d * vn
 
 
 def split_polyline(pts: np.ndarray, max_len: float = 50.0) -> list[np.ndarray]:
@@ -136,8 +120,8 @@ class _Geometry:
 
 
 def _lane_polygon(shape: np.ndarray, width: float) -> np.ndarray:
-    return np.concatenate([_offset_polyline(shape, width / 2),
-                           _offset_polyline(shape, -width / 2)[::-1]])
+    return np.concatenate([offset_polyline(shape, width / 2),
+                           offset_polyline(shape, -width / 2)[::-1]])
 
 
 def read_geometry(net_path: Path, config: StaticMapConfig) -> _Geometry:
@@ -186,8 +170,8 @@ def read_geometry(net_path: Path, config: StaticMapConfig) -> _Geometry:
                 continue
             w = lane.getWidth()
             if i == 0:  # rightmost vehicle lane: road edge (or kerb towards the sidewalk)
-                g.solid.extend(split_polyline(_offset_polyline(shape, -w / 2)))
-            left = _offset_polyline(shape, w / 2)
+                g.solid.extend(split_polyline(offset_polyline(shape, -w / 2)))
+            left = offset_polyline(shape, w / 2)
             if i == len(veh) - 1:  # leftmost: edge / centre line between directions
                 g.solid.extend(split_polyline(left))
             elif veh[i + 1].getIndex() == lane.getIndex() + 1:
@@ -382,15 +366,8 @@ class StaticMap:
         data = np.frombuffer(b"".join(blobs), np.uint8) if blobs else np.zeros(0, np.uint8)
         meta = np.array([self.px_per_m, self.x_min, self.y_max, self.shape[0], self.shape[1],
                          self.tile_px, FORMAT_VERSION], np.float64)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp.npz")
-        try:
-            with os.fdopen(fd, "wb") as f:
-                np.savez(f, meta=meta, tile_rc=np.array(keys, np.int64).reshape(-1, 2),
-                         lengths=lengths, data=data)
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        write_atomic(path, lambda f: np.savez(f, meta=meta, tile_rc=np.array(
+            keys, np.int64).reshape(-1, 2), lengths=lengths, data=data))
 
     @classmethod
     def _load(cls, path: Path, config: StaticMapConfig, name: str) -> "StaticMap":

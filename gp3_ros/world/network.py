@@ -99,6 +99,17 @@ def open_net(path: Path):
 
 
 
+def junction_type_counts(net_path: Path) -> dict[str, int]:
+    """SUMO junction type -> count of a network file (streamed; the towns cached before the
+    count was part of the Town record)."""
+    out: Counter = Counter()
+    for _, el in ET.iterparse(open_net(Path(net_path))):
+        if el.tag == "junction":
+            out[el.get("type", "")] += 1
+        el.clear()
+    return dict(out)
+
+
 def net_stats(net_path: Path, highway_min_speed: float = 21.9,
               check: bool = False) -> dict[str, Any]:
     """Counts and lengths of a ``.net.xml`` (or ``.net.xml.gz``), streamed with ElementTree (no
