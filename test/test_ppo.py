@@ -213,3 +213,151 @@ def test_the_reference_kl_term_holds_the_policy_near_its_anchor():
             final[coef] = float(dist.kl(BetaActions(a, b)).mean())
     assert final[0.0] > 0.05
     assert final[100.0] < 0.2 * final[0.0]
+
+
+def _filled_buffer(seed=0, steps=16, n=2):
+    rng = np.random.default_rng(seed)
+    buf = RolloutBuffer(steps, n, (8, 8, 1))
+    buf.bev[:] = rng.integers(0, 256, buf.bev.shape)
+    buf.measurements[:] = rng.normal(size=buf.measurements.shape)
+    buf.actions[:] = rng.uniform(-0.9, 0.9, buf.actions.shape)
+    buf.advantages[:] = rng.normal(size=buf.advantages.shape)
+    buf.returns[:] = rng.normal(size=buf.returns.shape)
+    return buf
+
+
+def _behaviour_log_probs(model, buf):
+    with torch.no_grad():
+        dist, v = model(torch.from_numpy(buf.flat("bev")), torch.from_numpy(buf.flat(
+            "measurements")))
+        buf.log_probs[:] = dist.log_prob(torch.from_numpy(buf.flat("actions"))).numpy().reshape(
+            buf.log_probs.shape)
+        buf.values[:] = v.numpy().reshape(buf.values.shape)
+
+
+def test_the_target_kl_stop_ends_the_epochs_once_the_policy_has_moved_that_far():
+    """A large step moves the policy past target_kl in the first epoch: the update stops there
+    and says so; without the stop (target_kl 0) every epoch runs."""
+    out = {}
+    for target in (1e-4, 0.0):
+        torch.manual_seed(0)
+        model = _tiny_model()
+        buf = _filled_buffer()
+        _behaviour_log_probs(model, buf)
+        s = PPOSettings(rollout_steps=16, epochs=5, minibatch_size=8, learning_rate=1e-2,
+                        target_kl=target, max_grad_norm=0.0)
+        opt = torch.optim.Adam(model.parameters(), lr=s.learning_rate)
+        out[target] = ppo_update(model, opt, buf, s, torch.device("cpu"),
+                                 np.random.default_rng(0))
+    assert out[1e-4]["epochs"] == 1 and out[1e-4]["stopped_early"] == 1.0
+    assert out[1e-4]["approx_kl"] > 1e-4
+    assert out[0.0]["epochs"] == 5 and out[0.0]["stopped_early"] == 0.0
+
+
+def test_advantage_normalisation_makes_the_update_blind_to_their_scale_and_offset():
+    """Standardised per minibatch, advantages A and 100 A + 7 give the same update (value loss
+    off); unnormalised they do not."""
+    def run(scale, offset, normalize):
+        torch.manual_seed(0)
+        model = _tiny_model()
+        buf = _filled_buffer()
+        _behaviour_log_probs(model, buf)
+        buf.advantages[:] = buf.advantages * scale + offset
+        s = PPOSettings(rollout_steps=16, epochs=2, minibatch_size=8, learning_rate=1e-3,
+                        target_kl=0.0, value_coef=0.0, entropy_coef=0.0, max_grad_norm=0.0,
+                        normalize_advantages=normalize)
+        opt = torch.optim.Adam(model.parameters(), lr=s.learning_rate)
+        ppo_update(model, opt, buf, s, torch.device("cpu"), np.random.default_rng(0))
+        return model.state_dict()
+
+    a, b = run(1.0, 0.0, True), run(100.0, 7.0, True)
+    assert all(torch.allclose(a[k], b[k], atol=1e-5) for k in a)
+    c, d = run(1.0, 0.0, False), run(100.0, 7.0, False)
+    assert any(not torch.allclose(c[k], d[k], atol=1e-3) for k in c)
+
+
+def test_a_lagged_rollout_is_clipped_around_the_learners_policy_and_weighted_to_the_behaviour():
+    """Decoupled PPO: a lagged rollout whose behaviour policy is the learner's own gives the
+    plain update (weights 1); one from another policy is weighted by pi_learner / pi_behaviour,
+    truncated at lag_weight_clip."""
+    def run(lagged, shift=0.0, clip=1.0):
+        torch.manual_seed(0)
+        model = _tiny_model()
+        buf = _filled_buffer()
+        _behaviour_log_probs(model, buf)
+        buf.log_probs[:] += shift  # the behaviour policy's density, as if it were another one
+        buf.lagged = lagged
+        s = PPOSettings(rollout_steps=16, epochs=2, minibatch_size=8, learning_rate=1e-3,
+                        target_kl=0.0, lag_weight_clip=clip)
+        opt = torch.optim.Adam(model.parameters(), lr=s.learning_rate)
+        st = ppo_update(model, opt, buf, s, torch.device("cpu"), np.random.default_rng(0))
+        return model.state_dict(), st
+
+    plain, st0 = run(False)
+    same, st1 = run(True)
+    assert np.isnan(st0["lag_weight_mean"]) and st1["lag_weight_mean"] == pytest.approx(1.0)
+    assert all(torch.allclose(plain[k], same[k], atol=1e-6) for k in plain)
+    # behaviour density e^0.5 higher than the learner's: weight e^-0.5 (clipped ratio unchanged)
+    shifted, st2 = run(True, shift=0.5)
+    assert st2["lag_weight_mean"] == pytest.approx(np.exp(-0.5), rel=1e-4)
+    # clipping is around the learner's policy (so the ratio is the plain one), but the
+    # surrogate is weighed down against the value loss: another update
+    assert any(not torch.allclose(plain[k], shifted[k], atol=1e-6) for k in plain)
+    # behaviour density lower: the weight e^0.5 is truncated at the clip
+    _, st3 = run(True, shift=-0.5, clip=1.2)
+    assert st3["lag_weight_mean"] == pytest.approx(1.2, rel=1e-6)
+
+
+def test_a_frozen_encoders_buffer_of_features_gives_the_same_update_as_its_observations():
+    """With the encoder frozen, the heads trained on stored features equal the heads trained
+    through the (frozen) encoder on the observations."""
+    from gp3_ros.training.ppo import evaluate
+
+    torch.manual_seed(0)
+    obs_buf = _filled_buffer()
+    models = []
+    for mode in ("obs", "features"):
+        torch.manual_seed(1)
+        model = _tiny_model()
+        model.encoder.requires_grad_(False)
+        _behaviour_log_probs(model, obs_buf)
+        buf = obs_buf
+        if mode == "features":
+            buf = RolloutBuffer(16, 2, feature_dim=model.cfg.state_dim)
+            for name in ("actions", "log_probs", "values", "advantages", "returns",
+                         "episode_starts", "expert_actions"):
+                getattr(buf, name)[:] = getattr(obs_buf, name)
+            with torch.no_grad():
+                buf.features[:] = model.features(
+                    torch.from_numpy(obs_buf.flat("bev")),
+                    torch.from_numpy(obs_buf.flat("measurements"))).numpy().reshape(
+                    buf.features.shape)
+            d1, _ = evaluate(model, buf, slice(0, 32), torch.device("cpu"))
+            d2, _ = evaluate(model, obs_buf, slice(0, 32), torch.device("cpu"))
+            assert torch.allclose(d1.alpha, d2.alpha, atol=1e-6)
+        s = PPOSettings(rollout_steps=16, epochs=2, minibatch_size=8, learning_rate=1e-3,
+                        target_kl=0.0)
+        opt = torch.optim.Adam([p for p in model.parameters() if p.requires_grad],
+                               lr=s.learning_rate)
+        ppo_update(model, opt, buf, s, torch.device("cpu"), np.random.default_rng(0))
+        models.append(model.state_dict())
+    assert all(torch.allclose(models[0][k], models[1][k], atol=1e-5) for k in models[0])
+
+
+def test_beta_actions_at_the_bounds_stay_finite_and_in_the_box():
+    """Actions exactly at -1 / +1 (a full brake, full lock) have finite log-densities (kept EPS
+    inside), samples of extreme concentrations stay in [-1, 1], and mode / entropy / KL are
+    finite at the concentration clamp."""
+    from gp3_ros.policy.distribution import BetaActions
+
+    conc = torch.tensor([[1.001, 500.0], [500.0, 1.001], [500.0, 500.0]])
+    d = BetaActions(conc, conc.flip(1))
+    edges = torch.tensor([[-1.0, 1.0], [1.0, -1.0], [-1.0, -1.0]])
+    assert torch.isfinite(d.log_prob(edges)).all()
+    torch.manual_seed(0)
+    for _ in range(20):
+        a = d.sample()
+        assert ((a >= -1.0) & (a <= 1.0)).all() and torch.isfinite(d.log_prob(a)).all()
+    assert torch.isfinite(d.entropy()).all() and torch.isfinite(d.mode()).all()
+    assert torch.isfinite(d.kl(BetaActions(conc.flip(1), conc))).all()
+    assert (d.mode().abs() <= 1.0).all()

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import torch
 
+from gp3_ros.core.errors import InputError
 from gp3_ros.policy import PolicyConfig, load_policy
 from gp3_ros.policy.network import GP3NetPolicy
 from gp3_ros.training.config import load_train_config
@@ -54,14 +55,14 @@ def test_resume_is_exact_and_outputs_load(tmp_path):
 
     part = tmp_path / "part"
     Trainer(_cfg(1), part, TINY_POLICY, show_progress=False, log=lambda s: None).run()
-    with pytest.raises(Exception, match="already holds a run"):
+    with pytest.raises(InputError, match="already holds a run"):
         Trainer(_cfg(2), part, TINY_POLICY, show_progress=False, log=lambda s: None).run()
     Trainer(_cfg(2), part, TINY_POLICY, resume=True, show_progress=False,
             log=lambda s: None).run()
     _same(_state(full), _state(part))
     assert len((part / "progress.jsonl").read_text().splitlines()) == 3
     # another config cannot resume this run
-    with pytest.raises(Exception, match="differs"):
+    with pytest.raises(InputError, match="differs"):
         Trainer(_cfg(3, density="regular"), part, TINY_POLICY, resume=True,
                 show_progress=False, log=lambda s: None).run()
 
@@ -96,7 +97,6 @@ def test_cli_errors_are_one_line(tmp_path):
 
 
 def test_ray_backend_two_local_workers(tmp_path):
-    pytest.importorskip("ray")
     r = Trainer(_cfg(1, n_envs=2), tmp_path / "ray", TINY_POLICY, backend="ray",
                 show_progress=False, log=lambda s: None).run()
     assert r["ppo_updates_done"] == 1 and r["ppo_env_steps"] == 24
@@ -372,7 +372,7 @@ def test_ppo_anchored_to_the_warm_start_resumes_with_the_same_reference(tmp_path
     old = _state(part)
     del old["reference_state_dict"]
     torch.save(old, part / "state.pt")
-    with pytest.raises(Exception, match="reference policy"):
+    with pytest.raises(InputError, match="reference policy"):
         Trainer(cfg(4), part, TINY_POLICY, resume=True, show_progress=False,
                 log=lambda s: None).run()
 
@@ -427,8 +427,6 @@ def _heads_cfg(ppo_updates):
 
 
 def test_frozen_encoder_trains_the_heads_from_features_and_resumes_from_a_small_state(tmp_path):
-    from gp3_ros.core.errors import InputError
-
     warm = tmp_path / "warm"
     Trainer(_cfg(0), warm, TINY_POLICY, show_progress=False, log=lambda s: None).run()
     init = warm / "imitation.pt"
@@ -470,3 +468,67 @@ def test_frozen_encoder_trains_the_heads_from_features_and_resumes_from_a_small_
     with pytest.raises(InputError, match="is not the frozen encoder's"):
         Trainer(_heads_cfg(4), part, TINY_POLICY, resume=True, show_progress=False,
                 init_checkpoint=tmp_path / "warm2" / "policy.pt", log=lambda s: None).run()
+
+
+class _ScriptedCollector:
+    """A collector whose episodes end on a script: worker 0 is cut by the step cap (truncated)
+    at step 1, worker 1 crashes (terminated) at step 1; rewards 1 everywhere."""
+
+    def __init__(self, rng):
+        self.n, self.env_steps, self.busy_s, self.t = 2, 0, 0.0, 0
+        self.rng = rng
+        self.labels = np.full((2, 2), np.nan, np.float32)
+        self.episode_start = np.ones(2, np.float32)
+        self.obs = self._obs()
+
+    def _obs(self):
+        return {"bev": self.rng.integers(0, 256, (2, 8, 8, 1), dtype=np.uint8),
+                "measurements": self.rng.normal(size=(2, 5)).astype(np.float32)}
+
+    def reset(self, seeds):
+        self.obs = self._obs()
+
+    def step(self, actions):
+        from gp3_ros.training.rollout import StepOut
+
+        self.t += 1
+        self.env_steps += 2
+        end = self.t == 2
+        trunc, term = np.array([end, False]), np.array([False, end])
+        final = [self._obs() if end else None, self._obs() if end else None]
+        final = [None if f is None else {k: v[0] for k, v in f.items()} for f in final]
+        if end:
+            self.final = final
+        self.obs = self._obs()
+        self.episode_start = (trunc | term).astype(np.float32)
+        return StepOut(self.obs, np.ones(2, np.float32), term, trunc, final, self.labels)
+
+
+def test_a_truncated_episode_is_bootstrapped_with_the_critic_and_a_terminated_one_is_not(
+        tmp_path):
+    from gp3_ros.training.buffer import RolloutBuffer
+
+    cfg = load_train_config(profile="cpu", overrides={
+        "ppo": {"rollout_steps": 8, "gamma": 0.9}, "dagger": {"rounds": 0}})
+    tiny = PolicyConfig(conv_channels=[4], conv_kernels=[3], conv_strides=[2],
+                        measurement_hidden=[8], state_hidden=8, state_dim=8, policy_hidden=8,
+                        value_hidden=8, bf16_autocast=False)
+    torch.manual_seed(0)
+    model = GP3NetPolicy(tiny, 1, 8, 8).eval()
+    trainer = Trainer(cfg, tmp_path / "run", tiny, show_progress=False, log=lambda s: None)
+    trainer._first_update = 0
+    col = _ScriptedCollector(np.random.default_rng(0))
+    buf = RolloutBuffer(8, 2, (8, 8, 1))
+
+    class Bar:
+        def update(self, n):
+            pass
+
+    trainer._collect_rollout(model, col, buf, 0, Bar())
+    fo = col.final[0]
+    with torch.no_grad():
+        _, v = model(torch.from_numpy(fo["bev"][None]), torch.from_numpy(fo["measurements"][None]))
+    assert buf.rewards[1, 0] == pytest.approx(1.0 + 0.9 * float(v[0]), rel=1e-6)  # cut: V(final)
+    assert buf.rewards[1, 1] == 1.0  # crashed: no bootstrap
+    assert (np.delete(buf.rewards, 1, axis=0) == 1.0).all()  # no other step is touched
+    assert buf.episode_starts[2].tolist() == [1.0, 1.0]  # both begin anew after step 1
