@@ -479,3 +479,31 @@ def test_pedestrian_lane_from_sumo_decides_kerb_or_crossing(grid):
                                                         0.0, 0.0), {}, proj, 3.0,
                              pedestrian_lanes=lambda i: asked.append(i) or wa))
     assert out == [] and asked == [0]
+
+
+def test_a_corner_grazing_a_few_cm_is_no_vehicle_collision(grid):
+    """town04, seed 0 (issue 22's sweep): SUMO's driver waits at a merge's internal junction and
+    the merging car's rear corner passes 8 cm into the ego's front: SUMO reports no collision.
+    The contact tolerance keeps that out; a real overlap still counts."""
+    import dataclasses
+
+    from gp3_ros.core.state import AgentArray as A
+
+    ego = ego_at(1360.09, 494.86, np.radians(-119.28), 0.0, 4.5, 1.8)
+
+    def hits(closer, cfg):  # the other car moved ``closer`` m towards the ego
+        p = np.array([1357.88, 490.68])
+        p += closer * (ego.xy - p) / np.hypot(*(ego.xy - p))
+        veh = A(np.array([11]), p[None], np.array([np.radians(-79.6)]),
+                np.array([10.0]), np.array([5.0]), np.array([1.8]))
+        mon = InfractionMonitor(grid, cfg)
+        mon.reset(None)
+        out = mon.step(StepInput(0.0, ego, "", veh, A.empty(), {},
+                                 RouteProjection(0.0, 0.0, 0.0, 0, 0.0), 0.0))
+        return [i.kind for i in out if i.kind == "collision_vehicle"]
+
+    sharp = dataclasses.replace(CFG, infractions=dataclasses.replace(
+        CFG.infractions, vehicle_contact_tolerance_m=0.0))
+    assert hits(0.0, sharp) == ["collision_vehicle"]  # the rectangles do touch
+    assert hits(0.0, CFG) == []
+    assert hits(0.3, CFG) == ["collision_vehicle"]  # 0.3 m further in: a collision

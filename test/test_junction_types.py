@@ -143,9 +143,10 @@ def test_a_turn_on_red_is_a_stop_line(nets):
     assert assigned_speed(*args) > 1.0  # without the turn-on-red mask: green, no stop
 
 
-def _drive(town, density, route_files=None, n_routes=1, seed=0, near=25.0):
-    """The autopilot's routes, the lights-channel values drawn while the ego was within
-    ``near`` m of the junction at (0, 0), and the crossing states seen."""
+def _drive(town, density, route_files=None, seed=0, near=25.0):
+    """The autopilot's routes (one episode), the lights-channel values drawn while the ego was
+    within ``near`` m of the road junction (``C``; ``M`` beside the rail signal) and the light
+    states seen meanwhile."""
     from gp3_ros.agents.autopilot import AutopilotAgent
     from gp3_ros.observation.builder import make_observation_builder
     from gp3_ros.world.world import DrivingWorld
@@ -154,6 +155,8 @@ def _drive(town, density, route_files=None, n_routes=1, seed=0, near=25.0):
                          route_files=route_files)
     builder = make_observation_builder(town)
     ch = builder.channels.index("lights_t0")
+    net = world.index.net
+    centre = np.array(net.getNode("M" if net.hasNode("M") else "C").getCoord()[:2])
     agent = AutopilotAgent(seed)
     state = world.reset(seed=seed)
     agent.reset(state)
@@ -164,10 +167,10 @@ def _drive(town, density, route_files=None, n_routes=1, seed=0, near=25.0):
             r = world.step(agent.act(state, info))
             state, info = r.state, r.info
             builder.update(state)
-            lights_seen |= set(state.lights.state.tolist())
-            if np.hypot(state.ego.x, state.ego.y) < near:
+            if np.hypot(*(state.ego.xy - centre)) < near:
+                lights_seen |= set(state.lights.state.tolist())
                 values |= set(np.unique(builder.build().bev[ch]).tolist()) - {0}
-            if r.terminated or r.truncated or len(world.route_logs) >= n_routes:
+            if r.terminated or r.truncated:
                 break
         return world.route_logs, values, lights_seen
     finally:
@@ -187,15 +190,22 @@ def test_the_autopilot_drives_every_junction_type_and_the_bev_draws_it(nets, cac
 
 @pytest.mark.slow
 def test_a_closed_rail_crossing_is_a_red_light(nets, tmp_path, cache):
+    # One train a minute from 24 s on: the ego starts after the 20 s warm-up, and SUMO closes
+    # the crossing ahead of the train while the ego approaches.
     trains = tmp_path / "trains.rou.xml"
     trains.write_text('<routes><vType id="train" vClass="rail" length="60" maxSpeed="25"/>'
-                      '<route id="rail" edges="NC CS"/><flow id="t" type="train" begin="0" '
-                      'end="3600" period="30" route="rail"/></routes>')
+                      '<route id="rail" edges="NC CS"/><flow id="t" type="train" begin="24" '
+                      'end="3600" period="60" route="rail"/></routes>')
     town = T.town_from_net(nets["rail_crossing"])
-    logs, _, seen = _drive(town, "empty", route_files=[trains], n_routes=2, seed=0)
-    assert LIGHT_RED in seen  # while a train closes the crossing
-    assert [l.ended_by for l in logs] == ["arrived", "arrived"]
-    assert all(not l.infractions for l in logs)
+    seen_any = set()
+    for seed in range(6):  # a train closes the crossing while the ego is near it
+        logs, values, seen = _drive(town, "empty", route_files=[trains], seed=seed)
+        assert [l.ended_by for l in logs] == ["arrived"] and not logs[0].infractions
+        seen_any |= seen
+        if LIGHT_RED in seen:
+            assert RED in values  # drawn red in the BEV
+            break
+    assert LIGHT_RED in seen_any
     # Without trains it stays open.
-    _, _, seen = _drive(town, "empty", n_routes=1)
-    assert seen == {LIGHT_GREEN}
+    _, values, seen = _drive(town, "empty")
+    assert seen == {LIGHT_GREEN} and values == {GREEN}
