@@ -54,7 +54,7 @@ planner_node:
     watchdog_hz: 20.0  # watchdog check rate (Hz)
     torch_threads: 1  # torch intra-op threads of the policy
     publish_viz: true  # publish the BEV colour composite
-    viz_every_steps: 5  # publish the composite every this many steps
+    viz_every_steps: 10  # publish the composite every this many steps (it costs about as much as the policy's forward pass)
     respawn: false  # launcher: start the node again when it exits while the run goes on (launch_ros respawn)
     respawn_delay: 1.0  # launcher: seconds between the exit and the new start (launch_ros respawn_delay)
     nice: 0  # launcher: the niceness the node runs at (0-19; higher yields the CPU to the nodes on the command's critical path)

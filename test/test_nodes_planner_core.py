@@ -145,3 +145,28 @@ def test_fallback_future_draws_the_cadence_prediction_advanced_like_the_builder(
         assert fb.render(ns, s.ego, i) is None  # not fed yet
         fb.on_step(StepInputs(ns, s.ego, i, 0, s.vehicles, s.pedestrians, i == 0))
         assert fb.render(ns, s.ego, i).tobytes() == b.build().bev[-6:].tobytes(), i
+
+
+def test_fallback_future_with_a_lag_draws_the_previous_prediction_on_a_cadence_step():
+    """lag_steps = 1: step 4 draws step 0's prediction advanced 0.4 s (made while step 0 was
+    planned); step 5 draws step 4's advanced 0.1 s."""
+    from gp3_ros.observation.builder import ObservationConfig
+    from gp3_ros.observation.future_masks import FutureMaskGenerator
+    from gp3_ros.prediction.cadence import advance_predictions
+    from gp3_ros.prediction.routing import PredictionRouter
+    from test_observation_builder import scene_states
+
+    c = ObservationConfig()
+    gen = FutureMaskGenerator(c.future, c.bev, 0.4)
+    fb = FallbackFuture(PredictionRouter.from_config(c.prediction, c.future, None), gen, 4, 1)
+    ref = PredictionRouter.from_config(c.prediction, c.future, None)
+    made = {}
+    for i, s in enumerate(scene_states(7, seed=5)):
+        ns = int(round(s.time * 1e9))
+        fb.on_step(StepInputs(ns, s.ego, i, 0, s.vehicles, s.pedestrians, i == 0))
+        ref.push(s.vehicles, s.pedestrians)
+        if i % 4 == 0:
+            made[i] = (ns, ref.predict((s.ego.x, s.ego.y)))
+        use = {0: 0, 1: 0, 2: 0, 3: 0, 4: 0, 5: 4, 6: 4}[i]
+        want = gen.render(advance_predictions(made[use][1], (ns - made[use][0]) / 1e9, 6), s.ego)
+        assert fb.render(ns, s.ego, i).tobytes() == want.tobytes(), i

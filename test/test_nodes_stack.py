@@ -177,6 +177,8 @@ def test_killed_prediction_node_is_reported_respawned_and_the_planner_recovers(p
 
 
 def test_realtime_mode_steps_on_the_wall_clock_with_the_latest_command(policy, tmp_path):
+    """Behaviour only: how many steps the planner keeps up with depends on the machine's load
+    (``gp3 bench stack --mode realtime`` measures that as deadline misses)."""
     rec = tmp_path / "rt.mcap"
     result = run_stack(tmp_path / "run", policy=str(policy), town="town01", seed=SEED,
                        max_steps=40, mode="realtime", record=rec, env=ros_env(),
@@ -186,8 +188,12 @@ def test_realtime_mode_steps_on_the_wall_clock_with_the_latest_command(policy, t
     states = sorted(stamp(m) for _, m in bag[C.EGO_STATE.name])
     assert len(states) == 40 and states == sorted(set(states))
     commands = {stamp(m) for _, m in bag[C.COMMAND.name]}
-    assert len(commands & set(states)) >= 20  # the planner keeps up with most steps
-    assert len(bag[C.FUTURE.name]) >= 20  # O_f from the newest prediction (match: latest)
+    assert commands <= set(states) and commands  # commands only for published steps
+    # every step either got its own command before the next tick or is a deadline miss
+    assert result.commands + result.deadline_misses == 40
+    assert result.commands == len(result.latency_ms)
+    futures = [stamp(m) for _, m in bag[C.FUTURE.name]]
+    assert futures and set(futures) <= set(states)  # O_f from the newest prediction (latest)
 
 
 def test_malformed_inputs_are_rejected_with_a_reason_and_nothing_crashes(policy, tmp_path):

@@ -1,13 +1,19 @@
 """``gp3 bench stack``: command latency and resources of the node stack, all nodes as processes.
 
-Runs ``gp3 stack`` in lockstep for ``--steps`` steps, the recorder included (every topic to
-``bench.mcap`` in the run folder; ``--no-record`` leaves it out), and reports
+Runs ``gp3 stack`` in lockstep for ``--steps`` steps (``--mode realtime``: at 10 Hz wall clock,
+reporting the ``deadline_misses``, the steps the bridge took without their own command), the
+recorder included (every topic to ``bench.mcap`` in the run folder; ``--no-record`` leaves it
+out), every node its own process (``--compose``: all in one process and executor), and reports
 the latency from the bridge publishing step t to it receiving the command for step t
 (``p50_ms``, ``p99_ms``, ``mean_ms``, ``max_ms``; the first ``--warmup`` steps, which include the
 nodes' first-call set-up, are left out), wall-clock ``steps_per_s`` (lockstep: the whole loop of
 world step + prediction + O_f + policy), and per node the CPU share (CPU seconds / wall seconds
 of its life, 1.0 = one core) and the peak resident memory, summed in ``rss_mb_total``. Targets:
 p99 under 25 ms (a quarter of the 100 ms control period) and under 2 GB resident in all.
+The machine's conditions go with the figures: ``load_before`` / ``load_after`` (1-minute load
+averages) and ``busy_processes`` (other processes using CPU when the run began), since on a shared
+machine the tail is mostly waiting to be scheduled. Per stage, from the recording's receive times
+(``stages_ms``: p50 / p99 after the objects message of the same step, prediction steps apart).
 """
 
 from __future__ import annotations
@@ -42,12 +48,84 @@ def register(sub) -> None:
     p.add_argument("--record", type=Path, default=None,
                    help="record to this file (default: bench.mcap in the run folder)")
     p.add_argument("--no-record", action="store_true", help="run without the recorder node")
+    p.add_argument("--mode", default="lockstep", choices=["lockstep", "realtime"],
+                   help="lockstep (default): the world waits for each command; realtime: 10 Hz "
+                        "wall clock, deadline misses counted")
+    p.add_argument("--compose", action="store_true",
+                   help="every node in one process and one executor")
     add_seed(p)
     add_report_args(p)
     p.set_defaults(func=run)
 
 
+def busy_processes(limit: int = 6) -> list[dict]:
+    """Other processes with CPU time in the last ~0.5 s (pid, name, share of one core, nice)."""
+    import os
+
+    def snapshot() -> dict[int, tuple[int, str, int]]:
+        out = {}
+        for d in os.listdir("/proc"):
+            if not d.isdigit() or int(d) == os.getpid():
+                continue
+            try:
+                stat = open(f"/proc/{d}/stat").read()
+                name = stat[stat.index("(") + 1:stat.rindex(")")]
+                f = stat[stat.rindex(")") + 2:].split()
+                out[int(d)] = (int(f[11]) + int(f[12]), name, int(f[16]))
+            except (OSError, ValueError, IndexError):
+                continue
+        return out
+
+    a = snapshot()
+    time.sleep(0.5)
+    b = snapshot()
+    tick = os.sysconf("SC_CLK_TCK")
+    rows = [{"pid": pid, "name": name, "cpu_share": round((t - a[pid][0]) / tick / 0.5, 2),
+             "nice": nice} for pid, (t, name, nice) in b.items() if pid in a and t > a[pid][0]]
+    return sorted(rows, key=lambda r: -r["cpu_share"])[:limit]
+
+
+STAGE_TOPICS = ("/gp3/ego/state", "/gp3/bev/context_past", "/gp3/prediction/trajectories",
+                "/gp3/bev/future", "/gp3/control/command")
+
+
+def stage_times(record: Path, warmup: int) -> dict:
+    """Receive time of each stage's message after the objects message of the same step (ms,
+    p50 / p99), on the prediction steps and on the others, from the recording."""
+    import numpy as np
+    from mcap.reader import make_reader
+
+    from gp3_ros.recording import read_state
+
+    state = read_state(record) or {}
+    files = [record.parent / f for f in state.get("files", [record.name])]
+    first: dict[str, dict[int, int]] = {t: {} for t in ("/gp3/perception/objects",) + STAGE_TOPICS}
+    for path in files:
+        with open(path, "rb") as f:
+            for _, channel, msg in make_reader(f).iter_messages(topics=list(first)):
+                # every header starts the CDR payload: 4 bytes encapsulation, sec, nanosec
+                sec = int.from_bytes(msg.data[4:8], "little", signed=True)
+                nsec = int.from_bytes(msg.data[8:12], "little")
+                first[channel.topic].setdefault(sec * 10 ** 9 + nsec, msg.log_time)
+    objects = first["/gp3/perception/objects"]
+    stamps = sorted(objects)[warmup:]
+    predicted = set(first["/gp3/prediction/trajectories"])
+    out = {}
+    for name, sel in (("prediction_steps", [s for s in stamps if s in predicted]),
+                      ("other_steps", [s for s in stamps if s not in predicted])):
+        rows = {}
+        for topic in STAGE_TOPICS:
+            d = np.array([(first[topic][s] - objects[s]) / 1e6 for s in sel if s in first[topic]])
+            if d.size:
+                rows[topic] = {"p50": round(float(np.percentile(d, 50)), 2),
+                               "p99": round(float(np.percentile(d, 99)), 2), "n": int(d.size)}
+        out[name] = rows
+    return out
+
+
 def run(args) -> int:
+    import os
+
     import numpy as np
 
     from gp3_ros.core.errors import InputError
@@ -58,16 +136,27 @@ def run(args) -> int:
     town = resolve_town(args.town, args.net)
     policy = str(args.checkpoint) if args.checkpoint is not None else args.agent
     run_dir = cache_dir() / "stack" / time.strftime("bench-%Y%m%d-%H%M%S")
-    log(f"bench stack: {town.name}, {args.steps} steps, policy {policy}; logs in {run_dir}")
+    record = None if args.no_record else (args.record or run_dir / "bench.mcap")
+    log(f"bench stack: {town.name}, {args.steps} steps, policy {policy}, {args.mode}"
+        f"{', composed' if args.compose else ''}; logs in {run_dir}")
+    # A domain of its own (unless one is set): another stack on this machine in the default
+    # domain would otherwise mix its messages into the measured run.
+    env = dict(os.environ)
+    env.setdefault("ROS_DOMAIN_ID", str(100 + os.getpid() % 100))
+    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    load_before = os.getloadavg()[0]
+    busy = busy_processes()
     t0 = time.monotonic()
     result = run_stack(run_dir, policy=policy, town=town.name if args.net is None else None,
                        net=str(town.net_path) if args.net is not None else None,
                        density=args.density, seed=args.seed, max_steps=args.steps,
-                       record=None if args.no_record else (args.record or run_dir / "bench.mcap"))
+                       mode=args.mode, record=record, compose=args.compose, env=env)
     wall = time.monotonic() - t0
+    load_after = os.getloadavg()[0]
+    bridge_log = "gp3_container.log" if args.compose else "sim_bridge_node.log"
     if result.bridge_exit != 0 or result.interrupted:
         raise InputError(f"the stack stopped early (bridge exit {result.bridge_exit}): "
-                         f"{tail(run_dir / 'sim_bridge_node.log', 1).strip()}")
+                         f"{tail(run_dir / bridge_log, 1).strip()}")
     lat = np.asarray(result.latency_ms[args.warmup:], float)
     if lat.size == 0:
         raise InputError(f"--steps {args.steps} leaves no step after --warmup {args.warmup}")
@@ -75,19 +164,29 @@ def run(args) -> int:
              for name, u in result.usage.items()}
     rss_total = float(sum(u["rss_mb"] for u in nodes.values()))
     driving_s = float(np.sum(result.latency_ms)) / 1e3
+    p99 = float(np.percentile(lat, 99))
     figures = {"town": town.name, "policy": policy, "density": args.density,
+               "mode": args.mode, "compose": bool(args.compose),
                "recorder": not args.no_record,
                "steps": result.steps, "warmup_steps": args.warmup,
-               "p50_ms": float(np.percentile(lat, 50)), "p99_ms": float(np.percentile(lat, 99)),
-               "mean_ms": float(lat.mean()), "max_ms": float(lat.max()),
-               "steps_per_s": result.steps / max(driving_s, 1e-9),
+               "p50_ms": float(np.percentile(lat, 50)), "p90_ms": float(np.percentile(lat, 90)),
+               "p99_ms": p99, "mean_ms": float(lat.mean()), "max_ms": float(lat.max()),
+               "commands": result.commands, "deadline_misses": result.deadline_misses,
                "wall_s_incl_startup": wall, "nodes": nodes, "rss_mb_total": rss_total,
-               "p99_target_ms": P99_TARGET_MS, "p99_target_met": bool(
-                   np.percentile(lat, 99) < P99_TARGET_MS),
-               "rss_target_mb": RSS_TARGET_MB, "rss_target_met": rss_total < RSS_TARGET_MB}
+               "p99_target_ms": P99_TARGET_MS, "p99_target_met": bool(p99 <= P99_TARGET_MS),
+               "rss_target_mb": RSS_TARGET_MB, "rss_target_met": rss_total < RSS_TARGET_MB,
+               "load_before": round(load_before, 2), "load_after": round(load_after, 2),
+               "busy_processes": busy, "node_events": result.node_events,
+               "ros_domain_id": int(env["ROS_DOMAIN_ID"])}
+    if args.mode == "lockstep":
+        figures["steps_per_s"] = result.steps / max(driving_s, 1e-9)
+    if record is not None:
+        figures["stages_ms"] = stage_times(Path(record), args.warmup)
     lines = [f"latency bridge -> command: p50 {figures['p50_ms']:.1f} ms, p99 "
-             f"{figures['p99_ms']:.1f} ms (target {P99_TARGET_MS:g}), "
-             f"{figures['steps_per_s']:.1f} steps/s",
-             f"resident memory {rss_total:.0f} MB in all (target {RSS_TARGET_MB:g})"]
+             f"{p99:.1f} ms (target {P99_TARGET_MS:g})"
+             + (f", {figures['steps_per_s']:.1f} steps/s" if "steps_per_s" in figures else
+                f", {result.deadline_misses} deadline misses of {result.steps} steps at 10 Hz"),
+             f"resident memory {rss_total:.0f} MB in all (target {RSS_TARGET_MB:g})",
+             f"load average {load_before:.1f} before, {load_after:.1f} after"]
     lines += [f"  {n}: cpu {u['cpu_share']:.2f}, {u['rss_mb']:.0f} MB" for n, u in nodes.items()]
     return finish(args, "stack", figures, lines)

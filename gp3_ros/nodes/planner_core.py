@@ -191,7 +191,7 @@ class PlannerCore:
         if self.stopped_for is not None:
             self.stopped_for = None
             self._state(ns, "inputs are back: driving")
-        elif self.status.message == "starting":
+        elif self.commands == 1:
             self._state(ns, "driving")
 
     def _drop_upto(self, ns: int) -> None:

@@ -117,7 +117,8 @@ class PlannerConfig:
     watchdog_hz: float = param(20.0, "watchdog check rate (Hz)", lo=0.1, hi=1000.0)
     torch_threads: int = param(1, "torch intra-op threads of the policy", lo=1, hi=64)
     publish_viz: bool = param(True, "publish the BEV colour composite")
-    viz_every_steps: int = param(5, "publish the composite every this many steps", lo=1,
+    viz_every_steps: int = param(10, "publish the composite every this many steps (it costs "
+                                 "about as much as the policy's forward pass)", lo=1,
                                  hi=10000)
 
     respawn: bool = respawn_param(False)

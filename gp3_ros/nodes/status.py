@@ -28,7 +28,7 @@ class StatusReporter:
         self._emit = emit
         self.period_ns = int(round(period_s * 1e9))
         self._values = values
-        self.level, self.message = "ok", "starting"
+        self.level, self.message = "ok", "running"
         self.ns = 0  # the newest stamp seen
         self._last_periodic: int | None = None
         self.rejected = 0
