@@ -68,8 +68,9 @@ COMMAND = Topic("/gp3/control/command", "geometry_msgs/msg/Vector3Stamped", "pla
                 FRAME_EGO, "10 Hz", doc="x = acc in [-1, 1] (> 0 throttle, < 0 brake), "
                 "y = steer in [-1, 1] (+1 full right), z = 0")
 DIAGNOSTICS = Topic("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", "-", "-",
-                    "on events; planner 1 Hz", depth=100,
-                    doc="watchdog, fallback and rejected-input reports of every node")
+                    "1 Hz per node (of sim time) + transitions", depth=100,
+                    doc="each node's status with its counters; transitions (fallback, safe "
+                    "stop, recovery) and rejected inputs at once")
 VIZ_OBJECTS = Topic("/gp3/viz/objects", "visualization_msgs/msg/MarkerArray", "sim_bridge_node",
                     FRAME_MAP, "10 Hz", doc="boxes of the tracked objects and the ego")
 VIZ_PREDICTIONS = Topic("/gp3/viz/predictions", "visualization_msgs/msg/MarkerArray",
