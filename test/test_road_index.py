@@ -158,3 +158,35 @@ def test_grade_crossing_is_not_a_collision(tmp_path):
     assert kinds(0, x0, [x0 + 0.5, 0.0], np.pi / 2) == []  # on the bridge above / below
     assert kinds(1, x0, [x0 + 2.0, 0.0], 0.0) == ["collision_vehicle"]  # same level
     assert kinds(2, 40.0, [40.0, 0.0], np.pi / 2) == ["collision_vehicle"]  # away from it
+
+
+def test_the_costly_geometry_is_cached_on_disk_per_network(tmp_path, monkeypatch):
+    """A second process (here: the memo cleared) reads the drivable area, the pedestrian-exposed
+    area and the grade crossings from the cache instead of building the unions again, and gets
+    the same index; an unreadable cache file is rebuilt."""
+    import shapely
+
+    monkeypatch.setenv("GP3_CACHE", str(tmp_path / "cache"))
+    net = netgenerate(tmp_path / "g.net.xml", "--grid", "--grid.number", "3", "--grid.length",
+                      "100", "--sidewalks.guess", "--crossings.guess", "--walkingareas")
+    first = RoadIndex.from_net(net)
+    files = list((tmp_path / "cache" / "road_index").glob("*.npz"))
+    assert len(files) == 1
+    built, original = [], RoadIndex._drivable_area
+    monkeypatch.setattr(RoadIndex, "_drivable_area",
+                        lambda self, n: built.append(1) or original(self, n))
+    RoadIndex._cache.clear()
+    second = RoadIndex.from_net(net)
+    assert second is not first and built == []  # read, not built
+    assert shapely.equals_exact(first.drivable, second.drivable, 0.0)
+    assert shapely.equals_exact(first.pedestrian_exposed_area, second.pedestrian_exposed_area,
+                                0.0)
+    assert np.array_equal(first.grade_crossings, second.grade_crossings)
+    pts = np.random.default_rng(0).uniform(-20, 320, (500, 2))
+    assert np.array_equal(first.on_drivable(pts), second.on_drivable(pts))
+    files[0].write_bytes(b"not an npz")
+    RoadIndex._cache.clear()
+    third = RoadIndex.from_net(net)
+    assert built == [1]
+    assert np.array_equal(first.on_drivable(pts), third.on_drivable(pts))
+    assert np.load(files[0])["drivable"].size > 0  # rewritten

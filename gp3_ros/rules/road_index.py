@@ -1,7 +1,9 @@
 """Static road geometry of one SUMO network, indexed for the per-step rule checks.
 
 ``RoadIndex.from_net(net_path)`` reads a ``.net.xml`` once with sumolib (memoised per resolved path
-and file modification time) and keeps what the infraction monitor, the assigned speed and the
+and file modification time; its costly geometry, the area unions and the grade crossings, is kept
+on disk per file hash under ``cache_dir()/road_index/``, so a second process starts in seconds on a
+city network) and keeps what the infraction monitor, the assigned speed and the
 route planner need every 0.1 s step as numpy arrays:
 
 - ``lanes``: ``LaneInfo`` per lane id (shape, width, speed limit, edge, internal or not, whether it
@@ -184,7 +186,7 @@ class RoadIndex:
 
     _cache: dict[tuple[str, float], "RoadIndex"] = {}
 
-    def __init__(self, net, net_path: Path):
+    def __init__(self, net, net_path: Path, geometry_cache: Path | None = None):
         import shapely
         from shapely.geometry import LineString, Polygon
 
@@ -266,22 +268,15 @@ class RoadIndex:
         self._joined_len, self._joined_pos = -1, np.zeros(0, np.int64)
         self._lane_segs: dict[str, tuple] = {}
 
-        self.drivable = self._drivable_area(net)
+        geometry = _load_geometry(geometry_cache)
+        if geometry is None:
+            geometry = {"drivable": self._drivable_area(net),
+                        "pedestrian_exposed": self._pedestrian_exposed_area(),
+                        "grade_crossings": self._find_grade_crossings(net)}
+            _save_geometry(geometry_cache, geometry)
+        self.drivable = geometry["drivable"]
         shapely.prepare(self.drivable)
-        # Where a pedestrian is really in the cars' way: crossings and normal vehicle lanes.
-        # (SUMO places people on a walking area along paths that may cut across the corner of a
-        # junction's turning lanes; that is the kerb, not the carriageway.)
-        exposed = []
-        for li in self.lanes.values():
-            if len(li.shape) < 2 or not (li.function == "crossing" or
-                                         (li.vehicle and not li.internal)):
-                continue
-            pts = li.shape[np.concatenate([[True], np.hypot(*np.diff(li.shape, axis=0).T)
-                                           > 1e-6])]
-            if len(pts) >= 2:
-                exposed.append(LineString(pts).buffer(li.width / 2.0, cap_style="flat"))
-        self.pedestrian_exposed_area = shapely.union_all(exposed) if exposed else \
-            shapely.Polygon()
+        self.pedestrian_exposed_area = geometry["pedestrian_exposed"]
         shapely.prepare(self.pedestrian_exposed_area)
 
         # Segment grid of the vehicle lanes (normal and internal) for nearest_lane.
@@ -301,9 +296,27 @@ class RoadIndex:
         self._lane_width = np.array([self.lanes[i].width for i in self._lane_order])
         self._grid = _SegmentGrid(self._seg_a, self._seg_b, self._seg_owner, _GRID_CELL_M,
                                   reach=_GRID_CELL_M / 2)
-        self.grade_crossings = self._find_grade_crossings(net)
+        self.grade_crossings = geometry["grade_crossings"]
         xmin, ymin, xmax, ymax = net.getBBoxXY()[0] + net.getBBoxXY()[1]
         self.bounds = (float(xmin), float(ymin), float(xmax), float(ymax))
+
+    def _pedestrian_exposed_area(self):
+        """Where a pedestrian is really in the cars' way: crossings and normal vehicle lanes.
+        (SUMO places people on a walking area along paths that may cut across the corner of a
+        junction's turning lanes; that is the kerb, not the carriageway.)"""
+        import shapely
+        from shapely.geometry import LineString
+
+        exposed = []
+        for li in self.lanes.values():
+            if len(li.shape) < 2 or not (li.function == "crossing" or
+                                         (li.vehicle and not li.internal)):
+                continue
+            pts = li.shape[np.concatenate([[True], np.hypot(*np.diff(li.shape, axis=0).T)
+                                           > 1e-6])]
+            if len(pts) >= 2:
+                exposed.append(LineString(pts).buffer(li.width / 2.0, cap_style="flat"))
+        return shapely.union_all(exposed) if exposed else shapely.Polygon()
 
     def _drivable_area(self, net):
         """The road as SUMO drives it (module doc): whole edges, road lanes, junctions minus
@@ -430,7 +443,7 @@ class RoadIndex:
         except Exception as e:  # sumolib raises SAX/XML errors of various types
             raise InputError(f"{p}: not a readable SUMO network ({type(e).__name__}: "
                              f"{str(e).splitlines()[0] if str(e) else 'parse error'})") from None
-        idx = cls(net, p)
+        idx = cls(net, p, geometry_cache=_geometry_cache_path(p))
         cls._cache[key] = idx
         return idx
 
@@ -553,6 +566,52 @@ class RoadIndex:
             else:
                 self._joined_len, self._joined_pos = off, pos
         return out
+
+
+#: Bump when the drivable area, the pedestrian-exposed area or the grade crossings change.
+GEOMETRY_VERSION = 1
+
+
+def _geometry_cache_path(net_path: Path) -> Path:
+    """Where the index's costly geometry of this network file is kept: the unions of the
+    drivable and pedestrian-exposed areas and the grade crossings (most of the time of building
+    an index of a city: 19 of 24 CPU-s on an 8,000-edge network), keyed by the file's hash."""
+    import hashlib
+
+    from gp3_ros.core.paths import cache_dir
+
+    h = hashlib.sha256()
+    with open(net_path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return cache_dir() / "road_index" / f"{h.hexdigest()[:24]}-v{GEOMETRY_VERSION}.npz"
+
+
+def _load_geometry(path: Path | None) -> dict | None:
+    if path is None or not path.is_file():
+        return None
+    import shapely
+
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            return {"drivable": shapely.from_wkb(z["drivable"].tobytes()),
+                    "pedestrian_exposed": shapely.from_wkb(z["pedestrian_exposed"].tobytes()),
+                    "grade_crossings": z["grade_crossings"].reshape(-1, 2)}
+    except (OSError, ValueError, KeyError, shapely.errors.GEOSException):
+        return None  # unreadable: rebuilt and rewritten
+
+
+def _save_geometry(path: Path | None, geometry: dict) -> None:
+    if path is None:
+        return
+    import shapely
+
+    from gp3_ros.core.files import write_atomic
+
+    arrays = {k: np.frombuffer(shapely.to_wkb(geometry[k]), np.uint8)
+              for k in ("drivable", "pedestrian_exposed")}
+    arrays["grade_crossings"] = np.asarray(geometry["grade_crossings"], np.float64)
+    write_atomic(path, lambda f: np.savez(f, **arrays))
 
 
 def light_states_from_tls(index: RoadIndex, tls_states: dict[str, str]) -> np.ndarray:
