@@ -18,6 +18,8 @@ import json
 import sys
 import time
 
+import rclpy
+
 from gp3_ros.nodes import contract as C
 from gp3_ros.nodes.common import Gp3Node, message_class, node_main, qos
 
@@ -79,8 +81,11 @@ class RecorderNode(Gp3Node):
                 self._fail(e)
 
     def _check_stop(self) -> None:
-        if self.stop.requested:
+        """Between two callbacks: the stop rclpy's own SIGINT handler would make (the context
+        shut down, so a container's executor ends too), minus its KeyboardInterrupt."""
+        if self.stop.requested and not self.finished.done():
             self.finish(0)
+            rclpy.try_shutdown(context=self.context)
 
     def close(self) -> None:
         try:

@@ -32,5 +32,7 @@ class StopRequest:
         return self.signum is not None
 
     def restore(self) -> None:
+        """Put back the handlers Python had (one installed from C, such as rclpy's, reads as
+        None and cannot be put back: that signal goes to its default)."""
         for s, h in self._previous.items():
-            signal.signal(s, h)
+            signal.signal(s, h if h is not None else signal.SIG_DFL)
