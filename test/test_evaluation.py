@@ -144,7 +144,7 @@ def test_conditions_and_nocrash_cells(cfg):
 
 def test_partial_results_and_report_tables(cfg, tmp_path):
     from gp3_ros.evaluation.report import write_report
-    from gp3_ros.evaluation.runner import write_json_atomic
+    from gp3_ros.core.files import write_json_atomic
 
     jobs = build_jobs("leaderboard", cfg, AGENTS + [("random", "random", "")],
                       towns=[Venue("town01")], routes=2, seeds=2)
@@ -164,7 +164,7 @@ def test_partial_results_and_report_tables(cfg, tmp_path):
     assert "| Score Route | 0.100 |" in text
     png = tmp_path / "rep" / "leaderboard_success_rate.png"
     assert out["figures"] == [str(png)] and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    from gp3_ros.evaluation.runner import file_mode
+    from gp3_ros.core.files import default_file_mode as file_mode
 
     for f in (png, tmp_path / "rep" / "report.md", tmp_path / "lb" / "summary.json"):
         assert f.stat().st_mode & 0o777 == file_mode(), f  # as open() makes them, not 0600
@@ -176,7 +176,7 @@ def test_other_traffic_never_mixes_into_a_cell_and_gets_its_own_column(cfg, tmp_
     """A user network driven in generated and in the user's own demand (--routes-file): two
     cells, two report columns, merged from two summaries."""
     from gp3_ros.evaluation.report import write_report
-    from gp3_ros.evaluation.runner import write_json_atomic
+    from gp3_ros.core.files import write_json_atomic
 
     net = [Venue("grid-1", "/x/grid.net.xml")]
     gen = build_jobs("leaderboard", cfg, AGENTS, towns=net, routes=2, seeds=2)
@@ -293,7 +293,7 @@ def test_shipped_conditions_match_the_yaml_and_split_four_four(cfg):
 
 def test_report_lays_out_nocrash_and_conditions_like_the_paper(cfg, tmp_path):
     from gp3_ros.evaluation.report import write_report
-    from gp3_ros.evaluation.runner import write_json_atomic
+    from gp3_ros.core.files import write_json_atomic
 
     jobs = build_jobs("nocrash", cfg, AGENTS, routes=2, seeds=2, density="regular")
     recs = [rec(1.0, lights_met=4, lights_passed=4) if j.town_role == "train"

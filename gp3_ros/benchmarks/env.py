@@ -13,10 +13,12 @@ the same way (step time only). The process is pinned to one CPU so both get one 
 
 from __future__ import annotations
 
+import itertools
 import os
 import time
 
-from gp3_ros.cli.common import non_negative_int, positive_int, seed_int
+from gp3_ros.cli.common import non_negative_int, positive_int, progress, seed_int
+from gp3_ros.core.episodes import run_episodes
 
 
 def register(sub) -> None:
@@ -45,30 +47,24 @@ def _pin_one_core() -> int | None:
 
 
 def bench_world(town, density: str, steps: int, seed: int) -> dict:
-    from gp3_ros.agents.autopilot import RandomAgent
-    from gp3_ros.cli.common import progress
+    from gp3_ros.agents.autopilot import RandomAgent  # deferred: numpy, SUMO (`gp3 --help`)
     from gp3_ros.world.world import TIMER_KEYS, DrivingWorld
 
     world = DrivingWorld(None, town, density, seed)
     agent = RandomAgent(seed)
-    t = time.perf_counter()
-    world.reset(seed=seed)
-    resets, reset_s = 1, time.perf_counter() - t
+    events = run_episodes(world, agent, itertools.count(seed))  # episode k: seed + k
+    resets, reset_s = 1, next(events).seconds  # world.reset / world.step time alone
     for k in TIMER_KEYS:
         world.timers[k] = 0.0
     step_s, n_veh, n_ped = 0.0, 0, 0
     wall0 = time.perf_counter()
     for i in progress(range(steps), desc="world steps", total=steps):
-        a = agent.act()
-        t = time.perf_counter()
-        r = world.step(a)
-        step_s += time.perf_counter() - t
-        n_veh += len(r.state.vehicles)
-        n_ped += len(r.state.pedestrians)
-        if r.terminated or r.truncated:
-            t = time.perf_counter()
-            world.reset(seed=seed + resets)
-            reset_s += time.perf_counter() - t
+        ev = next(events)
+        step_s += ev.seconds
+        n_veh += len(ev.state.vehicles)
+        n_ped += len(ev.state.pedestrians)
+        if ev.done:
+            reset_s += next(events).seconds
             resets += 1
     wall = time.perf_counter() - wall0
     ts = world.session.ts
@@ -91,8 +87,6 @@ def bench_highway(steps: int, seed: int) -> dict:
         import highway_env  # noqa: F401  (registers the envs)
     except ImportError:
         return {"highway_env_error": "highway-env is not installed"}
-    from gp3_ros.cli.common import progress
-
     env = gym.make("highway-v0", config={"vehicles_count": 50, "simulation_frequency": 10,
                                          "policy_frequency": 10, "duration": 10_000})
     env.reset(seed=seed)

@@ -12,11 +12,14 @@ shared machine inflates less. Per-part means in ms per step: ``world_ms``, ``upd
 
 from __future__ import annotations
 
+import itertools
 import time
 from pathlib import Path
 
 from gp3_ros.benchmarks.report import add_report_args, finish
 from gp3_ros.cli.common import add_seed, log, non_negative_int, positive_int, progress
+from gp3_ros.core.episodes import run_episodes
+from gp3_ros.core.errors import InputError
 
 
 def register(sub) -> None:
@@ -38,8 +41,6 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from gp3_ros.core.errors import InputError
-
     if args.steps < 1 or args.warmup < 0:
         raise InputError(f"--steps = {args.steps} must be >= 1 and --warmup >= 0")
     try:
@@ -48,7 +49,7 @@ def run(args) -> int:
         torch.set_num_threads(1)
     except ImportError:  # pragma: no cover - torch is a pinned dependency
         pass
-    import cv2
+    import cv2  # deferred, as torch: `gp3 --help` must not wait for them
 
     cv2.setNumThreads(1)
     from gp3_ros.agents.autopilot import make_agent
@@ -69,12 +70,10 @@ def run(args) -> int:
     world_s = update_s = 0.0
     resets = 0
     n_veh = n_ped = 0
-    try:
-        state = world.reset(args.seed)
-        agent.reset(state)
+    try:  # episode k: seed args.seed + k
+        events = run_episodes(world, agent, itertools.count(args.seed))
         builder.reset()
-        builder.update(state)
-        info: dict = {}
+        builder.update(next(events).state)
         total = args.warmup + args.steps
         for i in progress(range(total), "bench observation"):
             if i == args.warmup:
@@ -82,27 +81,22 @@ def run(args) -> int:
                 world_s = update_s = 0.0
                 t_start = time.perf_counter()
                 c_start = time.process_time()
-            a = agent.act(state, info)
-            t1 = time.perf_counter()
-            r = world.step(a)
+            ev = next(events)  # the agent's action and the world step
             t2 = time.perf_counter()
-            state, info = r.state, r.info
+            state = ev.state
             builder.update(state)
             t3 = time.perf_counter()
             obs = builder.build()
-            world_s += t2 - t1
+            world_s += ev.seconds  # world.step alone
             update_s += t3 - t2
             if i >= args.warmup:
                 n_veh += len(state.vehicles)
                 n_ped += len(state.pedestrians)
-            if r.terminated or r.truncated:  # a reset is a SUMO restart: not a step, not timed
+            if ev.done:  # a reset is a SUMO restart: not a step, not timed
                 t_r, c_r = time.perf_counter(), time.process_time()
                 resets += 1
-                state = world.reset(args.seed + resets)
-                agent.reset(state)
                 builder.reset()
-                builder.update(state)
-                info = {}
+                builder.update(next(events).state)
                 if i >= args.warmup:
                     t_start += time.perf_counter() - t_r
                     c_start += time.process_time() - c_r

@@ -17,12 +17,16 @@ replaced, so nothing is counted twice). The format is in docs/predictor.md.
 
 from __future__ import annotations
 
-import json
+import dataclasses
+import itertools
 import shutil
 from pathlib import Path
 
 from gp3_ros.cli.common import (add_json_flag, add_quiet_flag, emit_json, log, positive_int,
-                                progress, seed_int)
+                                progress, seed_int, set_quiet)
+from gp3_ros.core.episodes import run_episodes
+from gp3_ros.core.errors import InputError
+from gp3_ros.core.files import write_json_atomic
 
 
 def register(sub) -> None:
@@ -74,9 +78,7 @@ def _clear_partial(part_dir: Path, name: str) -> None:
 def collect_unit(out: Path, part: str, town, density: str, seed: int, steps: int, cfg,
                  max_frames: int, bar_update=None) -> dict:
     """Drive one unit and write its episodes; returns counts. Ctrl-C flushes and re-raises."""
-    import dataclasses
-
-    from gp3_ros.agents.autopilot import AutopilotAgent
+    from gp3_ros.agents.autopilot import AutopilotAgent  # deferred: numpy, SUMO (see run)
     from gp3_ros.world.trajectory_log import TrajectoryLog
     from gp3_ros.world.world import DrivingWorld
 
@@ -90,39 +92,35 @@ def collect_unit(out: Path, part: str, town, density: str, seed: int, steps: int
     tlog = TrajectoryLog(part_dir, town.name, density, cfg.sensor_range_m, cfg.log_stride,
                          cfg.step_length, max_frames=max_frames, prefix=f"{name}_ep")
     done, episode = 0, 0
-    try:
-        while done < steps:
-            ep_seed = seed * 1000 + episode
-            state = world.reset(seed=ep_seed)
-            agent.reset(state)
-            tlog.begin_episode(ep_seed, episode)
-            tlog.record(state, world.ego_id)
-            info: dict = {}
-            while done < steps:
-                r = world.step(agent.act(state, info))
-                state, info = r.state, r.info
-                tlog.record(state, world.ego_id)
-                done += 1
-                if bar_update and done % 100 == 0:
-                    bar_update(100)
-                if r.terminated or r.truncated:
+    try:  # episode k of the unit: seed seed * 1000 + k
+        for ev in run_episodes(world, agent, (seed * 1000 + k for k in itertools.count())):
+            if ev.is_reset:
+                tlog.begin_episode(ev.seed, ev.episode)
+                tlog.record(ev.state, world.ego_id)
+                continue
+            tlog.record(ev.state, world.ego_id)
+            done += 1
+            if bar_update and done % 100 == 0:
+                bar_update(100)
+            if ev.done or done >= steps:
+                tlog.end_episode()
+                episode += 1
+                if done >= steps:
                     break
-            tlog.end_episode()
-            episode += 1
     finally:
         tlog.close()
         world.close()
-    (part_dir / f"{name}.done").write_text(json.dumps(
-        {"town": town.name, "density": density, "seed": seed, "steps": steps,
-         "episodes": episode, "dirs": [p.name for p in tlog.written]}))
+    write_json_atomic(part_dir / f"{name}.done",
+                      {"town": town.name, "density": density, "seed": seed, "steps": steps,
+                       "episodes": episode, "dirs": [p.name for p in tlog.written]},
+                      indent=None, sort_keys=False)
     return {"unit": name, "part": part, "episodes": episode, "dirs": len(tlog.written)}
 
 
 def run(args) -> int:
-    from gp3_ros.cli.common import set_quiet
-
     set_quiet(args.quiet)
-    from gp3_ros.core.errors import InputError
+    # deferred: the world modules load numpy and SUMO's tools, which `gp3 --help` must not wait
+    # for (it imports every subcommand module)
     from gp3_ros.world.demand import density_names
     from gp3_ros.world.towns import TOWN_NAMES, get_town, town_from_net
     from gp3_ros.world.world import load_world_config
@@ -166,7 +164,7 @@ def run(args) -> int:
                 "nets": {n: str(t.net_path) for n, t in by_name.items()},
                 "test_towns": test_towns, "val_seeds": val_seeds,
                 "steps": args.steps, "format": "gp3_ros trajectory log v1 (docs/predictor.md)"}
-    (args.out / "collect.json").write_text(json.dumps(manifest, indent=2))
+    write_json_atomic(args.out / "collect.json", manifest, indent=2, sort_keys=False)
     results = []
     bar = progress(range(len(todo) * args.steps), desc="collect", total=len(todo) * args.steps)
     upd = getattr(bar, "update", None)

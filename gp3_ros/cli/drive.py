@@ -13,18 +13,21 @@ background traffic by the user's own SUMO route files; ``gp3 evaluate`` runs who
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import itertools
 from pathlib import Path
 
+from gp3_ros import agents  # the registry, looked up when the command runs
 from gp3_ros.cli.common import (add_json_flag, add_quiet_flag, emit_json, int_range, log,
-                                positive_int, seed_int)
+                                positive_int, progress, seed_int, set_quiet)
+from gp3_ros.core.episodes import run_episodes
+from gp3_ros.core.errors import Gp3Error, InputError
 
 
 def register(sub) -> None:
-    from gp3_ros.agents import AGENT_NAMES
-
     p = sub.add_parser("drive", help="drive mission routes and print the driving metrics",
                        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--agent", default="autopilot", choices=AGENT_NAMES,
+    p.add_argument("--agent", default="autopilot", choices=agents.AGENT_NAMES,
                    help="who drives: SUMO's driver model (autopilot), the route follower at "
                         "v_assigned (follower), uniform random actions (random), or a learned "
                         "GP3Net policy (gp3, gp3-no-prediction, gp3-cv, imitation)")
@@ -55,20 +58,16 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    import dataclasses
-
-    from gp3_ros.agents import agent_driver, make_agent
-    from gp3_ros.cli.common import progress, set_quiet
-    from gp3_ros.core.errors import Gp3Error, InputError
+    # deferred: the world, the conditions and the metrics load numpy, shapely and SUMO's tools,
+    # which `gp3 --help` (it imports every subcommand module) must not wait for
     from gp3_ros.evaluation.conditions import ConditionLayer
     from gp3_ros.evaluation.config import load_evaluation_config
+    from gp3_ros.evaluation.runner import one_torch_thread
     from gp3_ros.metrics.driving import aggregate, format_table, route_metrics
     from gp3_ros.world.demand import density_names
     from gp3_ros.world.towns import resolve_town
     from gp3_ros.world.user_demand import USER_DEMAND_LABEL, check_route_files
     from gp3_ros.world.world import DrivingWorld, load_world_config
-
-    from gp3_ros.evaluation.runner import one_torch_thread
 
     set_quiet(args.quiet)
     one_torch_thread()  # one route at a time: a second thread only waits (evaluation.runner)
@@ -95,16 +94,17 @@ def run(args) -> int:
         raise InputError(f"--density {args.density!r} is not known "
                          f"(known: {', '.join(density_names())})")
     world = DrivingWorld(cfg, town, args.density, args.seed,
-                         ego_driver=agent_driver(args.agent), route_files=route_files or None)
+                         ego_driver=agents.agent_driver(args.agent),
+                         route_files=route_files or None)
     records: list = []
     error: Gp3Error | Exception | None = None
     interrupted = False
     tlog = None
     bar = progress(range(args.routes), desc=f"drive {town.name} {args.agent}", total=args.routes)
     try:
-        agent = make_agent(args.agent, args.seed, world, checkpoint=args.checkpoint)
+        agent = agents.make_agent(args.agent, args.seed, world, checkpoint=args.checkpoint)
         if args.trajectories is not None:
-            from gp3_ros.world.trajectory_log import TrajectoryLog
+            from gp3_ros.world.trajectory_log import TrajectoryLog  # deferred, as above
 
             tlog = TrajectoryLog(args.trajectories, town.name, args.density, cfg.sensor_range_m,
                                  cfg.log_stride, cfg.step_length)
@@ -148,37 +148,28 @@ def run(args) -> int:
 
 
 def _drive(world, agent, layer, args, town: str, records: list, tlog, bar) -> None:
-    """Drive episodes back to back until ``args.routes`` routes have ended; ``records`` grows as
-    routes end, so whatever stops this loop leaves the finished ones there."""
+    """Drive episodes back to back (episode k: seed ``args.seed + k``) until ``args.routes``
+    routes have ended; ``records`` grows as routes end, so whatever stops this loop leaves the
+    finished ones there."""
     pbar = getattr(bar, "update", None)
-    episode = 0
-    while len(records) < args.routes:
-        seed = args.seed + episode
-        episode += 1
-        state = world.reset(seed=seed)
-        perceived = layer.on_reset(world, state, seed)
-        agent.reset(perceived)
-        if tlog is not None:
-            tlog.begin_episode(seed)
-            tlog.record(state, world.ego_id)
-        info: dict = {}
-        taken = 0
-        try:
-            while len(records) < args.routes:
-                layer.before_step(world)
-                r = world.step(agent.act(perceived, info))
-                info = r.info
-                perceived = layer.perceive(r.state)
-                if tlog is not None:
-                    tlog.record(r.state, world.ego_id)
-                for rl in world.route_logs[taken:]:
-                    if len(records) < args.routes:
-                        records.append(rl.to_record(town))
-                        if pbar:
-                            pbar(1)
-                taken = len(world.route_logs)
-                if r.terminated or r.truncated:
-                    break
-        finally:
+    open_episode = False
+    try:
+        for ev in run_episodes(world, agent, itertools.count(args.seed), layer):
             if tlog is not None:
+                if ev.is_reset:
+                    tlog.begin_episode(ev.seed)
+                    open_episode = True
+                tlog.record(ev.state, world.ego_id)
+            for rl in ev.routes:
+                if len(records) < args.routes:
+                    records.append(rl.to_record(town))
+                    if pbar:
+                        pbar(1)
+            if ev.done and open_episode:
                 tlog.end_episode()
+                open_episode = False
+            if len(records) >= args.routes:
+                break
+    finally:
+        if open_episode:
+            tlog.end_episode()

@@ -100,7 +100,8 @@ def run(args) -> int:
     from gp3_ros.cli.common import progress_enabled, set_quiet
     from gp3_ros.core.errors import InputError
     from gp3_ros.evaluation.config import load_evaluation_config
-    from gp3_ros.evaluation.runner import RunSettings, run_jobs, write_json_atomic
+    from gp3_ros.core.files import write_json_atomic
+    from gp3_ros.evaluation.runner import RunSettings, run_jobs
     from gp3_ros.evaluation.suites import Venue, build_jobs
     from gp3_ros.evaluation.summary import summarize
     from gp3_ros.world.demand import density_names
@@ -164,7 +165,7 @@ def run(args) -> int:
                         **({"route_files": list(settings.route_files),
                             "route_files_hash": settings.route_files_hash}
                            if settings.route_files else {}))
-    write_json_atomic(out_dir / "summary.json", summary)
+    write_json_atomic(out_dir / "summary.json", summary, indent=1, sort_keys=True)
     log(format_cells(summary))
     if args.json:
         emit_json(summary)

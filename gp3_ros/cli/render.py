@@ -6,11 +6,14 @@ observation at a glance (see docs/observation.md).
 
 from __future__ import annotations
 
+import itertools
 from pathlib import Path
 
 from gp3_ros.cli.common import (add_json_flag, add_quiet_flag, add_seed, emit_json, log,
-                                non_negative_int, progress)
-from gp3_ros.prediction.routing import PREDICTOR_NAMES
+                                non_negative_int, progress, set_quiet)
+from gp3_ros.core.episodes import run_episodes
+from gp3_ros.core.errors import InputError
+from gp3_ros.prediction.routing import PREDICTOR_NAMES, resolve_predictor
 
 
 def register(sub) -> None:
@@ -44,20 +47,16 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from gp3_ros.cli.common import set_quiet
-
     set_quiet(args.quiet)
-    import numpy as np
-
-    from gp3_ros.core.errors import InputError
-
     if args.steps < 0:
         raise InputError(f"--steps = {args.steps} must be >= 0")
     if args.out.suffix.lower() != ".png":
         raise InputError(f"--out {str(args.out)!r} must end in .png")
+    # deferred: numpy, OpenCV, gymnasium and SUMO's tools, which `gp3 --help` must not wait for
+    import numpy as np
+
     from gp3_ros.agents.autopilot import make_agent
-    from gp3_ros.observation.builder import (ObservationBuilder, load_observation_config,
-                                             resolve_predictor)
+    from gp3_ros.observation.builder import ObservationBuilder, load_observation_config
     from gp3_ros.observation.render import save_observation
     from gp3_ros.observation.static_map import StaticMap
     from gp3_ros.world.towns import resolve_town
@@ -69,25 +68,20 @@ def run(args) -> int:
     smap = StaticMap.from_net(town.net_path, cfg.static_map, px_per_m=cfg.bev.px_per_m)
     builder = ObservationBuilder(cfg, smap, resolve_predictor(args.predictor))
     world = DrivingWorld(None, town, args.density, args.seed, ego_driver=agent.ego_driver)
-    try:
-        state = world.reset(args.seed)
-        agent.reset(state)
+    try:  # episode k: seed args.seed + k
+        events = run_episodes(world, agent, itertools.count(args.seed))
+        state = next(events).state
         builder.reset()
         builder.update(state)
-        info: dict = {}
-        resets = 0
         dyn = [i for i, n in enumerate(builder.channels)
                if n.endswith("_t0") or n.startswith("future")]
         best = (-1.0, None, state)
         for _ in progress(range(args.steps), "driving"):
-            r = world.step(agent.act(state, info))
-            state, info = r.state, r.info
-            if r.terminated or r.truncated:
-                resets += 1
-                state = world.reset(args.seed + resets)
-                agent.reset(state)
+            ev = next(events)
+            if ev.done:  # the next episode starts at once; the picture is of its first state
+                ev = next(events)
                 builder.reset()
-                info = {}
+            state = ev.state
             builder.update(state)
             if args.busiest:
                 o = builder.build()

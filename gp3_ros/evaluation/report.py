@@ -17,11 +17,10 @@ the std over seeds as error bars (matplotlib, Agg backend).
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from pathlib import Path
 
 from gp3_ros.core.errors import InputError
+from gp3_ros.core.files import write_atomic
 from gp3_ros.evaluation.summary import cells_from_routes
 
 #: the paper's detailed rows: (label, aggregate key, scale, decimals)
@@ -185,18 +184,10 @@ def _bars(path: Path, categories: list[str], series: dict[str, tuple[list, list]
     ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.0, 1.0))
     ax.grid(axis="y", alpha=0.3)
     fig.tight_layout()
-    from gp3_ros.evaluation.runner import file_mode
-
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".png", dir=path.parent)
-    os.close(fd)
-    os.chmod(tmp, file_mode())
     try:
-        fig.savefig(tmp, dpi=110)
-        os.replace(tmp, path)
+        write_atomic(path, lambda f: fig.savefig(f, dpi=110, format="png"))
     finally:
         plt.close(fig)
-        if os.path.exists(tmp):
-            os.unlink(tmp)
 
 
 def _series(cells: dict, agents: list, cats: list, key_of) -> dict[str, tuple[list, list]]:
@@ -259,13 +250,7 @@ def write_report(paths: list[str | Path], out_dir: str | Path, title: str = "Eva
         figures.append(str(fig))
         sections += ["", writers[suite](s), "", f"![{suite}]({fig.name})"]
     report = out / "report.md"
-    from gp3_ros.evaluation.runner import file_mode
-
-    fd, tmp = tempfile.mkstemp(prefix=".report.md.", dir=out)
-    os.chmod(tmp, file_mode())
-    with os.fdopen(fd, "w") as f:
-        f.write("\n".join(sections) + "\n")
-    os.replace(tmp, report)
+    write_atomic(report, "\n".join(sections) + "\n")
     return {"report": str(report), "figures": figures,
             "suites": {k: {"n_routes": len(v["routes"]), "cells": v["cells"]}
                        for k, v in merged.items()}}

@@ -5,7 +5,7 @@ Layout of a results folder (``gp3 evaluate --out DIR``)::
     DIR/routes/<agent>/<town>/<density>/<condition>/seed<episode seed>.json   one per finished route
     DIR/summary.json                                                          the suite's figures
 
-Each route file is written atomically by the worker that drove it (temp file + ``os.replace``)
+Each route file is written atomically by the worker that drove it (``core.files.write_atomic``)
 the moment the route ends, so a killed evaluation loses at most the routes in flight, and a
 restarted one skips every job whose file exists with the same configuration hash (world, rules,
 condition, package version and the content of the user's route files; for a learned agent also
@@ -25,43 +25,18 @@ import hashlib
 import json
 import os
 import signal
-import tempfile
 import time
 import traceback
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
+from gp3_ros.core.episodes import run_episodes
 from gp3_ros.core.errors import Gp3Error, InputError
+from gp3_ros.core.files import write_json_atomic
 from gp3_ros.evaluation.suites import Job
 
 ROUTES_DIR = "routes"
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
-def file_mode() -> int:
-    """The mode a plain ``open(path, "w")`` would give (mkstemp makes 0600 files)."""
-    return 0o666 & ~_umask()
-
-
-def write_json_atomic(path: Path, obj) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    os.chmod(tmp, file_mode())
-    try:
-        with os.fdopen(fd, "w") as f:
-            json.dump(obj, f, indent=1, sort_keys=True)
-            f.write("\n")
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 @dataclass
@@ -177,7 +152,8 @@ class _Worker:
         out = {"job": job.to_dict(), "record": rec.to_dict(), "metrics": route_metrics(rec),
                "config_hash": self.settings.hashes[job.condition],
                "model_hash": self.settings.model_hashes.get(job.agent, "")}
-        write_json_atomic(Path(self.settings.out_dir) / ROUTES_DIR / job.key, out)
+        write_json_atomic(Path(self.settings.out_dir) / ROUTES_DIR / job.key, out, indent=1,
+                          sort_keys=True)
         return out
 
 
@@ -189,19 +165,12 @@ def registry_name(label: str) -> str:
 def drive_one_route(world, agent, layer, episode_seed: int, town: str = ""):
     """Reset ``world`` with ``episode_seed`` and drive its first mission route to its end; the
     metrics RouteRecord of that route. ``layer``: a ConditionLayer (perception, world changes)."""
-    state = world.reset(seed=episode_seed)
-    perceived = layer.on_reset(world, state, episode_seed)
-    agent.reset(perceived)
-    info: dict = {}
-    while True:
-        layer.before_step(world)
-        r = world.step(agent.act(perceived, info))
-        info = r.info
-        if world.route_logs:
-            return world.route_logs[0].to_record(town or world.town.name)
-        if r.terminated or r.truncated:  # the world logs every route end; this is a guard
-            raise RuntimeError(f"episode {episode_seed} ended without a route log")
-        perceived = layer.perceive(r.state)
+    for ev in run_episodes(world, agent, [episode_seed], layer):
+        if ev.routes:
+            return ev.routes[0].to_record(town or world.town.name)
+        if ev.done:  # the world logs every route end; this is a guard
+            break
+    raise RuntimeError(f"episode {episode_seed} ended without a route log")
 
 
 _WORKER: _Worker | None = None
