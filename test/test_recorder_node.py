@@ -153,3 +153,14 @@ def test_gp3_stack_records_one_route_compressed_and_whole(tmp_path):
                                    (tmp_path / "run" / "recorder_node.log").read_text())[-1])
     assert {t["name"]: t["count"] for t in info["topics"]} == logged
     assert logged["/gp3/control/command"] > 0 and read_state(rec)["state"] == "closed"
+
+
+@pytest.mark.slow
+def test_a_bad_output_or_topic_is_a_one_line_error(tmp_path):
+    (tmp_path / "file").write_text("")
+    for args, match in ((["-p", f"output:={tmp_path / 'file' / 'x.mcap'}"], "cannot write"),
+                        (["-p", "topics:=['/nope']"], "'/nope' matches no topic")):
+        p = subprocess.run([sys.executable, "-m", "gp3_ros.nodes.recorder", "--ros-args"] + args,
+                           env=ros_env(), capture_output=True, text=True, timeout=120)
+        assert p.returncode == 2 and match in p.stderr, p.stderr
+        assert len(p.stderr.strip().splitlines()) == 1

@@ -74,7 +74,7 @@ def state_path(output: str | Path) -> Path:
 def read_state(output: str | Path) -> dict | None:
     try:
         return json.loads(state_path(output).read_text())
-    except FileNotFoundError:
+    except (FileNotFoundError, NotADirectoryError):
         return None
     except (OSError, ValueError) as e:
         raise InputError(f"recording state {state_path(output)}: unreadable ({e})") from None
