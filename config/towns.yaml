@@ -75,6 +75,10 @@ user_demand:
   # steady state (a run under 60 s measures nothing: the first guess stands). Deterministic,
   # unlike a wall-clock budget. 0 = no calibration.
   calibration_agent_s: 100000.0
+  # longest walk (straight line, m) drawn for a person: people walk short distances, and routing
+  # city-wide walks through every walking area took longer than 600 s for the 5,300 people of an
+  # 8,000-edge network
+  max_walk_m: 1000.0
 
 # The town recipes, in listing order (`gp3 towns`). kind: urban | highway | mixed.
 # urban: netgenerate network (generator grid|spider|rand, options '--key=value', speed m/s,

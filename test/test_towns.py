@@ -396,3 +396,28 @@ def test_the_town_cache_setting_stays_with_the_tests_that_ask_for_it(built_towns
     # GP3_CACHE must be what it was before, for this and for every later test file.
     assert os.environ.get("GP3_CACHE") != str(town_cache_root)
     assert all(t.net_path.is_file() for t in built_towns.values())
+
+
+def test_a_tool_past_its_time_limit_is_ended_with_what_it_started(tmp_path):
+    """randomTrips.py runs duarouter: a time-out must end both (an orphaned duarouter kept a
+    core busy for minutes after its 600 s limit on an 8,000-edge network)."""
+    from gp3_ros.world.sumo_tools import TIMED_OUT, run_tool
+
+    pid_file = tmp_path / "child.pid"
+    script = f"sleep 60 & echo $! > {pid_file}; wait"
+    with pytest.raises(InputError, match=f"demand: sh {TIMED_OUT} 1.0 s"):
+        run_tool(["/bin/sh", "-c", script], tmp_path, "demand", 1.0)
+    child = int(pid_file.read_text())
+    import time
+
+    for _ in range(50):  # the kill is delivered at once; reaping may take a moment
+        try:
+            os.kill(child, 0)
+        except ProcessLookupError:
+            break
+        with open(f"/proc/{child}/stat") as f:
+            if f.read().split()[2] == "Z":
+                break
+        time.sleep(0.05)
+    else:
+        raise AssertionError(f"the tool's child {child} is still running")

@@ -41,7 +41,8 @@ from gp3_ros.core.errors import InputError
 from gp3_ros.core.files import write_atomic, write_json_atomic
 from gp3_ros.core.paths import cache_dir
 from gp3_ros.world.network import Town, allows, open_net
-from gp3_ros.world.sumo_tools import build_once, run_tool, sumo_env, sumo_home, sumo_version
+from gp3_ros.world.sumo_tools import (TIMED_OUT, build_once, run_tool, sumo_env, sumo_home,
+                                      sumo_version)
 from gp3_ros.world.town_config import DemandSection, load_towns_config
 
 # Bump when the generation below changes its output for the same inputs.
@@ -139,14 +140,18 @@ def target_counts(town: Town, density: str, cfg: DemandSection | None = None) ->
 
 def _random_trips(net: Path, out: Path, *, seed: int, begin: float, end: float, period: float,
                   prefix: str, persons: bool, min_distance: float, cfg: DemandSection,
-                  random_departpos: bool, what: str) -> list[ET.Element]:
-    """Routed trips (``<vehicle>``/``<person>`` elements plus ``<vType>``) from randomTrips.py."""
+                  random_departpos: bool, what: str,
+                  max_distance: float | None = None) -> list[ET.Element]:
+    """Routed trips (``<vehicle>``/``<person>`` elements plus ``<vType>``) from randomTrips.py,
+    at least ``min_distance`` and at most ``max_distance`` (straight line) long."""
     trips, routes = out / f"{prefix}.trips.xml", out / f"{prefix}.rou.xml"
     args = [sys.executable, str(sumo_home() / "tools" / "randomTrips.py"), "-n", str(net),
             "-o", trips.name, "-r", routes.name, "--validate", "--seed", str(seed),
             "-b", f"{begin:.3f}", "-e", f"{end:.3f}", "-p", f"{period:.6f}",
             "--min-distance", f"{min_distance:.1f}", "--prefix", prefix,
             "--fringe-factor", f"{cfg.fringe_factor}"]
+    if max_distance is not None:
+        args += ["--max-distance", f"{max(max_distance, min_distance + 1.0):.1f}"]
     if persons:
         args += ["--pedestrians"]
     else:
@@ -173,19 +178,20 @@ def _random_trips(net: Path, out: Path, *, seed: int, begin: float, end: float, 
 
 def _draw(net: Path, out: Path, *, seed: int, begin: float, end: float, period: float,
           prefix: str, persons: bool, cfg: DemandSection, random_departpos: bool,
-          what: str) -> list[ET.Element]:
+          what: str, max_distance: float | None = None) -> list[ET.Element]:
     """Like :func:`_random_trips`, halving the minimum trip distance until trips can be drawn
     (too few, or none: randomTrips then fails)."""
-    dist = cfg.min_trip_m
+    dist = cfg.min_trip_m if max_distance is None else min(cfg.min_trip_m, 0.5 * max_distance)
     while True:
         try:
             els = _random_trips(net, out, seed=seed, begin=begin, end=end, period=period,
                                 prefix=prefix, persons=persons, min_distance=dist, cfg=cfg,
-                                random_departpos=random_departpos, what=what)
-        except InputError:
+                                random_departpos=random_departpos, what=what,
+                                max_distance=max_distance)
+        except InputError as e:
             # randomTrips gives up when no trip of that length fits the network (a network
             # smaller than min_trip_m): shorter trips, as for a network that yields too few.
-            if dist < 10.0:
+            if dist < 10.0 or TIMED_OUT in str(e):
                 raise
             dist /= 2.0
             continue
@@ -465,7 +471,9 @@ def _generate(town: Town, density: str, seed: int, cfg: DemandSection, out: Path
         draws = {key: pool_ex.submit(
             _draw, net, out, seed=p["seeds"][0], begin=0.0, end=1.0,
             period=1.0 / (p["n"] + extra), prefix=f"{key}0_", persons=p["persons"], cfg=cfg,
-            random_departpos=True, what=what) for key, p in parts.items()}
+            random_departpos=True, what=what,
+            max_distance=user.max_walk_m if user is not None and p["persons"] else None)
+            for key, p in parts.items()}
         for key, p in parts.items():
             p["initial"] = draws[key].result()
     for key in list(parts):

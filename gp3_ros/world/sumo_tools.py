@@ -11,6 +11,7 @@ import contextlib
 import fcntl
 import os
 import shutil
+import signal
 import subprocess
 import tempfile
 from pathlib import Path
@@ -53,18 +54,37 @@ def first_error_line(text: str) -> str:
     return next((ln for ln in lines if "rror" in ln), lines[-1] if lines else "no output")
 
 
+#: Part of the message of a tool that ran past its time limit (callers tell it from a failure).
+TIMED_OUT = "ran longer than"
+
+
 def run_tool(args: list[str], cwd: Path, what: str, timeout_s: float,
              error: type[Gp3Error] = InputError) -> None:
     """Run one tool; a failure or a time-out raises ``error`` (one line: ``what``, the tool and
-    its first error line). Towns raise ``ConfigError`` (a recipe is config), demand ``InputError``."""
+    its first error line). Towns raise ``ConfigError`` (a recipe is config), demand ``InputError``.
+    The tool runs in its own process group, so a time-out (or Ctrl-C) also ends what it started
+    (randomTrips.py runs duarouter): nothing is left running."""
     tool = Path(args[0]).name if not args[0].endswith("python") else Path(args[1]).name
+    proc = subprocess.Popen(args, cwd=cwd, env=sumo_env(), stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
     try:
-        res = subprocess.run(args, cwd=cwd, env=sumo_env(), capture_output=True, text=True,
-                             timeout=timeout_s)
+        out, err = proc.communicate(timeout=timeout_s)
     except subprocess.TimeoutExpired:
-        raise error(f"{what}: {tool} ran longer than {timeout_s} s") from None
-    if res.returncode != 0:
-        raise error(f"{what}: {tool} failed: {first_error_line(res.stderr + res.stdout)}")
+        _kill_group(proc)
+        raise error(f"{what}: {tool} {TIMED_OUT} {timeout_s} s") from None
+    except BaseException:
+        _kill_group(proc)
+        raise
+    if proc.returncode != 0:
+        raise error(f"{what}: {tool} failed: {first_error_line(err + out)}")
+
+
+def _kill_group(proc: subprocess.Popen) -> None:
+    try:
+        os.killpg(proc.pid, signal.SIGKILL)
+    except ProcessLookupError:
+        pass
+    proc.communicate()
 
 
 @contextlib.contextmanager

@@ -202,6 +202,10 @@ class UserNetDemandSection:
                   "each run is shortened to fit and measured over the later half of its span "
                   "when it cannot reach the steady state; 0 = no calibration",
         lo=0.0, hi=1e9)
+    max_walk_m: float = param(
+        1000.0, "longest walk (straight line, m) drawn for a person: people walk short distances, "
+                "and routing city-wide walks through every walking area took longer than 600 s "
+                "for the 5,300 people of an 8,000-edge network", lo=50.0, hi=100000.0)
 
 
 @dataclass
