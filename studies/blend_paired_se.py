@@ -1,9 +1,9 @@
 """Paired difference per test window, a nested blend minus constant velocity, with its standard
-error, for a nested-protocol report (``python -m studies.predictor --nested-gate --out`` or
-``gp3 fit-blend --report``; docs/predictor.md). Two standard errors: windows treated as independent (``*_se``), and clustered by agent
-(``*_se_agent``: the windows of one agent overlap, so they are not independent; the clustered
-error sums each agent's residuals before squaring). The blend's test ADE recomputed here equals
-the report's.
+error, for a nested-protocol report (``python -m studies.predictor --nested-gate --out`` or ``gp3
+fit- blend --report``; docs/predictor.md). Two standard errors: windows treated as independent
+(``*_se``), and clustered by agent (``*_se_agent``: the windows of one agent overlap, so they are
+not independent; the clustered error sums each agent's residuals before squaring). The blend's test
+ADE recomputed here equals the report's.
 
 usage: python -m studies.blend_paired_se REPORT.json ETH_UCY_ROOT MODELS_DIR [MODELS_DIR ...]
        [--blend learned_blend | per_step_blend | per_step_axes_blend]

@@ -29,10 +29,21 @@ def progress_enabled() -> bool:
     return not _QUIET["on"] and sys.stderr.isatty()
 
 
+def progress_bar(total: int | None, desc: str, unit: str = "it", disable: bool = False,
+                 leave: bool = False, smoothing: float = 0.3, iterable: Iterable | None = None):
+    """The one progress bar: tqdm on stderr, drawn only where :func:`progress_enabled` says (a
+    terminal, no ``--quiet``) and ``disable`` is false; otherwise tqdm's own no-op bar (its
+    ``update`` / ``set_postfix_str`` / ``close`` still work). For loops that count their own
+    steps (``bar.update(n)``, the trainer's); :func:`progress` wraps an iterable."""
+    from tqdm import tqdm  # deferred: `gp3 --help` imports this module
+
+    return tqdm(iterable, desc=desc, total=total, unit=unit, file=sys.stderr,
+                disable=disable or not progress_enabled(), dynamic_ncols=True, leave=leave,
+                smoothing=smoothing)
+
+
 def progress(iterable: Iterable[T], desc: str, total: int | None = None,
              disable: bool = False) -> Iterable[T]:
-    """A tqdm progress bar on stderr; a plain pass-through off a terminal or with ``--quiet``."""
-    from tqdm import tqdm
-
-    return tqdm(iterable, desc=desc, total=total, file=sys.stderr,
-                disable=disable or not progress_enabled(), dynamic_ncols=True, leave=False)
+    """:func:`progress_bar` over ``iterable``; a plain pass-through off a terminal or with
+    ``--quiet``."""
+    return progress_bar(total, desc, disable=disable, iterable=iterable)

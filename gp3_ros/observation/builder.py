@@ -12,13 +12,14 @@ FutureMaskGenerator and :func:`gp3_ros.prediction.cadence.advance_predictions`):
 
 ``update`` keeps a ring buffer of the past frames O_p needs (k frames, ``stride_steps`` apart;
 before k frames exist the oldest frame is repeated, as Roach does) and feeds the
-:class:`~gp3_ros.prediction.routing.PredictionRouter` (per-class track histories, range filter,
-one batch per predictor). The builder renders; when to predict is the
+:class:`~gp3_ros.prediction.routing.PredictionRouter` (per-class track histories, range filter, one
+batch per predictor). The builder renders; when to predict is the
 :class:`~gp3_ros.prediction.cadence.PredictionScheduler`'s call (the cadence
-``prediction.every_steps``), used when ``build`` gets no ``predictions``; predictions passed in
-are drawn as they are (made for the current state); the FutureMaskGenerator draws O_f. ``build`` draws everything in the CURRENT ego frame
-(past agents included), so the CNN sees motion relative to where the ego is now. Pure numpy +
-OpenCV: the same state sequence gives the same observation bit for bit.
+``prediction.every_steps``), used when ``build`` gets no ``predictions``; predictions passed in are
+drawn as they are (made for the current state); the FutureMaskGenerator draws O_f. ``build`` draws
+everything in the CURRENT ego frame (past agents included), so the CNN sees motion relative to
+where the ego is now. Pure numpy + OpenCV: the same state sequence gives the same observation bit
+for bit.
 """
 
 from __future__ import annotations
