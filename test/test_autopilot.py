@@ -69,6 +69,7 @@ def test_autopilot_completes_a_short_route_without_infraction(world):
     assert max(errs_v) < 1e-6 and max(errs_yaw) < 1e-6
 
 
+@pytest.mark.slow
 def test_recovered_steer_sign_in_turns(world):
     """Right turns give steer > 0 (paper convention), left turns steer < 0."""
     seen = {"r": [], "l": []}

@@ -134,6 +134,7 @@ def _progress_commands(tmp_path):
     ]
 
 
+@pytest.mark.slow
 def test_progress_only_on_a_terminal_and_quiet_silences_it(tmp_path):
     for args, label in _progress_commands(tmp_path):
         for sub in ("ev", "col"):

@@ -8,6 +8,7 @@ from gp3_ros.core.errors import InputError
 from gp3_ros.training.curves import plot_runs, read_progress
 
 
+@pytest.mark.slow
 def test_curves_png_from_two_runs(tmp_path):
     for name, slope in (("a", 1.0), ("b", 0.5)):
         d = tmp_path / name
@@ -39,6 +40,7 @@ def test_runs_with_different_warm_starts_align_at_equal_ppo_steps():
     assert curve_points(new, "bc_nll") == ([], [])
 
 
+@pytest.mark.slow
 def test_runs_without_a_warm_start_get_no_empty_warm_row(tmp_path):
     """PPO-only runs (started from a shipped model): four rows, no empty fifth; a run with a
     warm start in its progress adds its row."""

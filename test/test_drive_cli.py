@@ -14,6 +14,7 @@ def gp3(*args, timeout=300):
                           text=True, timeout=timeout, env=env)
 
 
+@pytest.mark.slow
 def test_drive_autopilot_json():
     p = gp3("drive", "--agent", "autopilot", "--density", "empty", "--routes", "2", "--seed",
             "1", "--json")
@@ -32,6 +33,7 @@ def test_drive_autopilot_json():
     assert "Per-route driving metrics" in p.stderr  # the human table on stderr
 
 
+@pytest.mark.slow
 def test_drive_random_records_trajectories(tmp_path):
     p = gp3("drive", "--agent", "random", "--density", "regular", "--routes", "2", "--json",
             "--trajectories", str(tmp_path / "log"))
@@ -81,6 +83,7 @@ def test_malformed_net_and_bad_config(tmp_path):
     (["--agent", "follower", "--checkpoint", "x.pt"], "only for the learned agents"),
     (["--agent", "gp3", "--checkpoint", "/nonexistent/p.pt"], "/nonexistent/p.pt"),
 ])
+@pytest.mark.slow
 def test_flags_are_range_checked(args, fragment):
     p = gp3("drive", *args)
     lines = [ln for ln in p.stderr.splitlines() if ln.strip()]
@@ -88,6 +91,7 @@ def test_flags_are_range_checked(args, fragment):
     assert p.stdout == ""
 
 
+@pytest.mark.slow
 def test_ctrl_c_prints_the_finished_routes(tmp_path):
     import signal
     import time
@@ -113,6 +117,7 @@ def test_ctrl_c_prints_the_finished_routes(tmp_path):
     assert "Per-route driving metrics" in stderr and "interrupted" in stderr.splitlines()[-1]
 
 
+@pytest.mark.slow
 def test_an_error_in_a_later_route_keeps_the_finished_ones(monkeypatch, capsys):
     """The agent fails during the second route: the first is still printed, exit code 1."""
     import gp3_ros.agents as agents
@@ -141,6 +146,7 @@ def test_an_error_in_a_later_route_keeps_the_finished_ones(monkeypatch, capsys):
     assert out["error"] == "RuntimeError: planner crashed"
 
 
+@pytest.mark.slow
 def test_condition_changes_the_world_for_the_autopilot():
     p = gp3("drive", "--agent", "autopilot", "--density", "empty", "--routes", "1",
             "--seed", "1", "--condition", "jaywalkers", "--json")

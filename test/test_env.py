@@ -66,6 +66,7 @@ def test_termination_on_infraction(env):
     assert term and info["infractions"]
 
 
+@pytest.mark.slow
 def test_vector_env_two_workers_two_towns():
     venv = make_vector_env(["town01", "town02"], n_envs=2, density="empty", seed=0)
     try:
@@ -100,6 +101,7 @@ if __name__ == "__main__":
 """
 
 
+@pytest.mark.slow
 def test_vector_env_workers_exit_when_the_parent_dies(tmp_path):
     import os
     import subprocess

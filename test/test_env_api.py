@@ -47,6 +47,7 @@ def test_gymnasium_make_with_the_world_episode_limit():
         e.close()
 
 
+@pytest.mark.slow
 def test_prediction_modes_change_only_future_channels():
     """none -> O_f all zero; cv and graph -> O_f drawn; O_c / O_p identical for one state."""
     outs = {}

@@ -341,6 +341,7 @@ def test_bad_evaluation_config_is_one_line(tmp_path, text, fragment):
     assert fragment in str(e.value) and "\n" not in str(e.value)
 
 
+@pytest.mark.slow
 def test_routes_are_driven_with_one_torch_thread_and_the_caller_gets_its_own_back():
     import os
 

@@ -77,6 +77,7 @@ def test_tiny_suite_writes_json_and_a_report(tiny, one_run):
     assert got == pytest.approx({a: c["aggregate"]["driving_score"] for a, c in cells.items()})
 
 
+@pytest.mark.slow
 def test_same_seed_reproduces_exactly_and_a_rerun_drives_nothing(tiny, one_run):
     p = evaluate(tiny, tiny / "run2", "--workers", "2")
     assert p.returncode == 0, p.stderr
@@ -88,6 +89,7 @@ def test_same_seed_reproduces_exactly_and_a_rerun_drives_nothing(tiny, one_run):
     assert routes_of(s) == routes_of(one_run)
 
 
+@pytest.mark.slow
 def test_killed_midway_and_restarted_equals_one_run(tiny, one_run):
     out = tiny / "killed"
     proc = subprocess.Popen([sys.executable, "-m", "gp3_ros.cli.main", "evaluate", "--suite",
@@ -114,6 +116,7 @@ def test_killed_midway_and_restarted_equals_one_run(tiny, one_run):
     assert routes_of(s) == routes_of(one_run)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("workers", ["1", "2"])
 def test_interrupt_prints_the_finished_routes(tiny, workers):
     out = tiny / f"interrupted{workers}"
@@ -163,6 +166,7 @@ def test_interrupt_prints_the_finished_routes(tiny, workers):
     (["--suite", "leaderboard", "--routes-file", "/nonexistent/u.rou.xml", "--density", "dense"],
      "exclude each other"),
 ])
+@pytest.mark.slow
 def test_bad_input_is_one_line_exit_2(tmp_path, args, fragment):
     p = gp3("evaluate", *args, "--out", str(tmp_path / "out"))
     lines = [ln for ln in p.stderr.splitlines() if ln.strip()]
@@ -183,6 +187,7 @@ def test_a_missing_shipped_model_is_named_before_anything_runs(tmp_path, monkeyp
         ckpt.load_policy("gp3-cv")
 
 
+@pytest.mark.slow
 def test_conditions_act_in_sumo():
     """Jaywalkers cross the road ahead of the ego; background drivers get the condition's
     parameters; the ego's grip binds the bicycle model."""
@@ -230,6 +235,7 @@ def test_conditions_act_in_sumo():
         world.close()
 
 
+@pytest.mark.slow
 def test_a_user_network_runs_the_same_protocol(tmp_path):
     from netgen import signalised_grid
 
@@ -245,6 +251,7 @@ def test_a_user_network_runs_the_same_protocol(tmp_path):
     assert cell["aggregate"]["route_completion"] > 0.0
 
 
+@pytest.mark.slow
 def test_a_routes_file_replaces_the_demand_and_a_changed_file_drives_again(tmp_path):
     from netgen import signalised_grid
     from test_world_route_files import GOOD
@@ -291,6 +298,7 @@ def _worker_pids(pid: int) -> list[int]:
     return workers
 
 
+@pytest.mark.slow
 def test_a_dead_worker_fails_only_its_route(tiny):
     """libsumo can segfault: a worker killed mid-route costs that route and nothing else; the
     next run drives it again and completes the suite."""

@@ -191,6 +191,7 @@ def test_blocked():
         w.close()
 
 
+@pytest.mark.slow
 def test_compliant_drives_report_no_infraction():
     """The autopilot (SUMO drives) in town01 and the v_assigned-obeying route follower in
     town03 (all-way stops) finish routes without any infraction."""

@@ -6,6 +6,7 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 
 
 def _write_eth_ucy_like(root, split="zara1"):
@@ -24,6 +25,7 @@ def _write_eth_ucy_like(root, split="zara1"):
         (d / f"{part}.txt").write_text("\n".join(rows) + "\n")
 
 
+@pytest.mark.slow
 def test_sigterm_saves_training_state_and_resume_continues(tmp_path):
     _write_eth_ucy_like(tmp_path / "eth_ucy")
     out = tmp_path / "model.pt"

@@ -216,6 +216,7 @@ def test_errors(smap):
         ObservationBuilder(ObservationConfig(), other)
 
 
+@pytest.mark.slow
 def test_env_call_pattern_with_a_net(tmp_path, monkeypatch):
     """make_observation_builder on a .net.xml, then reset / update / build as DrivingEnv does."""
     from test_observation_geometry import _netgenerate

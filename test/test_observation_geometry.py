@@ -221,6 +221,7 @@ def test_outside_the_map_is_empty_not_an_error(smap):
     assert not obs.bev.any()
 
 
+@pytest.mark.slow
 def test_large_map_keeps_only_non_empty_tiles():
     """A 6 km straight road: memory ~ the road's tiles, not the bounding box."""
     geom = straight_road_geometry(np.pi / 5, length=6000.0)
@@ -257,6 +258,7 @@ def grid_net(tmp_path_factory) -> Path:
     return _netgenerate(tmp_path_factory.mktemp("net"))
 
 
+@pytest.mark.slow
 def test_static_map_from_net_layers(grid_net, tmp_path, monkeypatch):
     import sumolib
 

@@ -24,6 +24,7 @@ def checkpoint(tmp_path_factory):
     return p
 
 
+@pytest.mark.slow
 def test_policy_agent_drives_as_the_env_policy_loop(checkpoint):
     from gp3_ros.agents import agent_driver, make_agent
     from gp3_ros.env.driving_env import DrivingEnv

@@ -19,6 +19,7 @@ def _small_cfg(**kw):
                         value_hidden=16, **kw)
 
 
+@pytest.mark.slow
 def test_beta_actions_in_range_and_match_torch():
     torch.manual_seed(0)
     alpha = torch.rand(64, 2) * 5 + 0.2
@@ -72,6 +73,7 @@ def test_network_shapes_and_paper_sizes():
     assert torch.equal(a, dist.mode()) and lp.shape == (3,)
 
 
+@pytest.mark.slow
 def test_bf16_autocast_matches_fp32_closely(monkeypatch):
     import gp3_ros.policy.network as network
 

@@ -92,6 +92,7 @@ def test_shipped_train_yaml_is_the_documented_defaults_and_names_every_key():
         assert set(data[sec.name]) == want, sec.name
 
 
+@pytest.mark.slow
 def test_tiny_ppo_run_improves_return():
     """A contextual bandit through the real network, buffer, GAE and update: the best action is
     acc = the value written in the measurements, steer = 0; PPO must raise the mean reward."""
@@ -175,6 +176,7 @@ def test_an_update_whose_minibatches_are_all_skipped_still_reports_every_figure(
     assert all(torch.equal(v, model.state_dict()[k]) for k, v in before.items())
 
 
+@pytest.mark.slow
 def test_the_reference_kl_term_holds_the_policy_near_its_anchor():
     """The same strongly advantaged update with and without ``ref_kl_coef``: the anchored policy
     ends closer (in KL) to the frozen reference, and the figure is logged either way."""

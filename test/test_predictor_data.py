@@ -127,6 +127,7 @@ def test_collect_split_rules():
     assert unit_name("town01", "dense", 3) == "town01_dense_s3"
 
 
+@pytest.mark.slow
 def test_evaluation_report_structure_and_baselines():
     from gp3_ros.prediction.graph.evaluation import evaluate, mean_reports
 

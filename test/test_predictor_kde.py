@@ -69,6 +69,7 @@ def _windows():
     return D.extract_windows(g, 8, 7, 3.0, 4, PEDESTRIAN, [PEDESTRIAN])
 
 
+@pytest.mark.slow
 def test_evaluate_reports_kde_nll_for_model_and_baselines():
     ws = _windows()
     cfg = ModelConfig(neighbour_classes=["pedestrian"], edge_radius=3.0, node_hidden=8,
@@ -94,6 +95,7 @@ def test_evaluate_reports_kde_nll_for_model_and_baselines():
         assert off[k]["min_fde_20"] == rep[k]["min_fde_20"]
 
 
+@pytest.mark.slow
 def test_sampling_given_latents_matches_the_models_sampler():
     """The KDE's sampler (all z decoded once, components by inverse CDF) draws from the same
     distribution as GraphTrajectron.sample on the decoded z: same means and spreads."""

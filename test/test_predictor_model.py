@@ -271,6 +271,7 @@ def test_each_model_decodes_its_own_inference_modes():
 
 
 # ----------------------------------------------------------------------------- training
+@pytest.mark.slow
 def test_short_training_run_lowers_the_loss(tmp_path):
     from gp3_ros.prediction.datasets import grid_from_rows, extract_windows
     from gp3_ros.prediction.graph.training import train
@@ -470,6 +471,7 @@ def test_nested_scene_folds_hold_each_training_scene_out_once(tmp_path):
     assert nested_scene_roots(tmp_path / "eth_ucy", tmp_path / "roots") == folds
 
 
+@pytest.mark.slow
 def test_learned_blend_learns_where_the_model_beats_constant_velocity():
     """Synthetic folds: the model is exact for fast agents and far off for slow ones, constant
     velocity the reverse; the fitted weight goes to the model where it is right, and the blend
@@ -496,6 +498,7 @@ def test_learned_blend_learns_where_the_model_beats_constant_velocity():
     assert 0.3 < r["mean_w"] < 0.7
 
 
+@pytest.mark.slow
 def test_per_step_blend_learns_where_in_the_horizon_the_model_is_right():
     """Synthetic folds: the model is off at the first three steps and exact after them,
     constant velocity the reverse, the same for every agent (no feature can tell). One weight
@@ -525,6 +528,7 @@ def test_per_step_blend_learns_where_in_the_horizon_the_model_is_right():
         0.6 * learned_blend_errors(test, per_agent)["ade"]
 
 
+@pytest.mark.slow
 def test_axes_blend_keeps_the_speed_profile_and_drops_the_turn():
     """Synthetic folds: the model gets the along-track part of the future exactly (people slow
     down) and adds a random turn across it; constant velocity neither. One weight for the

@@ -92,6 +92,7 @@ def test_native_cell_equals_the_torch_cell(hid, build):
         native.lstm_cell(lib, gates.double(), c2, h2)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("build", list(BUILDS))
 def test_decoder_with_and_without_the_native_cell_agree(monkeypatch, build):
     """The fast predictor with the native passes (each of the source's code paths) equals its

@@ -41,6 +41,7 @@ def test_shipped_files_are_small_and_valid(name):
     assert "optimizer" not in obj  # the shipped file is the selected model, not a train state
 
 
+@pytest.mark.slow
 def test_shipped_pedestrian_model_beats_constant_velocity():
     r = _report(PRED / "pedestrian.pt", DATA / "eth_test_slice.npz")
     m, cv = r["model"], r["constant_velocity"]
@@ -51,6 +52,7 @@ def test_shipped_pedestrian_model_beats_constant_velocity():
     assert m["ade"] < cv["ade"] * 1.25
 
 
+@pytest.mark.slow
 def test_shipped_eth_split_model_blended_is_below_constant_velocity_on_eth():
     """The ETH/UCY split model for ``eth`` (trained on the other four scenes) ships with the
     along / across blend its nested folds chose (docs/predictor.md, "Issue 12, eighth
@@ -67,6 +69,7 @@ def test_shipped_eth_split_model_blended_is_below_constant_velocity_on_eth():
     assert alone["model"]["min_ade_20"] == pytest.approx(m["min_ade_20"])  # samples: the model's
 
 
+@pytest.mark.slow
 def test_shipped_vehicle_model_beats_constant_velocity():
     f = DATA / "sumo_vehicle_test_slice.npz"
     r = _report(PRED / "vehicle.pt", f)
@@ -101,6 +104,7 @@ def test_fast_inference_of_shipped_models_equals_the_reference(model_name, slice
             assert torch.allclose(u, v, rtol=1e-5, atol=1e-5)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("n_veh,n_ped", [(50, 30), (7, 23)])
 def test_joint_fast_predictor_equals_the_reference_on_shipped_weights(n_veh, n_ped):
     """GraphPredictor's joint path (both shipped models decoded as one stacked pass, rows padded

@@ -43,6 +43,7 @@ def _same(a, b):
             assert torch.equal(torch.as_tensor(oa[k][name]), torch.as_tensor(ob[k][name]))
 
 
+@pytest.mark.slow
 def test_resume_is_exact_and_outputs_load(tmp_path):
     full = tmp_path / "full"
     r = Trainer(_cfg(2), full, TINY_POLICY, show_progress=False, log=lambda s: None).run()
@@ -67,6 +68,7 @@ def test_resume_is_exact_and_outputs_load(tmp_path):
                 show_progress=False, log=lambda s: None).run()
 
 
+@pytest.mark.slow
 def test_cli_errors_are_one_line(tmp_path):
     def gp3(*args):
         return subprocess.run([sys.executable, "-m", "gp3_ros.cli.main", *args],
@@ -96,6 +98,7 @@ def test_cli_errors_are_one_line(tmp_path):
         assert len(r.stderr.strip().splitlines()) == 1, r.stderr
 
 
+@pytest.mark.slow
 def test_ray_backend_two_local_workers(tmp_path):
     r = Trainer(_cfg(1, n_envs=2), tmp_path / "ray", TINY_POLICY, backend="ray",
                 show_progress=False, log=lambda s: None).run()
@@ -103,6 +106,7 @@ def test_ray_backend_two_local_workers(tmp_path):
     assert (tmp_path / "ray" / "policy.pt").is_file()
 
 
+@pytest.mark.slow
 def test_sigterm_keeps_the_last_update_and_resume_finishes(tmp_path):
     """SIGTERM mid-run: exit 130, the state of the last finished update is intact, --resume
     continues to the end."""
@@ -148,6 +152,7 @@ def _warm_cfg(rounds):
     return cfg
 
 
+@pytest.mark.slow
 def test_warm_passes_train_on_earlier_labels_and_resume_exactly(tmp_path):
     src = tmp_path / "src"
     Trainer(_cfg(0), src, TINY_POLICY, show_progress=False, log=lambda s: None).run()
@@ -315,6 +320,7 @@ def test_imitation_term_uses_only_the_labelled_rows():
     assert imitation_loss(dist, torch.full((3, 2), float("nan")), 0.02) is None
 
 
+@pytest.mark.slow
 def test_ppo_with_imitation_term_and_episodes_that_run_on(tmp_path):
     """dagger rounds 0 + bc_coef: the env gets the expert, the update logs its imitation NLL;
     continue_episodes changes what the second update sees (same seeds otherwise), and a run
@@ -343,6 +349,7 @@ def test_ppo_with_imitation_term_and_episodes_that_run_on(tmp_path):
     assert r["ppo_updates_done"] == 2
 
 
+@pytest.mark.slow
 def test_ppo_anchored_to_the_warm_start_resumes_with_the_same_reference(tmp_path):
     """``ref_kl_coef``: the reference (the policy as PPO starts, here after the DAgger round) is
     saved with the state, a run stopped after one PPO update resumes bit-identical to one that
@@ -426,6 +433,7 @@ def _heads_cfg(ppo_updates):
         "run": {"ppo_updates": ppo_updates, "seed": 3, "torch_threads": 1}})
 
 
+@pytest.mark.slow
 def test_frozen_encoder_trains_the_heads_from_features_and_resumes_from_a_small_state(tmp_path):
     warm = tmp_path / "warm"
     Trainer(_cfg(0), warm, TINY_POLICY, show_progress=False, log=lambda s: None).run()

@@ -130,6 +130,7 @@ def _autopilot_routes(world, seed, n_routes, max_steps=6000):
     return r, starts
 
 
+@pytest.mark.slow
 def test_world_chains_routes_on_a_net_with_dead_ends_and_a_short_edge(nets):
     from gp3_ros.world.world import DrivingWorld
 
@@ -187,6 +188,7 @@ def test_episode_limit_is_its_own_end_reason_and_left_out_of_the_metrics(nets):
     assert aggregate([done, dataclasses.replace(rec, end_reason="timeout")])["n_routes"] == 2
 
 
+@pytest.mark.slow
 def test_drive_cli_on_a_tree_network_keeps_every_route(nets, cache):
     env = dict(os.environ, GP3_CACHE=str(cache))
     res = subprocess.run([sys.executable, "-m", "gp3_ros.cli.main", "drive", "--agent",
@@ -279,6 +281,7 @@ def _broken_variants(src: Path, d: Path) -> dict[str, Path]:
     return paths
 
 
+@pytest.mark.slow
 def test_broken_networks_are_one_line_errors_before_libsumo(tmp_path, cache):
     src = netgenerate(tmp_path / "g.net.xml", "--grid", "--grid.number", "3", "--grid.length",
                       "100", "--tls.guess", "true", "--tls.guess.threshold", "40")
@@ -308,6 +311,7 @@ def test_two_maps_with_one_file_name_are_two_towns(nets, tmp_path, cache):
 
 # ------------------------------------------------------------------ quiet degradations
 
+@pytest.mark.slow
 def test_no_pedestrian_walks_on_a_lane_without_sidewalk(nets, cache):
     from gp3_ros.world.demand import _walkable_edges, make_demand
 
@@ -377,6 +381,7 @@ def test_trajectories_twice_into_one_folder_keep_both_runs(tmp_path):
 
 # ------------------------------------------------------------------ the commands on --net
 
+@pytest.mark.slow
 def test_collect_render_and_env_on_a_user_network(nets, tmp_path, cache):
     env = dict(os.environ, GP3_CACHE=str(cache))
 
