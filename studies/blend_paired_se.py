@@ -1,6 +1,6 @@
 """Paired difference per test window, a nested blend minus constant velocity, with its standard
 error, for a nested-protocol report (``python -m studies.predictor --nested-gate --out`` or ``gp3
-fit- blend --report``; docs/predictor.md). Two standard errors: windows treated as independent
+fit-blend --report``; docs/predictor.md). Two standard errors: windows treated as independent
 (``*_se``), and clustered by agent (``*_se_agent``: the windows of one agent overlap, so they are
 not independent; the clustered error sums each agent's residuals before squaring). The blend's test
 ADE recomputed here equals the report's.
