@@ -43,6 +43,7 @@ def cache(tmp_path, monkeypatch):
     return tmp_path / "cache"
 
 
+@pytest.mark.slow
 def test_the_world_drives_in_the_users_demand_only(grid, cache):
     from gp3_ros.world.sumo_session import EGO_ID
     from gp3_ros.world.world import DrivingWorld
@@ -157,6 +158,7 @@ def _drive(*args, cache):
                           capture_output=True, text=True, env=env, cwd=REPO, timeout=300)
 
 
+@pytest.mark.slow
 def test_drive_cli_with_a_routes_file(grid, cache, tmp_path):
     d, net = grid
     p = _drive("--net", str(net), "--routes-file", str(d / "user.rou.xml"), "--agent",
