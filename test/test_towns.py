@@ -404,7 +404,7 @@ def test_a_tool_past_its_time_limit_is_ended_with_what_it_started(tmp_path):
     from gp3_ros.world.sumo_tools import TIMED_OUT, run_tool
 
     pid_file = tmp_path / "child.pid"
-    script = f"sleep 60 & echo $! > {pid_file}; wait"
+    script = f"sleep 60 >/dev/null 2>&1 & echo $! > {pid_file}; wait"
     with pytest.raises(InputError, match=f"demand: sh {TIMED_OUT} 1.0 s"):
         run_tool(["/bin/sh", "-c", script], tmp_path, "demand", 1.0)
     child = int(pid_file.read_text())
