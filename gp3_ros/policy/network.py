@@ -107,12 +107,15 @@ class GP3NetPolicy(nn.Module):
         return out.mul_(1.0 / 255.0)
 
     def _autocast(self, enabled: bool):
-        # bf16 only where the CPU multiplies it natively (AMX / AVX-512 bf16): emulated, it is
-        # 8x slower than fp32 (gp3_ros.core.cpu)
-        if enabled and self.cfg.bf16_autocast and (
-                self.alpha_head.weight.device.type != "cpu" or bf16_native()):
-            return torch.autocast("cpu" if self.alpha_head.weight.device.type == "cpu" else "cuda",
-                                  dtype=torch.bfloat16)
+        # bf16 only where the hardware multiplies it natively (AMX / AVX-512 bf16 CPUs, CUDA GPUs
+        # from Ampere on): emulated on a CPU it is 8x slower than fp32 (gp3_ros.core.cpu)
+        dev = self.alpha_head.weight.device.type
+        if not (enabled and self.cfg.bf16_autocast):
+            return contextlib.nullcontext()
+        if dev == "cpu" and bf16_native():
+            return torch.autocast("cpu", dtype=torch.bfloat16)
+        if dev == "cuda" and torch.cuda.is_bf16_supported():  # Ampere and later
+            return torch.autocast("cuda", dtype=torch.bfloat16)
         return contextlib.nullcontext()
 
     def forward(self, bev: torch.Tensor, measurements: torch.Tensor, autocast: bool = False

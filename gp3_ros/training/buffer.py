@@ -11,19 +11,24 @@ from __future__ import annotations
 
 import numpy as np
 
+from gp3_ros.training.transfer import host_array
+
 
 class RolloutBuffer:
     """``T`` steps of ``N`` workers. ``episode_starts[t, i]`` = obs ``t`` of worker ``i`` is the
     first of an episode (CleanRL's ``dones``)."""
 
     def __init__(self, steps: int, n_envs: int, bev_shape: tuple[int, int, int] | None = None,
-                 feature_dim: int | None = None) -> None:
+                 feature_dim: int | None = None, device=None) -> None:
         if (bev_shape is None) == (feature_dim is None):
             raise ValueError("a rollout buffer stores either observations (bev_shape) or "
                              "encoder features (feature_dim)")
         T, N = int(steps), int(n_envs)
         self.steps, self.n_envs = T, N
-        self.bev = None if bev_shape is None else np.zeros((T, N) + tuple(bev_shape), np.uint8)
+        # pinned on a CUDA run, for its non-blocking copies (gp3_ros.training.transfer)
+        self.bev = None if bev_shape is None else (
+            np.zeros((T, N) + tuple(bev_shape), np.uint8) if device is None
+            else host_array((T, N) + tuple(bev_shape), np.uint8, device))
         self.features = (None if feature_dim is None
                          else np.zeros((T, N, int(feature_dim)), np.float32))
         #: True when the rollout was collected with weights older than the learner's (overlapped

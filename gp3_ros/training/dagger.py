@@ -28,6 +28,7 @@ from gp3_ros.agents.autopilot import RouteFollowerAgent
 from gp3_ros.policy.layout import network_layout
 from gp3_ros.training.config import DaggerSettings
 from gp3_ros.training.rollout import VectorCollector
+from gp3_ros.training.transfer import to_device
 
 
 class LabelStore:
@@ -194,8 +195,8 @@ def collect_round(collector: VectorCollector, policy, store: LabelStore, rnd: in
         labels = collector.labels
         has = ~np.isnan(labels[:, 0])
         if expert_prob < 1.0 or not has.all():  # the student drives (some of) this step
-            bev_t = torch.from_numpy(obs["bev"]).to(device)
-            meas_t = torch.from_numpy(obs["measurements"]).to(device)
+            bev_t = to_device(obs["bev"], device)
+            meas_t = to_device(obs["measurements"], device)
             student, _, value_t = policy.act(bev_t, meas_t, deterministic=True)
             student = student.cpu().numpy()
         else:
@@ -218,16 +219,16 @@ def collect_round(collector: VectorCollector, policy, store: LabelStore, rnd: in
                 fo = out.final_obs[i]
                 boot = 0.0
                 if fo is not None:
-                    _, _, v = policy.act(torch.from_numpy(fo["bev"][None]).to(device),
-                                         torch.from_numpy(fo["measurements"][None]).to(device))
+                    _, _, v = policy.act(to_device(fo["bev"][None], device),
+                                         to_device(fo["measurements"][None], device))
                     boot = float(v[0])
                 close_chain(i, boot)
         episodes.extend(out.episodes)
         if on_step is not None:
             on_step(n, out.episodes)
     obs = collector.obs  # the round ends mid-episode: bootstrap with the critic
-    _, _, value_t = policy.act(torch.from_numpy(obs["bev"]).to(device),
-                               torch.from_numpy(obs["measurements"]).to(device))
+    _, _, value_t = policy.act(to_device(obs["bev"], device),
+                               to_device(obs["measurements"], device))
     for i in range(n):
         close_chain(i, float(value_t[i]))
     return episodes
@@ -290,11 +291,11 @@ def bc_update(policy, optimizer, store: LabelStore, s: DaggerSettings, rng: np.r
     for b in range(n_batches):
         idx = np.sort(rng.choice(n, size=mb, replace=False, p=p))
         bev, meas, act, val = store.batch(idx)
-        dist, value = policy(torch.from_numpy(bev).to(device), torch.from_numpy(meas).to(device),
+        dist, value = policy(to_device(bev, device), to_device(meas, device),
                              autocast=True)
-        target = torch.from_numpy(act).to(device).clamp(-lim, lim)
+        target = to_device(act, device).clamp(-lim, lim)
         nll = -dist.log_prob(target).mean()
-        vloss = 0.5 * ((value - torch.from_numpy(val).to(device))
+        vloss = 0.5 * ((value - to_device(val, device))
                        / policy.cfg.value_scale).pow(2).mean()
         loss = nll + s.value_coef * vloss
         optimizer.zero_grad(set_to_none=True)

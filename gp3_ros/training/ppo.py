@@ -11,6 +11,7 @@ import torch
 from gp3_ros.policy.distribution import BetaActions
 from gp3_ros.training.buffer import RolloutBuffer
 from gp3_ros.training.config import PPOSettings
+from gp3_ros.training.transfer import to_device
 
 
 def ppo_losses(new_log_prob: torch.Tensor, old_log_prob: torch.Tensor, advantages: torch.Tensor,
@@ -60,9 +61,9 @@ def evaluate(policy, buf: RolloutBuffer, idx, device: torch.device, autocast: bo
     slice): the whole network on stored observations, or only its heads on stored encoder
     features (a frozen encoder)."""
     if buf.features is not None:
-        return policy.heads(torch.from_numpy(buf.flat("features")[idx]).to(device))
-    return policy(torch.from_numpy(buf.flat("bev")[idx]).to(device),
-                  torch.from_numpy(buf.flat("measurements")[idx]).to(device), autocast=autocast)
+        return policy.heads(to_device(buf.flat("features")[idx], device))
+    return policy(to_device(buf.flat("bev")[idx], device),
+                  to_device(buf.flat("measurements")[idx], device), autocast=autocast)
 
 
 @torch.no_grad()

@@ -45,6 +45,7 @@ from gp3_ros.training.config import TrainConfig
 from gp3_ros.training.dagger import (LabelStore, bc_update, collect_round, expert_probability)
 from gp3_ros.training.ppo import ppo_update
 from gp3_ros.training.rollout import VectorCollector, derived_seeds, summarize_episodes
+from gp3_ros.training.transfer import to_device
 
 STATE_KIND = "gp3_ros.train_state"
 STATE_VERSION = 1
@@ -510,8 +511,8 @@ class Trainer:
         frozen = buf.features is not None
 
         def evaluate_obs(obs):
-            bev = torch.from_numpy(obs["bev"]).to(self.device)
-            meas = torch.from_numpy(obs["measurements"]).to(self.device)
+            bev = to_device(obs["bev"], self.device)
+            meas = to_device(obs["measurements"], self.device)
             feats = actor.features(bev, meas)
             return feats, actor.heads(feats)
 
@@ -566,8 +567,8 @@ class Trainer:
             bufs = [RolloutBuffer(s.rollout_steps, collector.n,
                                   feature_dim=self.policy_cfg.state_dim) for _ in range(n_bufs)]
         else:
-            bufs = [RolloutBuffer(s.rollout_steps, collector.n, _stored(bev_shape))
-                    for _ in range(n_bufs)]
+            bufs = [RolloutBuffer(s.rollout_steps, collector.n, _stored(bev_shape),
+                                  device=self.device) for _ in range(n_bufs)]
         # the collector's own copy of the weights when it runs beside the update
         actor = copy.deepcopy(model) if s.overlap_collection else model
         total = cfg.run.ppo_updates * s.rollout_steps * collector.n
