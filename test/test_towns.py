@@ -79,6 +79,7 @@ def test_every_town_builds_with_its_stats(built):
     assert again.net_sha256 == built["town01"].net_sha256
 
 
+@pytest.mark.slow
 def test_builds_are_reproducible(built, tmp_path, monkeypatch):
     monkeypatch.setenv("GP3_CACHE", str(tmp_path))
     for name, town in built.items():
@@ -232,6 +233,7 @@ def _build_in_child(args):
     return get_town(name).net_sha256
 
 
+@pytest.mark.slow
 def test_concurrent_builds_agree(tmp_path):
     ctx = mp.get_context("spawn")
     with ctx.Pool(2) as pool:
@@ -264,6 +266,7 @@ def test_target_counts_follow_the_scaling_rule(built):
         target_counts(t1, "rush")
 
 
+@pytest.mark.slow
 def test_demand_is_seeded_cached_and_populated(built, tmp_path, monkeypatch):
     town = built["town02"]
     d = make_demand(town, "regular", 3)
@@ -325,6 +328,7 @@ def test_demand_holds_about_the_target_population(built):
     assert d.measured_vehicles is not None and d.measured_pedestrians is not None
 
 
+@pytest.mark.slow
 def test_empty_and_highway_and_user_net_demand(built, tmp_path):
     empty = make_demand(built["town01"], "empty", 0)
     assert empty.n_vehicles == 0 and empty.person_routes is None
@@ -352,6 +356,7 @@ def _gp3(*args, cache: Path):
                           capture_output=True, text=True, env=env, cwd=REPO, timeout=300)
 
 
+@pytest.mark.slow
 def test_cli_towns_json(built, town_cache):
     res = _gp3("--json", "--build", cache=town_cache)
     assert res.returncode == 0, res.stderr
@@ -372,6 +377,7 @@ def test_cli_towns_json(built, town_cache):
     assert res.returncode == 0 and res.stdout == "" and "town06" in res.stderr
 
 
+@pytest.mark.slow
 def test_cli_towns_bad_input_exit_2(tmp_path, town_cache):
     res = _gp3("--town", "nope", cache=town_cache)
     assert res.returncode == 2 and "unknown town 'nope'" in res.stderr
