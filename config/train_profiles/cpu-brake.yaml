@@ -1,5 +1,5 @@
 # Ours: one more DAgger round on a warm start, with braking labels raised to 30 % of each
-# minibatch (docs/policy.md, "Braking labels"). Traced on the default town: every learned model
+# minibatch (docs/policy.md, "What the imitation needs"). Traced on the default town: every learned model
 # coasts (acceleration ~0) at 4.8 m/s onto pedestrians on the crossing after a left turn while the
 # expert brakes fully; braking-while-moving is 15 % of the labels, mostly brief. The `cpu-refine`
 # profile, with:

@@ -1,4 +1,4 @@
-# Ours: the second warm start (docs/policy.md, "The second warm start"). The `cpu` profile, plus:
+# Ours: the second warm start (docs/policy.md, "What the imitation needs"). The `cpu` profile, plus:
 # - warm_epochs 3: three passes over an earlier run's labels (--warm-labels) before round 0, so
 #   the student that drives round 0 already drives;
 # - the expert drives 30 % of round 0's steps, then 15 %, 7.5 % (DAgger: the student's own states

@@ -1,5 +1,5 @@
-# Ours: the `cpu-ppo-noent` fine-tuning anchored to its warm start (docs/policy.md, "PPO anchored
-# to the warm start"): ppo.ref_kl_coef 1.0 adds KL(pi || pi_ref) to the loss, pi_ref the policy
+# Ours: the `cpu-ppo-noent` fine-tuning anchored to its warm start (docs/policy.md, "Fine-tuning
+# methods"): ppo.ref_kl_coef 1.0 adds KL(pi || pi_ref) to the loss, pi_ref the policy
 # frozen as PPO starts. Without it PPO flattened the sharp imitation densities (the undecided
 # share of the rollouts went 0.09 -> 0.20 in 25 updates, and flat means coasting): the target-KL
 # stop bounds each update's step, not where the steps add up to. Otherwise as `cpu-ppo-noent`:

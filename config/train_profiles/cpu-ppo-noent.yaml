@@ -1,5 +1,5 @@
-# Ours: the `cpu-ppo` fine-tuning without the entropy bonus (docs/policy.md, "Undecided
-# acceleration"). The Beta's entropy on [0, 1] with alpha, beta >= 1 is largest at alpha = beta = 1,
+# Ours: the `cpu-ppo` fine-tuning without the entropy bonus (docs/policy.md, "Fine-tuning
+# methods"). The Beta's entropy on [0, 1] with alpha, beta >= 1 is largest at alpha = beta = 1,
 # the flat density whose deterministic action is 0 (coasting); the imitation policies are already
 # flat in 20-39 % of the labelled states, and the traced pedestrian collision happened in exactly
 # that state, so the paper's bonus (0.01) pushes the deterministic policy towards the failure.

@@ -1,5 +1,5 @@
 # Ours: PPO fine-tuning of a warm-started policy (`--init RUN/imitation.pt`), no DAgger rounds
-# (docs/policy.md, "PPO with an imitation term"). The `cpu` profile, plus:
+# (docs/policy.md, "Fine-tuning methods"). The `cpu` profile, plus:
 # - ppo.bc_coef 0.1: -log pi(expert action) on the rollout's own states joins the PPO loss.
 #   At the imitation optimum its gradient averages to zero, so it acts only when PPO pulls the
 #   policy away from the expert (the first fine-tuning, without it, lost 0.1 DS on the training

@@ -63,7 +63,7 @@ class PPOSettings:
                                "PPO starts (the warm start; ours, 0 = the paper's PPO): PPO may "
                                "move the policy where the return says so, but every nat it "
                                "moves from the imitation policy is paid for (docs/policy.md, "
-                               "\"PPO anchored to the warm start\")", lo=0.0, hi=100.0)
+                               "\"Fine-tuning methods\")", lo=0.0, hi=100.0)
     freeze_encoder: bool = param(False, "the state encoder (CNN, O_m MLP, FCs) is frozen at "
                                  "its warm start: collection stores its 256-wide output instead "
                                  "of the 774 KB observation, and the update trains only the "
