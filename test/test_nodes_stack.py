@@ -53,6 +53,7 @@ def by_stamp(bag: dict, topic: str) -> dict[int, object]:
     return {stamp(m): m for _, m in bag[topic]}
 
 
+@pytest.mark.slow
 def test_stack_drives_a_route_to_its_end_with_the_offline_observation_and_actions(
         policy, tmp_path):
     from gp3_ros.env.driving_env import DrivingEnv
@@ -109,6 +110,7 @@ def test_stack_drives_a_route_to_its_end_with_the_offline_observation_and_action
         env.close()
 
 
+@pytest.mark.slow
 def test_killed_prediction_node_is_reported_respawned_and_the_planner_recovers(policy, tmp_path):
     """SIGKILL of the prediction node: the launcher reports it and starts it again; the planner
     drives on the fallback meanwhile and leaves it with a recovery status; each transition is one
@@ -176,6 +178,7 @@ def test_killed_prediction_node_is_reported_respawned_and_the_planner_recovers(p
                for _, s in planner)
 
 
+@pytest.mark.slow
 def test_realtime_mode_steps_on_the_wall_clock_with_the_latest_command(policy, tmp_path):
     """Behaviour only: how many steps the planner keeps up with depends on the machine's load
     (``gp3 bench stack --mode realtime`` measures that as deadline misses)."""
@@ -196,6 +199,7 @@ def test_realtime_mode_steps_on_the_wall_clock_with_the_latest_command(policy, t
     assert futures and set(futures) <= set(states)  # O_f from the newest prediction (latest)
 
 
+@pytest.mark.slow
 def test_malformed_inputs_are_rejected_with_a_reason_and_nothing_crashes(policy, tmp_path):
     env = stack_env(ros_env())
     params = tmp_path / "nodes.yaml"
@@ -230,6 +234,7 @@ def test_malformed_inputs_are_rejected_with_a_reason_and_nothing_crashes(policy,
     assert all(n.proc.returncode == 0 for n in nodes), [n.proc.returncode for n in nodes]
 
 
+@pytest.mark.slow
 def test_recorder_killed_leaves_a_file_rosbags_reads(tmp_path):
     """The bridge alone in real time publishes; the recorder gets SIGKILL mid-run."""
     from gp3_ros.core.config import to_dict
@@ -270,6 +275,7 @@ def test_recorder_killed_leaves_a_file_rosbags_reads(tmp_path):
     assert recorder.proc.returncode == -signal.SIGKILL
 
 
+@pytest.mark.slow
 def test_gp3_stack_ctrl_c_stops_every_node_and_closes_the_recording(policy, tmp_path):
     import os
     import time
@@ -325,6 +331,7 @@ SHIPPED_PARAMS = str(HERE.parent / "config" / "nodes.yaml")
     ("recorder", ["--params-file", SHIPPED_PARAMS, "-p", "flush_interval_s:=0.0"],
      "flush_interval_s = 0.0 is out of range"),
 ])
+@pytest.mark.slow
 def test_a_bad_parameter_is_refused_at_start_in_one_line(node, args, expected):
     out = subprocess.run([sys.executable, "-m", f"gp3_ros.nodes.{node}", "--ros-args"] + args,
                          env=ros_env(), capture_output=True, text=True, timeout=120)
@@ -333,6 +340,7 @@ def test_a_bad_parameter_is_refused_at_start_in_one_line(node, args, expected):
     assert len(lines) == 1 and expected in lines[0], out.stderr
 
 
+@pytest.mark.slow
 def test_every_node_answers_help_without_a_ros_graph():
     for node in ("sim_bridge", "trajectory_prediction", "future_mask", "planner", "recorder"):
         out = subprocess.run([sys.executable, "-m", f"gp3_ros.nodes.{node}", "--help"],
