@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import json
 import os
 import platform
-import tempfile
 from pathlib import Path
 
 from gp3_ros.cli.common import _plain, emit_json, log
+from gp3_ros.core.files import write_json_atomic
 
 
 def add_report_args(parser) -> None:
@@ -30,9 +29,5 @@ def finish(args, name: str, figures: dict, summary_lines: list[str]) -> int:
         for line in summary_lines:
             log(line)
     if args.report:
-        args.report.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=args.report.parent, suffix=".tmp")
-        with os.fdopen(fd, "w") as f:
-            json.dump(_plain(figures), f, indent=2)
-        os.replace(tmp, args.report)
+        write_json_atomic(args.report, _plain(figures), indent=2, sort_keys=False)
     return 0

@@ -9,12 +9,11 @@ the PNG is written atomically.
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from gp3_ros.core.files import write_atomic
 from gp3_ros.observation.bev import BevGeometry
 
 
@@ -113,18 +112,8 @@ def save_figure(bev: np.ndarray, channels: list[str], groups: list[str], geom: B
         a.set_title(f"{i}: {channels[i]}\n[{groups[i]}] max {int(bev[i].max())}", fontsize=6.5)
         a.set_xticks([])
         a.set_yticks([])
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp.png")
-    os.close(fd)
     try:
-        fig.savefig(tmp, format="png", bbox_inches="tight")
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; a figure is for everyone to read
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+        write_atomic(path, lambda f: fig.savefig(f, format="png", bbox_inches="tight"))
     finally:
         plt.close(fig)
     return path

@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from gp3_ros.core.errors import InputError
+from gp3_ros.core.files import write_atomic
 from gp3_ros.core.state import PEDESTRIAN, VEHICLE
 
 ETH_UCY_SPLITS = ["eth", "hotel", "univ", "zara1", "zara2"]
@@ -74,11 +75,12 @@ class WindowSet:
                          self.agent[idx], self.history, list(self.scene_names))
 
     def save(self, path: str | Path) -> None:
-        """Compressed ``.npz`` of plain arrays (loaded without pickle)."""
+        """Compressed ``.npz`` of plain arrays (loaded without pickle), written atomically."""
         arrays = {f.name: getattr(self, f.name) for f in fields(self)
                   if f.name not in ("history", "scene_names")}
-        np.savez_compressed(path, history=np.int64(self.history),
-                            scene_names=np.array(self.scene_names, dtype=str), **arrays)
+        write_atomic(path, lambda f: np.savez_compressed(
+            f, history=np.int64(self.history), scene_names=np.array(self.scene_names, dtype=str),
+            **arrays))
 
     @staticmethod
     def load(path: str | Path) -> "WindowSet":
