@@ -1,0 +1,53 @@
+"""No collision is charged to SUMO's own driver (issue 22): a few routes of the 100-route sweep
+(``gp3 drive --agent autopilot --routes N --density regular --seed 0`` on sumolib's RiLSA
+networks and the generated towns, docs/world.md), the one that collided among them: town04's
+second route, where SUMO's driver waits at a merge with its corner 8 cm into the merging car's
+path (rules.yaml ``vehicle_contact_tolerance_m``)."""
+
+from pathlib import Path
+
+import pytest
+
+import sumo
+from gp3_ros.agents.autopilot import AutopilotAgent
+from gp3_ros.rules.infractions import COLLISION_KINDS
+from gp3_ros.world.world import DrivingWorld
+
+RILSA = Path(sumo.SUMO_HOME) / "tools" / "sumolib" / "scenario" / "scenarios"
+
+
+def _routes(town, n_routes, seed=0, max_steps=4000):
+    """The route logs of ``n_routes`` autopilot routes, episodes back to back from ``seed``, as
+    ``gp3 drive`` drives them."""
+    world = DrivingWorld(town=town, density="regular", seed=seed, ego_driver="sumo")
+    logs = []
+    try:
+        episode = seed
+        while len(logs) < n_routes:
+            agent = AutopilotAgent(episode)
+            state = world.reset(seed=episode)
+            agent.reset(state)
+            info = {}
+            for _ in range(max_steps):
+                r = world.step(agent.act(state, info))
+                state, info = r.state, r.info
+                if r.terminated or r.truncated:
+                    break
+            logs += world.route_logs
+            episode += 1
+        return logs[:n_routes]
+    finally:
+        world.close()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("town, n_routes", [
+    ("town04", 2),
+    (str(RILSA / "RealWorld" / "RiLSA_example1" / "rilsa1.net.xml"), 2),
+])
+def test_the_autopilot_is_charged_no_collision(town, n_routes):
+    logs = _routes(town, n_routes)
+    hits = [(i, inf.kind, inf.detail) for i, log in enumerate(logs) for inf in log.infractions
+            if inf.kind in COLLISION_KINDS]
+    assert hits == []
+    assert all(log.ended_by in ("arrived", "timeout", "episode_limit") for log in logs)
