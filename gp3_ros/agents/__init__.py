@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from gp3_ros.agents.autopilot import make_agent as make_reference_agent
 from gp3_ros.core.errors import InputError
 
 #: the learned agents: name -> which shipped model (models/policy/<name>.pt)
@@ -39,9 +40,7 @@ def make_agent(name: str, seed: int = 0, world=None, checkpoint: str | Path | No
     if name in POLICY_AGENTS:
         if world is None:
             raise InputError(f"the {name} agent needs the world it drives in")
-        from gp3_ros.agents.policy_agent import PolicyAgent
+        from gp3_ros.agents.policy_agent import PolicyAgent  # deferred: it imports torch
 
         return PolicyAgent.for_world(name, world, checkpoint=checkpoint)
-    from gp3_ros.agents.autopilot import make_agent as make_reference_agent
-
     return make_reference_agent(name, seed, world)
