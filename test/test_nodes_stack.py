@@ -347,3 +347,32 @@ def test_every_node_answers_help_without_a_ros_graph():
                              env={**ros_env(), "ROS_DOMAIN_ID": "232"},  # invalid: no graph
                              capture_output=True, text=True, timeout=60)
         assert out.returncode == 0 and "usage:" in out.stdout and "ROS parameters" in out.stdout
+
+
+def test_killed_recorder_is_respawned_and_the_run_reports_the_missing_span(policy, tmp_path):
+    """The recorder gets SIGKILL mid-run: the launcher reports it, starts it again (it continues
+    into a new file of the same recording), reads the missing span from the recording's state
+    and says the run lost it."""
+    rec = tmp_path / "gap.mcap"
+    killed = {}
+
+    def kill_recorder_when_driving(nodes):
+        if not killed and commands_recorded(rec) >= 15:
+            node = next(x for x in nodes if x.name == "recorder_node")
+            node.proc.send_signal(signal.SIGKILL)
+            killed["pid"] = node.proc.pid
+
+    result = run_stack(tmp_path / "run", policy=str(policy), town="town01", seed=SEED + 2,
+                       max_steps=200, record=rec, env=ros_env(), timeout_s=TIMEOUT,
+                       on_sample=kill_recorder_when_driving, sample_s=0.2, linger_s=2.0,
+                       say=lambda line: None,
+                       overrides={"recorder_node": {"flush_interval_s": 0.2,
+                                                    "respawn_delay": 0.2},
+                                  "planner_node": {"prediction_wait_s": 20.0,
+                                                   "input_timeout_s": 30.0}})
+    assert killed and result.bridge_exit == 0 and result.steps == 200
+    kinds = [(e["node"], e["event"]) for e in result.node_events]
+    assert ("recorder_node", "exited") in kinds and ("recorder_node", "respawned") in kinds
+    assert ("recorder_node", "recording_gap") in kinds and kinds[-1] == ("-", "lost")
+    assert len(result.lost) == 1 and "misses a span" in result.lost[0]
+    assert result.usage["recorder_node"]["restarts"] == 1
