@@ -2,8 +2,8 @@
 
 libsumo runs one simulation per process, so parallel worlds need processes; ``spawn`` (not
 ``fork``) because a forked child would inherit the parent's libsumo state. This is gymnasium's
-``AsyncVectorEnv(context="spawn")`` (batched step/reset, shared-memory-free pipes, autoreset: the
-``NEXT_STEP`` mode of gymnasium 1.x, i.e. the step after a terminal step resets that worker and
+``AsyncVectorEnv(context="spawn")`` (batched step/reset, observations through shared memory,
+autoreset: the ``NEXT_STEP`` mode of gymnasium 1.x, i.e. the step after a terminal step resets that worker and
 returns its first observation) with workers built by :func:`_make_worker_env`, which imports
 libsumo in the child only, pins torch to one thread and starts a watchdog that ends the worker
 when its parent process dies (besides gymnasium's own exit on a closed pipe, which a worker only
@@ -103,5 +103,9 @@ def make_vector_env(towns: Sequence[Any] | str | None = None, n_envs: int = 2,
                    rules_config, prediction, expert, bev_layout) for i in range(n_envs)]
     from gymnasium.vector import AutoresetMode
 
-    return AsyncVectorEnv(fns, context=context, shared_memory=False, daemon=True,
+    # Observations through shared memory, the rest (rewards, infos, a final observation) through
+    # the pipes: pickling a 774 KB BEV through a pipe cost 10.9 ms a worker step against 4.2 in
+    # shared memory (4 workers, a trivial env, the 2 cores loaded; 0.6 ms on a quiet machine),
+    # and gymnasium copies each batch out (copy=True), so a returned batch is never overwritten.
+    return AsyncVectorEnv(fns, context=context, shared_memory=True, daemon=True,
                           autoreset_mode=AutoresetMode(autoreset_mode))
