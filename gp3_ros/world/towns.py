@@ -122,13 +122,30 @@ def town_from_net(path: str | Path) -> Town:
     hit = _NET_TOWNS.get(key)
     if hit is not None:
         return hit
-    stats = net_stats(p, load_towns_config().build.highway_min_speed, check=True)
+    if not p.is_file():
+        raise InputError(f"network {p}: file does not exist")
     sha = sha256_file(p)
-    probe_with_sumo(p.resolve(), sha)
+    min_speed = load_towns_config().build.highway_min_speed
+    # A network that passed once is not streamed and checked again (seconds on a city).
+    known = cache_dir() / "net_checks" / f"{sha[:24]}-{min_speed}-v1.stats.json"
+    stats = _read_stats(known)
+    if stats is None:
+        stats = net_stats(p, min_speed, check=True)
+        probe_with_sumo(p.resolve(), sha)
+        write_json_atomic(known, {**stats, "bounds": list(stats["bounds"])})
     town = Town(name=net_name(p, sha), net_path=p.resolve(), kind="custom",
                 description=f"user network {p.name}", net_sha256=sha, **stats)
     _NET_TOWNS[key] = town
     return town
+
+
+def _read_stats(path: Path) -> dict | None:
+    try:
+        stats = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    stats["bounds"] = tuple(stats["bounds"])
+    return stats
 
 
 def resolve_town(town: str | None, net: str | None) -> Town:
