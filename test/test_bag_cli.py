@@ -137,6 +137,7 @@ def test_bag_info_errors_are_one_line(tmp_path, recording):
 
 
 @pytest.mark.slow
+@pytest.mark.slow
 def test_render_writes_one_frame_per_step_and_the_frames_are_drawn(tmp_path, recording):
     import cv2
 
@@ -173,6 +174,7 @@ def test_render_writes_one_frame_per_step_and_the_frames_are_drawn(tmp_path, rec
     assert res["frames"] == 4  # steps 3, 5, 7, 9 (0.3 .. 0.9 s after the start)
 
 
+@pytest.mark.slow
 def test_render_errors_are_one_line(tmp_path):
     from gp3_ros.recording.render import render_recording
 

@@ -317,6 +317,7 @@ def test_recording_output_errors_are_one_line(tmp_path):
 
 
 @pytest.mark.slow
+@pytest.mark.slow
 def test_a_respawn_after_a_clean_exit_continues_and_a_new_run_replaces(tmp_path):
     """Same parent (a launcher's respawn): continue; another parent (a new run): replace."""
     from gp3_ros.recording import read_state

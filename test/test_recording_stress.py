@@ -21,6 +21,7 @@ import textwrap
 import time
 from pathlib import Path
 
+import pytest
 import yaml
 from mcap.reader import make_reader
 
@@ -98,6 +99,7 @@ def run_one(tmp_path: Path, k: int, sig: int, delay: float, split: bool) -> None
         assert has_meta, f"{what}: no rosbag2 metadata record"
 
 
+@pytest.mark.slow
 def test_recordings_stopped_at_random_moments_keep_what_they_acknowledged(tmp_path):
     rng = random.Random(24)
     sigs = [signal.SIGINT, signal.SIGTERM, signal.SIGKILL]
@@ -105,6 +107,7 @@ def test_recordings_stopped_at_random_moments_keep_what_they_acknowledged(tmp_pa
         run_one(tmp_path, k, sigs[k % 3], rng.uniform(0.02, 0.5), split=k % 2 == 1)
 
 
+@pytest.mark.slow
 def test_sigint_in_a_process_whose_sigint_raises_keyboardinterrupt_is_now_harmless(tmp_path):
     """The old failure: Python's SIGINT handler (KeyboardInterrupt) landing inside a flush.
     The same SIGINT with StopRequest installed closes the recording whole, every time."""
