@@ -81,6 +81,7 @@ def graphs(tmp_path_factory, grid):
     return [grid, RoadIndex.from_net(rand), RoadIndex.from_net(square)]
 
 
+@pytest.mark.slow
 def test_components_and_planning_set_match_the_reference(graphs):
     for index in graphs:
         g = planning_graph(index)
@@ -93,6 +94,7 @@ def test_components_and_planning_set_match_the_reference(graphs):
         assert g.planning == want
 
 
+@pytest.mark.slow
 def test_shortest_paths_match_the_reference_ties_included(graphs):
     ties = 0
     for index in graphs:
@@ -107,6 +109,7 @@ def test_shortest_paths_match_the_reference_ties_included(graphs):
     assert ties > 0  # the networks do have equally short alternatives
 
 
+@pytest.mark.slow
 def test_routes_are_the_same_draws(graphs):
     index = graphs[2]
     g = planning_graph(index)

@@ -44,6 +44,7 @@ def test_point_estimate_study_ends_of_the_blend_are_cv_and_the_shipped_choice():
         "mode/expected/25"]
 
 
+@pytest.mark.slow
 def test_gated_blend_study_ends_are_the_shipped_estimate_and_cv():
     rng = np.random.default_rng(3)
     f, ids, xy = [], [], []
