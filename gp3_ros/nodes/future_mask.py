@@ -36,6 +36,7 @@ class FutureMaskNode(Gp3Node):
         self.gen = FutureMaskGenerator(c.future, c.bev, self.dt)
         self.geom = BevGeometry(c.bev)
         self.every = c.prediction.every_steps
+        # a lag the observation config sets (docs/ros.md, Speed); the shipped config has none: 0
         self.lag = getattr(c.prediction, "lag_steps", 0)
         self.steps = c.future.steps
         self._advance = advance_predictions

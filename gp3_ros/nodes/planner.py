@@ -48,6 +48,7 @@ class PlannerNode(Gp3Node):
         self.channel_names = [row[0] for row in channel_table_of(c)]
         self.n_future = gen.n_channels
         self.n_context_past = len(self.channel_names) - self.n_future
+        # the lag, as the future-mask node takes it (docs/ros.md, Speed)
         fallback = FallbackFuture(PredictionRouter.from_config(c.prediction, c.future, None), gen,
                                   c.prediction.every_steps,
                                   getattr(c.prediction, "lag_steps", 0))
