@@ -217,6 +217,8 @@ def test_split_bag_directory_reads_as_one_bag(tmp_path):
     assert meta["message_count"] == 40 and meta["version"] == 9
     assert sum(f["message_count"] for f in meta["files"]) == 40
     assert meta["topics_with_message_count"][0]["message_count"] == 40
+    qos = meta["topics_with_message_count"][0]["topic_metadata"]["offered_qos_profiles"]
+    assert qos[0]["reliability"] == "reliable"  # version 9: a list, not a YAML string
     assert three_readers(out) == {"/img": list(range(40))}
     assert read_state(out)["state"] == "closed"
 

@@ -399,7 +399,9 @@ def bag_metadata_yaml(topics: list, counts: dict[str, int], files: list[dict],
         "message_count": sum(f["message_count"] for f in files),
         "topics_with_message_count": [
             {"topic_metadata": {"name": t.name, "type": t.type_name,
-                                "serialization_format": "cdr", "offered_qos_profiles": t.qos,
+                                "serialization_format": "cdr",
+                                # version 9: a YAML list here (the channel keeps the string)
+                                "offered_qos_profiles": yaml.safe_load(t.qos) or [],
                                 "type_description_hash": t.type_hash},
              "message_count": int(counts.get(t.name, 0))} for t in topics],
         # chunk compression is the MCAP storage's own (rosbag2's storage preset): rosbag2's
