@@ -102,22 +102,33 @@ def is_prediction_step(step: int, every_steps: int) -> bool:
 
 class PredictionScheduler:
     """Decides when to predict, for a caller that draws O_f itself (the observation builder):
-    a fresh prediction on the steps :func:`prediction_step_for` names (and on the first asked
-    after a reset), else the last one advanced to now (:func:`advance_predictions`)."""
+    a fresh prediction on the steps of the cadence (and on the first asked after a reset), and
+    O_f drawn from the prediction :func:`prediction_step_for` names (with ``lag_steps``) advanced
+    to now (:func:`advance_predictions`); ``lag_steps = 0``: a prediction step draws its own."""
 
-    def __init__(self, every_steps: int, steps_rendered: int, step_s: float = 0.1) -> None:
+    def __init__(self, every_steps: int, steps_rendered: int, step_s: float = 0.1,
+                 lag_steps: int = 0) -> None:
         self.every_steps, self.steps_rendered, self.step_s = every_steps, steps_rendered, step_s
+        self.lag_steps = int(lag_steps)
         self.last: tuple[int, PredictedTrajectories] | None = None  # (step made at, prediction)
+        self._made: dict[int, PredictedTrajectories] = {}  # step -> fresh prediction made then
 
     def reset(self) -> None:
-        """A new episode: forget the last prediction."""
+        """A new episode: forget the predictions."""
         self.last = None
+        self._made.clear()
 
     def prediction_for(self, step: int,
                        predict: Callable[[], PredictedTrajectories]) -> PredictedTrajectories:
         """What O_f draws at ``step`` (steps since the reset); ``predict()`` makes a fresh one."""
-        if self.last is None or (self.last[0] != step
-                                 and prediction_step_for(step, self.every_steps) == step):
+        every = self.every_steps
+        if not self._made or (step not in self._made and prediction_step_for(step, every) == step):
             self.last = (step, predict())
-        made, pred = self.last
-        return advance_predictions(pred, (step - made) * self.step_s, self.steps_rendered)
+            self._made[step] = self.last[1]
+        use = prediction_step_for(step, every, self.lag_steps)
+        if use not in self._made:  # first asked after the reset, past that step
+            use = max(k for k in self._made if k <= step)
+        for old in [k for k in self._made if k < use]:
+            del self._made[old]
+        return advance_predictions(self._made[use], (step - use) * self.step_s,
+                                   self.steps_rendered)
