@@ -21,20 +21,35 @@ again by the next run) and is replaced.
 
 from __future__ import annotations
 
+import collections
+import dataclasses
 import hashlib
 import json
+import multiprocessing as mp
 import os
 import signal
+import sys
 import time
 import traceback
 from dataclasses import dataclass, field
+from multiprocessing.connection import wait
 from pathlib import Path
 from typing import Any, Callable
 
+from gp3_ros import __version__
+from gp3_ros.agents import POLICY_AGENTS, agent_driver, make_agent
+from gp3_ros.core.config import to_dict
+from gp3_ros.core.console import log
 from gp3_ros.core.episodes import run_episodes
 from gp3_ros.core.errors import Gp3Error, InputError
 from gp3_ros.core.files import write_json_atomic
+from gp3_ros.evaluation.conditions import ConditionLayer
+from gp3_ros.evaluation.config import load_evaluation_config
 from gp3_ros.evaluation.suites import Job
+from gp3_ros.metrics.driving import route_metrics
+from gp3_ros.rules import load_rules_config
+from gp3_ros.world.user_demand import USER_DEMAND_VERSION, route_files_hash
+from gp3_ros.world.world import DrivingWorld, load_world_config
 
 ROUTES_DIR = "routes"
 
@@ -64,11 +79,6 @@ class RunSettings:
              model_hashes: dict | None = None) -> "RunSettings":
         """Load the configs (None: the shipped files) and hash them per condition used.
         ``route_files``: user demand files (already checked against every network driven)."""
-        from gp3_ros.evaluation.config import load_evaluation_config
-        from gp3_ros.rules import load_rules_config
-        from gp3_ros.world.user_demand import route_files_hash
-        from gp3_ros.world.world import load_world_config
-
         ecfg = load_evaluation_config(evaluation_config)
         files = tuple(str(Path(f).resolve()) for f in route_files)
         s = cls(str(out_dir), load_world_config(world_config), load_rules_config(),
@@ -84,16 +94,11 @@ def config_hash(settings: RunSettings, condition: str) -> str:
     """Hash of everything besides the job that decides a route's outcome: world and rules
     config, the condition, the package version, and the content of the user's route files
     when there are any (without them the hash is what it was before route files existed)."""
-    from gp3_ros import __version__
-    from gp3_ros.core.config import to_dict
-
     parts = {"world": to_dict(settings.world_config),
              "rules": to_dict(settings.rules_config),
              "condition": to_dict(settings.conditions[condition]),
              "version": __version__}
     if settings.route_files:
-        from gp3_ros.world.user_demand import USER_DEMAND_VERSION
-
         parts["route_files"] = settings.route_files_hash
         parts["user_demand_version"] = USER_DEMAND_VERSION
     blob = json.dumps(parts, sort_keys=True, default=str)
@@ -110,11 +115,6 @@ class _Worker:
         self.policies: dict = {}
 
     def world(self, job: Job, layer):
-        import dataclasses
-
-        from gp3_ros.agents import agent_driver
-        from gp3_ros.world.world import DrivingWorld
-
         # Routes are judged by their own time limit; no episode cap cuts them.
         cfg = layer.world_config(dataclasses.replace(self.settings.world_config,
                                                      max_episode_steps=10**9))
@@ -129,8 +129,6 @@ class _Worker:
         return w
 
     def agent(self, job: Job, world):
-        from gp3_ros.agents import POLICY_AGENTS, make_agent
-
         name = registry_name(job.agent)
         if name not in POLICY_AGENTS:
             return make_agent(name, job.episode_seed, world)
@@ -142,9 +140,6 @@ class _Worker:
         return a
 
     def run(self, job: Job) -> dict:
-        from gp3_ros.evaluation.conditions import ConditionLayer
-        from gp3_ros.metrics.driving import route_metrics
-
         layer = ConditionLayer(self.settings.conditions[job.condition], job.condition)
         world = self.world(job, layer)
         agent = self.agent(job, world)
@@ -183,8 +178,6 @@ def one_torch_thread() -> tuple[str | None, int]:
     A process that drives routes runs the policy on one observation a step: a second oneDNN
     thread gains nothing there and, on shared cores, waits on the first (a policy step took 59 ms
     with 2 threads against 15 ms with 1 beside two training runs). Parallelism is the workers'."""
-    import sys
-
     env = os.environ.get("OMP_NUM_THREADS")
     os.environ["OMP_NUM_THREADS"] = "1"  # read by torch when a policy agent imports it
     torch = sys.modules.get("torch")
@@ -196,8 +189,6 @@ def one_torch_thread() -> tuple[str | None, int]:
 
 
 def restore_torch_threads(saved: tuple[str | None, int]) -> None:
-    import sys
-
     env, threads = saved
     if env is None:
         os.environ.pop("OMP_NUM_THREADS", None)
@@ -242,10 +233,6 @@ def _run_parallel(todo: list[Job], settings: RunSettings, workers: int, handle) 
     """Drive ``todo`` on ``workers`` spawned processes, one job each at a time. A worker that dies
     (libsumo can segfault) fails only the job it was driving and is replaced; Ctrl-C or an error
     terminates every worker (what finished is on disk)."""
-    import collections
-    import multiprocessing as mp
-    from multiprocessing.connection import wait
-
     ctx = mp.get_context("spawn")
 
     def start() -> dict:
@@ -348,8 +335,6 @@ def run_jobs(jobs: list[Job], settings: RunSettings, workers: int = 2,
     raised as InputError; any other exception fails that route only (``outcome.failed``; a rerun
     tries it again). Ctrl-C stops the run with ``outcome.interrupted`` set.
     """
-    from gp3_ros.core.console import log
-
     t0 = time.perf_counter()
     out = RunOutcome()
     done, stale = load_existing(jobs, settings)
