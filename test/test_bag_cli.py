@@ -137,7 +137,6 @@ def test_bag_info_errors_are_one_line(tmp_path, recording):
 
 
 @pytest.mark.slow
-@pytest.mark.slow
 def test_render_writes_one_frame_per_step_and_the_frames_are_drawn(tmp_path, recording):
     import cv2
 
