@@ -60,6 +60,7 @@ def test_bad_input_is_one_line_exit_2(args, what):
     assert len(lines) == 1 and what in lines[0] and "Traceback" not in p.stderr
 
 
+@pytest.mark.slow
 def test_malformed_net_and_bad_config(tmp_path):
     bad = tmp_path / "broken.net.xml"
     bad.write_text("<net><edge id='a' ")

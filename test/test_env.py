@@ -32,6 +32,7 @@ def test_spaces(env):
     assert obs["measurements"][:3].tolist() == pytest.approx([0.0, 0.5, 0.2])
 
 
+@pytest.mark.slow
 def test_gymnasium_env_checker():
     from gymnasium.utils.env_checker import check_env
 

@@ -6,6 +6,7 @@ import pytest
 from gp3_ros.env import ENV_ID, MEASUREMENTS_SPACE, DrivingEnv
 
 
+@pytest.mark.slow
 def test_check_env_default_arguments_measurements_mode():
     from gymnasium.utils.env_checker import check_env
 
@@ -17,6 +18,7 @@ def test_check_env_default_arguments_measurements_mode():
         e.close()
 
 
+@pytest.mark.slow
 def test_check_env_observation_mode_and_render():
     from gymnasium.utils.env_checker import check_env
 

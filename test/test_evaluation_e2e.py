@@ -50,6 +50,7 @@ def one_run(tiny):
     return json.loads(p.stdout)
 
 
+@pytest.mark.slow
 def test_tiny_suite_writes_json_and_a_report(tiny, one_run):
     s = one_run
     assert s["suite"] == "leaderboard" and s["complete"] and s["n_routes_done"] == 8

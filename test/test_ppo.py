@@ -135,6 +135,7 @@ def _tiny_model() -> GP3NetPolicy:
     return GP3NetPolicy(cfg, 1, 8, 8)
 
 
+@pytest.mark.slow
 def test_value_only_update_keeps_the_policy():
     torch.manual_seed(0)
     rng = np.random.default_rng(0)

@@ -318,6 +318,7 @@ def _present(net: Path, files: list[Path], end: int, t0: int) -> tuple[float, fl
     return sum(veh) / len(veh), sum(ped) / len(ped)
 
 
+@pytest.mark.slow
 def test_demand_holds_about_the_target_population(built):
     town = built["town02"]
     d = make_demand(town, "regular", 3)
