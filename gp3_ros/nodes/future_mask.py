@@ -2,8 +2,9 @@
 
 For the ego state of step t it draws, with the offline builder's FutureMaskGenerator, the
 prediction of the step t_p that ``gp3_ros.prediction.cadence.prediction_step_for`` names, advanced
-to t (``advance_predictions``), so O_f equals the offline observation's bit for bit. ``match: exact`` waits for that prediction (lockstep);
-``match: latest`` uses the newest one made at or before t (realtime). Steps whose prediction never
+to t (``advance_predictions``), so O_f equals the offline observation's bit for bit.
+``match: exact`` waits for that prediction (lockstep); ``match: latest`` uses the newest one made
+at or before t (realtime). Steps whose prediction never
 comes get no O_f here: the planner's watchdog decides what then happens.
 """
 
