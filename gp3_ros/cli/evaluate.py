@@ -18,17 +18,22 @@ config/evaluation.yaml and docs/evaluation.md.
 from __future__ import annotations
 
 import argparse
+import time
 from pathlib import Path
 
+from gp3_ros.agents import AGENT_NAMES, POLICY_AGENTS
 from gp3_ros.cli.common import (add_json_flag, add_quiet_flag, emit_json, int_range, log,
-                                seed_int)
+                                progress_enabled, seed_int, set_quiet)
+from gp3_ros.core.console import progress_bar
+from gp3_ros.core.errors import InputError
+from gp3_ros.core.files import write_json_atomic
+from gp3_ros.evaluation.suites import CELL_KEYS, Venue, build_jobs, checkpoint_tag
+from gp3_ros.policy.checkpoint import SHIPPED_POLICIES, policy_path
 
 SUITES = ("leaderboard", "nocrash", "conditions")
 
 
 def register(sub) -> None:
-    from gp3_ros.agents import AGENT_NAMES
-
     p = sub.add_parser("evaluate", help="benchmark suites: leaderboard, nocrash, conditions",
                        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--suite", required=True, choices=SUITES, help="which suite")
@@ -73,11 +78,6 @@ def register(sub) -> None:
 
 def resolve_agents(names: list[str], checkpoint: Path | None) -> list[tuple[str, str, str]]:
     """(label, registry name, checkpoint) per agent; a user checkpoint's label carries its hash."""
-    from gp3_ros.agents import POLICY_AGENTS
-    from gp3_ros.core.errors import InputError
-    from gp3_ros.evaluation.suites import checkpoint_tag
-    from gp3_ros.policy.checkpoint import SHIPPED_POLICIES, policy_path
-
     names = list(dict.fromkeys(names))
     for n in names if checkpoint is None else []:  # a missing shipped model: before anything
         if n in SHIPPED_POLICIES and not policy_path(n).is_file():
@@ -95,14 +95,10 @@ def resolve_agents(names: list[str], checkpoint: Path | None) -> list[tuple[str,
 
 
 def run(args) -> int:
-    import time
-
-    from gp3_ros.cli.common import progress_enabled, set_quiet
-    from gp3_ros.core.errors import InputError
+    # deferred: the runner loads the world, the conditions and the metrics (numpy, shapely,
+    # SUMO's tools), which `gp3 --help` (it imports every subcommand module) must not wait for
     from gp3_ros.evaluation.config import load_evaluation_config
-    from gp3_ros.core.files import write_json_atomic
     from gp3_ros.evaluation.runner import RunSettings, run_jobs
-    from gp3_ros.evaluation.suites import Venue, build_jobs
     from gp3_ros.evaluation.summary import summarize
     from gp3_ros.world.demand import density_names
     from gp3_ros.world.towns import TOWN_NAMES, town_from_net
@@ -177,10 +173,6 @@ def run(args) -> int:
 def model_hashes(agents: list[tuple[str, str, str]]) -> dict[str, str]:
     """Label -> content hash of the policy file of every learned agent (its checkpoint or its
     shipped model): results of another model are never reused."""
-    from gp3_ros.agents import POLICY_AGENTS
-    from gp3_ros.evaluation.suites import checkpoint_tag
-    from gp3_ros.policy.checkpoint import policy_path
-
     return {label: checkpoint_tag(ckpt or policy_path(name)) for label, name, ckpt in agents
             if name in POLICY_AGENTS}
 
@@ -188,8 +180,7 @@ def model_hashes(agents: list[tuple[str, str, str]]) -> dict[str, str]:
 def check_routes_files(args, cfg, venues) -> tuple:
     """The ``--routes-file`` paths, checked against every network the suite drives (a one-line
     InputError naming the file and the value otherwise)."""
-    from gp3_ros.core.errors import InputError
-    from gp3_ros.world.towns import get_town
+    from gp3_ros.world.towns import get_town  # deferred, as in run
     from gp3_ros.world.user_demand import check_route_files
 
     if args.suite == "nocrash":
@@ -211,7 +202,7 @@ def check_routes_files(args, cfg, venues) -> tuple:
 
 
 def _all_towns() -> list[str]:
-    from gp3_ros.world.towns import TOWN_NAMES
+    from gp3_ros.world.towns import TOWN_NAMES  # deferred, as in run
 
     return list(TOWN_NAMES)
 
@@ -221,23 +212,15 @@ class _Progress:
     (unless --quiet) a log line at every tenth of the run."""
 
     def __init__(self, total: int, suite: str, bar: bool, lines: bool) -> None:
-        import sys
-        import time
-
         self.total, self.t0, self.n, self.succ = total, time.perf_counter(), 0, 0
         self.started = False
         self.every = max(1, total // 10)
         self.lines = lines and not bar
         self.bar = None
         if bar:
-            from tqdm import tqdm
-
-            self.bar = tqdm(total=total, desc=f"evaluate {suite}", file=sys.stderr,
-                            dynamic_ncols=True, leave=False, unit="route")
+            self.bar = progress_bar(total, f"evaluate {suite}", unit="route")
 
     def update(self, result: dict, outcome) -> None:
-        import time
-
         if not self.started:  # routes found in the folder count as done
             self.started = True
             self.n = outcome.reused
@@ -261,8 +244,6 @@ class _Progress:
 
 def format_cells(summary: dict) -> str:
     """One line per cell for humans (stderr)."""
-    from gp3_ros.evaluation.suites import CELL_KEYS
-
     keys = CELL_KEYS[summary["suite"]]
     lines = [f"{summary['suite']}: {summary['n_routes_done']}/{summary['n_routes']} routes"
              + (" (interrupted)" if summary.get("interrupted") else "")]

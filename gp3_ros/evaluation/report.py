@@ -17,6 +17,7 @@ the std over seeds as error bars (matplotlib, Agg backend).
 from __future__ import annotations
 
 import json
+from collections import Counter
 from pathlib import Path
 
 from gp3_ros.core.errors import InputError
@@ -94,8 +95,6 @@ def _note(s: dict) -> str:
 def _venues(cells: list[dict]) -> dict[tuple, str]:
     """(town, density) -> column label: the town, with the density in brackets where it is not
     the traffic most of the suite's routes drove in (another --density, a user's demand file)."""
-    from collections import Counter
-
     usual = Counter(c["density"] for c in cells).most_common(1)[0][0] if cells else ""
     return {v: (v[0] if v[1] == usual else f"{v[0]} ({v[1]})")
             for v in _uniq((c["town"], c["density"]) for c in cells)}
@@ -163,7 +162,7 @@ def nocrash_tables(s: dict) -> str:
 
 def _bars(path: Path, categories: list[str], series: dict[str, tuple[list, list]],
           ylabel: str, title: str) -> None:
-    import matplotlib
+    import matplotlib  # deferred: matplotlib is slow to import, and only the plots need it
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
