@@ -18,13 +18,7 @@ from typing import Any, Callable
 import numpy as np
 
 from gp3_ros.core.files import write_json_atomic
-
-STEP_NS = 100_000_000
-STOP_ACTION = np.array([-1.0, 0.0])
-
-
-def time_to_ns(t: float) -> int:
-    return int(round(float(t) * 1e9))
+from gp3_ros.nodes.contract import STEP_NS, STOP_ACTION, time_to_ns
 
 
 class StartupGate:

@@ -12,6 +12,19 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
+#: the safe-stop command [acc, steer]: full brake, straight
+STOP_ACTION = np.array([-1.0, 0.0])
+#: one simulation step in stamp nanoseconds
+STEP_NS = 100_000_000
+
+
+def time_to_ns(t: float) -> int:
+    """Sim time (s) -> integer nanoseconds (the stamp every header carries)."""
+    return int(round(float(t) * 1e9))
+
+
 #: frames: the SUMO network frame (ENU, metres), the ego box centre, and the BEV crop
 FRAME_MAP = "map"
 FRAME_EGO = "base_link"

@@ -29,7 +29,8 @@ from visualization_msgs.msg import Marker, MarkerArray
 from gp3_ros.core.errors import InputError
 from gp3_ros.core.state import (CLASS_NAMES, PEDESTRIAN, VEHICLE, AgentArray, EgoState,
                                 StopLines, WorldState)
-from gp3_ros.nodes.contract import FRAME_BEV, FRAME_EGO, FRAME_MAP
+from gp3_ros.nodes.contract import (FRAME_BEV, FRAME_EGO, FRAME_MAP, STOP_ACTION,  # noqa: F401
+                                    time_to_ns)
 from gp3_ros.observation.measurements import measurements  # noqa: F401  (O_m, the planner's)
 from gp3_ros.prediction.interface import PredictedTrajectories
 
@@ -55,10 +56,6 @@ _POINTFIELD = {np.dtype("i1"): PointField.INT8, np.dtype("u1"): PointField.UINT8
                np.dtype("<i4"): PointField.INT32, np.dtype("<u4"): PointField.UINT32,
                np.dtype("<f4"): PointField.FLOAT32, np.dtype("<f8"): PointField.FLOAT64}
 
-
-def time_to_ns(t: float) -> int:
-    """Sim time (s) -> integer nanoseconds (the stamp every header carries)."""
-    return int(round(float(t) * 1e9))
 
 
 def stamp_msg(ns: int) -> Time:
@@ -320,7 +317,6 @@ def occupancy_msg(layers: np.ndarray, crop_to_world: np.ndarray, ppm: float, ns:
 
 
 # ----------------------------------------------------------------------------- command
-STOP_ACTION = np.array([-1.0, 0.0])
 
 
 def command_to_msg(action: np.ndarray, ns: int) -> Vector3Stamped:

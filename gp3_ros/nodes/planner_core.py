@@ -26,13 +26,13 @@ from typing import Callable
 import numpy as np
 
 from gp3_ros.core.errors import InputError
+from gp3_ros.nodes.contract import STOP_ACTION
 from gp3_ros.nodes.status import StatusReporter
 from gp3_ros.nodes.sync import StepInputs, feed_histories
 from gp3_ros.prediction.cadence import advance_predictions, prediction_step_for
 
 #: seconds a step waits for O_f once the planner is on the fallback (predictions gone)
 FALLBACK_GRACE_S = 0.02
-STOP_ACTION = np.array([-1.0, 0.0])
 FALLBACK_MESSAGE = "O_f missing: constant-velocity fallback"
 
 
