@@ -30,4 +30,5 @@ def test_node_events_and_losses_reach_the_json_and_the_exit_code(monkeypatch, ca
     out, err = capsys.readouterr()
     got = json.loads(out)
     assert rc == code and got["node_events"] == EVENTS and got["lost"] == lost
+    assert (got["steps"], got["commands"], got["deadline_misses"]) == (5, 5, 0)
     assert ("INCOMPLETE" in err) == bool(lost) and ("gp3 stack: lost: " in err) == bool(lost)

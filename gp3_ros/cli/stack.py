@@ -6,8 +6,9 @@ routes with a shipped policy in lockstep (or ``--mode realtime``), stops every n
 (Ctrl-C too: the routes finished so far are kept and the recording is closed) and prints the
 per-route metrics table; ``--json`` prints the same object as ``gp3 drive``
 (``{"town", "agent", "density", "seed", "routes": [...], "aggregate": {...}}``) plus ``record``,
-``mode``, ``run_dir`` (the nodes' logs and parameter file), ``node_events`` (every node exit and
-respawn during the run: node, exit code or signal, sim time, wall time; also in
+``mode``, ``run_dir`` (the nodes' logs and parameter file), ``commands`` (steps that got their
+own command), ``deadline_misses`` (realtime: steps taken without it), ``node_events`` (every
+node exit and respawn during the run: node, exit code or signal, sim time, wall time; also in
 ``run_dir/node_events.json``) and ``lost``. A node's exit is reported on stderr at once; a node
 with ``respawn`` in config/nodes.yaml starts again. The exit code is 1 when the run lost something
 it was asked for (a recording with a missing span, a planner that never drove, a node that stayed
@@ -103,7 +104,8 @@ def run(args) -> int:
         emit_json({"town": town.name, "agent": policy, "density": args.density,
                    "seed": args.seed, "mode": args.mode, "compose": bool(args.compose),
                    "routes": [route_metrics(r) for r in records], "aggregate": agg,
-                   "steps": result.steps,
+                   "steps": result.steps, "commands": result.commands,
+                   "deadline_misses": result.deadline_misses,
                    "record": str(args.record) if args.record is not None else None,
                    "run_dir": str(run_dir), "node_events": result.node_events,
                    "lost": result.lost})
