@@ -38,9 +38,11 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from gp3_ros.agents.autopilot import RouteFollowerAgent
 from gp3_ros.core.errors import InputError
-from gp3_ros.policy.layout import network_layout
 from gp3_ros.observation.measurements import MEASUREMENTS_SPACE, measurements  # noqa: F401
+from gp3_ros.policy.layout import network_layout
+from gp3_ros.policy.observation import make_policy_builder
 from gp3_ros.world.world import DrivingWorld, WorldConfig, load_world_config
 
 EXPERTS = ("follower",)
@@ -76,20 +78,14 @@ class DrivingEnv(gym.Env):
             if observation_builder != "default":
                 raise InputError(f"observation_builder = {observation_builder!r}: pass a builder "
                                  "object or 'default'")
-            from gp3_ros.policy.observation import make_policy_builder
-
             observation_builder = make_policy_builder(self.world.town.net_path, prediction)
         self.builder = observation_builder
         if render_mode == "rgb_array" and self.builder is None:
-            from gp3_ros.policy.observation import make_policy_builder
-
             self._render_builder = make_policy_builder(self.world.town.net_path, "none")
         else:
             self._render_builder = None
         self._expert = None
         if expert == "follower":
-            from gp3_ros.agents.autopilot import RouteFollowerAgent
-
             self._expert = RouteFollowerAgent(self.world)
         self.action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
         if self.builder is not None:

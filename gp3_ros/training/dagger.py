@@ -16,8 +16,6 @@ minibatch (0.1 ms each). Each round's labels are also written to ``labels/round_
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 import lz4.frame
@@ -25,6 +23,8 @@ import numpy as np
 import torch
 
 from gp3_ros.agents.autopilot import RouteFollowerAgent
+from gp3_ros.core.errors import InputError
+from gp3_ros.core.files import write_atomic
 from gp3_ros.policy.layout import network_layout
 from gp3_ros.training.config import DaggerSettings
 from gp3_ros.training.rollout import VectorCollector
@@ -91,25 +91,13 @@ class LabelStore:
         blobs = [self.bev[i] for i in sel]
         lengths = np.array([len(b) for b in blobs], np.int64)
         data = np.frombuffer(b"".join(blobs), np.uint8) if blobs else np.zeros(0, np.uint8)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name + ".", suffix=".tmp")
-        os.close(fd)
-        try:
-            with open(tmp, "wb") as f:
-                np.savez(f, bev_data=data, bev_lengths=lengths,
-                         bev_shape=np.array(self.bev_shape, np.int64),
-                         measurements=np.array([self.measurements[i] for i in sel],
-                                               np.float32).reshape(-1, 5),
-                         actions=np.array([self.actions[i] for i in sel],
-                                          np.float32).reshape(-1, 2),
-                         value_targets=np.array([self.value_targets[i] for i in sel],
-                                                np.float32), round=np.int64(rnd),
-                         prediction=np.str_(self.prediction),
-                         expert_version=np.int64(RouteFollowerAgent.LABEL_VERSION))
-            os.replace(tmp, path)
-        finally:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
+        write_atomic(path, lambda f: np.savez(
+            f, bev_data=data, bev_lengths=lengths, bev_shape=np.array(self.bev_shape, np.int64),
+            measurements=np.array([self.measurements[i] for i in sel], np.float32).reshape(-1, 5),
+            actions=np.array([self.actions[i] for i in sel], np.float32).reshape(-1, 2),
+            value_targets=np.array([self.value_targets[i] for i in sel], np.float32),
+            round=np.int64(rnd), prediction=np.str_(self.prediction),
+            expert_version=np.int64(RouteFollowerAgent.LABEL_VERSION)))
         return len(sel)
 
     def load_round(self, path: Path) -> int:
@@ -118,14 +106,10 @@ class LabelStore:
             h, w, c = self.bev_shape
             channels_first = saved_shape == (c, h, w) and saved_shape != self.bev_shape
             if saved_shape != self.bev_shape and not channels_first:
-                from gp3_ros.core.errors import InputError
-
                 raise InputError(f"labels {path}: bev_shape {z['bev_shape'].tolist()} differs "
                                  f"from the run's {list(self.bev_shape)}")
             made_with = str(z["prediction"]) if "prediction" in z.files else None
             if made_with is not None and made_with != self.prediction and self.prediction != "none":
-                from gp3_ros.core.errors import InputError
-
                 raise InputError(f"labels {path}: recorded with O_f from prediction "
                                  f"{made_with!r}, the run uses {self.prediction!r} (only a "
                                  "'none' run can reuse them: it zeroes O_f)")

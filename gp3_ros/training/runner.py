@@ -36,6 +36,7 @@ import torch
 
 from gp3_ros.core.checkpoint import check_state_dict, read_checked, save_atomic
 from gp3_ros.core.config import from_dict, to_dict
+from gp3_ros.core.console import progress_bar
 from gp3_ros.core.errors import InputError
 from gp3_ros.policy.checkpoint import save_policy
 from gp3_ros.policy.config import PolicyConfig
@@ -699,10 +700,6 @@ def _stored(bev_shape: tuple[int, int, int]) -> tuple[int, int, int]:
 
 
 def _bar(show: bool, total: int, desc: str):
-    """A tqdm bar on stderr (a no-op object when not shown: tqdm's own ``disable``)."""
-    import sys
-
-    from tqdm import tqdm
-
-    return tqdm(total=total, desc=desc, unit="step", dynamic_ncols=True, smoothing=0.05,
-                file=sys.stderr, disable=not show)
+    """The trainer's progress bar (the project's one: :func:`gp3_ros.core.console.progress_bar`),
+    a no-op object when not shown."""
+    return progress_bar(total, desc, unit="step", disable=not show, leave=True, smoothing=0.05)
