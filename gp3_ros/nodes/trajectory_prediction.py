@@ -24,7 +24,6 @@ class TrajectoryPredictionNode(Gp3Node):
     def __init__(self) -> None:
         super().__init__("trajectory_prediction_node")
         from gp3_ros.observation.builder import load_observation_config
-        from gp3_ros.policy.observation import predictor_for
         from gp3_ros.prediction.cadence import is_prediction_step
         from gp3_ros.prediction.routing import PredictionRouter
 
@@ -36,7 +35,7 @@ class TrajectoryPredictionNode(Gp3Node):
         self.ocfg = load_observation_config(p.observation_config or None)
         c = self.ocfg
         self.router = PredictionRouter.from_config(
-            c.prediction, c.future, predictor_for(p.predictor))
+            c.prediction, c.future, p.predictor)  # the one vocabulary: graph | cv | none
         self.every = c.prediction.every_steps
         self._is_due = is_prediction_step
         self.predictions = 0

@@ -24,12 +24,11 @@ from gp3_ros.core.errors import ConfigError, InputError
 from gp3_ros.core.paths import share_dir
 from gp3_ros.policy.config import PolicyConfig
 from gp3_ros.policy.layout import network_layout
+from gp3_ros.prediction.routing import PREDICTION_MODES
 
 FORMAT_VERSION = 1
 KIND = "gp3_ros.policy"
 WHAT = "policy checkpoint"
-#: how O_f is made for a policy: the learned graph predictor, constant velocity, or none (zeros)
-PREDICTION_MODES = ("graph", "cv", "none")
 #: shipped model name -> file under models/policy/
 SHIPPED_POLICIES = {"gp3": "gp3.pt", "gp3-no-prediction": "gp3-no-prediction.pt",
                     "gp3-cv": "gp3-cv.pt", "imitation": "imitation.pt"}

@@ -13,36 +13,16 @@ from __future__ import annotations
 from typing import Any
 
 from gp3_ros.core.errors import InputError
-from gp3_ros.policy.checkpoint import PREDICTION_MODES
-from gp3_ros.prediction.interface import AgentHistories, PredictedTrajectories
-
-
-class NoPrediction:
-    """A predictor that predicts nobody: O_f is left empty (the no-prediction ablation)."""
-
-    def __init__(self, horizon: int = 7, dt: float = 0.4) -> None:
-        self.horizon = int(horizon)
-        self.dt = float(dt)
-
-    def predict(self, histories: AgentHistories) -> PredictedTrajectories:
-        return PredictedTrajectories.empty(self.horizon, self.dt)
-
-
-def predictor_for(prediction: str) -> Any:
-    """The ``predictor=`` argument of make_observation_builder for a prediction mode."""
-    if prediction not in PREDICTION_MODES:
-        raise InputError(f"prediction = {prediction!r} is not known (known: "
-                         f"{', '.join(PREDICTION_MODES)})")
-    if prediction == "graph":
-        return "graph"
-    if prediction == "cv":
-        return None
-    return NoPrediction()
+from gp3_ros.prediction.routing import PREDICTION_MODES
 
 
 def make_policy_builder(town: Any, prediction: str, observation_config: Any = None):
-    """An ObservationBuilder for ``town`` (name, Town or .net.xml) with the O_f of ``prediction``."""
-    from gp3_ros.observation.builder import make_observation_builder
+    """An ObservationBuilder for ``town`` (name, Town or .net.xml) with the O_f of ``prediction``
+    (a mode of the one predictor vocabulary, :data:`gp3_ros.prediction.routing.PREDICTION_MODES`:
+    the builder resolves it)."""
+    from gp3_ros.observation.builder import make_observation_builder  # deferred: policy imports
 
-    return make_observation_builder(town, observation_config, predictor=predictor_for(prediction))
-
+    if prediction not in PREDICTION_MODES:
+        raise InputError(f"prediction = {prediction!r} is not known (known: "
+                         f"{', '.join(PREDICTION_MODES)})")
+    return make_observation_builder(town, observation_config, predictor=prediction)
