@@ -22,8 +22,8 @@ import argparse
 import time
 from pathlib import Path
 
-from gp3_ros.cli.common import (add_json_flag, emit_json, log, non_negative_int, positive_int,
-                                seed_int)
+from gp3_ros.cli.common import (add_json_flag, emit_json, float_range, log, non_negative_int,
+                                positive_int, seed_int)
 
 
 def register(sub) -> None:
@@ -48,7 +48,20 @@ def register(sub) -> None:
                    help="lockstep: the world waits for each command (reproducible, default); "
                         "realtime: 10 Hz wall clock, latest command")
     p.add_argument("--record", type=Path, default=None,
-                   help="record every topic of the contract to this .mcap file")
+                   help="record the contract's topics to this .mcap file, or to a rosbag2 bag "
+                        "directory (a path without .mcap: metadata.yaml and its split files)")
+    rec = p.add_argument_group("recording (as ros2 bag record; defaults: config/nodes.yaml)")
+    rec.add_argument("--compression", choices=["zstd", "lz4", "none"], default=None,
+                     help="chunk compression (default zstd)")
+    rec.add_argument("--topics", nargs="+", default=None, metavar="REGEX",
+                     help="record only topics matching these regular expressions")
+    rec.add_argument("--exclude", default=None, metavar="REGEX",
+                     help="do not record topics matching this regular expression")
+    rec.add_argument("--max-bag-size", type=non_negative_int, default=None, metavar="BYTES",
+                     help="split a bag directory into a new file at this size (0: never)")
+    rec.add_argument("--max-bag-duration", type=float_range(0.0), default=None,
+                     metavar="SECONDS", help="split a bag directory into a new file after this "
+                     "much recorded time (0: never)")
     p.add_argument("--nodes-config", type=Path, default=None,
                    help="nodes.yaml overrides (default: the shipped config/nodes.yaml)")
     p.add_argument("--compose", action="store_true",
@@ -68,8 +81,17 @@ def run(args) -> int:
     from gp3_ros.nodes.launcher import run_stack, tail
     from gp3_ros.world.towns import resolve_town
 
-    if args.record is not None and args.record.suffix != ".mcap":
-        raise InputError(f"--record {args.record} must end in .mcap")
+    recorder = {k: v for k, v in (("compression", args.compression), ("topics", args.topics),
+                                  ("exclude", args.exclude), ("max_bag_size", args.max_bag_size),
+                                  ("max_bag_duration", args.max_bag_duration)) if v is not None}
+    if recorder and args.record is None:
+        raise InputError(f"--{next(iter(recorder)).replace('_', '-')} needs --record")
+    if args.record is not None and args.record.suffix not in (".mcap", ""):
+        raise InputError(f"--record {args.record} must be a .mcap file or a bag directory "
+                         "(a path without a suffix)")
+    if (args.max_bag_size or args.max_bag_duration) and args.record.suffix == ".mcap":
+        raise InputError(f"--record {args.record}: splitting (--max-bag-size / "
+                         "--max-bag-duration) needs a bag directory, not a .mcap file")
     town = resolve_town(args.town, args.net)  # one-line error for an unknown town / bad net
     policy = str(args.checkpoint) if args.checkpoint is not None else args.agent
     run_dir = args.run_dir or (cache_dir() / "stack" / time.strftime("run-%Y%m%d-%H%M%S"))
@@ -84,7 +106,8 @@ def run(args) -> int:
                        density=args.density, seed=args.seed, routes=args.routes,
                        max_steps=args.max_steps, mode=args.mode, record=args.record,
                        nodes_config=args.nodes_config, on_route=on_route,
-                       compose=args.compose)
+                       compose=args.compose,
+                       overrides={"recorder_node": recorder} if recorder else None)
     records = [RouteRecord.from_dict(r) for r in result.records]
     if result.bridge_exit not in (0, None) and not result.interrupted:
         bridge_log = run_dir / ("gp3_container.log" if args.compose else "sim_bridge_node.log")

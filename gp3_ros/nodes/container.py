@@ -58,7 +58,7 @@ def main(argv: list[str] | None = None) -> int:
         code = bridge.exit_code
         # what the bridge's last step sent still reaches the recorder and the others
         end = time.monotonic() + LINGER_S
-        while time.monotonic() < end:
+        while rclpy.ok() and time.monotonic() < end:  # a Ctrl-C meanwhile shut the context
             executor.spin_once(timeout_sec=0.05)
     except Gp3Error as e:
         print(f"gp3_container: error: {e}", file=sys.stderr)
