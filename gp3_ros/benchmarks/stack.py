@@ -48,6 +48,8 @@ def register(sub) -> None:
     p.add_argument("--record", type=Path, default=None,
                    help="record to this file (default: bench.mcap in the run folder)")
     p.add_argument("--no-record", action="store_true", help="run without the recorder node")
+    p.add_argument("--compression", choices=["zstd", "lz4", "none"], default=None,
+                   help="the recorder's chunk compression (default: config/nodes.yaml's, zstd)")
     p.add_argument("--mode", default="lockstep", choices=["lockstep", "realtime"],
                    help="lockstep (default): the world waits for each command; realtime: 10 Hz "
                         "wall clock, deadline misses counted")
@@ -150,7 +152,9 @@ def run(args) -> int:
     result = run_stack(run_dir, policy=policy, town=town.name if args.net is None else None,
                        net=str(town.net_path) if args.net is not None else None,
                        density=args.density, seed=args.seed, max_steps=args.steps,
-                       mode=args.mode, record=record, compose=args.compose, env=env)
+                       mode=args.mode, record=record, compose=args.compose, env=env,
+                       overrides={"recorder_node": {"compression": args.compression}}
+                       if args.compression and record else None)
     wall = time.monotonic() - t0
     load_after = os.getloadavg()[0]
     bridge_log = "gp3_container.log" if args.compose else "sim_bridge_node.log"
@@ -167,7 +171,7 @@ def run(args) -> int:
     p99 = float(np.percentile(lat, 99))
     figures = {"town": town.name, "policy": policy, "density": args.density,
                "mode": args.mode, "compose": bool(args.compose),
-               "recorder": not args.no_record,
+               "recorder": not args.no_record, "compression": args.compression or "default",
                "steps": result.steps, "warmup_steps": args.warmup,
                "p50_ms": float(np.percentile(lat, 50)), "p90_ms": float(np.percentile(lat, 90)),
                "p99_ms": p99, "mean_ms": float(lat.mean()), "max_ms": float(lat.max()),
