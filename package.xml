@@ -9,7 +9,8 @@
 
   <!-- Every key below resolves with rosdep on Jazzy (checked against ros/rosdistro: rosdep/*.yaml
        and jazzy/distribution.yaml; test/test_package.py keeps the list). Not in rosdistro, so
-       installed with pip (docs/ros.md): SUMO (eclipse-sumo, libsumo, sumolib) and mcap. -->
+       installed with pip (docs/ros.md): SUMO (eclipse-sumo, libsumo, sumolib), mcap, lz4 and
+       zstandard. -->
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
@@ -34,9 +35,10 @@
   <exec_depend>python3-torch</exec_depend>
   <exec_depend>python3-gymnasium-pip</exec_depend>
   <exec_depend>python3-tensorboard-pip</exec_depend>
+  <exec_depend>python3-networkx</exec_depend>
+  <exec_depend>python3-rosbags-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
-  <test_depend>python3-rosbags-pip</test_depend>
 
   <export>
     <build_type>ament_python</build_type>
