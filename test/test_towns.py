@@ -428,3 +428,25 @@ def test_a_tool_past_its_time_limit_is_ended_with_what_it_started(tmp_path):
         time.sleep(0.05)
     else:
         raise AssertionError(f"the tool's child {child} is still running")
+
+
+def test_no_walk_through_a_walking_area_whose_shape_crosses_itself(built, tmp_path):
+    """SUMO walks people straight between a walking area's entry and exit points; through a
+    self-intersecting shape that path cuts across a turning lane (town03's ``:6_w0``: SUMO's
+    driver ran over a person there, issue 22). Such walking areas are not walked."""
+    import re
+
+    from gp3_ros.world import demand as D
+
+    assert ":6_w0" in D._unsafe_walking_areas(built["town03"].net_path)
+    assert not D._unsafe_walking_areas(built["town01"].net_path)
+    text = built["town01"].net_path.read_text()
+    m = re.search(r'(<edge id="(:[^"]+_w\d+)" function="walkingarea">\s*<lane [^>]*shape=")'
+                  r'([^"]+)"', text)
+    pts = m.group(3).split()
+    bowtie = " ".join([pts[0], pts[2], pts[1], pts[3]] + pts[4:])  # two corners swapped
+    net = tmp_path / "bowtie.net.xml"
+    net.write_text(text.replace(m.group(0), m.group(1) + bowtie + '"', 1))
+    assert D._unsafe_walking_areas(net) == {m.group(2)}
+    assert m.group(2) not in D._walkable_edges(net)
+    assert m.group(2) in D._walkable_edges(built["town01"].net_path)

@@ -226,7 +226,8 @@ _WALKABLE: dict[str, set[str]] = {}
 
 def _walkable_edges(net: Path) -> set[str]:
     """Edges a pedestrian may walk without sharing a lane with cars: crossings, walking areas
-    and normal edges with a lane for pedestrians that cars may not use (a sidewalk)."""
+    and normal edges with a lane for pedestrians that cars may not use (a sidewalk); less the
+    walking areas that lie on the carriageway (:func:`_unsafe_walking_areas`)."""
     key = str(net)
     hit = _WALKABLE.get(key)
     if hit is not None:
@@ -241,8 +242,38 @@ def _walkable_edges(net: Path) -> set[str]:
                                         for ln in el.findall("lane")):
                 out.add(el.get("id", ""))
             el.clear()
+    out -= _unsafe_walking_areas(net)
     _WALKABLE[key] = out
     return out
+
+
+def _unsafe_walking_areas(net: Path) -> set[str]:
+    """Walking areas whose shape is invalid (self-intersecting): SUMO walks a person straight
+    between a walking area's entry and exit points, and through such a shape (netconvert makes
+    them at irregular junctions) that path leaves the walking area and cuts across a turning
+    lane, where SUMO's drivers do not yield (town03: SUMO's driver ran over a person of
+    ``:6_w0`` on the ego's turning lane ``:6_0_1``, 0.9 m from its centre; issue 22). Walks
+    through them are not generated. Memoised per file."""
+    from shapely.geometry import Polygon
+
+    key = (str(net), Path(net).stat().st_mtime)
+    if key in _UNSAFE:
+        return _UNSAFE[key]
+    out: set[str] = set()
+    for _, el in ET.iterparse(open_net(net)):
+        if el.tag == "edge":
+            if el.get("function") == "walkingarea":
+                for ln in el.findall("lane"):
+                    pts = [tuple(float(c) for c in p.split(",")[:2])
+                           for p in ln.get("shape", "").split()]
+                    if len(pts) >= 3 and not Polygon(pts).is_valid:
+                        out.add(el.get("id", ""))
+            el.clear()
+    _UNSAFE[key] = frozenset(out)
+    return _UNSAFE[key]
+
+
+_UNSAFE: dict[tuple[str, float], frozenset] = {}
 
 
 def _compose_flow(pool: list[ET.Element], period: float, end_s: float, prefix: str,
@@ -433,6 +464,9 @@ def _jammed(rows: list[dict[str, float]], n_target: int, t0: float) -> bool:
 
 def _demand_key(town: Town, density: str, seed: int, cfg: DemandSection) -> str:
     body = {"cfg": dataclasses.asdict(cfg), "v": DEMAND_VERSION, "sumo": sumo_version()}
+    unsafe = _unsafe_walking_areas(town.net_path)
+    if unsafe:  # no walks through them (the key changes only where the demand does)
+        body["unsafe_walking_areas"] = sorted(unsafe)
     if town.kind == "custom":  # user networks: the bounded generation of `user_demand`
         body["user"] = dataclasses.asdict(load_towns_config().user_demand)
     payload = json.dumps(body, sort_keys=True)
