@@ -450,3 +450,10 @@ def test_no_walk_through_a_walking_area_whose_shape_crosses_itself(built, tmp_pa
     assert D._unsafe_walking_areas(net) == {m.group(2)}
     assert m.group(2) not in D._walkable_edges(net)
     assert m.group(2) in D._walkable_edges(built["town01"].net_path)
+    # Walks list only normal edges: none of town03's people crosses a junction of such an area.
+    cfg = dataclasses.replace(T.load_towns_config().demand, calibrate=False, end_s=120.0)
+    d = make_demand(built["town03"], "regular", 0, cfg)
+    bad = {D._junction_of(w) for w in D._unsafe_walking_areas(built["town03"].net_path)}
+    ends = D._edge_nodes(built["town03"].net_path)
+    walks = [w.get("edges").split() for w in ET.parse(d.person_routes).getroot().iter("walk")]
+    assert walks and not any(ends[a] & ends[b] & bad for w in walks for a, b in zip(w, w[1:]))

@@ -167,9 +167,23 @@ def _random_trips(net: Path, out: Path, *, seed: int, begin: float, end: float, 
     if persons:
         # SUMO walks people along a road lane where an edge has no sidewalk, and its drivers do
         # not yield to them there: keep only walks on sidewalks, crossings and walking areas.
+        # Nor through a junction whose walking area SUMO would walk them across a turning lane
+        # on (walks list only the normal edges: the junction between two is walked implicitly).
         safe = _walkable_edges(net)
-        elements = [el for el in elements if el.tag != "person" or all(
-            e in safe for w in el.iter("walk") for e in w.get("edges", "").split())]
+        bad_nodes = {_junction_of(w) for w in _unsafe_walking_areas(net)}
+        ends = _edge_nodes(net) if bad_nodes else {}
+
+        def ok(el: ET.Element) -> bool:
+            for w in el.iter("walk"):
+                ids = w.get("edges", "").split()
+                if not all(e in safe for e in ids):
+                    return False
+                for a, b in zip(ids, ids[1:]):
+                    if (ends.get(a, set()) & ends.get(b, set())) & bad_nodes:
+                        return False
+            return True
+
+        elements = [el for el in elements if el.tag != "person" or ok(el)]
     for p in (trips, routes, out / f"{prefix}.rou.alt.xml"):
         if p.exists():
             p.unlink()
@@ -274,6 +288,21 @@ def _unsafe_walking_areas(net: Path) -> set[str]:
 
 
 _UNSAFE: dict[tuple[str, float], frozenset] = {}
+
+
+def _junction_of(walking_area: str) -> str:
+    """``':J_w0'`` -> ``'J'``."""
+    return walking_area[1:walking_area.rfind("_w")]
+
+
+def _edge_nodes(net: Path) -> dict[str, set[str]]:
+    """Normal edge id -> {from node, to node}."""
+    out = {}
+    for _, el in ET.iterparse(open_net(net)):
+        if el.tag == "edge" and el.get("function", "normal") == "normal":
+            out[el.get("id", "")] = {el.get("from", ""), el.get("to", "")}
+        el.clear()
+    return out
 
 
 def _compose_flow(pool: list[ET.Element], period: float, end_s: float, prefix: str,
@@ -466,7 +495,7 @@ def _demand_key(town: Town, density: str, seed: int, cfg: DemandSection) -> str:
     body = {"cfg": dataclasses.asdict(cfg), "v": DEMAND_VERSION, "sumo": sumo_version()}
     unsafe = _unsafe_walking_areas(town.net_path)
     if unsafe:  # no walks through them (the key changes only where the demand does)
-        body["unsafe_walking_areas"] = sorted(unsafe)
+        body["unsafe_walking_areas"] = [2, *sorted(unsafe)]
     if town.kind == "custom":  # user networks: the bounded generation of `user_demand`
         body["user"] = dataclasses.asdict(load_towns_config().user_demand)
     payload = json.dumps(body, sort_keys=True)
