@@ -438,7 +438,7 @@ def test_no_walk_through_a_walking_area_whose_shape_crosses_itself(built, tmp_pa
 
     from gp3_ros.world import demand as D
 
-    assert ":6_w0" in D._unsafe_walking_areas(built["town03"].net_path)
+    assert {":6_w0", ":4_w1"} <= D._unsafe_walking_areas(built["town03"].net_path)  # + concave
     assert not D._unsafe_walking_areas(built["town01"].net_path)
     text = built["town01"].net_path.read_text()
     m = re.search(r'(<edge id="(:[^"]+_w\d+)" function="walkingarea">\s*<lane [^>]*shape=")'

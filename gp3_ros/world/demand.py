@@ -261,28 +261,59 @@ def _walkable_edges(net: Path) -> set[str]:
     return out
 
 
+#: A walking area is walked across the carriageway when the part of its convex hull outside it
+#: covers more than this of its junction's vehicle lanes (m^2). Measured: town03's two people
+#: run over (``:6_w0`` invalid, ``:4_w1`` 75 m^2) and its other such areas 66-136 m^2; the
+#: grid towns' concave corners 21.8 m^2 each, no contact in 80 sweep routes.
+_HULL_GAP_ON_LANES_M2 = 50.0
+
+
 def _unsafe_walking_areas(net: Path) -> set[str]:
-    """Walking areas whose shape is invalid (self-intersecting): SUMO walks a person straight
-    between a walking area's entry and exit points, and through such a shape (netconvert makes
-    them at irregular junctions) that path leaves the walking area and cuts across a turning
-    lane, where SUMO's drivers do not yield (town03: SUMO's driver ran over a person of
-    ``:6_w0`` on the ego's turning lane ``:6_0_1``, 0.9 m from its centre; issue 22). Walks
-    through them are not generated. Memoised per file."""
-    from shapely.geometry import Polygon
+    """Walking areas SUMO walks people across a turning lane on: SUMO walks a person straight
+    between a walking area's entry and exit points, and through a self-intersecting shape, or a
+    deeply concave one (netconvert makes both at irregular junctions), that path leaves the
+    walking area over the carriageway, where SUMO's drivers do not yield (town03: SUMO's driver
+    ran over people of ``:6_w0`` and ``:4_w1`` on its turning lanes, 0.9 and 1.6 m from its
+    centre; issue 22). Walks through their junctions are not generated. Memoised per file."""
+    import shapely
+    from shapely.geometry import LineString, Polygon
 
     key = (str(net), Path(net).stat().st_mtime)
     if key in _UNSAFE:
         return _UNSAFE[key]
-    out: set[str] = set()
+    walks: dict[str, list[tuple[str, list]]] = {}
+    lanes: dict[str, list] = {}
+
+    def shape(ln: ET.Element) -> list:
+        return [tuple(float(c) for c in p.split(",")[:2]) for p in ln.get("shape", "").split()]
+
     for _, el in ET.iterparse(open_net(net)):
         if el.tag == "edge":
-            if el.get("function") == "walkingarea":
+            eid, fn = el.get("id", ""), el.get("function", "normal")
+            if fn == "walkingarea":
                 for ln in el.findall("lane"):
-                    pts = [tuple(float(c) for c in p.split(",")[:2])
-                           for p in ln.get("shape", "").split()]
-                    if len(pts) >= 3 and not Polygon(pts).is_valid:
-                        out.add(el.get("id", ""))
+                    walks.setdefault(_junction_of(eid), []).append((eid, shape(ln)))
+            elif fn == "internal":
+                for ln in el.findall("lane"):
+                    pts = shape(ln)
+                    if allows(ln, "passenger") and len(pts) >= 2:
+                        lanes.setdefault(eid[1:].rsplit("_", 1)[0], []).append(
+                            LineString(pts).buffer(float(ln.get("width", "3.2")) / 2.0,
+                                                   cap_style="flat"))
             el.clear()
+    out: set[str] = set()
+    for j, items in walks.items():
+        for eid, pts in items:
+            if len(pts) < 3:
+                continue
+            poly = Polygon(pts)
+            if not poly.is_valid:
+                out.add(eid)
+                continue
+            gap = poly.convex_hull.difference(poly)
+            if gap.area > _HULL_GAP_ON_LANES_M2 and sum(
+                    gap.intersection(b).area for b in lanes.get(j, [])) > _HULL_GAP_ON_LANES_M2:
+                out.add(eid)
     _UNSAFE[key] = frozenset(out)
     return _UNSAFE[key]
 
@@ -495,7 +526,7 @@ def _demand_key(town: Town, density: str, seed: int, cfg: DemandSection) -> str:
     body = {"cfg": dataclasses.asdict(cfg), "v": DEMAND_VERSION, "sumo": sumo_version()}
     unsafe = _unsafe_walking_areas(town.net_path)
     if unsafe:  # no walks through them (the key changes only where the demand does)
-        body["unsafe_walking_areas"] = [2, *sorted(unsafe)]
+        body["unsafe_walking_areas"] = [3, *sorted(unsafe)]
     if town.kind == "custom":  # user networks: the bounded generation of `user_demand`
         body["user"] = dataclasses.asdict(load_towns_config().user_demand)
     payload = json.dumps(body, sort_keys=True)
