@@ -62,3 +62,17 @@ def test_runs_without_a_warm_start_get_no_empty_warm_row(tmp_path):
     with_warm = plot_runs({"a": tmp_path / "a", "b": run("b", True)}, tmp_path / "b.png")
     assert height(only_ppo) < height(with_warm)
     assert height(with_warm) / height(only_ppo) == pytest.approx(5 / 4, rel=0.02)
+
+
+def test_a_kept_curve_file_reads_like_its_run_directory(tmp_path):
+    """``reports/training/<run>.jsonl`` (a finished run's curves, kept without its state) is
+    read as its run directory was; a missing file is one line."""
+    rows = [{"phase": "ppo", "index": i, "env_steps": 100 * i} for i in range(3)]
+    d = tmp_path / "run"
+    d.mkdir()
+    (d / "progress.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    kept = tmp_path / "run.jsonl"
+    kept.write_text((d / "progress.jsonl").read_text())
+    assert read_progress(kept) == read_progress(d) == rows
+    with pytest.raises(InputError, match="no progress.jsonl"):
+        read_progress(tmp_path / "gone.jsonl")

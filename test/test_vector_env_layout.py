@@ -2,12 +2,14 @@
 batch crosses the process boundary through shared memory, pixel for pixel the single env's."""
 
 import numpy as np
+import pytest
 
 from gp3_ros.env.driving_env import DrivingEnv
 from gp3_ros.env.vector_env import make_vector_env
 from gp3_ros.policy.layout import network_layout
 
 
+@pytest.mark.slow
 def test_vector_env_in_the_network_layout_equals_the_single_env_converted_once():
     single = DrivingEnv(town="town02", density="empty", seed=5, observation_builder="default",
                         prediction="cv")

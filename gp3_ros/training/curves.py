@@ -57,9 +57,14 @@ def warm_points(rows: list[dict], key: str) -> tuple[list[int], list[float]]:
 
 
 def read_progress(run_dir: str | Path) -> list[dict]:
-    p = Path(run_dir) / "progress.jsonl"
+    """The curve lines of a run directory's ``progress.jsonl``, or of such a file itself (the
+    kept curves of finished runs: ``reports/training/<run>.jsonl``)."""
+    p = Path(run_dir)
+    if p.suffix != ".jsonl":
+        p = p / "progress.jsonl"
     if not p.is_file():
-        raise InputError(f"{run_dir}: no progress.jsonl (not a gp3 train run directory)")
+        raise InputError(f"{run_dir}: no progress.jsonl (not a gp3 train run directory or "
+                         "a progress .jsonl file)")
     out = []
     for line in p.read_text().splitlines():
         try:
