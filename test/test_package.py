@@ -7,6 +7,8 @@ import sys
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 COLCON = Path(sys.executable).with_name("colcon")
 
@@ -54,6 +56,7 @@ def test_setup_cfg_installs_scripts_to_lib_package():
     assert "install_scripts=$base/lib/gp3_ros" in text
 
 
+@pytest.mark.slow
 def test_colcon_build_installs_working_executables(tmp_path):
     assert COLCON.exists(), f"{COLCON} missing: scripts/setup.sh installs requirements-dev.txt"
     src = tmp_path / "src" / "gp3_ros"
