@@ -11,9 +11,12 @@
   a training profile's settings (default ``cpu-ppo-kl-big``, the long-run profile: 4 workers x
   2,048 steps, minibatch 256, the KL stop, one learner thread) from the shipped model, over
   ``--updates`` updates (>= 2): the figure is the steady state (updates after the first, whose
-  rollout cannot overlap an update), with ``collect_only_steps_per_s`` (the first rollout, alone)
-  and ``update_only_steps_per_s`` (env steps per second of update time) beside it; the floor is
-  the slower of those two when both run at once on their own core. ``--no-ppo`` skips it.
+  rollout cannot overlap an update, and, after a warm start, is a value-only update of every
+  epoch), with ``collect_only_steps_per_s`` (the first rollout, alone), ``update_only_steps_per_s``
+  (env steps per second of update time, steady updates), each update's ``collect_s_each`` /
+  ``update_s_each``, and ``overlap_bound_steps_per_s``: the pace of the slower of the two when
+  both run at once, each on its own core (the floor of the update time per step with
+  overlap). ``--no-ppo`` skips it.
 Reports, never asserts. Other processes sharing the cores change every figure: compare figures of
 one run with each other.
 """
@@ -101,8 +104,14 @@ def ppo_throughput(profile: str, updates: int, rollout_steps: int | None, overla
     return {"ppo_steps_per_s": steps / max(wall, 1e-9),
             "ppo_steps_per_s_each": [round(r["ppo_steps_per_s"], 2) for r in recs],
             "collect_only_steps_per_s": recs[0]["collect_steps_per_s"],
-            "update_only_steps_per_s": per_update * len(recs) / max(
-                sum(r["update_s"] for r in recs), 1e-9),
+            "update_only_steps_per_s": per_update * len(steady) / max(
+                sum(r["update_s"] for r in steady), 1e-9),
+            "collect_s_each": [round(r["collect_s"], 2) for r in recs],
+            "update_s_each": [round(r["update_s"], 2) for r in recs],
+            # both at once, each on its own core: the slower one sets the pace
+            "overlap_bound_steps_per_s": per_update / max(
+                max(np.mean([r["collect_s"] for r in steady]),
+                    np.mean([r["update_s"] for r in steady])), 1e-9),
             "update_epochs": [r["epochs"] for r in recs],
             "profile": profile, "updates": updates, "steps_per_update": per_update,
             "overlap_collection": cfg.ppo.overlap_collection,
