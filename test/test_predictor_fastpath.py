@@ -221,8 +221,6 @@ def test_bench_baseline_rev_times_the_revisions_own_code_beside_this_tree(tmp_pa
     from gp3_ros.prediction.graph import load_predictor_config
     from gp3_ros.prediction.graph.predictor import GraphPredictor, ModelRunner
 
-    if shutil.which("git") is None:
-        pytest.skip("git is not installed")
     graph = Path(__file__).resolve().parents[1] / "gp3_ros" / "prediction" / "graph"
     repo = tmp_path / "repo"
     inside = repo / "gp3_ros" / "prediction" / "graph"

@@ -21,6 +21,7 @@ disk (written before the next starts); the interrupted one is redone on ``--resu
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import json
 import math
@@ -434,8 +435,6 @@ class Trainer:
     # ------------------------------------------------------------------ PPO
     def _frozen_reference(self, model, saved):
         """A frozen copy of the policy as PPO starts, or the one saved with a resumed PPO run."""
-        import copy
-
         ref = copy.deepcopy(model).eval()
         for p in ref.parameters():
             p.requires_grad_(False)
@@ -555,8 +554,6 @@ class Trainer:
                 "busy": (collector.busy_s - busy0) / max(t_collect, 1e-9)}
 
     def _run_ppo(self, model, collector, bev_shape, saved) -> None:
-        import copy
-
         cfg, s = self.cfg, self.cfg.ppo
         optimizer = self._ppo_optimizer(model)
         if saved is not None and saved.get("optimizer_phase") == "ppo":
