@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from gp3_ros.core.state import LIGHT_GREEN, LIGHT_RED, AgentArray, EgoState
-from gp3_ros.rules import load_rules_config
+from gp3_ros.rules.config import load_rules_config
 from gp3_ros.rules.assigned_speed import assigned_speed_detail, corridor_gaps
 from gp3_ros.rules.route import build_route
 

@@ -8,7 +8,7 @@ import pytest
 
 from gp3_ros.agents.autopilot import AutopilotAgent, RandomAgent, hand_over, make_agent
 from gp3_ros.core.errors import InputError
-from gp3_ros.rules import load_rules_config
+from gp3_ros.rules.config import load_rules_config
 from gp3_ros.world.ego_dynamics import BicycleModel
 from gp3_ros.world.sumo_session import EGO_ID
 from gp3_ros.world.world import DrivingWorld

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from gp3_ros.agents.autopilot import AutopilotAgent, RouteFollowerAgent
-from gp3_ros.rules import load_rules_config
+from gp3_ros.rules.config import load_rules_config
 from gp3_ros.world.sumo_session import EGO_ID
 from gp3_ros.world.world import DrivingWorld
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from gp3_ros.core.state import AgentArray, EgoState
-from gp3_ros.rules import load_rules_config
+from gp3_ros.rules.config import load_rules_config
 from gp3_ros.rules.infractions import InfractionMonitor, StepInput, boxes_overlap
 from gp3_ros.rules.road_index import RoadIndex
 from gp3_ros.rules.route import RouteProjection, plan_route

@@ -15,7 +15,7 @@ import pytest
 
 from gp3_ros.core.errors import InputError
 from gp3_ros.core.state import LIGHT_GREEN, LIGHT_RED, AgentArray, EgoState
-from gp3_ros.rules import load_rules_config
+from gp3_ros.rules.config import load_rules_config
 from gp3_ros.rules.assigned_speed import assigned_speed
 from gp3_ros.rules.infractions import InfractionMonitor, StepInput
 from gp3_ros.rules.road_index import RoadIndex

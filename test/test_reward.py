@@ -7,7 +7,7 @@ import pytest
 
 from gp3_ros.core.errors import ConfigError
 from gp3_ros.core.state import LIGHT_GREEN, LIGHT_RED, LIGHT_YELLOW, AgentArray, EgoState
-from gp3_ros.rules import load_rules_config
+from gp3_ros.rules.config import load_rules_config
 from gp3_ros.rules.assigned_speed import (assigned_speed, assigned_speed_detail,
                                           obeyed_stop_lines)
 from gp3_ros.rules.infractions import Infraction
@@ -225,7 +225,7 @@ def test_shipped_rules_yaml_matches_the_documented_defaults():
 
     from gp3_ros.core.config import flatten
     from gp3_ros.core.paths import config_dir
-    from gp3_ros.rules import RulesConfig
+    from gp3_ros.rules.config import RulesConfig
 
     assert load_rules_config() == RulesConfig()
     text = (config_dir() / "rules.yaml").read_text()

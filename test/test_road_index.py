@@ -125,7 +125,7 @@ def test_grade_crossing_is_not_a_collision(tmp_path):
     import sumo
 
     from gp3_ros.core.state import AgentArray, EgoState
-    from gp3_ros.rules import load_rules_config
+    from gp3_ros.rules.config import load_rules_config
     from gp3_ros.rules.infractions import InfractionMonitor, StepInput
     from gp3_ros.rules.route import RouteProjection
 

@@ -47,7 +47,7 @@ from gp3_ros.evaluation.conditions import ConditionLayer
 from gp3_ros.evaluation.config import load_evaluation_config
 from gp3_ros.evaluation.suites import Job
 from gp3_ros.metrics.driving import route_metrics
-from gp3_ros.rules import load_rules_config
+from gp3_ros.rules.config import load_rules_config
 from gp3_ros.world.user_demand import USER_DEMAND_VERSION, route_files_hash
 from gp3_ros.world.world import DrivingWorld, load_world_config
 
@@ -139,17 +139,34 @@ class _Worker:
                                                 checkpoint=job.checkpoint or None)
         return a
 
-    def run(self, job: Job) -> dict:
+    def run(self, job: Job, write: bool = True) -> dict:
+        """Drive ``job``; its route result, written to the results folder unless ``write`` is
+        False (a Ray worker on another node: the driver writes it)."""
+        t0 = time.perf_counter()
         layer = ConditionLayer(self.settings.conditions[job.condition], job.condition)
         world = self.world(job, layer)
         agent = self.agent(job, world)
         rec = drive_one_route(world, agent, layer, job.episode_seed, job.town)
         out = {"job": job.to_dict(), "record": rec.to_dict(), "metrics": route_metrics(rec),
                "config_hash": self.settings.hashes[job.condition],
-               "model_hash": self.settings.model_hashes.get(job.agent, "")}
-        write_json_atomic(Path(self.settings.out_dir) / ROUTES_DIR / job.key, out, indent=1,
-                          sort_keys=True)
+               "model_hash": self.settings.model_hashes.get(job.agent, ""),
+               # wall time of this route (and of building its world and agent when it is the
+               # worker's first there): the cost figures, never part of the result compared
+               "drive_s": round(time.perf_counter() - t0, 3)}
+        if write:
+            write_route_result(self.settings, job, out)
         return out
+
+    def close(self) -> None:
+        for w in self.worlds.values():
+            w.close()
+        self.worlds.clear()
+
+
+def write_route_result(settings: RunSettings, job: Job, result: dict) -> None:
+    """The one place a route result file is written (atomically)."""
+    write_json_atomic(Path(settings.out_dir) / ROUTES_DIR / job.key, result, indent=1,
+                      sort_keys=True)
 
 
 def registry_name(label: str) -> str:
@@ -208,9 +225,12 @@ def _init_worker(settings: RunSettings) -> None:
     _WORKER = _Worker(settings)
 
 
-def _run_in_worker(job: Job) -> tuple[str, Job, object]:
+def _run_in_worker(job: Job, worker: "_Worker | None" = None, write: bool = True
+                   ) -> tuple[str, Job, object]:
+    """(status, job, result or message) of driving ``job`` on ``worker`` (default: this
+    process's): ``ok``, ``fatal`` (a user error: stops the run) or ``error`` (this route only)."""
     try:
-        return "ok", job, _WORKER.run(job)
+        return "ok", job, (worker or _WORKER).run(job, write=write)
     except Gp3Error as e:
         return "fatal", job, str(e)
     except Exception as e:  # one route's failure must not lose the others
@@ -326,9 +346,15 @@ def load_existing(jobs: list[Job], settings: RunSettings) -> tuple[dict[str, dic
     return done, stale
 
 
-def run_jobs(jobs: list[Job], settings: RunSettings, workers: int = 2,
-             on_result: Callable[[dict, RunOutcome], None] | None = None) -> RunOutcome:
+def run_jobs(jobs: list[Job], settings: RunSettings, workers: int | None = 2,
+             on_result: Callable[[dict, RunOutcome], None] | None = None,
+             backend: str = "local", ray_address: str | None = None) -> RunOutcome:
     """Drive every job of ``jobs`` not yet in the results folder (module docstring).
+
+    ``backend``: ``local`` (``workers`` processes here) or ``ray`` (``workers`` Ray actors, None:
+    one per CPU of the cluster; ``ray_address`` an existing cluster, None: a local one started
+    and stopped here; :mod:`gp3_ros.evaluation.ray_runner`). Both drive each job the same way,
+    so the results are the same.
 
     ``on_result(result, outcome)`` is called in the main process after each finished route
     (progress display). A user error in a worker (e.g. a missing model) stops the run and is
@@ -360,7 +386,12 @@ def run_jobs(jobs: list[Job], settings: RunSettings, workers: int = 2,
             out.failed.append({"job": job.to_dict(), "error": payload})
 
     try:
-        if workers <= 1 or len(todo) <= 1:
+        if backend == "ray":
+            from gp3_ros.evaluation.ray_runner import run_on_ray  # deferred: imports ray
+
+            if todo:
+                run_on_ray(todo, settings, workers, handle, ray_address)
+        elif (workers or 1) <= 1 or len(todo) <= 1:
             global _WORKER
             prev = _WORKER
             _WORKER = _Worker(settings)
@@ -369,12 +400,11 @@ def run_jobs(jobs: list[Job], settings: RunSettings, workers: int = 2,
                 for job in todo:
                     handle(*_run_in_worker(job))
             finally:
-                for w in _WORKER.worlds.values():
-                    w.close()
+                _WORKER.close()
                 _WORKER = prev
                 restore_torch_threads(threads)
         else:
-            _run_parallel(todo, settings, workers, handle)
+            _run_parallel(todo, settings, workers or 1, handle)
     except KeyboardInterrupt:
         out.interrupted = True
         # Workers may have written routes whose results had not reached us yet: the folder is

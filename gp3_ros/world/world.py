@@ -726,10 +726,11 @@ class _Rules:
 
     def __init__(self, index, rules_config) -> None:
         from gp3_ros import rules
+        from gp3_ros.rules.config import load_rules_config
 
         self.index = index
         self.mod = rules
-        self.cfg = rules_config if rules_config is not None else rules.load_rules_config()
+        self.cfg = rules_config if rules_config is not None else load_rules_config()
         self.monitor = rules.InfractionMonitor(index, self.cfg)
         self.v_max = float(self.cfg.assigned_speed.v_max_mps)
         self.min_route_length_m = float(self.cfg.route.min_length_m)
