@@ -13,16 +13,15 @@ Messages are decoded by rosbags from the schemas stored in the recording.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
-import shutil
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from gp3_ros.core.errors import InputError
-from gp3_ros.core.files import write_atomic
+from gp3_ros.core.files import atomic_path, write_atomic
 from gp3_ros.recording.info import bag_info, recording_files
 
 CONTEXT = "/gp3/bev/context_past"
@@ -195,7 +194,7 @@ def render_recording(path: str | Path, out: str | Path | None = None,
     state = {"preds": None, "route": None, "command": None, "banners": []}
     pending: list = []  # the step waiting for its O_f / command (they arrive after its layers)
     written = {"n": 0, "seen": 0}
-    writer = {"v": None, "tmp": None}
+    writer = {"v": None, "tmp": None}  # the video, written to the temp path of atomic_path
     size = {}
 
     def emit(stamp: int, ctx: np.ndarray) -> None:
@@ -210,11 +209,7 @@ def render_recording(path: str | Path, out: str | Path | None = None,
         size["h"], size["w"] = img.shape[:2]
         if out is not None:
             if writer["v"] is None:
-                fd, tmp = tempfile.mkstemp(dir=out.parent if str(out.parent) else ".",
-                                           prefix=f".{out.name}.", suffix=".mp4")
-                os.close(fd)
-                writer["tmp"] = tmp
-                writer["v"] = cv2.VideoWriter(tmp, cv2.VideoWriter_fourcc(*"mp4v"),
+                writer["v"] = cv2.VideoWriter(str(writer["tmp"]), cv2.VideoWriter_fourcc(*"mp4v"),
                                               max(1.0, fps / every), (img.shape[1], img.shape[0]))
                 if not writer["v"].isOpened():
                     raise InputError(f"--out {out}: OpenCV cannot write an mp4 video here")
@@ -226,9 +221,10 @@ def render_recording(path: str | Path, out: str | Path | None = None,
         if on_frame is not None:
             on_frame(written["n"])
 
-    try:
-        if out is not None:
-            out.parent.mkdir(parents=True, exist_ok=True)
+    with contextlib.ExitStack() as stack:
+        if out is not None:  # the video appears complete, or not at all
+            writer["tmp"] = stack.enter_context(atomic_path(out))
+            stack.callback(lambda: writer["v"] is not None and writer["v"].release())
         with AnyReader(files) as reader:
             conns = [c for c in reader.connections if c.topic in wanted]
             for conn, log_ns, raw in reader.messages(connections=conns):
@@ -263,20 +259,10 @@ def render_recording(path: str | Path, out: str | Path | None = None,
                     _route_banners(msg, state["banners"], _stamp(msg) / 1e9)
             if pending:
                 emit(*pending.pop())
-        if writer["v"] is not None:
-            writer["v"].release()
-            writer["v"] = None
-            src = writer["tmp"]
-            write_atomic(out, lambda f: shutil.copyfileobj(open(src, "rb"), f))
-    finally:
-        if writer["v"] is not None:
-            writer["v"].release()
-        if writer["tmp"] is not None and os.path.exists(writer["tmp"]):
-            os.unlink(writer["tmp"])
-    if written["n"] == 0:
-        raise InputError(f"{path}: no recorded step between {start_s} s and "
-                         f"{end_s if end_s is not None else 'the end'} (the recording spans "
-                         f"{info['duration_s']} s)")
+        if written["n"] == 0:
+            raise InputError(f"{path}: no recorded step between {start_s} s and "
+                             f"{end_s if end_s is not None else 'the end'} (the recording spans "
+                             f"{info['duration_s']} s)")  # and no empty video left
     return {"frames": written["n"], "out": str(out) if out is not None else None,
             "frames_dir": str(frames_dir) if frames_dir is not None else None,
             "width": size.get("w", 0), "height": size.get("h", 0), "start_s": start_s,

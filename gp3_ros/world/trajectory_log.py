@@ -22,15 +22,13 @@ DIR`` run adds to the first), and writing onto an existing directory is an error
 from __future__ import annotations
 
 import json
-import os
 import re
-import shutil
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from gp3_ros.core.errors import InputError
+from gp3_ros.core.files import atomic_path
 from gp3_ros.core.state import AgentArray, WorldState
 
 FORMAT_VERSION = 1
@@ -186,24 +184,17 @@ class TrajectoryLog:
 
 def write_trajectory_dir(path: Path, tables: dict[str, dict[str, np.ndarray]],
                          meta: dict, replace: bool = True) -> Path:
-    """Write one episode directory atomically (temp dir in the same parent, then rename).
+    """Write one episode directory atomically (:func:`gp3_ros.core.files.atomic_path`).
     ``replace=False``: an existing directory there is an ``InputError`` (never overwritten)."""
     path = Path(path)
     if not replace and path.exists():
         raise InputError(f"{path}: a trajectory log is already there (not replaced)")
-    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
-    try:
+    with atomic_path(path, directory=True) as tmp:
         for key in FILES:
             cols = tables.get(key) or {c: np.zeros(0, np.int64 if c in ("frame", "agent_id")
                                                     else np.float64) for c in COLUMNS}
             np.savez(tmp / f"{key}.npz", **{c: cols[c] for c in COLUMNS})
         (tmp / "meta.json").write_text(json.dumps(meta, indent=2))
-        if path.exists():
-            shutil.rmtree(path)
-        os.rename(tmp, path)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     return path
 
 
