@@ -19,6 +19,7 @@ ppo:
   value_coef: 0.5  # c1 (Roach)
   entropy_coef: 0.01  # c2 (Roach)
   max_grad_norm: 0.5
+  grad_clip_scope: global  # global (the paper's) or per_head (actor and critic apart)
   normalize_advantages: true
   value_warmup_updates: 0  # updates that train only the value head
   bc_coef: 0.0  # imitation term -log pi(expert action) on the rollout's states (ours; 0 = paper)

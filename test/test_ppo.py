@@ -364,3 +364,33 @@ def test_beta_actions_at_the_bounds_stay_finite_and_in_the_box():
     assert torch.isfinite(d.entropy()).all() and torch.isfinite(d.mode()).all()
     assert torch.isfinite(d.kl(BetaActions(conc.flip(1), conc))).all()
     assert (d.mode().abs() <= 1.0).all()
+
+
+def test_per_head_clipping_bounds_the_actor_and_the_critic_apart():
+    """A large critic gradient scales the actor's step down under the global norm, not per head."""
+    from gp3_ros.training.ppo import actor_critic_parameters, clip_gradients
+
+    def grads(scope):
+        torch.manual_seed(0)
+        policy = _tiny_model()
+        actor, critic = actor_critic_parameters(policy)
+        for p in actor:
+            p.grad = torch.full_like(p, 0.1)
+        for p in critic:
+            p.grad = torch.full_like(p, 10.0)
+        n_all, n_actor, n_critic = clip_gradients(policy, 0.5, scope)
+        norm = torch.nn.utils.get_total_norm
+        return (n_all, n_actor, n_critic, float(norm([p.grad for p in actor])),
+                float(norm([p.grad for p in critic])))
+
+    n_all, n_actor, n_critic, actor_after, critic_after = grads("per_head")
+    assert float(n_critic) > 0.5 and float(n_actor) > 0.5
+    assert float(n_all) == pytest.approx(float(torch.hypot(n_actor, n_critic)), rel=1e-5)
+    assert actor_after == pytest.approx(0.5, rel=1e-4)  # each head at the limit
+    assert critic_after == pytest.approx(0.5, rel=1e-4)
+    _, _, _, actor_global, critic_global = grads("global")
+    assert float(torch.hypot(torch.tensor(actor_global), torch.tensor(critic_global))) == \
+        pytest.approx(0.5, rel=1e-4)
+    assert actor_global < 0.05 * actor_after  # the critic's norm shrank the actor's step
+    with pytest.raises(ValueError, match="scope"):
+        clip_gradients(_tiny_model(), 0.5, "both")

@@ -51,6 +51,11 @@ class PPOSettings:
     entropy_coef: float = param(0.01, "c2, entropy bonus weight (paper: tunable; Roach 0.01)",
                                 lo=0.0, hi=10.0)
     max_grad_norm: float = param(0.5, "gradient clipping (global norm)", lo=0.0, hi=1000.0)
+    grad_clip_scope: str = param("global", "what max_grad_norm bounds: global = one norm over "
+                                 "every weight (the paper's, CleanRL's); per_head = the actor's "
+                                 "and the critic's weights apart, so that a large value-loss "
+                                 "gradient does not scale the policy's step down (ours)",
+                                 choices=["global", "per_head"])
     normalize_advantages: bool = param(True, "advantages standardised per minibatch")
     value_warmup_updates: int = param(0, "first updates train only the value head (keeps a warm-"
                                       "started policy while its critic catches up)", lo=0,

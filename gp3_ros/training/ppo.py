@@ -14,6 +14,42 @@ from gp3_ros.training.config import PPOSettings
 from gp3_ros.training.transfer import to_device
 
 
+def actor_critic_parameters(policy: torch.nn.Module, trainable_only: bool = True
+                            ) -> tuple[list[torch.nn.Parameter], list[torch.nn.Parameter]]:
+    """The actor's weights (everything but the value head: the encoder, shared, counts as the
+    actor's) and the critic's (the value head): the split the optimizer's learning-rate groups
+    and per-head gradient clipping both use."""
+    actor, critic = [], []
+    for name, p in policy.named_parameters():
+        if trainable_only and not p.requires_grad:
+            continue
+        (critic if name.startswith("value_head.") else actor).append(p)
+    return actor, critic
+
+
+def clip_gradients(policy: torch.nn.Module, max_norm: float, scope: str = "global"
+                   ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Clip the gradients in place; returns the norms before clipping: (all, actor, critic).
+    ``scope`` "global" bounds the norm over every weight, "per_head" the actor's and the
+    critic's apart. ``max_norm`` 0 = no clipping."""
+    limit = max_norm if max_norm > 0 else float("inf")
+    actor, critic = actor_critic_parameters(policy)
+    actor_g = [p.grad for p in actor if p.grad is not None]
+    critic_g = [p.grad for p in critic if p.grad is not None]
+    zero = torch.zeros(())
+    n_actor = torch.nn.utils.get_total_norm(actor_g) if actor_g else zero
+    n_critic = torch.nn.utils.get_total_norm(critic_g) if critic_g else zero
+    n_all = torch.sqrt(n_actor.float() ** 2 + n_critic.float() ** 2)
+    if scope == "global":
+        torch.nn.utils.clip_grads_with_norm_(actor + critic, limit, n_all)
+    elif scope == "per_head":
+        torch.nn.utils.clip_grads_with_norm_(actor, limit, n_actor)
+        torch.nn.utils.clip_grads_with_norm_(critic, limit, n_critic)
+    else:
+        raise ValueError(f"scope = {scope!r} must be global or per_head")
+    return n_all, n_actor, n_critic
+
+
 def ppo_losses(new_log_prob: torch.Tensor, old_log_prob: torch.Tensor, advantages: torch.Tensor,
                new_value: torch.Tensor, returns: torch.Tensor, entropy: torch.Tensor,
                clip_ratio: float, value_coef: float, entropy_coef: float,
@@ -155,14 +191,16 @@ def ppo_update(policy, optimizer, buf: RolloutBuffer, s: PPOSettings, device: to
                 for name, p in policy.named_parameters():
                     if not name.startswith("value_head."):
                         p.grad = None  # Adam skips parameters without a gradient
-            grad_norm = torch.nn.utils.clip_grad_norm_(policy.parameters(), s.max_grad_norm
-                                                       if s.max_grad_norm > 0 else float("inf"))
+            grad_norm, grad_actor, grad_critic = clip_gradients(policy, s.max_grad_norm,
+                                                                s.grad_clip_scope)
             if not torch.isfinite(grad_norm):
                 optimizer.zero_grad(set_to_none=True)
                 skipped += 1
                 continue
             optimizer.step()
             d["grad_norm"] = grad_norm.detach()
+            d["grad_norm_actor"] = grad_actor.detach()
+            d["grad_norm_critic"] = grad_critic.detach()
             d["acc_undecided"] = dist.undecided()[:, 0].float().mean().detach()
             d["loss"] = loss.detach()
             for k, v in d.items():
@@ -175,7 +213,7 @@ def ppo_update(policy, optimizer, buf: RolloutBuffer, s: PPOSettings, device: to
             break
     out = {k: v / max(count, 1) for k, v in sums.items()}
     for k in ("policy_loss", "value_loss", "entropy", "approx_kl", "clip_fraction", "grad_norm",
-              "loss"):
+              "grad_norm_actor", "grad_norm_critic", "loss"):
         out.setdefault(k, float("nan"))  # no minibatch ran (all skipped): logged as NaN
     var_y = float(np.var(buf.flat("returns")))
     out["explained_variance"] = (float("nan") if var_y == 0 else

@@ -45,7 +45,7 @@ from gp3_ros.policy.network import GP3NetPolicy
 from gp3_ros.training.buffer import RolloutBuffer, compute_gae
 from gp3_ros.training.config import TrainConfig
 from gp3_ros.training.dagger import (LabelStore, bc_update, collect_round, expert_probability)
-from gp3_ros.training.ppo import ppo_update
+from gp3_ros.training.ppo import actor_critic_parameters, ppo_update
 from gp3_ros.training.rollout import VectorCollector, derived_seeds, summarize_episodes
 from gp3_ros.training.transfer import to_device
 
@@ -474,10 +474,7 @@ class Trainer:
         if s.actor_lr_ramp_updates == 0:
             params = [p for p in model.parameters() if p.requires_grad]
             return torch.optim.Adam(params, lr=s.learning_rate, eps=1e-5)
-        critic = [p for n, p in model.named_parameters()
-                  if p.requires_grad and n.startswith("value_head.")]
-        actor = [p for n, p in model.named_parameters()
-                 if p.requires_grad and not n.startswith("value_head.")]
+        actor, critic = actor_critic_parameters(model)
         return torch.optim.Adam([{"params": actor, "name": "actor"},
                                  {"params": critic, "name": "critic"}],
                                 lr=s.learning_rate, eps=1e-5)
