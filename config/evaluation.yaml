@@ -24,6 +24,19 @@ conditions:           # paper Table 2: the eight "weathers" in Town 1 and Town 2
   routes: 10          # per (town, condition) per seed
   density: regular
 
+comparison:           # every agent against a reference on the same routes (paired difference and
+                      # its standard error; gp3 evaluate --suite comparison --reference AGENT)
+  towns: [town01, town02, town03, town04]   # the training towns of the shipped models
+  densities: [regular, dense]
+  routes: 13          # per (town, density) per seed: 4 x 2 x 13 = 104 routes
+  nets:               # maps no model was trained on (${SUMO_HOME}: the installed SUMO)
+    - ${SUMO_HOME}/tools/sumolib/scenario/scenarios/RealWorld/RiLSA_example4/rilsa4.net.xml
+  net_routes: 20      # per unseen map per seed
+  net_density: regular
+  seeds: 1            # this suite's seeds (more seeds are more routes: it compares over routes)
+  condition: nominal
+  reference: imitation  # default --reference when it is among the agents
+
 # The eight conditions. SUMO has no weather: each one shifts what a BEV planner perceives
 # (noise, drop-outs, latency on the tracked objects) or how the world behaves (grip, background
 # drivers, pedestrians crossing mid-block). group training: a trainer may randomise over it;

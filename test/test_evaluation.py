@@ -156,7 +156,7 @@ def test_partial_results_and_report_tables(cfg, tmp_path):
     rand = next(c for c in s["cells"] if c["agent"] == "random")
     assert rand["n_seeds"] == 1 and rand["n_routes_planned"] == 4
     write_json_atomic(tmp_path / "lb" / "summary.json", s)
-    out = write_report([tmp_path / "lb"], tmp_path / "rep")
+    out = write_report([tmp_path / "lb"], tmp_path / "rep", agents=["*"])
     text = (tmp_path / "rep" / "report.md").read_text()
     assert "| agent | town01 SR % | town01 DS |" in text
     assert "| autopilot | 100.0 ± 0.0 | 1.00 ± 0.00 |" in text

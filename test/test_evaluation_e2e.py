@@ -67,7 +67,7 @@ def test_tiny_suite_writes_json_and_a_report(tiny, one_run):
     assert routes_of(stored) == routes_of(s)
     files = sorted((tiny / "run1" / "routes").rglob("*.json"))
     assert len(files) == 8
-    r = gp3("report", str(tiny / "run1"), "--out", str(tiny / "report"), "--json")
+    r = gp3("report", str(tiny / "run1"), "--out", str(tiny / "report"), "--all-agents", "--json")
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout)
     text = (tiny / "report" / "report.md").read_text()

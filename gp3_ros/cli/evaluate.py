@@ -1,4 +1,5 @@
-"""``gp3 evaluate``: run a benchmark suite (leaderboard, nocrash, conditions) for some agents.
+"""``gp3 evaluate``: run a benchmark suite (leaderboard, nocrash, conditions, comparison) for
+some agents.
 
 Every route is the first mission route of one world episode; route i of evaluation seed k drives
 episode seed ``--seed + k * seed_stride + i``, so every agent and condition drives the same routes
@@ -11,7 +12,11 @@ the driving metrics, ``routes``: every finished route); Ctrl-C keeps and prints 
 (checked against every network driven; a changed file re-drives the routes made with it).
 A learned agent's results carry the content hash of its model file: after a new shipped model
 (or another checkpoint) its routes are driven again. ``gp3 report DIR`` turns the folder into
-the paper's tables and plots. Suites and conditions:
+the paper's tables and plots. ``--reference AGENT`` compares every other agent with it route
+by route (``paired``: the mean paired difference of success and driving score, its standard
+error and their ratio; the ``comparison`` suite's default reference is in the config).
+``--backend ray`` drives the same jobs on Ray actors (``--ray-address`` of a cluster; default a
+local instance), with the same results. Suites and conditions:
 config/evaluation.yaml and docs/evaluation.md.
 """
 
@@ -30,13 +35,23 @@ from gp3_ros.core.files import write_json_atomic
 from gp3_ros.evaluation.suites import CELL_KEYS, Venue, build_jobs, checkpoint_tag
 from gp3_ros.policy.checkpoint import SHIPPED_POLICIES, policy_path
 
-SUITES = ("leaderboard", "nocrash", "conditions")
+SUITES = ("leaderboard", "nocrash", "conditions", "comparison")
+BACKENDS = ("local", "ray")
 
 
 def register(sub) -> None:
     p = sub.add_parser("evaluate", help="benchmark suites: leaderboard, nocrash, conditions",
                        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--suite", required=True, choices=SUITES, help="which suite")
+    p.add_argument("--reference", default=None, metavar="AGENT",
+                   help="compare every other agent with this one, route by route (one of the "
+                        "--agent names; comparison suite default: config's reference when it "
+                        "is among them)")
+    p.add_argument("--backend", choices=BACKENDS, default="local",
+                   help="local worker processes (default) or Ray actors")
+    p.add_argument("--ray-address", default=None, metavar="ADDR",
+                   help="--backend ray: the Ray cluster to join (e.g. ray://head:10001 or "
+                        "auto); default: start a local Ray instance")
     p.add_argument("--agent", dest="agents", action="append", choices=AGENT_NAMES,
                    metavar="AGENT", help=f"agent to evaluate, repeatable ({', '.join(AGENT_NAMES)})"
                                          "; default autopilot")
@@ -47,7 +62,8 @@ def register(sub) -> None:
                    help="towns instead of the suite's (nocrash: TRAIN NEW)")
     p.add_argument("--net", action="append", default=None, metavar="PATH",
                    help="a SUMO .net.xml to drive instead of the towns (repeatable; nocrash: "
-                        "the new town), demand generated for it")
+                        "the new town; comparison: instead of the config's unseen maps), demand "
+                        "generated for it")
     p.add_argument("--routes-file", dest="routes_files", action="append", default=None,
                    metavar="PATH", help="your own SUMO demand file (.rou.xml: vehicles, trips, "
                    "flows, persons) instead of the generated background demand, on every network "
@@ -64,7 +80,8 @@ def register(sub) -> None:
                    help="evaluation seeds (default: config, 5)")
     p.add_argument("--seed", type=seed_int, default=0, help="base episode seed (default 0)")
     p.add_argument("--workers", type=int_range(1, 256), default=None,
-                   help="worker processes, one SUMO each, 1..256 (default: config, 2)")
+                   help="worker processes (Ray: actors), one SUMO each, 1..256 (default: "
+                        "config, 2; Ray: one per CPU of the cluster)")
     p.add_argument("--out", type=Path, default=None,
                    help="results folder (default runs/evaluate/<suite>); reused to resume")
     p.add_argument("--config", type=Path, default=None,
@@ -122,8 +139,24 @@ def run(args) -> int:
     if args.conditions and args.suite == "nocrash":
         raise InputError("--condition: the nocrash suite drives its training and new condition "
                          "groups (see config/evaluation.yaml)")
+    if args.ray_address is not None and args.backend != "ray":
+        raise InputError(f"--ray-address {args.ray_address!r} needs --backend ray")
+    labels = [a[0] for a in agents]
+    reference = args.reference
+    if reference is None and args.suite == "comparison" and len(labels) > 1:
+        reference = next((lb for lb in labels if lb.split("@", 1)[0] == cfg.comparison.reference),
+                         None)
+    if reference is not None and reference not in labels:
+        match = [lb for lb in labels if lb.split("@", 1)[0] == reference]
+        if len(match) != 1:
+            raise InputError(f"--reference {reference!r} is not one of the agents driven "
+                             f"({', '.join(labels)})")
+        reference = match[0]
     venues = [Venue(t) for t in args.towns] if args.towns else None
-    if args.net:
+    nets = None
+    if args.net and args.suite == "comparison":
+        nets = [Venue(town_from_net(n).name, str(Path(n).resolve())) for n in args.net]
+    elif args.net:
         nets = [Venue(town_from_net(n).name, str(Path(n).resolve())) for n in args.net]
         if args.suite == "nocrash":
             train = venues[0] if venues else Venue(cfg.nocrash.train_town)
@@ -140,20 +173,29 @@ def run(args) -> int:
         density = USER_DEMAND_LABEL
     jobs = build_jobs(args.suite, cfg, agents, base_seed=args.seed, towns=venues,
                       routes=args.routes, seeds=args.seeds, density=density,
-                      conditions=args.conditions)
+                      conditions=args.conditions, nets=nets)
     out_dir = args.out or Path("runs") / "evaluate" / args.suite
     settings = RunSettings.load(out_dir.resolve(), args.world_config, args.config,
                                 list(dict.fromkeys(j.condition for j in jobs)), route_files,
                                 model_hashes(agents))
-    workers = args.workers or cfg.workers
-    log(f"evaluate {args.suite}: {len(jobs)} routes ({', '.join(a[0] for a in agents)}), "
-        f"results in {out_dir}, {workers} worker(s)")
+    workers = args.workers or (None if args.backend == "ray" else cfg.workers)
+    log(f"evaluate {args.suite}: {len(jobs)} routes ({', '.join(labels)}), results in "
+        f"{out_dir}, " + (f"{workers} worker(s)" if args.backend == "local" else
+                          f"Ray {args.ray_address or 'local instance'}, "
+                          f"{workers or 'one per CPU'} actor(s)"))
 
     display = _Progress(len(jobs), args.suite, progress_enabled(), lines=not args.quiet)
     t0 = time.perf_counter()
-    outcome = run_jobs(jobs, settings, workers=workers, on_result=display.update)
+    execute = None
+    if args.backend == "ray":
+        from gp3_ros.evaluation.ray_runner import ray_executor  # deferred: imports ray
+
+        execute = ray_executor(args.ray_address)
+    outcome = run_jobs(jobs, settings, workers=workers, on_result=display.update,
+                       execute=execute)
     display.close()
     summary = summarize(args.suite, jobs, outcome.results, cfg.condition_set,
+                        reference=reference, backend=args.backend,
                         results_dir=str(out_dir), interrupted=outcome.interrupted,
                         routes_reused=outcome.reused, routes_driven=outcome.driven,
                         failed=outcome.failed, wall_s=round(time.perf_counter() - t0, 1),
@@ -163,6 +205,8 @@ def run(args) -> int:
                            if settings.route_files else {}))
     write_json_atomic(out_dir / "summary.json", summary, indent=1, sort_keys=True)
     log(format_cells(summary))
+    if "paired" in summary:
+        log(format_paired(summary["paired"]))
     if args.json:
         emit_json(summary)
     if outcome.interrupted:
@@ -189,6 +233,9 @@ def check_routes_files(args, cfg, venues) -> tuple:
     if args.density is not None:
         raise InputError(f"--density {args.density!r} and --routes-file exclude each other "
                          f"(the file is the demand)")
+    if args.suite == "comparison":
+        raise InputError("--routes-file: the comparison suite drives its own densities; use "
+                         "the leaderboard or conditions suite with a demand file")
     if venues is None:
         names = (cfg.leaderboard.towns or _all_towns()) if args.suite == "leaderboard" \
             else cfg.conditions.towns
@@ -253,4 +300,20 @@ def format_cells(summary: dict) -> str:
                      + f": SR {100 * a['success_rate']:.1f} +- {100 * s['success_rate']:.1f} %"
                      + f"  DS {a['driving_score']:.3f} +- {s['driving_score']:.3f}"
                      + f"  ({c['n_routes']} routes, {c['n_seeds']} seeds)")
+    return "\n".join(lines)
+
+
+def format_paired(paired: dict) -> str:
+    """The paired comparison for humans (stderr): per agent, the mean difference to the
+    reference of SR and DS over the routes both drove, +- its standard error, and the ratio."""
+    lines = [f"paired against {paired['reference']} (mean difference over the same routes "
+             f"+- standard error, difference / SE):"]
+    for agent, p in paired["agents"].items():
+        parts = []
+        for m, label, scale in (("success", "SR", 100.0), ("driving_score", "DS", 1.0)):
+            d = p[m]
+            se = f"{scale * d['se']:.3g}" if d["se"] is not None else "-"
+            z = f"{d['diff_over_se']:+.2f}" if d["diff_over_se"] is not None else "-"
+            parts.append(f"{label} {scale * d['mean_diff']:+.3g} +- {se} ({z} SE)")
+        lines.append(f"  {agent}: {p['n_pairs']} routes, " + ", ".join(parts))
     return "\n".join(lines)

@@ -13,6 +13,7 @@ import argparse
 from pathlib import Path
 
 from gp3_ros.cli.common import add_json_flag, emit_json, log
+from gp3_ros.core.errors import InputError
 
 
 def register(sub) -> None:
@@ -23,6 +24,14 @@ def register(sub) -> None:
     p.add_argument("--out", type=Path, default=Path("reports/evaluation"),
                    help="folder for report.md and the PNGs (default reports/evaluation)")
     p.add_argument("--title", default="Evaluation results", help="the report's heading")
+    p.add_argument("--agent", dest="agents", action="append", default=None, metavar="AGENT",
+                   help="an agent to show (repeatable; default: the agents that ship, "
+                        "models/policy/*.pt + follower + autopilot)")
+    p.add_argument("--all-agents", action="store_true",
+                   help="show every agent in the results (user checkpoints, random, ...)")
+    p.add_argument("--reference", default=None, metavar="AGENT",
+                   help="compare every agent with this one route by route (default: the "
+                        "reference each evaluation was run with)")
     add_json_flag(p)
     p.set_defaults(func=run)
 
@@ -30,7 +39,11 @@ def register(sub) -> None:
 def run(args) -> int:
     from gp3_ros.evaluation.report import write_report
 
-    out = write_report(args.results, args.out, args.title)
+    if args.all_agents and args.agents:
+        raise InputError("--all-agents and --agent exclude each other")
+    agents = ["*"] if args.all_agents else args.agents
+    out = write_report(args.results, args.out, args.title, agents=agents,
+                       reference=args.reference)
     log(f"report: {out['report']} ({', '.join(Path(f).name for f in out['figures'])})")
     if args.json:
         emit_json(out)

@@ -12,7 +12,7 @@ from pathlib import Path
 from gp3_ros.core.config import load_config, param, section
 from gp3_ros.core.errors import ConfigError
 
-SUITE_NAMES = ("leaderboard", "nocrash", "conditions")
+SUITE_NAMES = ("leaderboard", "nocrash", "conditions", "comparison")
 CONDITION_GROUPS = ("training", "new")
 
 
@@ -124,6 +124,28 @@ class ConditionsSuite:
 
 
 @dataclass
+class ComparisonSuite:
+    """Agents against a reference on the same routes (paired): the training towns in several
+    densities, plus maps no model was trained on."""
+
+    towns: list[str] = param(["town01", "town02", "town03", "town04"],
+                             "training towns driven (the towns the shipped models trained in)")
+    densities: list[str] = param(["regular", "dense"], "traffic densities of the training towns")
+    routes: int = param(13, "routes per (training town, density) per seed", 1, 100000)
+    nets: list[str] = param(["${SUMO_HOME}/tools/sumolib/scenario/scenarios/RealWorld/"
+                             "RiLSA_example4/rilsa4.net.xml"],
+                            "unseen maps: .net.xml paths (${SUMO_HOME}: the installed SUMO; "
+                            "relative paths: from the working directory)")
+    net_routes: int = param(20, "routes per unseen map per seed", 0, 100000)
+    net_density: str = param("regular", "background traffic density on the unseen maps")
+    seeds: int = param(1, "evaluation seeds of this suite (more seeds are more routes: the "
+                          "comparison is over routes)", 1, 100)
+    condition: str = param("nominal", "driving condition of every route")
+    reference: str = param("imitation", "the agent every other one is compared with, route by "
+                                        "route (gp3 evaluate --reference)")
+
+
+@dataclass
 class EvaluationConfig:
     seeds: int = param(5, "evaluation seeds: every figure is the mean (and std) over them", 1, 100)
     seed_stride: int = param(100000, "route i of evaluation seed k is episode seed base + k x "
@@ -133,6 +155,8 @@ class EvaluationConfig:
     nocrash: NoCrashSuite = section(NoCrashSuite, "training vs new town x density x conditions "
                                                   "(paper Table 3)")
     conditions: ConditionsSuite = section(ConditionsSuite, "the eight conditions (paper Table 2)")
+    comparison: ComparisonSuite = section(ComparisonSuite, "paired comparison of agents against "
+                                                           "a reference (issue 25)")
     condition_set: dict[str, Condition] = param(DEFAULT_CONDITIONS, "named driving conditions")
 
     def validate(self) -> None:
@@ -140,13 +164,18 @@ class EvaluationConfig:
         for g in CONDITION_GROUPS:
             if g not in groups:
                 raise ConfigError(f"condition_set has no condition of group {g!r}")
-        if self.leaderboard.condition not in self.condition_set:
-            raise ConfigError(f"leaderboard.condition = {self.leaderboard.condition!r} is not in "
-                              f"condition_set ({', '.join(self.condition_set)})")
-        for s in (self.leaderboard, self.nocrash, self.conditions):
+        for name, s in (("leaderboard", self.leaderboard), ("comparison", self.comparison)):
+            if s.condition not in self.condition_set:
+                raise ConfigError(f"{name}.condition = {s.condition!r} is not in "
+                                  f"condition_set ({', '.join(self.condition_set)})")
+        for s in (self.leaderboard, self.nocrash, self.conditions, self.comparison):
             if s.routes > self.seed_stride:
                 raise ConfigError(f"routes = {s.routes} exceeds seed_stride = "
                                   f"{self.seed_stride} (episode seeds would repeat)")
+
+        if self.comparison.net_routes > self.seed_stride:
+            raise ConfigError(f"comparison.net_routes = {self.comparison.net_routes} exceeds "
+                              f"seed_stride = {self.seed_stride} (episode seeds would repeat)")
 
     def group(self, name: str) -> list[str]:
         """The condition names of group ``name``, in config order."""
@@ -155,3 +184,13 @@ class EvaluationConfig:
 
 def load_evaluation_config(path: str | Path | None = None) -> EvaluationConfig:
     return load_config(EvaluationConfig, path, "evaluation.yaml")
+
+
+def resolve_net_path(path: str) -> Path:
+    """A configured network path: ``${SUMO_HOME}`` is the installed SUMO's home, ``~`` the user's
+    home; relative paths are from the working directory."""
+    if "${SUMO_HOME}" in path:
+        from gp3_ros.world.sumo_tools import sumo_home  # deferred: imports the SUMO wheel
+
+        path = path.replace("${SUMO_HOME}", str(sumo_home()))
+    return Path(path).expanduser().resolve()

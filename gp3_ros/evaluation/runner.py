@@ -348,13 +348,13 @@ def load_existing(jobs: list[Job], settings: RunSettings) -> tuple[dict[str, dic
 
 def run_jobs(jobs: list[Job], settings: RunSettings, workers: int | None = 2,
              on_result: Callable[[dict, RunOutcome], None] | None = None,
-             backend: str = "local", ray_address: str | None = None) -> RunOutcome:
+             execute: Callable | None = None) -> RunOutcome:
     """Drive every job of ``jobs`` not yet in the results folder (module docstring).
 
-    ``backend``: ``local`` (``workers`` processes here) or ``ray`` (``workers`` Ray actors, None:
-    one per CPU of the cluster; ``ray_address`` an existing cluster, None: a local one started
-    and stopped here; :mod:`gp3_ros.evaluation.ray_runner`). Both drive each job the same way,
-    so the results are the same.
+    ``execute(todo, settings, workers, handle)``: another backend that drives the jobs left and
+    hands each outcome to ``handle`` (``ray_runner.ray_executor``: Ray actors); None: ``workers``
+    processes here. Every backend drives a job with the same ``_Worker``, so the results are the
+    same.
 
     ``on_result(result, outcome)`` is called in the main process after each finished route
     (progress display). A user error in a worker (e.g. a missing model) stops the run and is
@@ -386,11 +386,9 @@ def run_jobs(jobs: list[Job], settings: RunSettings, workers: int | None = 2,
             out.failed.append({"job": job.to_dict(), "error": payload})
 
     try:
-        if backend == "ray":
-            from gp3_ros.evaluation.ray_runner import run_on_ray  # deferred: imports ray
-
+        if execute is not None:
             if todo:
-                run_on_ray(todo, settings, workers, handle, ray_address)
+                execute(todo, settings, workers, handle)
         elif (workers or 1) <= 1 or len(todo) <= 1:
             global _WORKER
             prev = _WORKER

@@ -14,6 +14,8 @@ Suites (config/evaluation.yaml; docs/evaluation.md):
   ``new``; route ``i`` of seed ``k`` drives the group's ``(k x routes + i) mod n``-th condition,
   so every condition of the group is driven (paper Table 3).
 - ``conditions``: towns x the eight conditions (paper Table 2).
+- ``comparison``: the training towns x densities, plus unseen maps (``nets``), one condition:
+  agents against a reference route by route (summary.paired_comparison; its own ``seeds``).
 
 A cell is what one table entry aggregates: the routes of one agent (and checkpoint) in one
 (town, density, condition or condition group); its figures are the mean and the std over seeds.
@@ -27,7 +29,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from gp3_ros.core.errors import InputError
-from gp3_ros.evaluation.config import SUITE_NAMES, EvaluationConfig
+from gp3_ros.evaluation.config import SUITE_NAMES, EvaluationConfig, resolve_net_path
 
 #: job fields that define a table cell, per suite (the density too, so routes driven in other
 #: traffic, e.g. a user's demand file, never mix into a cell of the suite's own traffic)
@@ -35,6 +37,7 @@ CELL_KEYS = {
     "leaderboard": ("agent", "town", "density"),
     "nocrash": ("agent", "town_role", "town", "density", "group"),
     "conditions": ("agent", "town", "density", "group", "condition"),
+    "comparison": ("agent", "town", "density"),
 }
 
 
@@ -95,16 +98,32 @@ class Venue:
 def build_jobs(suite: str, cfg: EvaluationConfig, agents: list[tuple[str, str, str]],
                base_seed: int = 0, towns: list[Venue] | None = None, routes: int | None = None,
                seeds: int | None = None, density: str | None = None,
-               conditions: list[str] | None = None) -> list[Job]:
+               conditions: list[str] | None = None, nets: list[Venue] | None = None
+               ) -> list[Job]:
     """Every route job of ``suite`` in a stable order (seed-major, so an interrupted run has
     whole seeds first). ``agents``: (label, registry name, checkpoint path or "").
     ``towns`` overrides the suite's towns (``nocrash``: ``[train, new]``); ``routes``, ``seeds``,
-    ``density`` (leaderboard / conditions) and ``conditions`` override the config."""
+    ``density`` (leaderboard / conditions / comparison's towns) and ``conditions`` override the
+    config; ``nets`` (comparison) the unseen maps (None: the config's, by :func:`net_venues`)."""
     if suite not in SUITE_NAMES:
         raise InputError(f"--suite {suite!r} is not known (known: {', '.join(SUITE_NAMES)})")
-    n_seeds = cfg.seeds if seeds is None else seeds
+    n_seeds = (cfg.comparison.seeds if suite == "comparison" else cfg.seeds) \
+        if seeds is None else seeds
     cells: list[tuple[Venue, str, str, str, str]] = []  # venue, density, condition, group, role
-    if suite == "leaderboard":
+    n_routes_of: dict[Venue, int] = {}  # routes per seed where a venue has its own count
+    if suite == "comparison":
+        s = cfg.comparison
+        names = list(conditions) if conditions else [s.condition]
+        for v in towns or [Venue(t) for t in s.towns]:
+            for d in [density] if density else list(s.densities):
+                for name in names:
+                    cells.append((v, d, name, _group(cfg, name), ""))
+        for v in net_venues(s.nets) if nets is None else nets:
+            n_routes_of[v] = s.net_routes if routes is None else routes
+            for name in names:
+                cells.append((v, density or s.net_density, name, _group(cfg, name), ""))
+        n_routes = s.routes
+    elif suite == "leaderboard":
         s = cfg.leaderboard
         venues = towns or [Venue(t) for t in (s.towns or _all_towns())]
         cond = s.condition if not conditions else None
@@ -141,7 +160,7 @@ def build_jobs(suite: str, cfg: EvaluationConfig, agents: list[tuple[str, str, s
         for label, name, ckpt in agents:
             for venue, dens_name, cond, group, role in cells:
                 members = cfg.group(group) if suite == "nocrash" else [cond]
-                for i in range(n_routes):
+                for i in range(n_routes_of.get(venue, n_routes)):
                     # a group's conditions in turn, counted over all seeds: every condition is
                     # driven even when a cell has fewer routes per seed than conditions
                     jobs.append(Job(agent=label, town=venue.town, density=dens_name,
@@ -150,6 +169,18 @@ def build_jobs(suite: str, cfg: EvaluationConfig, agents: list[tuple[str, str, s
                                     seed_index=k, route_index=i, net=venue.net, group=group,
                                     town_role=role, checkpoint=ckpt))
     return jobs
+
+
+def net_venues(paths: list[str]) -> list[Venue]:
+    """Configured network paths (``resolve_net_path``) as venues, each checked and named as
+    ``--net`` does (``town_from_net``: a missing or broken file is a one-line InputError)."""
+    from gp3_ros.world.towns import town_from_net  # deferred: SUMO checks the network once
+
+    out = []
+    for p in paths:
+        path = resolve_net_path(p)
+        out.append(Venue(town_from_net(path).name, str(path)))
+    return out
 
 
 def _group(cfg: EvaluationConfig, name: str) -> str:

@@ -19,6 +19,28 @@ from gp3_ros.core.errors import InputError
 from gp3_ros.env.vector_env import SEED_STRIDE
 
 
+def connect_ray(address: str | None, num_cpus: int) -> bool:
+    """Join the Ray cluster at ``address``, or start a local instance with ``num_cpus`` CPUs when
+    it is None (the one Ray set-up of ``gp3 train`` and ``gp3 evaluate``). True when this call
+    started or joined it (the caller shuts it down), False when Ray was already initialised.
+    A missing package or an address that does not answer is a one-line InputError."""
+    try:
+        import ray
+    except ImportError:
+        raise InputError("--backend ray needs the ray package (pip install ray)") from None
+    if ray.is_initialized():
+        return False
+    try:
+        if address:
+            ray.init(address=address, log_to_driver=False)
+        else:
+            ray.init(num_cpus=num_cpus, include_dashboard=False, log_to_driver=False)
+    except (ConnectionError, ValueError, RuntimeError) as e:
+        msg = str(e).splitlines()[0] if str(e) else type(e).__name__
+        raise InputError(f"--ray-address {address!r}: cannot connect ({msg[:160]})") from None
+    return True
+
+
 class _EnvWorker:
     """The body of a Ray actor: a DrivingEnv with SameStep autoreset."""
 
@@ -63,19 +85,7 @@ class RayVectorEnv(VectorEnv):
         from gp3_ros.world.towns import Town, resolve_town
 
         self._ray = ray
-        self._owns_ray = False
-        if not ray.is_initialized():
-            try:
-                if address:
-                    ray.init(address=address, log_to_driver=False)
-                else:
-                    ray.init(num_cpus=max(2, n_envs), include_dashboard=False,
-                             log_to_driver=False)
-            except (ConnectionError, ValueError, RuntimeError) as e:
-                msg = str(e).splitlines()[0] if str(e) else type(e).__name__
-                raise InputError(f"--ray-address {address!r}: cannot connect ({msg[:160]})"
-                                 ) from None
-            self._owns_ray = True
+        self._owns_ray = connect_ray(address, max(2, n_envs))
         towns = [t if isinstance(t, Town) else resolve_town(t, None) for t in towns]
         actor = ray.remote(num_cpus=1)(_EnvWorker)
         self.actors = [actor.remote(towns[i % len(towns)], density, seed + i * SEED_STRIDE,
