@@ -5,6 +5,11 @@
 checkpoint (``models/predictor/eth_ucy/<split>.pt``, or ``--models-dir``) on its test scene
 (``--split val``: on its validation part, the other four scenes' val files); the top-level
 keys are the mean of the five, ``splits`` holds each one.
+Horizon: every checkpoint records the steps it predicts and is scored on windows of that length,
+the constant-velocity / -acceleration baselines on the same. ``--horizon N`` asks for N steps:
+a checkpoint of another horizon is an error; with ``--benchmark`` and no ``--models-dir`` it picks
+``models/predictor/eth_ucy_<N>/`` for N other than the config's (``--horizon 12``: the field's
+8 -> 12 protocol, docs/predictor.md).
 Metrics are defined in gp3_ros/prediction/graph/evaluation.py and docs/predictor.md.
 """
 
@@ -14,6 +19,7 @@ from pathlib import Path
 
 from gp3_ros.cli.common import (add_json_flag, emit_json, int_range, log, positive_int,
                                 progress)
+from gp3_ros.cli.train_predictor import HORIZON_RANGE
 
 
 def register(sub) -> None:
@@ -32,6 +38,10 @@ def register(sub) -> None:
     p.add_argument("--models-dir", type=Path, default=None,
                    help="directory of <split>.pt for --benchmark (default the shipped ones)")
     p.add_argument("--config", type=Path, default=None, help="predictor YAML (default shipped)")
+    p.add_argument("--horizon", type=int_range(*HORIZON_RANGE), default=None,
+                   help="predicted steps of dt the checkpoints must have (default: each "
+                        "checkpoint's own); with --benchmark and no --models-dir, N other than "
+                        "the config's picks models/predictor/eth_ucy_<N>/")
     p.add_argument("--samples", type=positive_int, default=None, help="best-of-N samples (default 20)")
     p.add_argument("--kde-samples", type=int_range(0, 100000), default=None,
                    help="samples per window of the KDE NLL (default config eval.kde_samples, "
@@ -49,6 +59,14 @@ def resolve_model_path(spec: str, cfg) -> tuple[Path, str | None]:
         p = Path(rel)
         return (p if p.is_absolute() else share_dir() / p), spec
     return Path(spec), None
+
+
+def benchmark_models_dir(models_root: Path, horizon: int | None, config_horizon: int) -> Path:
+    """The shipped ETH/UCY split models of a horizon: ``eth_ucy/`` (the config's, the planner's
+    8 -> 7) or ``eth_ucy_<N>/`` (e.g. ``eth_ucy_12/``, the field's 8 -> 12)."""
+    if horizon is None or horizon == config_horizon:
+        return models_root / "predictor" / "eth_ucy"
+    return models_root / "predictor" / f"eth_ucy_{horizon}"
 
 
 def run(args) -> int:
@@ -78,11 +96,23 @@ def run(args) -> int:
             log(line)
         return rep
 
+    def checked(path):
+        model, mc, cls, obj = load_checkpoint(path)
+        if args.horizon is not None and mc.horizon != args.horizon:
+            raise InputError(f"--horizon = {args.horizon}: checkpoint {path} predicts "
+                             f"{mc.horizon} steps (model horizon recorded in it)")
+        return model, mc, cls, obj
+
     if args.benchmark == "eth-ucy":
-        mdir = args.models_dir or models_dir() / "predictor" / "eth_ucy"
+        mdir = args.models_dir or benchmark_models_dir(models_dir(), args.horizon,
+                                                      cfg.pedestrian.model.horizon)
+        loaded = {split: checked(mdir / f"{split}.pt") for split in D.ETH_UCY_SPLITS}
+        horizons = sorted({m[1].horizon for m in loaded.values()})
+        if len(horizons) > 1:  # checked before any work
+            raise InputError(f"--models-dir {mdir}: the split models predict different "
+                             f"horizons {horizons}; the mean needs one")
         reports = {}
-        for split in D.ETH_UCY_SPLITS:
-            model, mc, _, _ = load_checkpoint(mdir / f"{split}.pt")
+        for split, (model, mc, _, _) in loaded.items():
             ws = D.load_eth_ucy(args.data, split, args.split, mc.history, mc.horizon,
                                 mc.edge_radius, mc.max_neighbours)
             reports[split] = eval_on(model, mc, ws, split)
@@ -95,13 +125,14 @@ def run(args) -> int:
         if args.model is None:
             raise InputError("--model is required (vehicle, pedestrian or a checkpoint path)")
         path, _ = resolve_model_path(args.model, cfg)
-        model, mc, cls, obj = load_checkpoint(path)
+        model, mc, cls, obj = checked(path)
         ws = D.load_collect(args.data, args.split, cls, mc.history, mc.horizon, mc.edge_radius,
                             mc.max_neighbours, mc.neighbour_classes)
         if len(ws) == 0:
             raise InputError(f"--data {args.data}: no {cls} windows in {args.split}/")
         out = eval_on(model, mc, ws, f"{cls} {args.split}")
         out["checkpoint"] = str(path)
+    out["horizon"] = int(mc.horizon)
     if args.json:
         emit_json(out)
     return 0

@@ -8,9 +8,13 @@ weights.
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
-from gp3_ros.cli.common import add_json_flag, emit_json, log, positive_int, seed_int
+from gp3_ros.cli.common import add_json_flag, emit_json, int_range, log, positive_int, seed_int
+
+#: accepted --horizon values (the model config's own bounds, ModelConfig.horizon)
+HORIZON_RANGE = (1, 50)
 
 
 def register(sub) -> None:
@@ -26,6 +30,9 @@ def register(sub) -> None:
                         "training part (default train; validation is always val)")
     p.add_argument("--out", type=Path, required=True, help="checkpoint to write (.pt)")
     p.add_argument("--steps", type=positive_int, default=None, help="optimiser steps (default: config)")
+    p.add_argument("--horizon", type=int_range(*HORIZON_RANGE), default=None,
+                   help="predicted steps of dt (default: config model.horizon, 7; 12 = the "
+                        "ETH/UCY protocol); written into the checkpoint's config")
     p.add_argument("--resume", action="store_true", help="continue from OUT.train.pt")
     p.add_argument("--seed", type=seed_int, default=0, help="random seed (default 0)")
     p.add_argument("--config", type=Path, default=None, help="predictor YAML (default shipped)")
@@ -47,6 +54,8 @@ def run(args) -> int:
     cfg = load_predictor_config(args.config)
     cc = cfg.for_class(args.agent_class)
     mc, tc = cc.model, cc.train
+    if args.horizon is not None:
+        mc = dataclasses.replace(mc, horizon=args.horizon)
     if args.steps is not None and args.steps < 1:
         raise InputError(f"--steps = {args.steps} must be >= 1")
     if args.out.suffix != ".pt":

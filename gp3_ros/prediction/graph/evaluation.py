@@ -18,14 +18,16 @@ On the same windows (targets with a full history and a full future), for every p
   from its isotropic Gaussian (the same sigma model as its ``nll``). Only when ``kde_samples`` > 0.
 - ``mse``: the paper's MSE, the mean squared L2 error (m^2) of the most likely prediction.
 
-Top-level values are over the full horizon (2.8 s); ``per_step`` gives each metric with the
-horizon cut at every step (``t`` in seconds; ``fde`` there is the error at that step, ``nll``
-the NLL at that step).
+Top-level values are over the full horizon, the windows' own (7 steps = 2.8 s by default, 12 =
+4.8 s on the ETH/UCY protocol; the baselines predict the same); ``per_step`` gives each metric
+with the horizon cut at every step (``t`` in seconds; ``fde`` there is the error at that step,
+``nll`` the NLL at that step).
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import torch
@@ -276,7 +278,8 @@ def evaluate(model, ws: WindowSet, samples: int = 20, seed: int = 0, batch_size:
     if model is not None:
         preds["model"] = None
     if baselines:
-        bc = baseline_config or KinematicBaselineConfig(horizon=horizon)
+        # the baselines predict the windows' horizon (their config's sigma model, any horizon)
+        bc = replace(baseline_config or KinematicBaselineConfig(), horizon=horizon)
         preds["constant_velocity"] = ConstantVelocityPredictor(bc)
         preds["constant_acceleration"] = ConstantAccelerationPredictor(bc)
     acc = {k: MetricAccumulator(horizon, dt) for k in preds}
