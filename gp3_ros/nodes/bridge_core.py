@@ -7,7 +7,8 @@ for every new world state and ``route_ended(record, metrics, ns)`` for every fin
 Lockstep (default) advances the world when the command stamped with the current step arrives;
 realtime advances on the wall clock with the latest command (a safe stop until one has come) and
 counts the steps whose own command had not come in time (deadline misses). Episodes run back to
-back (episode k uses seed + k); stamps continue across episodes so that they only grow.
+back on the one episode loop (:class:`~gp3_ros.core.episodes.EpisodeLoop`; episode k uses
+seed + k); stamps continue across episodes so that they only grow.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from gp3_ros.core.episodes import EpisodeLoop
 from gp3_ros.core.files import write_json_atomic
 from gp3_ros.nodes.contract import STEP_NS, STOP_ACTION, time_to_ns
 
@@ -53,8 +55,9 @@ class StartupGate:
 
 
 class BridgeLoop:
-    """Steps ``world`` (a :class:`~gp3_ros.world.world.DrivingWorld`) and keeps ``builder``'s
-    past frames in step; see the module docstring. ``params``: the bridge's
+    """Steps ``world`` (a :class:`~gp3_ros.world.world.DrivingWorld`) through an
+    :class:`~gp3_ros.core.episodes.EpisodeLoop` with the planner's commands and keeps
+    ``builder``'s past frames in step; see the module docstring. ``params``: the bridge's
     :class:`~gp3_ros.nodes.settings.BridgeConfig`."""
 
     def __init__(self, world, builder, params, town_name: str,
@@ -62,6 +65,7 @@ class BridgeLoop:
                  route_ended: Callable[[dict, dict, int], None] = lambda rec, m, ns: None,
                  clock: Callable[[], float] = time.monotonic, sim_clock=None):
         self.world, self.builder, self.params = world, builder, params
+        self.episodes = EpisodeLoop(world)
         self.town_name = town_name
         self._publish_cb, self._route_ended_cb = publish, route_ended
         self._clock = clock
@@ -70,7 +74,6 @@ class BridgeLoop:
         self.latencies_ms: list[float] = []
         self.commands = 0  # steps whose own command arrived
         self.deadline_misses = 0  # realtime: steps advanced without their own command
-        self.episode = -1
         self.steps_total = 0
         self.done = False
         self._offset_ns = 0  # added to world time: stamps continue across episodes
@@ -78,17 +81,19 @@ class BridgeLoop:
         self._waiting_ns: int | None = None
         self._sent_at = 0.0
         self._latest: np.ndarray | None = None
-        self._taken = 0
 
     # ------------------------------------------------------------------ episodes
+    @property
+    def episode(self) -> int:
+        """0-based index of the current episode (-1 before :meth:`start`)."""
+        return self.episodes.episodes - 1
+
     def start(self) -> None:
         self._new_episode()
 
     def _new_episode(self) -> None:
-        self.episode += 1
-        state = self.world.reset(seed=self.params.seed + self.episode)
+        state = self.episodes.reset(self.params.seed + self.episodes.episodes).state
         self._offset_ns = self._last_ns + STEP_NS - time_to_ns(state.time)
-        self._taken = 0
         self.builder.reset()
         self.builder.update(state)
         self._publish(state, 0)
@@ -142,24 +147,22 @@ class BridgeLoop:
     def advance(self, action: np.ndarray) -> None:
         if self.done:
             return
-        r = self.world.step(np.asarray(action, np.float64))
+        ev = self.episodes.step(np.asarray(action, np.float64))
         self.steps_total += 1
-        self.builder.update(r.state)
-        logs = self.world.route_logs
-        for rl in logs[self._taken:]:
-            self._route_ended(rl, time_to_ns(r.state.time) + self._offset_ns)
-        self._taken = len(logs)
+        self.builder.update(ev.state)
+        for rl in ev.routes:
+            self._route_ended(rl, time_to_ns(ev.state.time) + self._offset_ns)
         p = self.params
         if (p.routes and len(self.records) >= p.routes) or \
                 (p.max_steps and self.steps_total >= p.max_steps):
             self.done = True
             self.write_routes()
             return
-        if r.terminated or r.truncated:
-            self._last_ns = time_to_ns(r.state.time) + self._offset_ns
+        if ev.done:
+            self._last_ns = time_to_ns(ev.state.time) + self._offset_ns
             self._new_episode()
         else:
-            self._publish(r.state, self.world.steps)
+            self._publish(ev.state, ev.step)
 
     def _route_ended(self, route_log, ns: int) -> None:
         from gp3_ros.metrics.driving import route_metrics
