@@ -11,6 +11,7 @@ from gp3_ros.core.state import EgoState
 from gp3_ros.nodes.planner_core import FALLBACK_MESSAGE, STOP_ACTION, FallbackFuture, PlannerCore
 from gp3_ros.nodes.status import StatusReporter
 from gp3_ros.nodes.sync import StepInputs
+from gp3_ros.nodes.tracks import ProcessTracks
 
 STEP = 100_000_000
 H = W = 8
@@ -126,7 +127,6 @@ def test_without_the_fallback_a_step_missing_o_f_runs_into_the_safe_stop():
 def test_fallback_future_draws_the_cadence_prediction_advanced_like_the_builder():
     """FallbackFuture = the builder's own cadence with constant velocity, bit for bit."""
     from gp3_ros.observation.future_masks import FutureMaskGenerator
-    from gp3_ros.prediction.routing import PredictionRouter
     from test_observation_builder import scene_states
     from test_prediction_cadence import builder, smap  # noqa: F401
 
@@ -136,14 +136,16 @@ def test_fallback_future_draws_the_cadence_prediction_advanced_like_the_builder(
     sm = StaticMap.rasterise(straight_road_geometry(), StaticMapConfig(), 5.0)
     b = builder(sm)
     c = b.config
-    fb = FallbackFuture(PredictionRouter.from_config(c.prediction, c.future, None),
-                        FutureMaskGenerator(c.future, c.bev, 0.4), c.prediction.every_steps)
+    tracks = ProcessTracks(c.prediction, c.future)
+    fb = FallbackFuture(tracks, FutureMaskGenerator(c.future, c.bev, 0.4),
+                        c.prediction.every_steps)
+    tracks.listen(fb.on_step)
     b.reset()
     for i, s in enumerate(scene_states(14, seed=4)):
         b.update(s)
         ns = int(round(s.time * 1e9))
         assert fb.render(ns, s.ego, i) is None  # not fed yet
-        fb.on_step(StepInputs(ns, s.ego, i, 0, s.vehicles, s.pedestrians, i == 0))
+        tracks.step(StepInputs(ns, s.ego, i, 0, s.vehicles, s.pedestrians, i == 0))
         assert fb.render(ns, s.ego, i).tobytes() == b.build().bev[-6:].tobytes(), i
 
 
@@ -158,12 +160,14 @@ def test_fallback_future_with_a_lag_draws_the_previous_prediction_on_a_cadence_s
 
     c = ObservationConfig()
     gen = FutureMaskGenerator(c.future, c.bev, 0.4)
-    fb = FallbackFuture(PredictionRouter.from_config(c.prediction, c.future, None), gen, 4, 1)
+    tracks = ProcessTracks(c.prediction, c.future)
+    fb = FallbackFuture(tracks, gen, 4, 1)
+    tracks.listen(fb.on_step)
     ref = PredictionRouter.from_config(c.prediction, c.future, None)
     made = {}
     for i, s in enumerate(scene_states(7, seed=5)):
         ns = int(round(s.time * 1e9))
-        fb.on_step(StepInputs(ns, s.ego, i, 0, s.vehicles, s.pedestrians, i == 0))
+        tracks.step(StepInputs(ns, s.ego, i, 0, s.vehicles, s.pedestrians, i == 0))
         ref.push(s.vehicles, s.pedestrians)
         if i % 4 == 0:
             made[i] = (ns, ref.predict((s.ego.x, s.ego.y)))

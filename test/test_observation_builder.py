@@ -308,3 +308,21 @@ def test_predictor_names():
     assert resolve_predictor(obj) is obj
     with pytest.raises(InputError, match="not known"):
         resolve_predictor("oracle")
+
+
+def test_a_builder_without_track_histories_renders_the_same_layers(smap):
+    """The ROS bridge's builder (track_history=False) keeps no histories: its O_c + O_p and its
+    O_f from predictions passed in are the full builder's, bit for bit; it cannot predict."""
+    full, bare = make(smap), ObservationBuilder(ObservationConfig(), smap, track_history=False)
+    assert bare.router is None
+    for b in (full, bare):
+        b.reset()
+    for i, s in enumerate(scene_states(12, seed=6)):
+        full.update(s)
+        bare.update(s)
+        assert bare.step == full.step == i
+        pred = full.cadenced_prediction()
+        assert bare.context_past_layers().tobytes() == full.context_past_layers().tobytes()
+        assert bare.build(pred).bev.tobytes() == full.build(pred).bev.tobytes()
+    with pytest.raises(InputError, match="no track histories"):
+        bare.build()

@@ -105,10 +105,14 @@ class Gp3Node(Node):
                                         raw=raw)
 
     def subscribe_steps(self, on_step: Callable[[StepInputs], None] | None = None,
-                        on_ego: Callable | None = None) -> StepFeed | None:
+                        on_ego: Callable | None = None, feed: StepFeed | None = None
+                        ) -> StepFeed | None:
         """Subscribe to the ego state (``on_ego(ns, ego, step, episode)``) and, with
-        ``on_step``, to the objects too: ``on_step(StepInputs)`` once per complete step."""
-        feed = StepFeed(on_step) if on_step is not None else None
+        ``on_step``, to the objects too: ``on_step(StepInputs)`` once per complete step. Or
+        put both into ``feed``, a step feed that nodes of one process share (the process's
+        track histories, :mod:`gp3_ros.nodes.tracks`): a step completes there once."""
+        if feed is None and on_step is not None:
+            feed = StepFeed(on_step)
 
         def ego_msg(msg) -> None:
             try:

@@ -25,6 +25,19 @@ NODE_CLASSES = {"sim_bridge_node": ("gp3_ros.nodes.sim_bridge", "SimBridgeNode")
                 "recorder_node": ("gp3_ros.nodes.recorder", "RecorderNode")}
 
 
+def make_nodes(names: list[str], executor=None, nodes: dict | None = None) -> dict:
+    """The nodes ``names`` (rclpy initialised), in that order, into ``nodes`` (so that those
+    made before an error can be closed) and ``executor`` if given: one process, so one set of
+    track histories for all (:mod:`gp3_ros.nodes.tracks`)."""
+    nodes = {} if nodes is None else nodes
+    for n in names:  # the bridge last: it starts the world once the others are subscribed
+        module, cls = NODE_CLASSES[n]
+        nodes[n] = getattr(importlib.import_module(module), cls)()
+        if executor is not None:
+            executor.add_node(nodes[n])
+    return nodes
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv if argv is None else argv)
     ours = argv[1:argv.index("--ros-args")] if "--ros-args" in argv else argv[1:]
@@ -49,10 +62,7 @@ def main(argv: list[str] | None = None) -> int:
     nodes = {}
     code = 0
     try:
-        for n in names:  # the bridge last: it starts the world once the others are subscribed
-            module, cls = NODE_CLASSES[n]
-            nodes[n] = getattr(importlib.import_module(module), cls)()
-            executor.add_node(nodes[n])
+        make_nodes(names, executor, nodes)
         bridge = nodes["sim_bridge_node"]
         executor.spin_until_future_complete(bridge.finished)
         code = bridge.exit_code

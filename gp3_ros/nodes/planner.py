@@ -19,6 +19,7 @@ from gp3_ros.nodes import contract as C
 from gp3_ros.nodes import messages as M
 from gp3_ros.nodes.common import Gp3Node, node_main
 from gp3_ros.nodes.planner_core import FallbackFuture, PlannerCore
+from gp3_ros.nodes.tracks import release, shared_tracks
 
 
 class PlannerNode(Gp3Node):
@@ -32,7 +33,6 @@ class PlannerNode(Gp3Node):
         from gp3_ros.observation.builder import channel_table_of, load_observation_config
         from gp3_ros.observation.future_masks import FutureMaskGenerator
         from gp3_ros.policy import load_policy
-        from gp3_ros.prediction.routing import PredictionRouter
 
         p = self.params
         torch.set_num_threads(p.torch_threads)
@@ -49,8 +49,8 @@ class PlannerNode(Gp3Node):
         self.n_future = gen.n_channels
         self.n_context_past = len(self.channel_names) - self.n_future
         # the lag, as the future-mask node takes it (docs/ros.md, Speed)
-        fallback = FallbackFuture(PredictionRouter.from_config(c.prediction, c.future, None), gen,
-                                  c.prediction.every_steps,
+        self.tracks = shared_tracks(c.prediction, c.future)  # the process's one (compose)
+        fallback = FallbackFuture(self.tracks, gen, c.prediction.every_steps,
                                   getattr(c.prediction, "lag_steps", 0))
         self.pub = self.publisher(C.COMMAND)
         self.viz = self.publisher(C.VIZ_BEV) if p.publish_viz else None
@@ -60,7 +60,8 @@ class PlannerNode(Gp3Node):
             self.policy.prediction != "none" and self.n_future > 0, fallback, self.status,
             self._publish_command, self._acted, self.reject,
             zeros_shape=(self.geom.height, self.geom.width))
-        self.subscribe_steps(self.core.on_step, self.core.on_ego)
+        self.tracks.listen(self.core.on_step)
+        self.subscribe_steps(on_ego=self.core.on_ego, feed=self.tracks.feed)
         self.subscribe(C.CONTEXT_PAST, self._on_layers)
         self.subscribe(C.FUTURE, self._on_future)
         self.create_timer(1.0 / p.watchdog_hz, self.core.watchdog)
@@ -69,6 +70,12 @@ class PlannerNode(Gp3Node):
     def status_values(self) -> dict:
         core = getattr(self, "core", None)
         return core.counters() if core is not None else {}
+
+    def close(self) -> None:
+        if getattr(self, "tracks", None) is not None:
+            core = getattr(self, "core", None)
+            release(self.tracks, *([core.on_step] if core is not None else []))
+            self.tracks = None
 
     def _on_layers(self, msg) -> None:
         g = self.geom

@@ -1,8 +1,9 @@
 """The planner's logic, without DDS: the pending-step table, the fallback, the safe-stop watchdog.
 
 ``planner_node`` converts messages and calls :class:`PlannerCore`: ``on_ego`` / ``on_layers`` /
-``on_future`` per input, ``on_step`` with every complete ego + objects step (the fallback's track
-histories), ``watchdog()`` from a timer. A step is acted on when its ego state, its O_c + O_p
+``on_future`` per input, ``on_step`` with every complete ego + objects step once it is in the
+process's track histories (:mod:`gp3_ros.nodes.tracks`, which the fallback predicts from),
+``watchdog()`` from a timer. A step is acted on when its ego state, its O_c + O_p
 layers and its O_f are there; the observation is assembled exactly as the offline env does
 (layers in channel order, O_m from the ego state) and ``act(ego, bev)`` gives the command.
 
@@ -28,7 +29,7 @@ import numpy as np
 from gp3_ros.core.errors import InputError
 from gp3_ros.nodes.contract import STOP_ACTION
 from gp3_ros.nodes.status import StatusReporter
-from gp3_ros.nodes.sync import StepInputs, feed_histories
+from gp3_ros.nodes.sync import StepInputs
 from gp3_ros.prediction.cadence import advance_predictions, prediction_step_for
 
 #: seconds a step waits for O_f once the planner is on the fallback (predictions gone)
@@ -39,20 +40,21 @@ FALLBACK_MESSAGE = "O_f missing: constant-velocity fallback"
 class FallbackFuture:
     """Constant-velocity O_f from the tracked objects, with the observation's cadence: a
     prediction on every cadence step of the histories (cheap), drawn advanced to the step that
-    asks, as :func:`~gp3_ros.prediction.cadence.prediction_step_for` says."""
+    asks, as :func:`~gp3_ros.prediction.cadence.prediction_step_for` says. ``tracks``: the
+    process's :class:`~gp3_ros.nodes.tracks.ProcessTracks` (its constant velocity), which call
+    :meth:`on_step` after each step is in."""
 
-    def __init__(self, router, generator, every_steps: int, lag_steps: int = 0):
-        self.router, self.gen = router, generator
+    def __init__(self, tracks, generator, every_steps: int, lag_steps: int = 0):
+        self.tracks, self.gen = tracks, generator
         self.every, self.lag = int(every_steps), int(lag_steps)
         self.preds: dict[int, tuple[int, object]] = {}  # step -> (ns, prediction)
         self.last_ns = -1
 
     def on_step(self, s: StepInputs) -> None:
-        feed_histories(self.router, s)
         if s.new_episode:
             self.preds.clear()
         if s.step % self.every == 0:
-            self.preds[s.step] = (s.ns, self.router.predict((s.ego.x, s.ego.y)))
+            self.preds[s.step] = (s.ns, self.tracks.predict((s.ego.x, s.ego.y)))
             for old in [k for k in self.preds if k < s.step - self.every - self.lag]:
                 del self.preds[old]
         self.last_ns = s.ns

@@ -50,7 +50,9 @@ class SimBridgeNode(Gp3Node):
         self.town = resolve_town(None if p.net else p.town, p.net or None)
         ocfg = load_observation_config(p.observation_config or None)
         self.world = DrivingWorld(world_config, self.town, p.density, p.seed)
-        self.builder = make_observation_builder(self.town, ocfg)
+        # O_c + O_p only: the builder keeps the past frames, no track histories (the
+        # prediction node and the planner's fallback keep the process's one, nodes/tracks.py)
+        self.builder = make_observation_builder(self.town, ocfg, track_history=False)
         self.gate = StartupGate(parse_await(p.await_subscribers, "await_subscribers"),
                                 parse_await(p.await_publishers, "await_publishers"),
                                 p.startup_settle_s, p.startup_timeout_s, time.monotonic())

@@ -13,9 +13,10 @@ FutureMaskGenerator and :func:`gp3_ros.prediction.cadence.advance_predictions`):
 ``update`` keeps a ring buffer of the past frames O_p needs (k frames, ``stride_steps`` apart;
 before k frames exist the oldest frame is repeated, as Roach does) and feeds the
 :class:`~gp3_ros.prediction.routing.PredictionRouter` (per-class track histories, range filter, one
-batch per predictor). The builder renders; when to predict is the
-:class:`~gp3_ros.prediction.cadence.PredictionScheduler`'s call (the cadence
-``prediction.every_steps``), used when ``build`` gets no ``predictions``; predictions passed in are
+batch per predictor); a builder made with ``track_history=False`` keeps no histories and only
+renders (O_f from the predictions passed in: the ROS bridge, whose O_p it draws). The builder
+renders; when to predict is the :class:`~gp3_ros.prediction.cadence.PredictionScheduler`'s call
+(the cadence ``prediction.every_steps``), used when ``build`` gets no ``predictions``; predictions passed in are
 drawn as they are (made for the current state); the FutureMaskGenerator draws O_f. ``build`` draws
 everything in the CURRENT ego frame (past agents included), so the CNN sees motion relative to
 where the ego is now. Pure numpy + OpenCV: the same state sequence gives the same observation bit
@@ -217,7 +218,7 @@ class ObservationBuilder:
     """Builds O from a stream of WorldStates (see module docstring)."""
 
     def __init__(self, config: ObservationConfig | None = None, static_map: StaticMap | None = None,
-                 predictor: Any = None):
+                 predictor: Any = None, track_history: bool = True):
         self.config = config or ObservationConfig()
         c = self.config
         if static_map is None:
@@ -229,7 +230,10 @@ class ObservationBuilder:
         self.static_map = static_map
         self.geom = BevGeometry(c.bev)
         self.future = FutureMaskGenerator(c.future, c.bev, c.prediction.stride_steps * 0.1)
-        self.router = PredictionRouter.from_config(c.prediction, c.future, predictor)
+        # the track histories the builder predicts from (None: it only renders)
+        self.router = (PredictionRouter.from_config(c.prediction, c.future, predictor)
+                       if track_history else None)
+        self._steps = 0  # updates since the last reset
         self._frames: deque[_Frame] = deque(maxlen=(c.past.frames - 1) * c.past.stride_steps + 1)
         self._state: WorldState | None = None
         # when to predict: the one cadence (prediction.every_steps), in core
@@ -278,7 +282,9 @@ class ObservationBuilder:
     def reset(self) -> None:
         """Forget the past (new episode)."""
         self._frames.clear()
-        self.router.reset()
+        if self.router is not None:
+            self.router.reset()
+        self._steps = 0
         self._state = None
         self.scheduler.reset()
 
@@ -301,7 +307,9 @@ class ObservationBuilder:
         self._frames.append(_Frame(
             v.xy.copy(), _world_corners(v, p.vehicle_min_size_m),
             ped.xy.copy(), _world_corners(ped, p.pedestrian_min_size_m), lights, stops))
-        self.router.push(v, ped)
+        if self.router is not None:
+            self.router.push(v, ped)
+        self._steps += 1
         # The ego is a small dataclass: keep a copy. The route is compared by content when drawn.
         self._state = WorldState(state.time, state.town, dataclasses.replace(state.ego),
                                  v, ped, state.lights, state.stop_signs, state.route_xy)
@@ -315,11 +323,14 @@ class ObservationBuilder:
     @property
     def step(self) -> int:
         """Steps since the last reset (0 = the reset state)."""
-        return self.router.steps_pushed - 1
+        return self._steps - 1
 
     def predict(self) -> PredictedTrajectories:
         """Fresh predictions for the agents within ``prediction.range_m`` of the ego now (all
         classes), with :class:`~gp3_ros.prediction.routing.PredictionRouter`."""
+        if self.router is None:
+            raise InputError("this ObservationBuilder keeps no track histories "
+                             "(track_history=False): pass the predictions to build()")
         st = self._state
         return self.router.predict((st.ego.x, st.ego.y))
 
@@ -451,12 +462,14 @@ class ObservationBuilder:
 
 
 def make_observation_builder(town_or_net_path: str | Path, config: ObservationConfig | str | Path |
-                             None = None, predictor: Any = None) -> ObservationBuilder:
+                             None = None, predictor: Any = None,
+                             track_history: bool = True) -> ObservationBuilder:
     """A builder for a town name (``gp3_ros.world.towns``), a ``Town`` or a ``.net.xml`` path.
 
     ``predictor``: None (constant velocity), a predictor object, a per-class dict, or a name of
     the one vocabulary (:func:`gp3_ros.prediction.routing.resolve_predictor`): ``"graph"`` (the
     learned GraphPredictor with its shipped weights), ``"cv"`` or ``"none"``.
+    ``track_history=False``: no track histories, the builder only renders (the ROS bridge).
     """
     if config is None or isinstance(config, (str, Path)):
         config = load_observation_config(config)
@@ -471,4 +484,4 @@ def make_observation_builder(town_or_net_path: str | Path, config: ObservationCo
 
         net = get_town(str(town_or_net_path)).net_path
     smap = StaticMap.from_net(net, config.static_map, px_per_m=config.bev.px_per_m)
-    return ObservationBuilder(config, smap, predictor)
+    return ObservationBuilder(config, smap, predictor, track_history)
