@@ -189,6 +189,9 @@ def test_render_errors_are_one_line(tmp_path):
     assert len(p.stderr.strip().splitlines()) == 1
     with pytest.raises(InputError, match="must end in .mp4"):
         render_recording(full, tmp_path / "x.avi")
+    with pytest.raises(InputError, match="no recorded step between 100.0 s"):
+        render_recording(full, tmp_path / "late.mp4", start_s=100.0)
+    assert not list(tmp_path.glob("*.mp4")) and not list(tmp_path.glob(".*"))  # nothing left
 
 
 def _field_path_ok(type_name: str, path: str) -> bool:
