@@ -125,6 +125,10 @@ def test_configured_net_paths_resolve_sumo_home(tmp_path, monkeypatch):
      "--reference 'autopilot' is not one of the agents driven (gp3, follower)"),
     (["--agent", "follower", "--ray-address", "auto"],
      "--ray-address 'auto' needs --backend ray"),
+    (["--agent", "follower", "--backend", "ray", "--ray-address", "127.0.0.1:1"],
+     "--ray-address '127.0.0.1:1': cannot connect"),
+    (["--agent", "follower", "--backend", "ray", "--ray-address", "head-without-port"],
+     "--ray-address 'head-without-port': expected host:port"),
 ])
 def test_bad_reference_or_ray_address_is_a_one_line_error(tmp_path, args, message):
     import subprocess

@@ -141,6 +141,10 @@ def run(args) -> int:
                          "groups (see config/evaluation.yaml)")
     if args.ray_address is not None and args.backend != "ray":
         raise InputError(f"--ray-address {args.ray_address!r} needs --backend ray")
+    if args.backend == "ray":
+        from gp3_ros.training.ray_backend import check_ray_address  # deferred: numpy, gymnasium
+
+        check_ray_address(args.ray_address)  # before anything is built
     labels = [a[0] for a in agents]
     reference = args.reference
     if reference is None and args.suite == "comparison" and len(labels) > 1:

@@ -10,6 +10,7 @@ existing cluster (every node needs gp3_ros and SUMO installed).
 
 from __future__ import annotations
 
+import socket
 from typing import Any, Sequence
 
 import numpy as np
@@ -30,6 +31,7 @@ def connect_ray(address: str | None, num_cpus: int) -> bool:
         raise InputError("--backend ray needs the ray package (pip install ray)") from None
     if ray.is_initialized():
         return False
+    check_ray_address(address)
     try:
         if address:
             ray.init(address=address, log_to_driver=False)
@@ -39,6 +41,22 @@ def connect_ray(address: str | None, num_cpus: int) -> bool:
         msg = str(e).splitlines()[0] if str(e) else type(e).__name__
         raise InputError(f"--ray-address {address!r}: cannot connect ({msg[:160]})") from None
     return True
+
+
+def check_ray_address(address: str | None) -> None:
+    """A ``host:port`` (or ``ray://host:port``) that does not accept a TCP connection within 5 s
+    is a one-line InputError: ``ray.init`` itself retries such an address for minutes."""
+    if not address or address in ("auto", "local"):
+        return
+    hostport = address.split("://", 1)[-1].rsplit("/", 1)[0]
+    host, _, port = hostport.rpartition(":")
+    if not host or not port.isdigit():
+        raise InputError(f"--ray-address {address!r}: expected host:port, ray://host:port or auto")
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), timeout=5).close()
+    except OSError as e:
+        raise InputError(f"--ray-address {address!r}: cannot connect ({e.strerror or e})"
+                         ) from None
 
 
 class _EnvWorker:
