@@ -62,6 +62,27 @@ def test_two_nodes_feeding_one_process_push_each_step_once_and_predict_as_their_
     assert seen == [(k, i, i + 1) for i in range(9) for k in "ab"]
 
 
+def test_predicting_with_other_predictors_leaves_the_routers_own_in_place():
+    """A consumer's predictors are an argument of the one predict call: the router's own stay
+    in place while they run (a composed stack's other node, predicting meanwhile, sees its own)."""
+    c = ObservationConfig()
+    tracks = ProcessTracks(c.prediction, c.future)
+    own = dict(tracks.router.predictors)
+    seen = []
+
+    class Watching(ConstantAccelerationPredictor):
+        def predict(self, h):
+            seen.append(dict(tracks.router.predictors) == own)
+            return super().predict(h)
+
+    other = {cls: Watching(c.prediction.baseline) for cls in own}
+    for i, s in enumerate(scene_states(5, seed=2)):
+        tracks.step(StepInputs((i + 1) * 100_000_000, s.ego, i, 0, s.vehicles, s.pedestrians,
+                               i == 0))
+        tracks.predict((s.ego.x, s.ego.y), other)
+    assert seen and all(seen)
+
+
 def test_nodes_of_one_process_share_one_set_and_the_last_to_close_forgets_it():
     c = ObservationConfig()
     a, b = shared_tracks(c.prediction, c.future), shared_tracks(c.prediction, c.future)

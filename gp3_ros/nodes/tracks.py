@@ -48,15 +48,7 @@ class ProcessTracks:
         """The router's prediction of the agents in range of ``ego_xy`` now, with
         ``predictors`` (per class, :func:`~gp3_ros.prediction.routing.per_class_predictors`)
         instead of the router's constant velocity when given."""
-        router = self.router
-        if predictors is None:
-            return router.predict(ego_xy)
-        own = router.predictors
-        router.predictors = predictors
-        try:
-            return router.predict(ego_xy)
-        finally:
-            router.predictors = own
+        return self.router.predict(ego_xy, predictors)
 
 
 _SHARED: dict[str, ProcessTracks] = {}

@@ -168,8 +168,11 @@ class PredictionRouter:
         self.tracks[PEDESTRIAN].push(pedestrians, PEDESTRIAN)
         self._now = {VEHICLE: vehicles.xy.copy(), PEDESTRIAN: pedestrians.xy.copy()}
 
-    def predict(self, ego_xy) -> PredictedTrajectories:
-        """Predictions for the agents of ``classes`` within ``range_m`` of ``ego_xy`` now."""
+    def predict(self, ego_xy, predictors: dict[int, Any] | None = None) -> PredictedTrajectories:
+        """Predictions for the agents of ``classes`` within ``range_m`` of ``ego_xy`` now, with
+        ``predictors`` (per class, as :func:`per_class_predictors` makes them) instead of the
+        router's own when given: several consumers predict from one set of histories."""
+        predictors = self.predictors if predictors is None else predictors
         ego = np.asarray(ego_xy, float)[:2]
         r2 = self.range_m ** 2
         batches: dict[int, tuple[Any, list[AgentHistories]]] = {}
@@ -184,7 +187,7 @@ class PredictionRouter:
             d = h.xy[:, -1] - ego
             near = (d[:, 0] ** 2 + d[:, 1] ** 2) <= r2
             if near.any():
-                predictor = self.predictors[cls]
+                predictor = predictors[cls]
                 batches.setdefault(id(predictor), (predictor, []))[1].append(h.select(near))
         parts = []
         for predictor, hs in batches.values():
