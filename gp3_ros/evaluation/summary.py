@@ -5,13 +5,17 @@
 
     {"suite", "agents", "seeds", "routes_per_cell", "results_dir", "complete", "interrupted",
      "n_routes", "n_routes_done", "failed", "conditions": {name: {group, description}},
-     "cells": [{<cell keys>, "n_seeds", "n_routes", "aggregate": {...}, "std": {...}}],
+     "seconds_per_route": {agent: {"mean_s", "n_routes"}}, "paired": {...} (with a reference),
+     "cells": [{<cell keys>, "n_seeds", "n_routes", "aggregate": {...}, "std": {...},
+                "ci95": {"success_rate": [lo, hi], "driving_score": [lo, hi]}}],
      "routes": [{<job fields>, "record": {...}, "metrics": {...}}]}
 
 ``aggregate`` is the mean over seeds of :func:`gp3_ros.metrics.driving.aggregate` per seed (keys
 ``success_rate``, ``driving_score``, ``route_completion``, ``end_reach``, ``penalty_factor``,
 ``collision_<kind>_per_km``, ``vehicle_halts``, ``lights_met``, ``lights_passed``, ...), ``std`` the
-sample standard deviation over seeds; ``n_routes`` / ``km_driven`` are totals.
+sample standard deviation over seeds; ``n_routes`` / ``km_driven`` are totals. ``ci95`` is the 95 %
+interval of the mean over the cell's routes (success: Wilson score; driving score: normal), what
+the report's error bars show: with one route a seed a std over seeds spans 0-100 %.
 
 With a reference agent (``gp3 evaluate --reference A``) the summary also holds ``paired``
 (:func:`paired_comparison`): every other agent against the reference on the routes both drove,
