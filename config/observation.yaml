@@ -56,6 +56,7 @@ prediction:
   stride_steps: 4  # simulation steps between history samples (0.4 s)
   range_m: 50.0  # only agents within this distance of the ego are predicted (m)
   every_steps: 4  # predict every this many 0.1 s steps (4 = 0.4 s, the cadence of the predictor's inputs; 1 = every step); in between the last prediction is interpolated in time
+  lag_steps: 0  # O_f of a step draws the prediction of the cadence step at or before this many steps earlier, advanced to now (0: a prediction step draws its own fresh prediction, what the shipped policies were trained on; 1: the previous one, 0.1 s older, so that the stack predicts off the command's critical path)
   # constant-velocity predictor (default and fallback)
   baseline:
     horizon: 7  # prediction steps of dt (7 x 0.4 s = 2.8 s)

@@ -56,12 +56,6 @@ def by_stamp(bag: dict, topic: str) -> dict[int, object]:
 @pytest.mark.slow
 def test_stack_drives_a_route_to_its_end_with_the_offline_observation_and_actions(
         policy, tmp_path):
-    from gp3_ros.env.driving_env import DrivingEnv
-    from gp3_ros.observation.builder import make_observation_builder
-    from gp3_ros.policy import load_policy
-    from gp3_ros.policy.observation import make_policy_builder
-    from gp3_ros.world.world import load_world_config
-
     rec = tmp_path / "run.mcap"
     # Generous waits: on busy cores a slow step must not turn into a fallback or a stop here.
     patient = {"planner_node": {"prediction_wait_s": 20.0, "input_timeout_s": 30.0}}
@@ -83,16 +77,32 @@ def test_stack_drives_a_route_to_its_end_with_the_offline_observation_and_action
     assert not [m for _, m in bag[C.DIAGNOSTICS.name] if m.status[0].level > 0]
     assert steps == result.steps
 
-    # Parity: the offline env with the same seed, builder and policy, step by step.
+    assert_offline_parity(policy, bag)
+
+
+def assert_offline_parity(policy: Path, bag: dict, lag_steps: int | None = None) -> None:
+    """The offline env with the same seed, builder and policy (its observation config's
+    ``prediction.lag_steps`` set to the run's when given), step by step: every observation bit
+    for bit, every command."""
+    from gp3_ros.env.driving_env import DrivingEnv
+    from gp3_ros.observation.builder import make_observation_builder
+    from gp3_ros.policy import load_policy
+    from gp3_ros.policy.observation import make_policy_builder
+    from gp3_ros.world.world import load_world_config
+
     lp = load_policy(policy)
+    ocfg = lp.observation_config
+    if lag_steps is not None:
+        ocfg = dataclasses.replace(ocfg, prediction=dataclasses.replace(ocfg.prediction,
+                                                                        lag_steps=lag_steps))
     cfg = dataclasses.replace(load_world_config(), max_episode_steps=10 ** 9)
     env = DrivingEnv("town01", "regular", SEED, config=cfg, observation_builder=make_policy_builder(
-        "town01", lp.prediction, lp.observation_config))
+        "town01", lp.prediction, ocfg))
     ego = sorted(by_stamp(bag, C.EGO_STATE.name))
     cp, fut, cmd = (by_stamp(bag, t.name) for t in (C.CONTEXT_PAST, C.FUTURE, C.COMMAND))
     objects, lines = by_stamp(bag, C.OBJECTS.name), by_stamp(bag, C.STOP_LINES.name)
     routes = [(stamp(m), m) for _, m in bag[C.ROUTE.name]]
-    replay = make_observation_builder("town01", lp.observation_config)
+    replay = make_observation_builder("town01", ocfg)
     ego_msgs = by_stamp(bag, C.EGO_STATE.name)
     try:
         obs, _ = env.reset(seed=SEED)
@@ -108,6 +118,25 @@ def test_stack_drives_a_route_to_its_end_with_the_offline_observation_and_action
             obs, *_ = env.step(action)
     finally:
         env.close()
+
+
+@pytest.mark.slow
+def test_a_run_with_prediction_lag_1_draws_the_offline_lag_1_observation(policy, tmp_path):
+    """prediction.lag_steps = 1 for the run (the policy's config has 0): O_f of a prediction step
+    is the previous prediction advanced 0.4 s in the stack as in the offline env, bit for bit."""
+    rec = tmp_path / "run.mcap"
+    patient = {"planner_node": {"prediction_wait_s": 20.0, "input_timeout_s": 30.0}}
+    result = run_stack(tmp_path / "run", policy=str(policy), town="town01", seed=SEED,
+                       max_steps=30, record=rec, env=ros_env(), timeout_s=TIMEOUT,
+                       overrides=patient, lag_steps=1)
+    assert result.bridge_exit == 0, tail(tmp_path / "run" / "sim_bridge_node.log")
+    bag = read_bag(rec)
+    assert len(bag[C.FUTURE.name]) == len(bag[C.EGO_STATE.name]) == 30
+    assert not [m for _, m in bag[C.DIAGNOSTICS.name] if m.status[0].level > 0]
+    assert_offline_parity(policy, bag, lag_steps=1)
+    # and it is not the lag-0 observation (that differs from prediction step 4 on)
+    with pytest.raises(AssertionError, match="observation of step"):
+        assert_offline_parity(policy, bag, lag_steps=0)
 
 
 @pytest.mark.slow

@@ -159,3 +159,43 @@ def test_the_scheduler_predicts_on_the_cadence_and_advances_in_between():
     for step in (3, 4, 5):
         sched.prediction_for(step, predict)
     assert made == [0, 4, 8, 3, 4] and sched.last[0] == 4
+
+
+def test_lag_1_in_the_builder_equals_the_future_mask_node_with_lag_1(smap):
+    """prediction.lag_steps = 1: the builder's O_f of every step equals the future-mask node's
+    (FutureMaskCore, lag 1, fed the 2.5 Hz predictions stamped in ns); it differs from lag 0 on
+    the prediction steps only (there the previous prediction advanced 0.4 s is drawn)."""
+    from gp3_ros.nodes.future_mask_core import FutureMaskCore
+
+    states = scene_states(30, seed=1)
+    lag1, lag0 = builder(smap, prediction={"lag_steps": 1}), builder(smap)
+    assert lag0.config.prediction.lag_steps == 0  # the default keeps today's observations
+    cfg = lag1.config
+    router = PredictionRouter.from_config(cfg.prediction, cfg.future)
+    gen = FutureMaskGenerator(cfg.future, cfg.bev, 0.4)
+    drawn = {}
+    core = FutureMaskCore(gen.render, 4, 6, "exact",
+                          lambda ns, layers, ego: drawn.__setitem__(ns, layers), lag_steps=1)
+    lag1.reset()
+    lag0.reset()
+    differs = []
+    for step, s in enumerate(states):
+        ns = int(round(s.time * 1000)) * 1_000_000
+        lag1.update(s)
+        lag0.update(s)
+        router.push(s.vehicles, s.pedestrians)
+        core.on_ego(ns, s.ego, step, 0)
+        if step % 4 == 0:
+            core.on_prediction(ns, router.predict(s.ego.xy))
+        a, b = lag1.build().bev, lag0.build().bev
+        assert a[-6:].tobytes() == drawn[ns].tobytes(), step
+        assert a[:15].tobytes() == b[:15].tobytes()
+        if a.tobytes() != b.tobytes():
+            differs.append(step)
+    assert differs and set(differs) <= {4, 8, 12, 16, 20, 24, 28}
+
+
+def test_a_lag_past_the_horizon_is_refused(smap):
+    assert builder(smap, prediction={"lag_steps": 1}).config.prediction.lag_steps == 1
+    with pytest.raises(ConfigError, match="lag_steps = 2"):
+        builder(smap, prediction={"lag_steps": 2})

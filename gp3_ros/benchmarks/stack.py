@@ -55,6 +55,14 @@ def register(sub) -> None:
                         "wall clock, deadline misses counted")
     p.add_argument("--compose", action="store_true",
                    help="every node in one process and one executor")
+    p.add_argument("--callback-times", action="store_true",
+                   help="time every subscription callback of every node (callback_times: per "
+                        "node and topic, p50 / p99 of the wait from send to start, the run "
+                        "time, the time preempted and the GC pauses)")
+    p.add_argument("--lag-steps", type=non_negative_int, default=None,
+                   help="the run's prediction.lag_steps (default: the policy's observation "
+                        "config's, 0 for the shipped ones; 1: O_f of a prediction step draws "
+                        "the previous prediction, the new one is made off the critical path)")
     add_seed(p)
     add_report_args(p)
     p.set_defaults(func=run)
@@ -125,6 +133,28 @@ def stage_times(record: Path, warmup: int) -> dict:
     return out
 
 
+def callback_times(folder: Path) -> dict:
+    """Per ``node topic``: p50 / p99 / max of the callbacks' ``wait_ms`` (send to start: DDS
+    and waiting for the executor), ``run_ms``, ``preempted_ms`` (wall minus thread CPU) and
+    ``gc_ms``, and their count (from :class:`gp3_ros.nodes.common.CallbackTimes`' files)."""
+    import json
+
+    import numpy as np
+
+    out = {}
+    for path in sorted(folder.glob("callbacks-*.json")):
+        for key, cols in json.loads(path.read_text()).items():
+            run_ms, cpu_ms = np.asarray(cols["run_ms"]), np.asarray(cols["cpu_ms"])
+            row = {"n": int(run_ms.size)}
+            for name, v in (("wait_ms", np.asarray(cols["wait_ms"])), ("run_ms", run_ms),
+                            ("preempted_ms", np.maximum(run_ms - cpu_ms, 0.0)),
+                            ("gc_ms", np.asarray(cols["gc_ms"]))):
+                row[name] = [round(float(np.percentile(v, 50)), 2),
+                             round(float(np.percentile(v, 99)), 2), round(float(v.max()), 2)]
+            out[key] = row
+    return out
+
+
 def run(args) -> int:
     import os
 
@@ -146,6 +176,12 @@ def run(args) -> int:
     env = dict(os.environ)
     env.setdefault("ROS_DOMAIN_ID", str(100 + os.getpid() % 100))
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    times_dir = run_dir / "callback_times"
+    if args.callback_times:
+        times_dir.mkdir(parents=True, exist_ok=True)
+        for old in times_dir.glob("callbacks-*.json"):
+            old.unlink()
+        env["GP3_CALLBACK_TIMES"] = str(times_dir)
     load_before = os.getloadavg()[0]
     busy = busy_processes()
     t0 = time.monotonic()
@@ -153,9 +189,13 @@ def run(args) -> int:
                        net=str(town.net_path) if args.net is not None else None,
                        density=args.density, seed=args.seed, max_steps=args.steps,
                        mode=args.mode, record=record, compose=args.compose, env=env,
+                       lag_steps=args.lag_steps,
                        overrides={"recorder_node": {"compression": args.compression}}
                        if args.compression and record else None)
     wall = time.monotonic() - t0
+    from gp3_ros.observation.builder import load_observation_config
+
+    lag_steps = load_observation_config(run_dir / "observation.yaml").prediction.lag_steps
     load_after = os.getloadavg()[0]
     bridge_log = "gp3_container.log" if args.compose else "sim_bridge_node.log"
     if result.bridge_exit != 0 or result.interrupted:
@@ -170,7 +210,7 @@ def run(args) -> int:
     driving_s = float(np.sum(result.latency_ms)) / 1e3
     p99 = float(np.percentile(lat, 99))
     figures = {"town": town.name, "policy": policy, "density": args.density,
-               "mode": args.mode, "compose": bool(args.compose),
+               "mode": args.mode, "compose": bool(args.compose), "lag_steps": lag_steps,
                "recorder": not args.no_record, "compression": args.compression or "default",
                "steps": result.steps, "warmup_steps": args.warmup,
                "p50_ms": float(np.percentile(lat, 50)), "p90_ms": float(np.percentile(lat, 90)),
@@ -186,6 +226,8 @@ def run(args) -> int:
         figures["steps_per_s"] = result.steps / max(driving_s, 1e-9)
     if record is not None:
         figures["stages_ms"] = stage_times(Path(record), args.warmup)
+    if args.callback_times:
+        figures["callback_times"] = callback_times(times_dir)
     lines = [f"latency bridge -> command: p50 {figures['p50_ms']:.1f} ms, p99 "
              f"{p99:.1f} ms (target {P99_TARGET_MS:g})"
              + (f", {figures['steps_per_s']:.1f} steps/s" if "steps_per_s" in figures else

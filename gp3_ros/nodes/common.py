@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import importlib
+import os
 import sys
 import time
 from typing import Any, Callable
@@ -74,6 +75,66 @@ def declare_config(node: Node, defaults: Any) -> Any:
     return from_dict(type(defaults), unflatten(values), node.get_name())
 
 
+class CallbackTimes:
+    """Where a message's time goes in a node, per subscription callback (``gp3 bench stack
+    --callback-times``; off unless ``GP3_CALLBACK_TIMES`` names a folder): ``wait`` from the
+    publisher's send (the message's DDS source timestamp) to the callback's start (delivery and
+    waiting for the executor, i.e. for a core), ``run`` the callback's wall time, ``cpu`` its
+    thread CPU time (``run - cpu``: preempted), ``gc`` the garbage collector's pauses inside it.
+    One JSON file per process, ``callbacks-<pid>.json``, written at exit."""
+
+    def __init__(self, folder: str):
+        import atexit
+        import gc
+
+        self.folder = folder
+        self.rows: dict[str, list[tuple[int, float, float, float, float]]] = {}
+        self._gc_ns = 0  # GC pause time so far in this process
+        self._gc_start = 0
+
+        def on_gc(phase: str, info: dict) -> None:
+            if phase == "start":
+                self._gc_start = time.perf_counter_ns()
+            else:
+                self._gc_ns += time.perf_counter_ns() - self._gc_start
+
+        gc.callbacks.append(on_gc)
+        atexit.register(self.write)
+
+    def wrap(self, node: str, topic: str, callback: Callable, with_info: bool = False
+             ) -> Callable:
+        """``callback(msg)`` (``callback(msg, info)`` with ``with_info``), timed."""
+        rows = self.rows.setdefault(f"{node} {topic}", [])
+
+        def timed(msg, info) -> None:
+            wall0, cpu0, gc0 = time.time_ns(), time.thread_time_ns(), self._gc_ns
+            try:
+                callback(msg, info) if with_info else callback(msg)
+            finally:
+                wall1, cpu1 = time.time_ns(), time.thread_time_ns()
+                rows.append((int(info["source_timestamp"]),
+                             (wall0 - info["source_timestamp"]) / 1e6, (wall1 - wall0) / 1e6,
+                             (cpu1 - cpu0) / 1e6, (self._gc_ns - gc0) / 1e6))
+
+        return timed
+
+    def write(self) -> None:
+        import json
+        import os
+
+        from gp3_ros.core.files import write_atomic
+
+        cols = ("sent_ns", "wait_ms", "run_ms", "cpu_ms", "gc_ms")
+        write_atomic(os.path.join(self.folder, f"callbacks-{os.getpid()}.json"), json.dumps(
+            {key: dict(zip(cols, map(list, zip(*rows)))) for key, rows in self.rows.items()
+             if rows}))
+
+
+CALLBACK_TIMES: CallbackTimes | None = None
+if os.environ.get("GP3_CALLBACK_TIMES"):
+    CALLBACK_TIMES = CallbackTimes(os.environ["GP3_CALLBACK_TIMES"])
+
+
 class Gp3Node(Node):
     """A Node with the gp3 parameters, its status, and a ``finished`` future for ``main``."""
 
@@ -101,6 +162,8 @@ class Gp3Node(Node):
         return self.create_publisher(message_class(t.type_name), t.name, qos(t))
 
     def subscribe(self, t: Topic, callback: Callable, raw: bool = False):
+        if CALLBACK_TIMES is not None:
+            callback = CALLBACK_TIMES.wrap(self.get_name(), t.name, callback)
         return self.create_subscription(message_class(t.type_name), t.name, callback, qos(t),
                                         raw=raw)
 

@@ -34,10 +34,10 @@ class FutureMaskNode(Gp3Node):
         self.dt = c.prediction.stride_steps * 0.1
         gen = FutureMaskGenerator(c.future, c.bev, self.dt)
         self.geom = BevGeometry(c.bev)
-        # a lag the observation config sets (docs/ros.md, Speed); the shipped config has none: 0
+        # which prediction O_f draws: the observation config's cadence and lag, as offline
         self.core = FutureMaskCore(gen.render, c.prediction.every_steps, c.future.steps,
                                    p.match, self._publish, self.reject,
-                                   getattr(c.prediction, "lag_steps", 0))
+                                   c.prediction.lag_steps)
         self.pub = self.publisher(C.FUTURE)
         self.viz = self.publisher(C.VIZ_FUTURE) if p.publish_viz else None
         self.subscribe_steps(on_ego=self.core.on_ego)

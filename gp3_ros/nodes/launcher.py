@@ -171,29 +171,36 @@ def write_run_config(run_dir: Path, cfg: NodesConfig) -> Path:
     return write_atomic(run_dir / "nodes.yaml", yaml.safe_dump(to_dict(cfg), sort_keys=False))
 
 
-def policy_inputs(policy: str, run_dir: Path) -> tuple[str, Path]:
-    """(prediction mode, path of the observation.yaml the policy was trained with)."""
+def policy_inputs(policy: str, run_dir: Path, lag_steps: int | None = None
+                  ) -> tuple[str, Path]:
+    """(prediction mode, path of the run's observation.yaml): the one the policy was trained
+    with, its ``prediction.lag_steps`` set to ``lag_steps`` when given (which prediction O_f
+    draws: a choice of the run, validated against the horizon like any observation config)."""
     from gp3_ros.policy import load_policy
 
     lp = load_policy(policy)
-    path = write_atomic(run_dir / "observation.yaml",
-                        yaml.safe_dump(to_dict(lp.observation_config), sort_keys=False))
+    ocfg = to_dict(lp.observation_config)
+    if lag_steps is not None:
+        ocfg["prediction"]["lag_steps"] = int(lag_steps)
+        from_dict(type(lp.observation_config), ocfg, "observation")  # check_cadence at once
+    path = write_atomic(run_dir / "observation.yaml", yaml.safe_dump(ocfg, sort_keys=False))
     return lp.prediction, path
 
 
 def prepare_run(run_dir: str | Path, *, policy: str = "gp3", town: str | None = None,
                 net: str | None = None, density: str = "regular", seed: int = 0, routes: int = 0,
                 max_steps: int = 0, mode: str = "lockstep", record: str | Path | None = None,
-                nodes_config: str | Path | None = None, overrides: dict | None = None
-                ) -> tuple[Path, list[str]]:
+                nodes_config: str | Path | None = None, overrides: dict | None = None,
+                lag_steps: int | None = None) -> tuple[Path, list[str]]:
     """Write ``<run_dir>/nodes.yaml`` (one ROS parameter file for every node of the run) and
     return it with the node names to start (the bridge last). ``gp3 stack`` and
-    launch/gp3_stack.launch.py both use it."""
+    launch/gp3_stack.launch.py both use it. ``lag_steps``: the run's ``prediction.lag_steps``
+    (default: the policy's observation config's; see :func:`policy_inputs`)."""
     if routes <= 0 and max_steps <= 0:
         raise InputError("the stack needs routes >= 1 or max_steps >= 1 to know when to stop")
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
-    prediction, obs_yaml = policy_inputs(policy, run_dir)
+    prediction, obs_yaml = policy_inputs(policy, run_dir, lag_steps)
     cfg = load_nodes_config(nodes_config)
     names = ["trajectory_prediction_node", "future_mask_node", "planner_node"]
     if record:

@@ -10,6 +10,7 @@ once on entering the fallback, a safe stop and recovery.
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 
 import numpy as np
@@ -38,20 +39,26 @@ class PlannerNode(Gp3Node):
         torch.set_num_threads(p.torch_threads)
         self.policy = load_policy(p.policy)
         c = self.policy.observation_config
-        if p.observation_config and load_observation_config(p.observation_config) != c:
-            raise ConfigError(f"planner_node: observation_config "
-                              f"{p.observation_config} differs from the one policy {p.policy} "
-                              "was trained with")
+        if p.observation_config:
+            run = load_observation_config(p.observation_config)
+            # the run may choose which prediction O_f draws (prediction.lag_steps), nothing else
+            same = dataclasses.replace(run, prediction=dataclasses.replace(
+                run.prediction, lag_steps=c.prediction.lag_steps))
+            if same != c:
+                raise ConfigError(f"planner_node: observation_config "
+                                  f"{p.observation_config} differs from the one policy "
+                                  f"{p.policy} was trained with")
+            c = run
         self.ocfg = c
         self.geom = BevGeometry(c.bev)
         gen = FutureMaskGenerator(c.future, c.bev, c.prediction.stride_steps * 0.1)
         self.channel_names = [row[0] for row in channel_table_of(c)]
         self.n_future = gen.n_channels
         self.n_context_past = len(self.channel_names) - self.n_future
-        # the lag, as the future-mask node takes it (docs/ros.md, Speed)
         self.tracks = shared_tracks(c.prediction, c.future)  # the process's one (compose)
+        # the fallback's O_f: the observation config's cadence and lag, as the future-mask node
         fallback = FallbackFuture(self.tracks, gen, c.prediction.every_steps,
-                                  getattr(c.prediction, "lag_steps", 0))
+                                  c.prediction.lag_steps)
         self.pub = self.publisher(C.COMMAND)
         self.viz = self.publisher(C.VIZ_BEV) if p.publish_viz else None
         self._viz_count = 0

@@ -20,6 +20,7 @@ import time
 
 import rclpy
 
+from gp3_ros.nodes import common
 from gp3_ros.nodes import contract as C
 from gp3_ros.nodes.common import Gp3Node, message_class, node_main, qos
 
@@ -48,7 +49,11 @@ class RecorderNode(Gp3Node):
                                log=self.get_logger().warning)
         self.failed: str | None = None
         for t in topics:
-            self.create_subscription(message_class(t.type_name), t.name, self._callback(t.name),
+            on_message = self._callback(t.name)
+            if common.CALLBACK_TIMES is not None:
+                on_message = common.CALLBACK_TIMES.wrap(self.get_name(), t.name, on_message,
+                                                        with_info=True)
+            self.create_subscription(message_class(t.type_name), t.name, on_message,
                                      qos(t, depth=RECORD_DEPTH), raw=True)
         self.create_timer(p.flush_interval_s, self._flush_idle)
         self.create_timer(STOP_CHECK_S, self._check_stop)

@@ -16,7 +16,7 @@ before k frames exist the oldest frame is repeated, as Roach does) and feeds the
 batch per predictor); a builder made with ``track_history=False`` keeps no histories and only
 renders (O_f from the predictions passed in: the ROS bridge, whose O_p it draws). The builder
 renders; when to predict is the :class:`~gp3_ros.prediction.cadence.PredictionScheduler`'s call
-(the cadence ``prediction.every_steps``), used when ``build`` gets no ``predictions``; predictions passed in are
+(the cadence ``prediction.every_steps`` and its lag ``prediction.lag_steps``), used when ``build`` gets no ``predictions``; predictions passed in are
 drawn as they are (made for the current state); the FutureMaskGenerator draws O_f. ``build`` draws
 everything in the CURRENT ego frame (past agents included), so the CNN sees motion relative to
 where the ego is now. Pure numpy + OpenCV: the same state sequence gives the same observation bit
@@ -103,6 +103,11 @@ class PredictionConfig:
     every_steps: int = param(4, "predict every this many 0.1 s steps (4 = 0.4 s, the cadence of "
                              "the predictor's inputs; 1 = every step); in between the last "
                              "prediction is interpolated in time", lo=1, hi=100)
+    lag_steps: int = param(0, "O_f of a step draws the prediction of the cadence step at or "
+                           "before this many steps earlier, advanced to now (0: a prediction "
+                           "step draws its own fresh prediction, what the shipped policies were "
+                           "trained on; 1: the previous one, 0.1 s older, so that the stack "
+                           "predicts off the command's critical path)", lo=0, hi=100)
     baseline: KinematicBaselineConfig = section(
         KinematicBaselineConfig, "constant-velocity predictor (default and fallback)")
 
@@ -121,7 +126,8 @@ class ObservationConfig:
             raise ConfigError(f"future.steps = {self.future.steps} exceeds "
                               f"prediction.baseline.horizon = {self.prediction.baseline.horizon}")
         check_cadence(self.prediction.every_steps, self.future.steps,
-                      self.prediction.baseline.horizon, 0.1, self.prediction.stride_steps * 0.1)
+                      self.prediction.baseline.horizon, 0.1, self.prediction.stride_steps * 0.1,
+                      self.prediction.lag_steps)
 
 
 def load_observation_config(path: str | Path | None = None) -> ObservationConfig:
@@ -236,8 +242,10 @@ class ObservationBuilder:
         self._steps = 0  # updates since the last reset
         self._frames: deque[_Frame] = deque(maxlen=(c.past.frames - 1) * c.past.stride_steps + 1)
         self._state: WorldState | None = None
-        # when to predict: the one cadence (prediction.every_steps), in core
-        self.scheduler = PredictionScheduler(c.prediction.every_steps, c.future.steps)
+        # when to predict and which prediction O_f draws: the one cadence
+        # (prediction.every_steps, prediction.lag_steps), in core
+        self.scheduler = PredictionScheduler(c.prediction.every_steps, c.future.steps,
+                                             lag_steps=c.prediction.lag_steps)
         self._route_cache = RouteCache(c.context.route_width_m)
         ppm = c.bev.px_per_m
         self._line_px = cv2_thickness(c.past.stop_line_width_m * ppm)
