@@ -77,15 +77,35 @@ class RouteFollowerAgent:
     ask for -gain * speed there: a brake that fades to nothing as the car slows, and a label of
     0 (coast) at a standstill, so a student imitating it crept over stop lines and left stop
     signs before it had stopped (docs/policy.md, "The stop rule").
+
+    It pursues a path the car can drive (:meth:`reference`): the route's centre line, rounded
+    where it bends tighter than the bicycle's turning radius (``wheelbase / tan(max_steer)``,
+    4.0 m) times ``RADIUS_MARGIN``. SUMO's lane shapes are not bound by a wheelbase: the loop
+    ramps of the interchanges (town04, town06) turn 127 deg on a shape that bends at 3.4 m, and
+    pure pursuit on it saturated the steering and left the junction on the outside at any speed
+    (docs/policy.md, "The expert in tight bends"). Rounding moves the path to the inside of the
+    bend, as a driver takes it. The speed stays v_assigned's: the kinematic bicycle turns on
+    the same circle at any speed, and the rounded path holds the ramp at 3-14 m/s, while a
+    lateral-acceleration cap slowed ordinary turns too (docs/policy.md). ``LABEL_VERSION`` 3:
+    labels of version 2 differ in bends and cannot be converted (the label files hold no
+    route).
     """
 
     #: speed P-gain (acc per m/s of error) of the labels
     GAIN = 0.5
     #: v_assigned at or below this (m/s) is a demand to stop: full brake
     STOP_TARGET_MPS = 0.05
-    #: the version of the labels this expert gives (label files record it; older ones are
-    #: converted on load: gp3_ros.training.dagger.upgrade_follower_labels)
-    LABEL_VERSION = 2
+    #: the version of the labels this expert gives (label files record it; version 1 is
+    #: converted to 2 on load: gp3_ros.training.dagger.upgrade_follower_labels; 3 rounds bends)
+    LABEL_VERSION = 3
+    #: the pursued path bends at no less than the turning radius times this
+    RADIUS_MARGIN = 1.1
+    #: the path's curvature at a point: the circle through the points this far (m) before and
+    #: after it along the route
+    CURVATURE_CHORD_M = 2.0
+    #: at most this many rounding passes per route (each moves the offending points halfway to
+    #: their neighbours' midpoint)
+    MAX_ROUNDING_PASSES = 500
 
     ego_driver = "policy"
     name = "route_follower"
@@ -101,23 +121,60 @@ class RouteFollowerAgent:
     def reset(self, state) -> None:
         pass
 
+    def reference(self, route, min_radius: float) -> tuple[np.ndarray, np.ndarray]:
+        """``(xy (P, 2), curvature (P,))``: the path pursued, point for point with the route's
+        (same arc-length stations ``route.s``), and its curvature (1/m).
+
+        The route's centre line, where its curvature (:func:`chord_curvature`) exceeds
+        ``1 / min_radius``, is rounded: those points and their neighbours within the chord move
+        halfway to the midpoint of their two neighbours, repeated until no point exceeds it (or
+        ``MAX_ROUNDING_PASSES``). Elsewhere the path is the route. Cached on the route (a new
+        route is a new object; every follower of it shares the path), so a label stays a
+        function of the state."""
+        key = (float(min_radius), self.CURVATURE_CHORD_M, self.MAX_ROUNDING_PASSES)
+        cache = route.__dict__.setdefault("_follower_reference", {})
+        hit = cache.get(key)
+        if hit is not None:
+            return hit
+        xy = np.array(route.xy, dtype=np.float64, copy=True)
+        n = len(xy)
+        spacing = float(np.median(np.diff(route.s))) if n > 1 else 1.0
+        k = max(1, int(round(self.CURVATURE_CHORD_M / max(spacing, 1e-6))))
+        kappa_max = 1.0 / min_radius
+        kappa = chord_curvature(xy, k)
+        if n > 2 * k + 2:
+            for _ in range(self.MAX_ROUNDING_PASSES):
+                bad = kappa > kappa_max
+                bad[:k] = bad[n - k:] = False
+                if not bad.any():
+                    break
+                move = np.convolve(bad, np.ones(2 * k + 1), "same") > 0
+                move[0] = move[-1] = False
+                i = np.flatnonzero(move)
+                xy[i] += 0.5 * (0.5 * (xy[i - 1] + xy[i + 1]) - xy[i])
+                kappa = chord_curvature(xy, k)
+        cache[key] = (xy, kappa)
+        return cache[key]
+
     def act(self, state, info: dict | None = None) -> np.ndarray:
         w = self.world
         ego = state.ego
         route = w.route
         last = w.projection
         proj = route.project(ego.xy, last.index if last is not None else None)
-        # Pure pursuit from the rear axle towards the route point lookahead ahead.
+        # Pure pursuit from the rear axle towards the reference point lookahead ahead.
         m = w.model
+        c = m.cfg
+        path, _ = self.reference(route, self.RADIUS_MARGIN * c.wheelbase / math.tan(c.max_steer))
         # Look ahead from the rear axle's projection (the pure-pursuit reference point).
-        s_rear = proj.s - m.cfg.rear_to_center
-        target = route.point_at(s_rear + self.lookahead_m + self.lookahead_s * ego.speed)
+        s_rear = proj.s - c.rear_to_center
+        target = _point_at(route, path, s_rear + self.lookahead_m + self.lookahead_s * ego.speed)
         dx, dy = target[0] - m.rx, target[1] - m.ry
         alpha = math.atan2(dy, dx) - m.yaw
         alpha = math.atan2(math.sin(alpha), math.cos(alpha))
         ld = max(1.0, math.hypot(dx, dy))
-        delta = math.atan2(2.0 * m.cfg.wheelbase * math.sin(alpha), ld)
-        steer = float(np.clip(-delta / m.cfg.max_steer, -1.0, 1.0))
+        delta = math.atan2(2.0 * c.wheelbase * math.sin(alpha), ld)
+        steer = float(np.clip(-delta / c.max_steer, -1.0, 1.0))
         v_target = self.speed
         if v_target is None:
             v_target = float((info or {}).get("v_assigned", 5.0))
@@ -126,6 +183,26 @@ class RouteFollowerAgent:
         else:
             acc = float(np.clip(self.gain * (v_target - ego.speed), -1.0, 1.0))
         return np.array([acc, steer])
+
+
+def chord_curvature(xy: np.ndarray, k: int) -> np.ndarray:
+    """Per point i of a polyline: the curvature (1/m, >= 0) of the circle through points
+    ``i - k``, ``i``, ``i + k`` (indices clipped at the ends; 0 where they are collinear)."""
+    n = len(xy)
+    i = np.arange(n)
+    a, b, c = xy[np.clip(i - k, 0, n - 1)], xy, xy[np.clip(i + k, 0, n - 1)]
+    ab, bc, ac = b - a, c - b, c - a
+    cross = ab[:, 0] * bc[:, 1] - ab[:, 1] * bc[:, 0]
+    den = np.hypot(*ab.T) * np.hypot(*bc.T) * np.hypot(*ac.T)
+    return np.where(den > 1e-12, 2.0 * np.abs(cross) / np.maximum(den, 1e-12), 0.0)
+
+
+def _point_at(route, path: np.ndarray, s: float) -> np.ndarray:
+    """The point of ``path`` (stations ``route.s``) at arc length ``s`` (clamped)."""
+    s = float(np.clip(s, 0.0, route.length))
+    i = route.index_at(s)
+    t = (s - route.s[i]) / max(route.s[i + 1] - route.s[i], 1e-9)
+    return path[i] + t * (path[i + 1] - path[i])
 
 
 #: which ego_driver each agent needs (known before the world exists)
