@@ -55,6 +55,9 @@ def register(sub) -> None:
                         "wall clock, deadline misses counted")
     p.add_argument("--compose", action="store_true",
                    help="every node in one process and one executor")
+    p.add_argument("--nodes-config", type=Path, default=None,
+                   help="nodes.yaml overrides (default: the shipped config/nodes.yaml), e.g. "
+                        "each node's nice")
     p.add_argument("--callback-times", action="store_true",
                    help="time every subscription callback of every node (callback_times: per "
                         "node and topic, p50 / p99 of the wait from send to start, the run "
@@ -189,7 +192,7 @@ def run(args) -> int:
                        net=str(town.net_path) if args.net is not None else None,
                        density=args.density, seed=args.seed, max_steps=args.steps,
                        mode=args.mode, record=record, compose=args.compose, env=env,
-                       lag_steps=args.lag_steps,
+                       lag_steps=args.lag_steps, nodes_config=args.nodes_config,
                        overrides={"recorder_node": {"compression": args.compression}}
                        if args.compression and record else None)
     wall = time.monotonic() - t0

@@ -98,8 +98,9 @@ class CallbackTimes:
             else:
                 self._gc_ns += time.perf_counter_ns() - self._gc_start
 
+        self._on_gc = on_gc
         gc.callbacks.append(on_gc)
-        atexit.register(self.write)
+        atexit.register(self.close)
 
     def wrap(self, node: str, topic: str, callback: Callable, with_info: bool = False
              ) -> Callable:
@@ -117,6 +118,16 @@ class CallbackTimes:
                              (cpu1 - cpu0) / 1e6, (self._gc_ns - gc0) / 1e6))
 
         return timed
+
+    def close(self) -> None:
+        """Write the file and stop timing the collector."""
+        import atexit
+        import gc
+
+        self.write()
+        if self._on_gc in gc.callbacks:
+            gc.callbacks.remove(self._on_gc)
+        atexit.unregister(self.close)
 
     def write(self) -> None:
         import json
@@ -227,6 +238,18 @@ class Gp3Node(Node):
         """Release what the node holds (files, the world) before it is destroyed."""
 
 
+def freeze_heap() -> None:
+    """After the nodes are made: collect once, then move every object alive (modules, torch,
+    the world, the maps) to the collector's permanent generation, so that the collections
+    during the run scan only what the steps allocate. Measured (gp3 bench stack
+    --callback-times, docs/ros.md): without it a full collection in the planner paused a
+    callback for up to 0.5 s."""
+    import gc
+
+    gc.collect()
+    gc.freeze()
+
+
 def parameter_help(name: str) -> str:
     rows = [f"  {k} (default {v!r}): {doc}" for k, (v, doc) in
             flatten(node_defaults(name)).items()]
@@ -255,6 +278,7 @@ def node_main(factory: Callable[[], Gp3Node], name: str, description: str
         executor = SingleThreadedExecutor()
         try:
             node = factory()
+            freeze_heap()
             executor.add_node(node)
             executor.spin_until_future_complete(node.finished)
         except Gp3Error as e:

@@ -56,6 +56,7 @@ def main(argv: list[str] | None = None) -> int:
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
     from gp3_ros.core.errors import Gp3Error
+    from gp3_ros.nodes.common import freeze_heap
 
     rclpy.init(args=argv)
     executor = SingleThreadedExecutor()
@@ -63,6 +64,7 @@ def main(argv: list[str] | None = None) -> int:
     code = 0
     try:
         make_nodes(names, executor, nodes)
+        freeze_heap()
         bridge = nodes["sim_bridge_node"]
         executor.spin_until_future_complete(bridge.finished)
         code = bridge.exit_code
