@@ -81,7 +81,8 @@ def test_report_shows_only_shipped_agents_and_the_paired_comparison(cfg, tmp_pat
     paired = out["suites"]["comparison"]["paired"]["agents"]["gp3"]
     assert paired["success"]["mean_diff"] == pytest.approx(0.25)
     assert paired["success"]["se"] == pytest.approx(0.25)
-    assert "| gp3 | all | 4 | 75.0 / 50.0 | +25.0 ± 25.0 (+1.00) |" in text
+    assert "| gp3 | 4 | 75.0 / 50.0 | +25.0 ± 25.0 (+1.00) |" in text
+    assert "| gp3 | town01 regular | 4 | 75.0 / 50.0 | +25.0 ± 25.0 (+1.00) |" in text
     assert (tmp_path / "rep" / "comparison_success_rate.png").read_bytes()[:4] == b"\x89PNG"
     # every agent on request, and another reference
     write_report([tmp_path / "cmp.json"], tmp_path / "all", agents=["*"], reference="follower")

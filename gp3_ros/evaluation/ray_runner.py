@@ -70,7 +70,7 @@ def run_on_ray(todo: list[Job], settings: RunSettings, workers: int | None,
                 actor, job = pending.pop(ref)
                 try:
                     status, job, payload = ray.get(ref)
-                except ray.exceptions.RayActorError as e:  # the actor's process died
+                except ray.exceptions.RayError as e:  # the actor's process or node died
                     alive.remove(actor)
                     ray.kill(actor)
                     idle.append(start())

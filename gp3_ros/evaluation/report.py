@@ -209,27 +209,31 @@ def _signed(d: dict, scale: float, nd: int) -> str:
 
 def paired_table(routes: list[dict], reference: str) -> str:
     """Every agent against ``reference`` on the routes both drove: SR (points) and DS, the mean
-    paired difference ± its standard error (difference / SE), over all routes and per venue."""
+    paired difference ± its standard error (difference / SE); over all routes, then per venue."""
     p = paired_comparison(routes, reference)
     if not p["agents"]:
         return ""
-    header = ["agent", "venue", "routes", f"SR % agent / {reference}",
-              "SR diff (points) ± SE (diff/SE)", f"DS agent / {reference}", "DS diff ± SE (diff/SE)"]
-    rows = []
-    for agent, a in p["agents"].items():
-        for venue, st in [("all", a)] + [(f"{v['town']} {v['density']}", v) for v in a["by_venue"]]:
-            rows.append([agent if venue == "all" else "", venue, str(st["n_pairs"]),
-                         f"{100 * st['success']['agent_mean']:.1f} / "
-                         f"{100 * st['success']['reference_mean']:.1f}",
-                         _signed(st["success"], 100.0, 1),
-                         f"{st['driving_score']['agent_mean']:.3f} / "
-                         f"{st['driving_score']['reference_mean']:.3f}",
-                         _signed(st["driving_score"], 1.0, 3)])
+    header = ["agent", "routes", f"SR % agent / {reference}", "SR diff (points) ± SE (diff/SE)",
+              f"DS agent / {reference}", "DS diff ± SE (diff/SE)"]
+
+    def row(first: list[str], st: dict) -> list[str]:
+        return first + [str(st["n_pairs"]),
+                        f"{100 * st['success']['agent_mean']:.1f} / "
+                        f"{100 * st['success']['reference_mean']:.1f}",
+                        _signed(st["success"], 100.0, 1),
+                        f"{st['driving_score']['agent_mean']:.3f} / "
+                        f"{st['driving_score']['reference_mean']:.3f}",
+                        _signed(st["driving_score"], 1.0, 3)]
+
+    overall = [row([agent], a) for agent, a in p["agents"].items()]
+    venues = [row([agent, f"{v['town']} {v['density']}"], v)
+              for agent, a in p["agents"].items() for v in a["by_venue"]]
     return "\n".join([f"Paired against `{reference}`: on each route both drove (same mission, "
                       f"traffic and SUMO seed) the agent's success (0/1) and driving score minus "
                       f"the reference's; the mean difference ± its standard error (std of the "
                       f"differences / sqrt(routes)) and their ratio. A ratio of 2 or more is a "
-                      f"difference the routes can tell.", "", _table(header, rows)])
+                      f"difference the routes can tell.", "", _table(header, overall), "",
+                      "Per venue:", "", _table(header[:1] + ["venue"] + header[1:], venues)])
 
 
 def comparison_tables(s: dict) -> str:
@@ -238,13 +242,15 @@ def comparison_tables(s: dict) -> str:
     agents, venues = _uniq(c["agent"] for c in s["cells"]), list(labels.values())
     n = {v: max((c["n_routes"] for (a, vv), c in cells.items() if vv == v), default=0)
          for v in venues}
-    header = ["agent"] + [f"{v} ({n[v]} routes) {m}" for v in venues for m in ("SR %", "DS")]
+    header = ["agent"] + [f"{v} {m}" for v in venues for m in ("SR %", "DS")]
     rows = [[a] + [x for v in venues for x in (_ci(cells.get((a, v)), "success_rate", 100, 1),
                                                _ci(cells.get((a, v)), "driving_score", 1, 3))]
             for a in agents]
     parts = ["### Comparison: the same routes for every agent", "",
-             f"{len(s['routes'])} routes; entries: the mean over routes and its 95 % interval "
-             f"(SR: Wilson; DS: normal).", "", _table(header, rows)]
+             f"{len(s['routes'])} routes (per agent: "
+             + ", ".join(f"{v} {n[v]}" for v in venues)
+             + "); entries: the mean over routes and its 95 % interval (SR: Wilson; DS: normal).",
+             "", _table(header, rows)]
     ref = s.get("reference")
     if ref and any(r["agent"] == ref for r in s["routes"]):
         parts += ["", paired_table(s["routes"], ref)]
