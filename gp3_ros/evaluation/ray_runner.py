@@ -7,7 +7,7 @@ into the results folder (``runner.write_route_result``): the folder is the drive
 of a cluster need not share a file system (they need gp3_ros, SUMO, the models and any ``--net`` /
 ``--routes-file`` at the same paths). Ray is joined or started by the one set-up that ``gp3 train
 --backend ray`` uses (``training.ray_backend.connect_ray``); without an address a local instance
-with ``workers`` CPUs is started and stopped here.
+with ``workers`` CPUs (default: this machine's) is started and stopped here.
 
 One job per actor at a time, the next one sent as soon as an actor is free. An actor that dies
 (libsumo can segfault, a node can leave) fails only the job it drove and is replaced; Ctrl-C or a
@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import collections
 import functools
+import os
 from typing import Callable
 
 from gp3_ros.evaluation.runner import (RunSettings, _run_in_worker, _Worker, one_torch_thread,
@@ -47,7 +48,7 @@ def run_on_ray(todo: list[Job], settings: RunSettings, workers: int | None,
     outcome to ``handle(status, job, payload)`` in the driver, which writes the finished ones."""
     import ray  # deferred: Ray is an optional backend and slow to import
 
-    owns = connect_ray(address, max(1, workers or 2))
+    owns = connect_ray(address, max(1, workers or os.cpu_count() or 1))  # a local instance
     alive: list = []  # every actor started and not yet killed
     try:
         n = workers or max(1, int(ray.cluster_resources().get("CPU", 1)))
