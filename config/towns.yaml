@@ -80,6 +80,23 @@ user_demand:
   # 8,000-edge network
   max_walk_m: 1000.0
 
+demand_region:
+  # Background traffic bounded around the ego's routes on large networks: the demand is generated
+  # and cached whole, but only agents within ego_radius_m of the ego's current and next route are
+  # handed to SUMO (gp3_ros/world/bounded_demand.py); SUMO steps 200-odd agents, not a city's 9,000.
+  # background agents are simulated only on edges within this distance (m) of the ego's current
+  # and next route (about 18 s of driving at 50 km/h; the read radius is 60 m) [50.0, 100000.0]
+  ego_radius_m: 250.0
+  # networks with more vehicle edges than this get bounded demand; smaller ones (every shipped
+  # town, every network the tests build) the whole demand as generated [0, 100000000]
+  min_edges: 2000
+  # departures are handed to SUMO this many seconds ahead, for the region of the moment [1.0, 3600.0]
+  feed_s: 30.0
+  # SUMO's --max-depart-delay on such networks: an agent that cannot enter at its run's first edge
+  # (a queue at the region's border) within this many seconds is dropped (SUMO retries a blocked
+  # insertion every step: 6-15 pending vehicles cost 1.1 ms of a 7 ms step) [0.0, 3600.0]
+  max_depart_delay_s: 10.0
+
 # The town recipes, in listing order (`gp3 towns`). kind: urban | highway | mixed.
 # urban: netgenerate network (generator grid|spider|rand, options '--key=value', speed m/s,
 #   lanes per direction, offset [x, y] m, remove_roads 'A-B' (both directions), junction_mix

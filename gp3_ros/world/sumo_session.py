@@ -119,6 +119,9 @@ class SumoSession:
         self.exclude: set[str] = {EGO_ID}
         self._tls_ids: list[str] = []
         self.time = 0.0
+        #: a bounded_demand.RegionFeeder that hands SUMO its background agents step by step
+        #: (large networks); reset by start()
+        self.feeder = None
 
     # --- lifecycle -------------------------------------------------------------------------
     def start(self, args: list[str]) -> None:
@@ -132,6 +135,7 @@ class SumoSession:
         self._dims.clear()
         self._persons.clear()
         self._context = None
+        self.feeder = None
         self._tls_ids = list(self.ts.trafficlight.getIDList())
         self.time = float(self.ts.simulation.getTime())
 
@@ -146,6 +150,8 @@ class SumoSession:
     def step(self) -> None:
         """One simulation step; remembers which departed agents are persons."""
         ts = self.ts
+        if self.feeder is not None:
+            self.feeder.step(ts, self.time)
         ts.simulationStep()
         dep = ts.simulation.getDepartedPersonIDList()
         if dep:

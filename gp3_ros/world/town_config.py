@@ -209,11 +209,38 @@ class UserNetDemandSection:
 
 
 @dataclass
+class DemandRegionSection:
+    """Background traffic bounded around the ego's routes on large networks: the network's
+    demand is generated (and cached) whole as usual, but only the agents within ``ego_radius_m``
+    of the ego's current and next route enter SUMO (gp3_ros.world.bounded_demand), so SUMO
+    steps the traffic that can matter, not a whole city's."""
+
+    ego_radius_m: float = param(
+        250.0, "background agents are simulated only on edges within this distance (m) of the "
+               "ego's current and next route; 250 m is about 18 s of driving at 50 km/h ahead "
+               "of the route and well beyond the 60 m read radius", lo=50.0, hi=100000.0)
+    min_edges: int = param(
+        2000, "networks with more vehicle edges than this get bounded demand; smaller ones (every "
+              "shipped town, and every network the tests build) the whole demand as generated",
+        lo=0, hi=10**8)
+    feed_s: float = param(
+        30.0, "departures are handed to SUMO this many seconds ahead, for the region of the "
+              "moment (a region left behind stops being fed)", lo=1.0, hi=3600.0)
+    max_depart_delay_s: float = param(
+        10.0, "SUMO's --max-depart-delay on such networks: an agent that cannot enter at its "
+              "run's first edge (a queue at the region's border) within this many seconds is "
+              "dropped; SUMO retries a blocked insertion every step (measured: 6-15 pending "
+              "vehicles cost 1.1 ms of a 7 ms step)", lo=0.0, hi=3600.0)
+
+
+@dataclass
 class TownsConfig:
     build: BuildSection = section(BuildSection, "how recipes are compiled")
     demand: DemandSection = section(DemandSection, "background traffic densities")
     user_demand: UserNetDemandSection = section(UserNetDemandSection,
                                                 "background traffic on user networks (--net)")
+    demand_region: DemandRegionSection = section(
+        DemandRegionSection, "background traffic bounded around the ego's routes (large networks)")
     towns: dict[str, TownRecipe] = param({}, "the town recipes, in listing order")
 
     def validate(self) -> None:

@@ -225,6 +225,7 @@ class DrivingWorld:
         cfg = self.cfg
         self.rng = np.random.default_rng(s)
         extra: list[str] = []
+        feeder = None
         if self.route_files:  # the user's demand (the ego's mission route is still ours)
             from gp3_ros.world.user_demand import ego_base_type_file
 
@@ -234,9 +235,15 @@ class DrivingWorld:
             # element that departs before the one preceding it in a file
             extra = ["--route-steps", "0"]
         else:
+            from gp3_ros.world.bounded_demand import region_feeder
+
             demand = make_demand(self.town, self.density, s % cfg.demand_variants)
             self.demand = demand  # achieved vs target: demand.report()
-            routes = [demand.vehicle_routes, demand.person_routes]
+            # a large network: only the agents near the ego's routes enter SUMO (bounded_demand)
+            feeder = region_feeder(self.town, demand)
+            routes = feeder.route_files() if feeder else [demand.vehicle_routes,
+                                                          demand.person_routes]
+            extra = feeder.sumo_options() if feeder else []
         args = sumo_args(self.town.net_path, [r for r in routes if r], s, cfg.step_length,
                          cfg.lateral_resolution if self.ego_driver == "sumo" else None,
                          extra)
@@ -249,6 +256,12 @@ class DrivingWorld:
                              f"({msg[0] if msg else type(e).__name__})") from None
         ses.owner = self
         ts = ses.ts
+        self._first_route = None
+        if not self.route_files and feeder is not None:
+            # the region needs the route before the warm-up: plan it now (spawn uses it first)
+            self._first_route = self._plan()
+            ses.feeder = feeder
+            feeder.cover(ts, [self._first_route.edges], ses.time)
         for _ in range(int(round(cfg.warmup_s / cfg.step_length))):
             ses.step()
         self._define_ego_type()
@@ -467,7 +480,9 @@ class DrivingWorld:
         ses, ts, cfg = self.session, self.session.ts, self.cfg
         err = "no attempt"
         for attempt in range(cfg.spawn_attempts):
-            route = self._plan()
+            route, self._first_route = self._first_route or self._plan(), None
+            if ses.feeder is not None:
+                ses.feeder.cover(ts, [route.edges], ses.time)
             s0 = min(cfg.spawn_offset_m, 0.5 * route.length)
             p = route.point_at(s0)
             if not self._clear(p, cfg.spawn_clearance_m):
@@ -630,6 +645,9 @@ class DrivingWorld:
             self._continuation_error = f"no route continues from {self.route.edges[-1]}: {e}"
             return
         self._next_edges = list(nxt.edges)
+        if self.session.feeder is not None:  # bounded demand: the region follows the routes
+            self.session.feeder.cover(self.session.ts, [
+                self.route.edges[self._ego_edge_index():], self._next_edges], self.session.time)
         # The current route continued by the next one: v_assigned looks through the route end
         # (a red light right behind it must slow the ego down before it arrives).
         from gp3_ros.rules.route import build_route
@@ -689,6 +707,8 @@ class DrivingWorld:
             except InputError as e:
                 return f"no route starts at the ego: {e}"
         self.route = route
+        if self.session.feeder is not None:
+            self.session.feeder.cover(self.session.ts, [route.edges], self.session.time)
         self._next_edges = None
         self._ahead = None
         self._route_no += 1
