@@ -10,14 +10,13 @@ from __future__ import annotations
 import contextlib
 import fcntl
 import os
-import shutil
 import signal
 import subprocess
-import tempfile
 from pathlib import Path
 from typing import Callable, Iterator
 
 from gp3_ros.core.errors import Gp3Error, InputError
+from gp3_ros.core.files import atomic_path
 
 
 def sumo_home() -> Path:
@@ -111,13 +110,6 @@ def build_once(final: Path, complete: Callable[[Path], bool],
     with file_lock(final.parent / f".{final.name}.lock"):
         if complete(final):  # another process built it meanwhile
             return final
-        tmp = Path(tempfile.mkdtemp(prefix=f".{final.name}-build-", dir=final.parent))
-        try:
+        with atomic_path(final, directory=True) as tmp:  # the project's one atomic write
             build(tmp)
-            if final.exists():
-                shutil.rmtree(final)
-            os.replace(tmp, final)
-        finally:
-            if tmp.exists():
-                shutil.rmtree(tmp, ignore_errors=True)
     return final
