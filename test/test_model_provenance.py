@@ -63,6 +63,13 @@ def test_provenance_matches_its_model(model: Path):
             assert prov["metrics"]["val"][key] == pytest.approx(value, abs=5e-5), f"{model.name}: val {key}"
         assert prov["data"]["n_train_windows"] == meta["n_train_windows"]
         assert ("cv_blend" in ckpt) == ("blend_fold_score" in prov["metrics"])
+        # the horizon: as the provenance says, and as a models/predictor/<name>_<N>/ folder says
+        horizon = ckpt["config"]["horizon"]
+        if "horizon" in prov:
+            assert prov["horizon"] == horizon, f"{model.name}: horizon"
+        folder = re.fullmatch(r"[a-z_]+?_(\d+)", model.parent.name)
+        if folder:
+            assert horizon == int(folder.group(1)), f"{model}: horizon {horizon} in {model.parent.name}/"
 
     # Files the provenance points at (curves, reports) are in the tree.
     text = yaml.safe_dump(prov)
