@@ -39,6 +39,12 @@ def evaluate(tiny, out, *extra, timeout=300):
                "--out", str(out), "--json", *extra, timeout=timeout)
 
 
+def route_files(out):
+    """The finished route files of a results folder (not a write in flight: the atomic write's
+    temporary file is hidden, ``.seed1.json.XXXX.tmp.json``, and a kill can leave one behind)."""
+    return [p for p in (out / "routes").rglob("*.json") if not p.name.startswith(".")]
+
+
 def routes_of(summary):
     return sorted((json.dumps(r, sort_keys=True) for r in summary["routes"]))
 
@@ -65,7 +71,7 @@ def test_tiny_suite_writes_json_and_a_report(tiny, one_run):
     assert cells["autopilot"]["aggregate"]["success_rate"] > 0.0
     stored = json.loads((tiny / "run1" / "summary.json").read_text())
     assert routes_of(stored) == routes_of(s)
-    files = sorted((tiny / "run1" / "routes").rglob("*.json"))
+    files = sorted(route_files(tiny / "run1"))
     assert len(files) == 8
     r = gp3("report", str(tiny / "run1"), "--out", str(tiny / "report"), "--all-agents", "--json")
     assert r.returncode == 0, r.stderr
@@ -101,13 +107,13 @@ def test_killed_midway_and_restarted_equals_one_run(tiny, one_run):
     deadline = time.monotonic() + 240
     try:
         while time.monotonic() < deadline and proc.poll() is None:
-            if len(list((out / "routes").rglob("*.json"))) >= 2:
+            if len(route_files(out)) >= 2:
                 break
             time.sleep(0.05)
         proc.send_signal(signal.SIGKILL)  # no chance to clean up
     finally:
         proc.wait(timeout=30)
-    done = len(list((out / "routes").rglob("*.json")))
+    done = len(route_files(out))
     assert 2 <= done < 8, "the run finished before it could be killed"
     assert not (out / "summary.json").exists()
     p = evaluate(tiny, out)
@@ -131,7 +137,7 @@ def test_interrupt_prints_the_finished_routes(tiny, workers):
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     deadline = time.monotonic() + 240
     while time.monotonic() < deadline and proc.poll() is None:
-        if len(list((out / "routes").rglob("*.json"))) >= 3:
+        if len(route_files(out)) >= 3:
             break
         time.sleep(0.05)
     proc.send_signal(signal.SIGINT)
@@ -140,7 +146,7 @@ def test_interrupt_prints_the_finished_routes(tiny, workers):
     s = json.loads(stdout)
     assert s["interrupted"] and not s["complete"]
     assert s["n_routes_done"] >= 3 and len(s["routes"]) == s["n_routes_done"]
-    assert s["n_routes_done"] == len(list((out / "routes").rglob("*.json")))
+    assert s["n_routes_done"] == len(route_files(out))
     assert "interrupted" in stderr.splitlines()[-1]
 
 
@@ -313,7 +319,7 @@ def test_a_dead_worker_fails_only_its_route(tiny):
     deadline = time.monotonic() + 240
     workers = []
     while time.monotonic() < deadline and proc.poll() is None and not workers:
-        if len(list((out / "routes").rglob("*.json"))) >= 2:  # workers are driving routes
+        if len(route_files(out)) >= 2:  # workers are driving routes
             workers = _worker_pids(proc.pid)
         time.sleep(0.05)
     assert workers, "no route worker to kill"
