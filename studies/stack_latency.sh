@@ -3,7 +3,8 @@
 #
 #   bash studies/stack_latency.sh [OUT_DIR]      (default reports/stack_latency; about 5 minutes)
 #
-# Six runs of `gp3 bench stack` (300 lockstep steps on town01 `regular`, the shipped gp3 policy,
+# Six runs of `gp3 bench stack` (about 40 s each when quiet; on a loaded machine the last are
+# skipped rather than the total passing 6 minutes) (300 lockstep steps on town01 `regular`, the shipped gp3 policy,
 # every node and the recorder, per-callback timings), one after the other:
 #   processes / composed (--compose) x prediction.lag_steps 0 (the shipped policy's) / 1,
 #   then --mode realtime (10 Hz, deadline misses) for processes and composed with lag 1.
@@ -18,11 +19,12 @@ mkdir -p "$OUT"
 export GP3_CACHE=${GP3_CACHE:-$PWD/.cache/gp3_ros}
 GP3=${GP3:-.venv/bin/gp3}
 uptime
-run() {  # name, then the bench's arguments; none started past 5 minutes (total under 6)
+run() {  # name, then the bench's arguments; none started past 4 minutes (total under 6)
   local name=$1; shift
-  if (( SECONDS > 290 )); then echo "== $name: skipped (past 5 minutes)" >&2; return; fi
+  if (( SECONDS > 240 )); then echo "== $name: skipped (past 4 minutes)" >&2; return; fi
   echo "== $name: gp3 bench stack $* ($(date -u +%H:%M:%S), load $(cut -d' ' -f1 /proc/loadavg))" >&2
-  timeout 70 "$GP3" bench stack --callback-times "$@" --report "$OUT/$name.json" \
+  rm -f "$OUT/$name.json"
+  timeout -s INT 110 "$GP3" bench stack --callback-times "$@" --report "$OUT/$name.json" \
     > "$OUT/$name.log" 2>&1 || echo "   $name failed: see $OUT/$name.log" >&2
 }
 run processes_lag0

@@ -9,7 +9,9 @@ step ``k`` (``t + k * 0.4 s``), that prediction's trajectory linearly interpolat
 ``j * 0.1 + k * 0.4 s`` after ``t_p`` (its time-0 point: each agent's position at ``t_p``,
 ``PredictedTrajectories.origin_xy``). Sigmas are interpolated the same way (time 0 has the first
 step's sigma). Agents first seen after ``t_p`` get no future mask until the next prediction; agents
-gone since ``t_p`` keep theirs until then.
+gone since ``t_p`` keep theirs until then. ``prediction.lag_steps`` (default 0) counts back from
+the step before choosing ``t_p`` (:func:`prediction_step_for`): with 1, a prediction step draws
+the previous prediction advanced 0.4 s, so the stack predicts off the command's critical path.
 
 The observation builder and the ROS ``future_mask_node`` (predictions at 2.5 Hz, odometry at
 10 Hz) both call :func:`advance_predictions`, so they draw the same O_f bit for bit. The elapsed
