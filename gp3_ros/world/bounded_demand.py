@@ -106,7 +106,8 @@ def applies(town: Town, cfg: DemandRegionSection | None = None) -> bool:
     """Whether ``town``'s demand is bounded around the ego's routes (more vehicle edges than
     ``min_edges``)."""
     cfg = cfg or load_towns_config().demand_region
-    return edge_table(town.net_path).n_vehicle_edges > cfg.min_edges
+    n = town.n_edges if town.n_edges > 0 else edge_table(town.net_path).n_vehicle_edges
+    return n > cfg.min_edges
 
 
 def _load_agents(demand, table: _EdgeTable) -> tuple[list[_Agent], list[_Agent], list[ET.Element]]:
