@@ -2,7 +2,8 @@
 
 Arguments: ``town`` (town01), ``routes`` (5), ``policy`` (gp3, or a checkpoint path), ``seed``
 (0), ``density`` (regular), ``mode`` (lockstep | realtime), ``record`` (an .mcap path; empty: no
-recorder), ``run_dir`` (where the run's parameter file goes). The parameter file is made by the
+recorder), ``run_dir`` (where the run's parameter file goes), ``lag_steps`` (the run's
+``prediction.lag_steps``; empty: the policy's). The parameter file is made by the
 same code as ``gp3 stack`` (gp3_ros.nodes.launcher.prepare_run: config/nodes.yaml plus the run's
 values, the policy's observation config and O_f mode), and the Fast DDS profile with a large
 shared-memory segment is set for every node. Each node gets ``respawn``, ``respawn_delay`` and its
@@ -23,7 +24,7 @@ from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
 ARGUMENTS = {"town": "town01", "routes": "5", "policy": "gp3", "seed": "0", "density": "regular",
-             "mode": "lockstep", "record": "", "run_dir": ""}
+             "mode": "lockstep", "record": "", "run_dir": "", "lag_steps": ""}
 
 
 def _nodes(context):
@@ -36,7 +37,8 @@ def _nodes(context):
     params, names = prepare_run(run_dir, policy=arg["policy"], town=arg["town"],
                                 density=arg["density"], seed=int(arg["seed"]),
                                 routes=int(arg["routes"]), mode=arg["mode"],
-                                record=arg["record"] or None)
+                                record=arg["record"] or None,
+                                lag_steps=int(arg["lag_steps"]) if arg["lag_steps"] else None)
     actions = [SetEnvironmentVariable("FASTRTPS_DEFAULT_PROFILES_FILE",
                                       os.environ.get("FASTRTPS_DEFAULT_PROFILES_FILE",
                                                      str(config_dir() / "fastdds_shm.xml")))]

@@ -68,3 +68,9 @@ def test_the_launch_file_gives_each_node_its_respawn_and_niceness(monkeypatch, t
                    "future_mask_node": (True, 1.0, None),
                    "planner_node": (False, 1.0, None),
                    "sim_bridge_node": (False, 0.0, None)}
+    # the lag_steps argument reaches the run's observation config (empty: the policy's, 0)
+    from gp3_ros.observation.builder import load_observation_config
+
+    mod._nodes({**context, "run_dir": str(tmp_path / "lag1"), "lag_steps": "1"})
+    assert load_observation_config(tmp_path / "lag1" / "observation.yaml").prediction.lag_steps == 1
+    assert load_observation_config(tmp_path / "run" / "observation.yaml").prediction.lag_steps == 0

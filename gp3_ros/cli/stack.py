@@ -62,6 +62,11 @@ def register(sub) -> None:
     rec.add_argument("--max-bag-duration", type=float_range(0.0), default=None,
                      metavar="SECONDS", help="split a bag directory into a new file after this "
                      "much recorded time (0: never)")
+    p.add_argument("--lag-steps", type=non_negative_int, default=None,
+                   help="the run's prediction.lag_steps (default: the policy's observation "
+                        "config's, 0 for the shipped ones; 1: O_f on a prediction step draws "
+                        "the previous prediction, so the new one is made off the command's "
+                        "critical path; docs/ros.md)")
     p.add_argument("--nodes-config", type=Path, default=None,
                    help="nodes.yaml overrides (default: the shipped config/nodes.yaml)")
     p.add_argument("--compose", action="store_true",
@@ -106,7 +111,7 @@ def run(args) -> int:
                        density=args.density, seed=args.seed, routes=args.routes,
                        max_steps=args.max_steps, mode=args.mode, record=args.record,
                        nodes_config=args.nodes_config, on_route=on_route,
-                       compose=args.compose,
+                       compose=args.compose, lag_steps=args.lag_steps,
                        overrides={"recorder_node": recorder} if recorder else None)
     records = [RouteRecord.from_dict(r) for r in result.records]
     if result.bridge_exit not in (0, None) and not result.interrupted:
