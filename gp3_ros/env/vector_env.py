@@ -19,6 +19,7 @@ small info entries only.
 from __future__ import annotations
 
 import os
+import signal
 import threading
 from functools import partial
 from typing import Any, Sequence
@@ -44,6 +45,9 @@ def _make_worker_env(town: Any, density: str, seed: int, config: Any, ego_driver
     gymnasium also calls it once in the parent for the spaces (no SUMO is started by that)."""
     if os.getpid() != parent_pid:
         threading.Thread(target=_watch_parent, args=(parent_pid,), daemon=True).start()
+        # Ctrl-C reaches the whole process group: the parent decides (it saves, then closes
+        # the workers); a worker killed by it mid-step left the parent waiting on its pipe
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
         import torch
 

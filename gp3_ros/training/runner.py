@@ -658,7 +658,11 @@ class _Background:
             self._err = e
 
     def result(self) -> dict:
-        self._thread.join()
+        # a polling join: a Ctrl-C that the kernel handed to another thread (the main thread
+        # blocks SIGINT while it commits) runs its handler only when the main thread runs
+        # bytecode, and a join without a timeout would wait for the whole rollout (or forever)
+        while self._thread.is_alive():
+            self._thread.join(0.2)
         if self._err is not None:
             raise self._err
         return self._out
