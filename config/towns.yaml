@@ -90,6 +90,9 @@ demand_region:
   # networks with more vehicle edges than this get bounded demand; smaller ones (every shipped
   # town, every network the tests build) the whole demand as generated [0, 100000000]
   min_edges: 2000
+  # the region covers the ego's routes only this far ahead of it (m), moving on as it drives (a
+  # 4.6 km route held 700-800 vehicles in its region when covered whole) [100.0, 1000000.0]
+  route_horizon_m: 1000.0
   # departures are handed to SUMO this many seconds ahead, for the region of the moment [1.0, 3600.0]
   feed_s: 30.0
   # SUMO's --max-depart-delay on such networks: an agent that cannot enter at its run's first edge

@@ -4,7 +4,8 @@ A city import of 8,000 edges holds about 3,700 vehicles and 5,500 people at ``re
 SUMO stepping all of them costs 160-200 ms per 0.1 s step, while the ego sees 60 m around it.
 On a network with more than ``demand_region.min_edges`` vehicle edges (``config/towns.yaml``)
 the world therefore hands SUMO only the part of the (whole, cached) demand that runs within
-``ego_radius_m`` of the ego's current and next route (the *region*):
+``ego_radius_m`` of the next ``route_horizon_m`` of the ego's route, current and next (the
+*region*, moved on each time the ego enters a new edge of its plan):
 
 - every agent's route is cut into its runs of consecutive edges inside the region; each run is
   one agent of its own, which appears at the run's first edge (the region's border, or its own
@@ -196,9 +197,20 @@ class RegionFeeder:
         return ["--max-depart-delay", f"{self.cfg.max_depart_delay_s:g}"]
 
     def region_of(self, routes: Iterable[Sequence[str]]) -> frozenset[str]:
-        """Normal edges within ``ego_radius_m`` of any edge of ``routes``."""
+        """Normal edges within ``ego_radius_m`` of the first ``route_horizon_m`` of ``routes``
+        (each starts where the ego is; together they are the path ahead of it)."""
         t = self.table
-        idx = sorted({t.pos[e] for r in routes for e in r if e in t.pos})
+        idx, left = set(), self.cfg.route_horizon_m
+        for r in routes:
+            for e in r:
+                k = t.pos.get(e)
+                if k is None:
+                    continue
+                if left <= 0.0:
+                    break
+                idx.add(k)
+                left -= float(t.length[k])
+        idx = sorted(idx)
         if not idx:
             return frozenset()
         hits = t.tree.query(t.lines[idx], predicate="dwithin", distance=self.cfg.ego_radius_m)

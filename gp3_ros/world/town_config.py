@@ -223,6 +223,10 @@ class DemandRegionSection:
         2000, "networks with more vehicle edges than this get bounded demand; smaller ones (every "
               "shipped town, and every network the tests build) the whole demand as generated",
         lo=0, hi=10**8)
+    route_horizon_m: float = param(
+        1000.0, "the region covers the ego's routes only this far ahead of it (m), moving on as "
+                "it drives (a 4.6 km route held 700-800 vehicles in its region when covered "
+                "whole)", lo=100.0, hi=1e6)
     feed_s: float = param(
         30.0, "departures are handed to SUMO this many seconds ahead, for the region of the "
               "moment (a region left behind stops being fed)", lo=1.0, hi=3600.0)

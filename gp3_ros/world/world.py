@@ -732,6 +732,8 @@ class DrivingWorld:
         except ValueError:
             return
         plan = edges[j:] + (self._next_edges[1:] if self._next_edges else [])
+        if self.session.feeder is not None:  # bounded demand: the region moves with the ego
+            self.session.feeder.cover(ts, [plan], self.session.time)
         cur = ts.vehicle.getRoute(EGO_ID)
         ri = ts.vehicle.getRouteIndex(EGO_ID)
         if tuple(cur[ri:]) != tuple(plan):
