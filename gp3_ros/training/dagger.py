@@ -133,14 +133,18 @@ class LabelStore:
 
 def upgrade_follower_labels(actions: np.ndarray, measurements: np.ndarray,
                             version: int) -> np.ndarray:
-    """Labels of an older follower expert as the current one gives them, exactly.
+    """Labels of an older follower expert as close to the current one's as a label file allows.
 
-    Version 1 labelled ``acc = clip(gain (v_assigned - v), -1, 1)`` everywhere; version 2 brakes
-    fully where v_assigned is a stop (RouteFollowerAgent.STOP_TARGET_MPS). An unclipped v1 label
-    gives v_assigned back (``v + acc / gain``, v = O_m's vx, the ego's speed); a clipped -1 is
-    -1 in both; a clipped +1 means v_assigned > v + 1/gain, never a stop. Steering is the same."""
+    Version 1 -> 2, the acceleration, is exact: version 1 labelled ``acc = clip(gain (v_assigned
+    - v), -1, 1)`` everywhere, version 2 brakes fully where v_assigned is a stop
+    (RouteFollowerAgent.STOP_TARGET_MPS). An unclipped v1 label gives v_assigned back
+    (``v + acc / gain``, v = O_m's vx, the ego's speed); a clipped -1 is -1 in both; a clipped
+    +1 means v_assigned > v + 1/gain, never a stop. Version 2 -> 3, the steering along the route
+    rounded to the car's turning radius, cannot be redone (a label file holds no route): the
+    steering of older files is kept as labelled (it differs in tight bends, 0.7-1.7 % of the
+    states sampled, docs/policy.md)."""
     out = np.array(actions, np.float32, copy=True)
-    if version >= RouteFollowerAgent.LABEL_VERSION or not len(out):
+    if version >= 2 or not len(out):
         return out
     acc, v = out[:, 0].astype(np.float64), np.asarray(measurements, np.float64)[:, 3]
     v_assigned = v + acc / RouteFollowerAgent.GAIN
