@@ -35,13 +35,13 @@ metrics:
     - 0.5713
     - 1.2641
     best_of_20_ade_fde:
-    - 0.3292
-    - 0.5591
-    kde_nll: 0.681
+    - 0.3295
+    - 0.5586
+    kde_nll: 0.679
     constant_velocity_ade_fde:
     - 0.5242
     - 1.1651
-    constant_velocity_kde_nll: 2.965
+    constant_velocity_kde_nll: 2.964
     constant_acceleration_ade_fde:
     - 0.989
     - 2.5144

@@ -38,13 +38,13 @@ metrics:
     - 0.3202
     - 0.7107
     best_of_20_ade_fde:
-    - 0.2323
-    - 0.3485
-    kde_nll: -0.589
+    - 0.2319
+    - 0.3476
+    kde_nll: -0.59
     constant_velocity_ade_fde:
     - 0.3239
     - 0.7244
-    constant_velocity_kde_nll: 2.943
+    constant_velocity_kde_nll: 2.942
     constant_acceleration_ade_fde:
     - 0.5947
     - 1.5253
