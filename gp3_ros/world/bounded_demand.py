@@ -37,7 +37,7 @@ import numpy as np
 
 from gp3_ros.core.files import write_atomic
 from gp3_ros.core.paths import cache_dir
-from gp3_ros.world.network import Town, open_net
+from gp3_ros.world.network import Town, allows, open_net
 from gp3_ros.world.town_config import DemandRegionSection, load_towns_config
 
 
@@ -72,10 +72,9 @@ _AGENTS: dict[str, tuple[list[_Agent], list[_Agent], list[ET.Element]]] = {}
 
 def edge_table(net: Path) -> _EdgeTable:
     """The normal edges of ``net`` (memoised per file and mtime)."""
+    # shapely: loaded on first use, not when this module is imported
     import shapely
     from shapely.geometry import LineString
-
-    from gp3_ros.world.network import allows
 
     key = (str(net), Path(net).stat().st_mtime)
     hit = _TABLES.get(key)

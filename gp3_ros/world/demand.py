@@ -28,11 +28,13 @@ import hashlib
 import json
 import logging
 import math
+import random
 import re
 import subprocess
 import sys
 import time
 import xml.etree.ElementTree as ET
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Optional
@@ -275,6 +277,7 @@ def _unsafe_walking_areas(net: Path) -> set[str]:
     walking area over the carriageway, where SUMO's drivers do not yield (town03: SUMO's driver
     ran over people of ``:6_w0`` and ``:4_w1`` on its turning lanes, 0.9 and 1.6 m from its
     centre; issue 22). Walks through their junctions are not generated. Memoised per file."""
+    # shapely, numpy: loaded on first use, not when this module is imported
     import shapely
     from shapely.geometry import LineString, Polygon
 
@@ -340,8 +343,6 @@ def _compose_flow(pool: list[ET.Element], period: float, end_s: float, prefix: s
                   seed: int) -> list[ET.Element]:
     """A steady flow (one departure every ``period`` s up to ``end_s``) whose agents take routes
     drawn (seeded) from ``pool``: no new randomTrips / duarouter run per calibration round."""
-    import random
-
     rng = random.Random(seed)
     agents = [e for e in pool if e.tag != "vType"]
     out: list[ET.Element] = []
@@ -394,8 +395,6 @@ def _start_mid_trip(elements: list[ET.Element], edges: dict[str, tuple[float, fl
     initial population that way makes it fade out while the flow ramps up, so the count present
     stays near the target from t = 0 instead of overshooting during the first trip time.
     """
-    import random
-
     rng = random.Random(seed)
     for el in elements:
         route = el.find("route") if el.tag == "vehicle" else el.find("walk")
@@ -558,7 +557,6 @@ def _generate(town: Town, density: str, seed: int, cfg: DemandSection, out: Path
     # Initial population: n trips in the first second, each starting part-way along its route
     # (on a user network, plus the flow's pool of routes in the same draw). The agent types are
     # drawn in parallel (separate randomTrips / duarouter processes).
-    from concurrent.futures import ThreadPoolExecutor
 
     extra = user.flow_pool if user is not None else 0
     with ThreadPoolExecutor(max_workers=max(1, len(parts))) as pool_ex:

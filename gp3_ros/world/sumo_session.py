@@ -244,6 +244,7 @@ def get_session() -> SumoSession:
 
 
 def _sumo_binary() -> str:
+    # sumo: loaded on first use, not when this module is imported
     import sumo
 
     exe = os.path.join(sumo.SUMO_HOME, "bin", "sumo")

@@ -12,6 +12,7 @@ import fcntl
 import os
 import signal
 import subprocess
+from importlib import metadata
 from pathlib import Path
 from typing import Callable, Iterator
 
@@ -26,8 +27,6 @@ def sumo_home() -> Path:
 
 
 def sumo_version() -> str:
-    from importlib import metadata
-
     for dist in ("eclipse-sumo", "sumolib"):
         try:
             return metadata.version(dist)

@@ -28,6 +28,8 @@ from pathlib import Path
 from typing import Iterable, Sequence
 
 from gp3_ros.core.errors import InputError
+from gp3_ros.core.files import write_atomic
+from gp3_ros.core.paths import cache_dir
 from gp3_ros.world.network import open_net
 
 #: the density label of routes driven with user demand files (results, tables)
@@ -98,6 +100,7 @@ def check_route_files(paths: Sequence[str | Path], net_path: str | Path,
                       flag: str = "--routes-file") -> tuple[Path, ...]:
     """The resolved paths of ``paths`` once every check of the module docstring passed against
     the network ``net_path``; ``InputError`` naming ``flag``, the file and the value otherwise."""
+    # numpy (via gp3_ros.world): loaded on first use, not at import
     from gp3_ros.world.sumo_session import EGO_ID, EGO_TYPE
 
     files = [Path(p).expanduser() for p in paths]
@@ -174,9 +177,6 @@ def route_files_hash(paths: Iterable[str | Path]) -> str:
 def ego_base_type_file() -> Path:
     """A route file defining :data:`EGO_BASE_TYPE` (vClass passenger, every other parameter
     SUMO's default), written once into the cache."""
-    from gp3_ros.core.files import write_atomic
-    from gp3_ros.core.paths import cache_dir
-
     path = cache_dir() / "user_demand" / f"{EGO_BASE_TYPE}.rou.xml"
     text = f'<routes>\n    <vType id="{EGO_BASE_TYPE}" vClass="passenger"/>\n</routes>\n'
     if not path.is_file() or path.read_text() != text:

@@ -37,9 +37,13 @@ import numpy as np
 from gp3_ros.core.config import load_config, param, section
 from gp3_ros.core.errors import ConfigError, InputError
 from gp3_ros.core.state import LIGHT_GREEN, LIGHT_RED, EgoState, StopLines, WorldState
+from gp3_ros.world import towns
+from gp3_ros.world.bounded_demand import region_feeder
+from gp3_ros.world.demand import make_demand
 from gp3_ros.world.ego_dynamics import BicycleModel, EgoConfig, EgoControls, split_action
 from gp3_ros.world.sumo_session import (EGO_ID, EGO_TYPE, get_session, sumo_angle_to_yaw,
                                         sumo_args, yaw_to_sumo_angle)
+from gp3_ros.world.user_demand import EGO_BASE_TYPE, check_route_files, ego_base_type_file
 
 EGO_DRIVERS = ("policy", "sumo")
 _SAID: set[str] = set()  # networks whose route planning note was logged
@@ -125,6 +129,7 @@ class RouteLog:
 
     def to_record(self, town: str = ""):
         """The metrics module's :class:`gp3_ros.metrics.driving.RouteRecord` of this route."""
+        # networkx (via gp3_ros.metrics): loaded on first use, not at import
         from gp3_ros.metrics.driving import RouteRecord
 
         c = self.counters
@@ -148,8 +153,8 @@ class DrivingWorld:
                  rules_config: Any = None, route_files: Any = None) -> None:
         if ego_driver not in EGO_DRIVERS:
             raise ConfigError(f"ego_driver = {ego_driver!r} must be one of {list(EGO_DRIVERS)}")
+        # networkx (via gp3_ros.rules): loaded on first use, not at import
         from gp3_ros.rules.road_index import RoadIndex
-        from gp3_ros.world import towns
 
         self.cfg = config or load_world_config()
         if town is None or isinstance(town, (str, Path)):
@@ -160,8 +165,6 @@ class DrivingWorld:
         self.density = density
         self.route_files: tuple[Path, ...] = ()
         if route_files:
-            from gp3_ros.world.user_demand import check_route_files
-
             self.route_files = check_route_files(route_files, town.net_path)
         self.ego_driver = ego_driver
         self._init_driver = ego_driver
@@ -213,8 +216,6 @@ class DrivingWorld:
     def reset(self, seed: int | None = None) -> WorldState:
         """Start a new episode: fresh demand (or the user's route files) and SUMO run, warm-up, a
         mission route, the ego."""
-        from gp3_ros.world.demand import make_demand
-
         self.episode += 1
         self._state_lost = False
         self._episode_over = False
@@ -227,7 +228,6 @@ class DrivingWorld:
         extra: list[str] = []
         feeder = None
         if self.route_files:  # the user's demand (the ego's mission route is still ours)
-            from gp3_ros.world.user_demand import ego_base_type_file
 
             self.demand = None
             routes = [ego_base_type_file(), *self.route_files]
@@ -235,8 +235,6 @@ class DrivingWorld:
             # element that departs before the one preceding it in a file
             extra = ["--route-steps", "0"]
         else:
-            from gp3_ros.world.bounded_demand import region_feeder
-
             demand = make_demand(self.town, self.density, s % cfg.demand_variants)
             self.demand = demand  # achieved vs target: demand.report()
             # a large network: only the agents near the ego's routes enter SUMO (bounded_demand)
@@ -451,6 +449,7 @@ class DrivingWorld:
     def _say_where_routes_go(self) -> None:
         """One line on stderr (once per network and process) when routes cannot use the whole
         network: planned on its largest strongly connected component, or "open" (a tree)."""
+        # networkx (via gp3_ros.rules): loaded on first use, not at import
         from gp3_ros.rules.route import planning_graph
 
         g = planning_graph(self.index)
@@ -461,8 +460,6 @@ class DrivingWorld:
 
     # ------------------------------------------------------------------ ego placement
     def _define_ego_type(self) -> None:
-        from gp3_ros.world.user_demand import EGO_BASE_TYPE
-
         ts, e = self.session.ts, self.cfg.ego
         # with user demand DEFAULT_VEHTYPE may be the user's (a distribution): SUMO's own base
         ts.vehicletype.copy(EGO_BASE_TYPE if self.route_files else "DEFAULT_VEHTYPE", EGO_TYPE)
@@ -620,6 +617,7 @@ class DrivingWorld:
         """A mission route (rules.plan_route) on the planning graph: at least the configured
         length where the network allows it, else any length. In an "open" network (no large
         strongly connected component) a destination that can be continued is preferred."""
+        # networkx (via gp3_ros.rules): loaded on first use, not at import
         from gp3_ros.rules.route import plan_route, planning_graph
 
         graph = planning_graph(self.index)
@@ -688,6 +686,7 @@ class DrivingWorld:
         """Start the next route at the ego. It runs from the edge the ego is on (the end of the
         arrived route may lie on an edge shorter than the arrival margin, ahead of the ego) into
         the planned continuation. Returns '' or, when no route can start here, why not."""
+        # networkx (via gp3_ros.rules): loaded on first use, not at import
         from gp3_ros.rules.route import build_route, plan_route
 
         if self._next_edges is None:
@@ -747,6 +746,7 @@ class _Rules:
     """Thin adapter over gp3_ros.rules, called exactly as its package docstring prescribes."""
 
     def __init__(self, index, rules_config) -> None:
+        # networkx (via gp3_ros): loaded on first use, not at import
         from gp3_ros import rules
         from gp3_ros.rules.config import load_rules_config
 
