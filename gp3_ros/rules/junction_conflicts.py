@@ -154,6 +154,7 @@ class JunctionConflicts:
         return hit
 
     def _build(self, via: str) -> LinkConflicts:
+        # shapely: loaded on first use, not when this module is imported
         from shapely.geometry import LineString, Point
 
         index = self.index
@@ -312,6 +313,7 @@ def _area(line, other, s0: float, half: float = _AREA_HALF_M, step: float = 0.25
           ) -> tuple[float, float]:
     """``(s_in, s_out)`` along ``line``: the stretch around ``s0`` (the conflict point) that
     lies within ``half`` of ``other``, i.e. where two cars on the two paths would touch."""
+    # shapely: loaded on first use, not when this module is imported
     import shapely
 
     n = max(int(line.length / step), 1)

@@ -45,6 +45,7 @@ route planner need every 0.1 s step as numpy arrays:
 
 from __future__ import annotations
 
+import hashlib
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -52,6 +53,8 @@ from pathlib import Path
 import numpy as np
 
 from gp3_ros.core.errors import InputError
+from gp3_ros.core.files import write_atomic
+from gp3_ros.core.paths import cache_dir
 from gp3_ros.core.state import LIGHT_GREEN, LIGHT_RED, LIGHT_YELLOW
 
 VEHICLE_CLASS = "passenger"
@@ -187,6 +190,7 @@ class RoadIndex:
     _cache: dict[tuple[str, float], "RoadIndex"] = {}
 
     def __init__(self, net, net_path: Path, geometry_cache: Path | None = None):
+        # shapely: loaded on first use, not when this module is imported
         import shapely
         from shapely.geometry import LineString, Polygon
 
@@ -304,6 +308,7 @@ class RoadIndex:
         """Where a pedestrian is really in the cars' way: crossings and normal vehicle lanes.
         (SUMO places people on a walking area along paths that may cut across the corner of a
         junction's turning lanes; that is the kerb, not the carriageway.)"""
+        # shapely: loaded on first use, not when this module is imported
         import shapely
         from shapely.geometry import LineString
 
@@ -322,6 +327,7 @@ class RoadIndex:
         """The road as SUMO drives it (module doc): whole edges, road lanes, junctions minus
         their own walking areas. Each junction only loses the walking areas named after it, so
         the cost grows linearly with the network (no difference against a city-wide union)."""
+        # shapely: loaded on first use, not when this module is imported
         import shapely
         from shapely.geometry import LineString, Polygon
 
@@ -384,6 +390,7 @@ class RoadIndex:
     def _find_grade_crossings(self, net) -> np.ndarray:
         """(G, 2) points where two vehicle lanes cross without sharing a junction: bridges /
         underpasses of a flat (2-D) network."""
+        # shapely: loaded on first use, not when this module is imported
         import shapely
         from shapely.geometry import LineString
 
@@ -436,6 +443,7 @@ class RoadIndex:
         hit = cls._cache.get(key)
         if hit is not None:
             return hit
+        # sumolib: loaded on first use, not when this module is imported
         import sumolib
 
         try:
@@ -458,6 +466,7 @@ class RoadIndex:
 
     def on_drivable(self, xy: np.ndarray) -> np.ndarray:
         """bool (N,): is each point on the road (vehicle lanes + junctions, not sidewalks)?"""
+        # shapely: loaded on first use, not when this module is imported
         import shapely
 
         xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
@@ -466,6 +475,7 @@ class RoadIndex:
     def pedestrian_exposed(self, xy: np.ndarray) -> np.ndarray:
         """bool (N,): is each point on a crossing or a normal vehicle lane (where a pedestrian
         is in the cars' way), as opposed to sidewalks, walking areas and junction corners?"""
+        # shapely: loaded on first use, not when this module is imported
         import shapely
 
         xy = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
@@ -576,10 +586,6 @@ def _geometry_cache_path(net_path: Path) -> Path:
     """Where the index's costly geometry of this network file is kept: the unions of the
     drivable and pedestrian-exposed areas and the grade crossings (most of the time of building
     an index of a city: 19 of 24 CPU-s on an 8,000-edge network), keyed by the file's hash."""
-    import hashlib
-
-    from gp3_ros.core.paths import cache_dir
-
     h = hashlib.sha256()
     with open(net_path, "rb") as f:
         for chunk in iter(lambda: f.read(1 << 20), b""):
@@ -590,6 +596,7 @@ def _geometry_cache_path(net_path: Path) -> Path:
 def _load_geometry(path: Path | None) -> dict | None:
     if path is None or not path.is_file():
         return None
+    # shapely: loaded on first use, not when this module is imported
     import shapely
 
     try:
@@ -604,9 +611,8 @@ def _load_geometry(path: Path | None) -> dict | None:
 def _save_geometry(path: Path | None, geometry: dict) -> None:
     if path is None:
         return
+    # shapely: loaded on first use, not when this module is imported
     import shapely
-
-    from gp3_ros.core.files import write_atomic
 
     arrays = {k: np.frombuffer(shapely.to_wkb(geometry[k]), np.uint8)
               for k in ("drivable", "pedestrian_exposed")}
