@@ -30,6 +30,9 @@ one seed), as the paper reports its tables (mean over 5 seeds).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from io import StringIO
+
+import numpy as np
 
 from gp3_ros.rules.infractions import COLLISION_KINDS, INFRACTION_KINDS, Infraction
 
@@ -150,8 +153,6 @@ def aggregate(records: list[RouteRecord]) -> dict:
 def aggregate_seeds(records_by_seed: dict) -> dict:
     """``{"mean": {...}, "std": {...}, "per_seed": {seed: aggregate}}`` over the seeds' aggregates
     (definitions in the module doc). ``mean["n_routes"]`` and ``mean["km_driven"]`` are totals."""
-    import numpy as np
-
     per_seed = {k: aggregate(v) for k, v in sorted(records_by_seed.items())}
     if not per_seed:
         empty = aggregate([])
@@ -169,8 +170,7 @@ def aggregate_seeds(records_by_seed: dict) -> dict:
 
 def format_table(records: list[RouteRecord], agg: dict | None = None, width: int = 140) -> str:
     """A per-route metrics table plus the aggregate line, as plain text (rich)."""
-    from io import StringIO
-
+    # rich: loaded on first use, not when this module is imported
     from rich.console import Console
     from rich.table import Table
 
