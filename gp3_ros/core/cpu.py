@@ -31,6 +31,7 @@ def bf16_native() -> bool:
     """True where bfloat16 matrix products run natively (AMX or AVX-512 bf16) in oneDNN."""
     if not ({"amx_bf16", "avx512_bf16"} & set(cpu_flags().split())):
         return False
+    # torch, numpy: loaded on first use, not when this module is imported
     import torch
 
     try:
