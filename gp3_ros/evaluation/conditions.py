@@ -36,6 +36,7 @@ import numpy as np
 
 from gp3_ros.core.state import AgentArray, WorldState
 from gp3_ros.evaluation.config import Condition
+from gp3_ros.world.sumo_session import EGO_TYPE
 
 JAYWALKER_PREFIX = "gp3_jaywalker_"
 _PERSON_TYPE = "DEFAULT_PEDTYPE"
@@ -113,7 +114,6 @@ class ConditionLayer:
         if all(v is None for v in (c.driver_sigma, c.driver_tau_s, c.driver_action_step_s,
                                    c.driver_impatience)):
             return
-        from gp3_ros.world.sumo_session import EGO_TYPE
 
         vt = world.session.ts.vehicletype
         for tid in vt.getIDList():

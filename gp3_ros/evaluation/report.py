@@ -28,6 +28,8 @@ import json
 from collections import Counter
 from pathlib import Path
 
+import numpy as np
+
 from gp3_ros.core.errors import InputError
 from gp3_ros.core.files import write_atomic
 from gp3_ros.evaluation.summary import cells_from_routes, paired_comparison
@@ -264,7 +266,6 @@ def _bars(path: Path, categories: list[str], series: dict[str, tuple[list, list]
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    import numpy as np
 
     n = max(1, len(series))
     width = 0.8 / n

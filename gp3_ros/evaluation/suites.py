@@ -192,6 +192,7 @@ def _group(cfg: EvaluationConfig, name: str) -> str:
 
 
 def _all_towns() -> list[str]:
+    # deferred: `gp3 --help` imports this module (see gp3_ros/cli/main.py)
     from gp3_ros.world.towns import TOWN_NAMES
 
     return list(TOWN_NAMES)

@@ -28,6 +28,7 @@ import math
 
 import numpy as np
 
+from gp3_ros.core.config import to_dict
 from gp3_ros.evaluation.suites import CELL_KEYS, Job
 from gp3_ros.metrics.driving import (UNJUDGED_END_REASONS, RouteRecord, aggregate_seeds,
                                      route_metrics)
@@ -44,8 +45,6 @@ def summarize(suite: str, jobs: list[Job], results: dict[str, dict], conditions:
     """The summary object (module docstring) of ``jobs`` with the ``results`` finished so far
     (job key -> route result). ``conditions``: the evaluation config's condition set;
     ``reference``: the agent the others are compared with route by route (``paired``)."""
-    from gp3_ros.core.config import to_dict
-
     keys = CELL_KEYS[suite]
     planned: dict[tuple, int] = {}
     routes = []
