@@ -9,18 +9,17 @@ that load plugins (0.26-0.29; 1.x dropped plugin loading). The registered episod
 world's ``max_episode_steps`` (config/world.yaml).
 """
 
+import gymnasium as gym
+
 from gp3_ros.env.driving_env import MEASUREMENTS_SPACE, DrivingEnv, measurements
 from gp3_ros.env.vector_env import make_vector_env
+from gp3_ros.world.world import load_world_config
 
 ENV_ID = "gp3_ros/Driving-v0"
 
 
 def register_envs() -> None:
     """Register ``gp3_ros/Driving-v0`` with gymnasium (idempotent)."""
-    import gymnasium as gym
-
-    from gp3_ros.world.world import load_world_config
-
     if ENV_ID not in gym.registry:
         gym.register(id=ENV_ID, entry_point="gp3_ros.env.driving_env:DrivingEnv",
                      max_episode_steps=load_world_config().max_episode_steps)

@@ -44,6 +44,7 @@ from gp3_ros.observation.measurements import MEASUREMENTS_SPACE, measurements  #
 from gp3_ros.policy.layout import network_layout
 from gp3_ros.policy.observation import make_policy_builder
 from gp3_ros.world.world import DrivingWorld, WorldConfig, load_world_config
+from gp3_ros.observation.render import composite
 
 EXPERTS = ("follower",)
 BEV_LAYOUTS = ("chw", "hwc")
@@ -140,7 +141,6 @@ class DrivingEnv(gym.Env):
         """``rgb_array``: the BEV colour composite of the current observation, uint8 (H, W, 3)."""
         if self.render_mode != "rgb_array":
             return None
-        from gp3_ros.observation.render import composite
 
         b = self.builder if self.builder is not None else self._render_builder
         if b is None or b._state is None:

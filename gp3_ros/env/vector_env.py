@@ -21,15 +21,20 @@ from __future__ import annotations
 import os
 import signal
 import threading
+import time
 from functools import partial
 from typing import Any, Sequence
+
+from gymnasium.vector import AsyncVectorEnv, AutoresetMode
+
+from gp3_ros.core.errors import InputError
+from gp3_ros.env.driving_env import DrivingEnv
+from gp3_ros.world.towns import DEFAULT_TOWN, Town, resolve_town
 
 SEED_STRIDE = 100_003
 
 
 def _watch_parent(parent_pid: int, period_s: float = 1.0) -> None:
-    import time
-
     while True:
         time.sleep(period_s)
         if os.getppid() != parent_pid:
@@ -54,7 +59,6 @@ def _make_worker_env(town: Any, density: str, seed: int, config: Any, ego_driver
         torch.set_num_threads(1)
     except Exception:  # torch is optional for the world itself
         pass
-    from gp3_ros.env.driving_env import DrivingEnv
 
     return DrivingEnv(town=town, density=density, seed=seed, config=config, ego_driver=ego_driver,
                       observation_builder=observation_builder, rules_config=rules_config,
@@ -79,15 +83,9 @@ def make_vector_env(towns: Sequence[Any] | str | None = None, n_envs: int = 2,
     ``bev_layout="hwc"``: each worker converts its BEV to the policy network's layout before
     sending it (the trainer's; :mod:`gp3_ros.policy.layout`).
     """
-    from gymnasium.vector import AsyncVectorEnv
-
-    from gp3_ros.core.errors import InputError
-
     if n_envs < 1:
         raise InputError(f"n_envs = {n_envs} must be >= 1")
     if towns is None:
-        from gp3_ros.world.towns import DEFAULT_TOWN
-
         towns = [DEFAULT_TOWN]
     if isinstance(towns, str):
         towns = [towns]
@@ -98,14 +96,12 @@ def make_vector_env(towns: Sequence[Any] | str | None = None, n_envs: int = 2,
         raise InputError("observation_builder for a vector env must be None or 'default' "
                          "(builders are made in the workers)")
     # Resolve towns here so that a bad name fails in the parent with a clear message.
-    from gp3_ros.world.towns import Town, resolve_town
 
     resolved = [t if isinstance(t, Town) else resolve_town(t, None) for t in towns]
     pid = os.getpid()
     fns = [partial(_make_worker_env, resolved[i % len(resolved)], density,
                    seed + i * SEED_STRIDE, config, ego_driver, observation_builder, pid,
                    rules_config, prediction, expert, bev_layout) for i in range(n_envs)]
-    from gymnasium.vector import AutoresetMode
 
     # Observations through shared memory, the rest (rewards, infos, a final observation) through
     # the pipes: pickling a 774 KB BEV through a pipe cost 10.9 ms a worker step against 4.2 in
