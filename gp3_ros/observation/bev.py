@@ -111,6 +111,7 @@ def compose(m1: np.ndarray, m2: np.ndarray) -> np.ndarray:
 
 def crop_static(static_map, geom: BevGeometry, m_world_to_crop: np.ndarray) -> np.ndarray:
     """The packed static raster cropped to the BEV frame (H, W) uint8, one warpAffine."""
+    # cv2: loaded on first use, not when this module is imported
     import cv2
 
     m = compose(static_map.world_to_raster(), invert_similarity(m_world_to_crop))  # crop->raster
@@ -148,6 +149,7 @@ def fill_fixed(img: np.ndarray, polys_fixed: np.ndarray, value: int = 255) -> No
 
     Not one ``cv2.fillPoly`` for all: it fills with the even-odd rule, so two overlapping boxes
     (a group of pedestrians, a queue of cars) would cut a hole into each other."""
+    # cv2: loaded on first use, not when this module is imported
     import cv2
 
     v = int(value)
@@ -158,6 +160,7 @@ def fill_fixed(img: np.ndarray, polys_fixed: np.ndarray, value: int = 255) -> No
 def polylines_by_state(img: np.ndarray, seg_fixed: np.ndarray, state: np.ndarray,
                        thickness_px: int, values: dict[int, int]) -> None:
     """Fixed-point segments (M, 2, 2), one cv2.polylines per state; red drawn last (on top)."""
+    # cv2: loaded on first use, not when this module is imported
     import cv2
 
     for st in (LIGHT_GREEN, LIGHT_YELLOW, LIGHT_RED):
@@ -194,6 +197,7 @@ def draw_route(img: np.ndarray, route_xy: np.ndarray, m: np.ndarray, cache: Rout
     circle reaches the crop's circle, in one cv2.polylines call (cv2 clips the rest)."""
     if route_xy.shape[0] < 2:
         return
+    # cv2: loaded on first use, not when this module is imported
     import cv2
 
     pts, mid, reach = cache.get(route_xy)

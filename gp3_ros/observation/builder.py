@@ -51,6 +51,7 @@ from gp3_ros.prediction.cadence import PredictionScheduler, check_cadence
 from gp3_ros.prediction.interface import PredictedTrajectories
 from gp3_ros.prediction.routing import (PREDICTOR_NAMES, PredictionRouter,  # noqa: F401
                                         concat_predictions, resolve_predictor)
+from gp3_ros.world.towns import get_town
 
 _concat_predictions = concat_predictions  # the name older callers import
 
@@ -394,6 +395,7 @@ class ObservationBuilder:
 
         # O_c ---------------------------------------------------------------------------
         packed = crop_static(self.static_map, geom, m)
+        # cv2: loaded on first use, not when this module is imported
         import cv2
 
         cv2.LUT(packed, self._lut_road, dst=bev[0])
@@ -488,8 +490,6 @@ def make_observation_builder(town_or_net_path: str | Path, config: ObservationCo
     if p.suffix == ".xml" or p.is_file():
         net = p
     else:
-        from gp3_ros.world.towns import get_town
-
         net = get_town(str(town_or_net_path)).net_path
     smap = StaticMap.from_net(net, config.static_map, px_per_m=config.bev.px_per_m)
     return ObservationBuilder(config, smap, predictor, track_history)

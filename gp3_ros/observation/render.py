@@ -45,6 +45,7 @@ def composite(bev: np.ndarray, channels: list[str], geom: BevGeometry, light_val
     fut = _group(channels, "future")
     if fut:
         heat = m[fut].max(axis=0)
+        # cv2, matplotlib: loaded on first use, not when this module is imported
         from matplotlib import colormaps
 
         rgb = colormaps["inferno"](0.35 + 0.65 * heat)[..., :3]
@@ -85,6 +86,7 @@ def save_figure(bev: np.ndarray, channels: list[str], groups: list[str], geom: B
                 light_values: dict[str, int], path: str | Path, title: str = "",
                 measurements: np.ndarray | None = None) -> Path:
     """Write the tiles + composite PNG to ``path`` (atomically)."""
+    # matplotlib: loaded on first use, not when this module is imported
     import matplotlib
 
     matplotlib.use("Agg")

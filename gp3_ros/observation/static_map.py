@@ -32,6 +32,9 @@ from gp3_ros.core.config import param
 from gp3_ros.core.errors import ConfigError, InputError
 from gp3_ros.core.files import write_atomic
 from gp3_ros.rules.road_index import offset_polyline  # the one lane-border offset
+from gp3_ros.core.paths import cache_dir
+from gp3_ros.observation.bev import cv2_thickness
+from gp3_ros.rules.road_index import RoadIndex, is_road_lane
 
 # One bit per layer in the packed raster.
 LAYER_BITS = {
@@ -128,8 +131,6 @@ def read_geometry(net_path: Path, config: StaticMapConfig) -> _Geometry:
     """Parse the net with sumolib into polygons and polylines (world frame). The road layer is
     the rules' drivable area itself (``RoadIndex.drivable``): one definition of "road" for the
     BEV and the layout-collision test (``road_index.is_road_lane``: bus lanes are road too)."""
-    from gp3_ros.rules.road_index import RoadIndex, is_road_lane
-
     index = RoadIndex.from_net(net_path)
     net = index.net
     g = _Geometry([], [], [], [], [], [], [], (0.0, 0.0, 0.0, 0.0), road=index.drivable)
@@ -233,8 +234,6 @@ class StaticMap:
         smap = None
         cache_file = None
         if use_cache:
-            from gp3_ros.core.paths import cache_dir
-
             cache_file = cache_dir() / "bev_maps" / f"{path.name.split('.')[0]}_{key}.npz"
             if cache_file.is_file():
                 try:
@@ -253,6 +252,7 @@ class StaticMap:
     def rasterise(cls, geom: _Geometry, config: StaticMapConfig, px_per_m: float,
                   name: str = "") -> "StaticMap":
         """Draw every layer tile by tile (peak memory: a few tiles, whatever the map size)."""
+        # cv2: loaded on first use, not when this module is imported
         import cv2
 
         ppm = float(px_per_m)
@@ -274,7 +274,6 @@ class StaticMap:
         groups = {k: to_px(getattr(geom, k)) for k in
                   ("junctions", "walkingareas", "vehicle_lanes", "sidewalks", "crossings",
                    "solid", "broken")}
-        from gp3_ros.observation.bev import cv2_thickness
 
         line_px = cv2_thickness(config.lane_marking_width_m * ppm)
         pad = line_px + 2
@@ -297,6 +296,7 @@ class StaticMap:
         def fill_area(img: np.ndarray, area, r0: int, c0: int) -> None:
             """Fill a shapely area clipped to the tile: each polygon's outline and holes in one
             fillPoly call (even-odd), so holes stay holes."""
+            # shapely: loaded on first use, not when this module is imported
             import shapely
 
             p0 = pad / ppm
@@ -397,6 +397,7 @@ class StaticMap:
         blob = self._png.get((r, c))
         if blob is None:
             return None
+        # cv2: loaded on first use, not when this module is imported
         import cv2
 
         t = cv2.imdecode(np.frombuffer(blob, np.uint8), cv2.IMREAD_UNCHANGED)
