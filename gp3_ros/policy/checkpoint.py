@@ -71,6 +71,7 @@ def read_policy(path: str | Path) -> dict[str, Any]:
 
 def build_policy(obj: dict[str, Any], path: str | Path):
     """(GP3NetPolicy with the checkpoint's weights, PolicyConfig, ObservationConfig)."""
+    # torch, networkx, gymnasium (via gp3_ros.observation): loaded on first use, not at import
     from gp3_ros.observation.builder import ObservationConfig
     from gp3_ros.policy.network import GP3NetPolicy
 
@@ -102,6 +103,7 @@ class LoadedPolicy:
 
     def act(self, bev: np.ndarray, measurements: np.ndarray) -> np.ndarray:
         """Deterministic [acc, steer] (float64, (2,)) for one observation."""
+        # torch: loaded on first use, not when this module is imported
         import torch
 
         c, h, w = self.model.input_shape

@@ -6,6 +6,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from gp3_ros.core.config import load_config, param
+from gp3_ros.core.errors import ConfigError
 
 
 @dataclass
@@ -50,8 +51,6 @@ class PolicyConfig:
                                 "distribution math and optimizer state stay fp32")
 
     def validate(self) -> None:
-        from gp3_ros.core.errors import ConfigError
-
         n = len(self.conv_channels)
         if n < 1 or len(self.conv_kernels) != n or len(self.conv_strides) != n:
             raise ConfigError(f"conv_channels / conv_kernels / conv_strides must have the same "
