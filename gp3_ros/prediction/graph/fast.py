@@ -41,6 +41,7 @@ import threading
 
 import torch
 
+from gp3_ros.core.cpu import bf16_native
 from gp3_ros.prediction.graph import native
 from gp3_ros.prediction.graph.model import GraphInputs, backward_states, heading_frame
 from gp3_ros.prediction.graph.scene_graph import modulating_filter
@@ -479,8 +480,6 @@ def _stacked_bf16(w_hh: torch.Tensor) -> torch.Tensor:
 def bf16_supported() -> bool:
     """True where bfloat16 matrix products run natively (AMX or AVX-512 bf16) in oneDNN: what
     ``decoder_precision: auto`` picks bf16 on. Elsewhere bf16 would be emulated (slower)."""
-    from gp3_ros.core.cpu import bf16_native
-
     return bf16_native()
 
 

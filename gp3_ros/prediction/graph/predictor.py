@@ -16,17 +16,21 @@ of the modes with the mixture's total spread as sigma).
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import torch
 
+from gp3_ros.core.errors import InputError
 from gp3_ros.core.paths import share_dir
 from gp3_ros.core.state import PEDESTRIAN, VEHICLE
 from gp3_ros.prediction.baselines import ConstantVelocityPredictor
 from gp3_ros.prediction.checkpoint import load_checkpoint
 from gp3_ros.prediction.graph.config import (CLASS_BY_NAME, PredictorConfig,
                                              load_predictor_config)
+from gp3_ros.prediction.graph.fast import (FastInference, decode_joint, encode_joint, joint_key,
+                                           resolve_precision)
 from gp3_ros.prediction.interface import AgentHistories, PredictedTrajectories
 
 
@@ -45,8 +49,6 @@ class ModelRunner:
     """
 
     def __init__(self, model, agent_class: str):
-        from gp3_ros.prediction.graph.fast import FastInference
-
         self.model = model.eval()
         self.cfg = model.cfg
         self.agent_class = agent_class
@@ -116,8 +118,6 @@ def _run_joint(jobs: list, precision: str = "fp32") -> list[tuple[np.ndarray, ..
     (:func:`.fast.decode_joint`: stacked weights, one ``baddbmm`` per step for all models).
     Returns :meth:`ModelRunner.run`'s outputs per job (float32 arrays on the joint path: the
     caller copies them into float64 arrays)."""
-    from gp3_ros.prediction.graph.fast import decode_joint, encode_joint, joint_key
-
     states, results = [], [None] * len(jobs)
     prepared = []
     for j, (runner, args, modes) in enumerate(jobs):
@@ -172,17 +172,13 @@ class GraphPredictor:
             self.runners[cls_id] = runner
         horizons = {r.cfg.horizon for r in self.runners.values()}
         if len(horizons) > 1:
-            from gp3_ros.core.errors import InputError
-
             raise InputError(f"vehicle and pedestrian models predict different horizons "
                              f"{sorted(horizons)}")
         self.horizon = horizons.pop() if horizons else self.config.baseline.horizon
         self.modes = max([r.cfg.inference_modes for r in self.runners.values()] or [1])
-        from dataclasses import replace
 
         self.fallback = ConstantVelocityPredictor(replace(self.config.baseline,
                                                           horizon=self.horizon))
-        from gp3_ros.prediction.graph.fast import resolve_precision
 
         # decoder precision of the fast path (``inference.decoder_precision``; auto: bf16 where
         # the CPU multiplies bf16 natively)
@@ -216,8 +212,6 @@ class GraphPredictor:
         for cls_id, runner in self.runners.items():
             cfg = runner.cfg
             if abs(cfg.dt - h.dt) > 1e-6:
-                from gp3_ros.core.errors import InputError
-
                 raise InputError(f"AgentHistories.dt = {h.dt} but the {runner.agent_class} "
                                  f"model expects {cfg.dt}")
             tgt = np.flatnonzero((h.agent_class == cls_id) &

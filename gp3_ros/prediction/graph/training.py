@@ -23,6 +23,7 @@ import numpy as np
 import torch
 
 from gp3_ros.core.config import to_dict
+from gp3_ros.core.console import progress
 from gp3_ros.core.errors import InputError
 from gp3_ros.prediction.checkpoint import read_checkpoint, save_checkpoint
 from gp3_ros.prediction.datasets import WindowSet
@@ -102,8 +103,6 @@ def train(agent_class: str, mc: ModelConfig, tc: TrainConfig, train_ws: WindowSe
           resume: bool = False, meta: dict | None = None, show_progress: bool = True,
           tensorboard: bool = True, log=print) -> dict:
     """Train and write the checkpoints; returns a summary dict (steps, best validation...)."""
-    from gp3_ros.core.console import progress
-
     out = Path(out)
     steps = int(steps if steps is not None else tc.steps)
     if len(train_ws) == 0:
@@ -142,6 +141,7 @@ def train(agent_class: str, mc: ModelConfig, tc: TrainConfig, train_ws: WindowSe
         val = val_ws.subset(np.sort(vi))
     writer = None
     if tensorboard:
+        # tensorboard: loaded on first use, not when this module is imported
         from torch.utils.tensorboard import SummaryWriter
 
         writer = SummaryWriter(log_dir=str(tensorboard_dir(out)), purge_step=start or None)
