@@ -97,6 +97,7 @@ def _alive(pid: int) -> bool:
 
 def _last_flushed_ns(path: Path) -> int | None:
     """Log time of the last message a file holds (from its summary), None if unreadable."""
+    # lz4, zstandard: loaded on first use, not when this module is imported
     from mcap.reader import make_reader
 
     try:
@@ -298,6 +299,7 @@ class BagRecorder:
 
 def _file_entry(path: Path) -> dict:
     """A rosbag2 ``files`` entry of an existing file, from its summary (empty if unreadable)."""
+    # lz4, zstandard: loaded on first use, not when this module is imported
     from mcap.reader import make_reader
 
     try:
@@ -311,6 +313,7 @@ def _file_entry(path: Path) -> dict:
 
 
 def _topic_counts(path: Path) -> dict[str, int]:
+    # lz4, zstandard: loaded on first use, not when this module is imported
     from mcap.reader import make_reader
 
     try:

@@ -70,6 +70,7 @@ def check_output(path: Path, what: str) -> None:
 
 class _Renderer:
     def __init__(self, observation_config, scale: int):
+        # cv2, networkx, gymnasium: loaded on first use, not when this module is imported
         import cv2
 
         from gp3_ros.nodes.messages import EGO_DTYPE, PREDICTION_DTYPE
@@ -93,6 +94,7 @@ class _Renderer:
     def frame(self, ctx: np.ndarray, fut: np.ndarray | None, ego: np.ndarray | None,
               preds: np.ndarray | None, route_xy: np.ndarray | None, command, sim_s: float,
               banners: list[str]) -> np.ndarray:
+        # networkx, gymnasium (via gp3_ros.observation): loaded on first use, not at import
         from gp3_ros.observation.render import composite
 
         cv2, s = self.cv2, self.scale
@@ -157,6 +159,7 @@ def render_recording(path: str | Path, out: str | Path | None = None,
     """Write the video ``out`` (mp4) and/or PNG frames under ``frames_dir``; returns
     ``{"frames", "out", "frames_dir", "width", "height", "start_s", "end_s"}``. ``start_s`` /
     ``end_s``: seconds from the recording's first message; ``every``: keep every N-th step."""
+    # cv2, networkx, gymnasium: loaded on first use, not when this module is imported
     import cv2
     from rosbags.highlevel import AnyReader
 

@@ -70,6 +70,7 @@ def qos_yaml(reliability: str = "reliable", durability: str = "volatile", depth:
 def compressor(compression: str):
     """``(mcap compression name, bytes -> bytes)`` for ``compression`` in :data:`COMPRESSIONS`."""
     if compression == "zstd":
+        # lz4, zstandard: loaded on first use, not when this module is imported
         import zstandard
 
         z = zstandard.ZstdCompressor(level=ZSTD_LEVEL)
