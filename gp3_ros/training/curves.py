@@ -78,6 +78,7 @@ def plot_runs(runs: dict[str, str | Path], out: str | Path, smooth: int = 3) -> 
     """One figure: four rows of PPO panels (:data:`PANELS`, x = PPO environment steps, so a
     run and its ablation compare at equal PPO steps) and, where a run has a warm start in its
     progress, a row for it (:data:`WARM_PANELS`, x = pass over the labels)."""
+    # matplotlib, numpy: loaded on first use, not when this module is imported
     import matplotlib
 
     matplotlib.use("Agg")

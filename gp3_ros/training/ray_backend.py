@@ -15,9 +15,12 @@ from typing import Any, Sequence
 
 import numpy as np
 from gymnasium.vector import VectorEnv
+from gymnasium.vector.utils import batch_space
 
 from gp3_ros.core.errors import InputError
+from gp3_ros.env.driving_env import DrivingEnv
 from gp3_ros.env.vector_env import SEED_STRIDE
+from gp3_ros.world.towns import Town, resolve_town
 
 
 def connect_ray(address: str | None, num_cpus: int) -> bool:
@@ -64,10 +67,10 @@ class _EnvWorker:
 
     def __init__(self, town: Any, density: str, seed: int, config: Any, prediction: str,
                  expert: str | None) -> None:
+        # torch: loaded on first use, not when this module is imported
         import torch
 
         torch.set_num_threads(1)
-        from gp3_ros.env.driving_env import DrivingEnv
 
         self.env = DrivingEnv(town=town, density=density, seed=seed, config=config,
                               observation_builder="default", state_in_info=False,
@@ -100,7 +103,6 @@ class RayVectorEnv(VectorEnv):
             import ray
         except ImportError:
             raise InputError("--backend ray needs the ray package (pip install ray)") from None
-        from gp3_ros.world.towns import Town, resolve_town
 
         self._ray = ray
         self._owns_ray = connect_ray(address, max(2, n_envs))
@@ -112,7 +114,6 @@ class RayVectorEnv(VectorEnv):
         obs_space, act_space = ray.get(self.actors[0].spaces.remote())
         self.single_observation_space = obs_space
         self.single_action_space = act_space
-        from gymnasium.vector.utils import batch_space
 
         self.observation_space = batch_space(obs_space, self.num_envs)
         self.action_space = batch_space(act_space, self.num_envs)

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import hashlib
 import json
 import math
 import os
@@ -39,15 +40,17 @@ from gp3_ros.core.checkpoint import check_state_dict, read_checked, save_atomic
 from gp3_ros.core.config import from_dict, to_dict
 from gp3_ros.core.console import progress_bar
 from gp3_ros.core.errors import InputError
-from gp3_ros.policy.checkpoint import save_policy
+from gp3_ros.policy.checkpoint import build_policy, read_policy, save_policy
 from gp3_ros.policy.config import PolicyConfig
 from gp3_ros.policy.network import GP3NetPolicy
+from gp3_ros.policy.observation import make_policy_builder
 from gp3_ros.training.buffer import RolloutBuffer, compute_gae
 from gp3_ros.training.config import TrainConfig
 from gp3_ros.training.dagger import (LabelStore, bc_update, collect_round, expert_probability)
 from gp3_ros.training.ppo import actor_critic_parameters, ppo_update
 from gp3_ros.training.rollout import VectorCollector, derived_seeds, summarize_episodes
 from gp3_ros.training.transfer import to_device
+from gp3_ros.world.world import load_world_config
 
 STATE_KIND = "gp3_ros.train_state"
 STATE_VERSION = 1
@@ -96,6 +99,7 @@ class Trainer:
                  warm_labels: str | Path | None = None, backend: str = "local",
                  ray_address: str | None = None, log: Callable[[str], None] = print,
                  show_progress: bool = True) -> None:
+        # networkx, gymnasium (via gp3_ros.observation): loaded on first use, not at import
         from gp3_ros.observation.builder import load_observation_config
 
         self.cfg = cfg
@@ -131,12 +135,12 @@ class Trainer:
     def _make_envs(self):
         c = self.cfg.env
         world = {"max_episode_steps": c.max_episode_steps}
-        from gp3_ros.world.world import load_world_config
 
         wcfg = dataclasses.replace(load_world_config(), **world)
         # The expert labels DAgger's states, and PPO's when its imitation term is on.
         expert = "follower" if self.cfg.dagger.rounds > 0 or self.cfg.ppo.bc_coef > 0 else None
         if self.backend == "ray":
+            # networkx, gymnasium (via gp3_ros.training): loaded on first use, not at import
             from gp3_ros.training.ray_backend import RayVectorEnv
 
             return RayVectorEnv(c.towns, c.n_envs, c.density, self.cfg.run.seed, wcfg,
@@ -151,8 +155,6 @@ class Trainer:
     def _observation_layout(self) -> tuple[tuple[int, int, int], int]:
         """(BEV shape (C, H, W), number of O_f channels at its end) of the run's observation;
         stored and batched as (H, W, C) (:mod:`gp3_ros.policy.layout`)."""
-        from gp3_ros.policy.observation import make_policy_builder
-
         b = make_policy_builder(self.cfg.env.towns[0], "none", self.obs_cfg)
         return (b.n_channels, b.geom.height, b.geom.width), b.future.n_channels
 
@@ -280,8 +282,6 @@ class Trainer:
             self.log(f"resumed {self.run_dir}: {self.state.dagger_rounds_done} DAgger rounds, "
                      f"{self.state.ppo_updates_done} PPO updates, {self.state.env_steps} env steps")
         elif self.init_checkpoint is not None:
-            from gp3_ros.policy.checkpoint import build_policy, read_policy
-
             obj = read_policy(self.init_checkpoint)
             init_model, _, _ = build_policy(obj, self.init_checkpoint)
             check_state_dict(model, init_model.state_dict(), self.init_checkpoint,
@@ -289,6 +289,7 @@ class Trainer:
             model.load_state_dict(init_model.state_dict())
             self.log(f"initialised from {self.init_checkpoint}")
         self._truncate_progress()
+        # tensorboard: loaded on first use, not when this module is imported
         from torch.utils.tensorboard import SummaryWriter
 
         self.writer = SummaryWriter(str(self.run_dir / "tb"),
@@ -452,8 +453,6 @@ class Trainer:
     def _frozen_encoder_weights(self, model, source: dict) -> dict:
         """The encoder weights of a heads-only resume state: those of the ``--init`` checkpoint
         it was started from, which must be the same file (its sha256 is in the state)."""
-        from gp3_ros.policy.checkpoint import build_policy, read_policy
-
         if self.init_checkpoint is None:
             raise InputError(f"--resume {self._state_path()}: the run froze the encoder of "
                              f"{source['path']}; pass it again as --init")
@@ -686,8 +685,6 @@ def _check_run_dir(run_dir: Path) -> None:
 
 
 def _sha256(path) -> str:
-    import hashlib
-
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
