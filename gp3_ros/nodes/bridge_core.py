@@ -165,6 +165,7 @@ class BridgeLoop:
             self._publish(ev.state, ev.step)
 
     def _route_ended(self, route_log, ns: int) -> None:
+        # networkx (via gp3_ros.metrics): loaded on first use, not at import
         from gp3_ros.metrics.driving import route_metrics
 
         if self.params.routes and len(self.records) >= self.params.routes:

@@ -7,8 +7,11 @@ shutdown on Ctrl-C / SIGTERM)."""
 from __future__ import annotations
 
 import argparse
+import atexit
 import dataclasses
+import gc
 import importlib
+import json
 import os
 import sys
 import time
@@ -23,6 +26,7 @@ from rclpy.task import Future
 
 from gp3_ros.core.config import flatten, from_dict, unflatten
 from gp3_ros.core.errors import ConfigError, Gp3Error, InputError
+from gp3_ros.core.files import write_atomic
 from gp3_ros.nodes import contract as C
 from gp3_ros.nodes import messages
 from gp3_ros.nodes.contract import DIAGNOSTICS, Topic
@@ -84,9 +88,6 @@ class CallbackTimes:
     One JSON file per process, ``callbacks-<pid>.json``, written at exit."""
 
     def __init__(self, folder: str):
-        import atexit
-        import gc
-
         self.folder = folder
         self.rows: dict[str, list[tuple[int, float, float, float, float]]] = {}
         self._gc_ns = 0  # GC pause time so far in this process
@@ -121,20 +122,12 @@ class CallbackTimes:
 
     def close(self) -> None:
         """Write the file and stop timing the collector."""
-        import atexit
-        import gc
-
         self.write()
         if self._on_gc in gc.callbacks:
             gc.callbacks.remove(self._on_gc)
         atexit.unregister(self.close)
 
     def write(self) -> None:
-        import json
-        import os
-
-        from gp3_ros.core.files import write_atomic
-
         cols = ("sent_ns", "wait_ms", "run_ms", "cpu_ms", "gc_ms")
         write_atomic(os.path.join(self.folder, f"callbacks-{os.getpid()}.json"), json.dumps(
             {key: dict(zip(cols, map(list, zip(*rows)))) for key, rows in self.rows.items()
@@ -244,8 +237,6 @@ def freeze_heap() -> None:
     during the run scan only what the steps allocate. Measured (gp3 bench stack
     --callback-times, docs/ros.md): without it a full collection in the planner paused a
     callback for up to 0.5 s."""
-    import gc
-
     gc.collect()
     gc.freeze()
 

@@ -14,6 +14,8 @@ import importlib
 import sys
 import time
 
+from gp3_ros.core.errors import Gp3Error
+
 #: seconds the container keeps spinning after the bridge finished (its last messages delivered)
 LINGER_S = 0.5
 
@@ -52,10 +54,10 @@ def main(argv: list[str] | None = None) -> int:
               f"known nodes (unknown: {unknown})", file=sys.stderr)
         return 2
 
+    # rclpy, networkx, gymnasium: loaded on first use, not when this module is imported
     import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
-    from gp3_ros.core.errors import Gp3Error
     from gp3_ros.nodes.common import freeze_heap
 
     rclpy.init(args=argv)

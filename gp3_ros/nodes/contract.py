@@ -14,6 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from gp3_ros.core.errors import InputError
+
 #: the safe-stop command [acc, steer]: full brake, straight
 STOP_ACTION = np.array([-1.0, 0.0])
 #: one simulation step in stamp nanoseconds
@@ -106,8 +108,6 @@ NODE_EXECUTABLES = ("sim_bridge_node", "trajectory_prediction_node", "future_mas
 
 
 def topic(name: str) -> Topic:
-    from gp3_ros.core.errors import InputError
-
     if name not in BY_NAME:
         raise InputError(f"topic {name!r} is not in the contract (known: "
                          f"{', '.join(sorted(BY_NAME))})")

@@ -25,6 +25,7 @@ class FutureMaskNode(Gp3Node):
 
     def __init__(self) -> None:
         super().__init__("future_mask_node")
+        # networkx, gymnasium, numpy (via gp3_ros.observation): loaded on first use, not at import
         from gp3_ros.observation.bev import BevGeometry
         from gp3_ros.observation.builder import load_observation_config
         from gp3_ros.observation.future_masks import FutureMaskGenerator

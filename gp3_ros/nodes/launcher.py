@@ -31,7 +31,7 @@ import yaml
 
 from gp3_ros.core.config import from_dict, to_dict
 from gp3_ros.core.console import log
-from gp3_ros.core.errors import InputError
+from gp3_ros.core.errors import Gp3Error, InputError
 from gp3_ros.core.files import write_atomic
 from gp3_ros.core.paths import config_dir
 from gp3_ros.nodes import contract as C
@@ -176,6 +176,7 @@ def policy_inputs(policy: str, run_dir: Path, lag_steps: int | None = None
     """(prediction mode, path of the run's observation.yaml): the one the policy was trained
     with, its ``prediction.lag_steps`` set to ``lag_steps`` when given (which prediction O_f
     draws: a choice of the run, validated against the horizon like any observation config)."""
+    # cv2 (via gp3_ros.policy): loaded on first use, not at import
     from gp3_ros.policy import load_policy
 
     lp = load_policy(policy)
@@ -392,7 +393,7 @@ def recording_gaps(record: str | Path) -> list[dict]:
     """The missing spans the recorder wrote in its recording's state file (gp3_ros.recording:
     a recorder continuing a dead one's recording records the span from the last message flushed
     to its own first one), each with ``words`` for the report."""
-    from gp3_ros.core.errors import Gp3Error
+    # mcap (via gp3_ros.recording): loaded on first use, not at import
     from gp3_ros.recording import read_state
 
     try:

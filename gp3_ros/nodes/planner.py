@@ -21,6 +21,10 @@ from gp3_ros.nodes import messages as M
 from gp3_ros.nodes.common import Gp3Node, node_main
 from gp3_ros.nodes.planner_core import FallbackFuture, PlannerCore
 from gp3_ros.nodes.tracks import release, shared_tracks
+from gp3_ros.observation.bev import BevGeometry
+from gp3_ros.observation.builder import channel_table_of, load_observation_config
+from gp3_ros.observation.future_masks import FutureMaskGenerator
+from gp3_ros.observation.render import composite
 
 
 class PlannerNode(Gp3Node):
@@ -28,11 +32,9 @@ class PlannerNode(Gp3Node):
 
     def __init__(self) -> None:
         super().__init__("planner_node")
+        # torch, cv2: loaded on first use, not when this module is imported
         import torch
 
-        from gp3_ros.observation.bev import BevGeometry
-        from gp3_ros.observation.builder import channel_table_of, load_observation_config
-        from gp3_ros.observation.future_masks import FutureMaskGenerator
         from gp3_ros.policy import load_policy
 
         p = self.params
@@ -112,7 +114,6 @@ class PlannerNode(Gp3Node):
         self._viz_count += 1
         if self._viz_count % self.params.viz_every_steps:
             return
-        from gp3_ros.observation.render import composite
 
         p = self.ocfg.past
         values = {"green": p.green_value, "yellow": p.yellow_value, "red": p.red_value}

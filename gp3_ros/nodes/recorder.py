@@ -33,6 +33,7 @@ STOP_CHECK_S = 0.05
 class RecorderNode(Gp3Node):
     def __init__(self) -> None:
         super().__init__("recorder_node")
+        # mcap (via gp3_ros.recording): loaded on first use, not at import
         from gp3_ros.recording import BagRecorder, StopRequest, TopicSpec, qos_yaml, select_topics
 
         p = self.params

@@ -21,6 +21,9 @@ from gp3_ros.nodes import messages as M
 from gp3_ros.nodes.bridge_core import BridgeLoop, StartupGate
 from gp3_ros.nodes.common import Gp3Node, node_main
 from gp3_ros.nodes.sim_clock import SimClockWriter
+from gp3_ros.observation.builder import load_observation_config, make_observation_builder
+from gp3_ros.world.towns import resolve_town
+from gp3_ros.world.world import DrivingWorld, load_world_config
 
 
 def parse_await(entries: list[str], what: str) -> dict[str, int]:
@@ -39,9 +42,6 @@ class SimBridgeNode(Gp3Node):
 
     def __init__(self) -> None:
         super().__init__("sim_bridge_node")
-        from gp3_ros.observation.builder import load_observation_config, make_observation_builder
-        from gp3_ros.world.towns import resolve_town
-        from gp3_ros.world.world import DrivingWorld, load_world_config
 
         p = self.params
         wcfg = load_world_config(p.world_config or None)

@@ -25,6 +25,7 @@ class TrajectoryPredictionNode(Gp3Node):
 
     def __init__(self) -> None:
         super().__init__("trajectory_prediction_node")
+        # torch, networkx, gymnasium: loaded on first use, not when this module is imported
         from gp3_ros.observation.builder import load_observation_config
         from gp3_ros.prediction.cadence import is_prediction_step
         from gp3_ros.prediction.routing import per_class_predictors
