@@ -17,13 +17,14 @@ import itertools
 import os
 import time
 
+from gp3_ros.agents.autopilot import RandomAgent
+from gp3_ros.benchmarks.report import add_report_args, finish
 from gp3_ros.cli.common import non_negative_int, positive_int, progress, seed_int
 from gp3_ros.core.episodes import run_episodes
+from gp3_ros.core.errors import InputError
 
 
 def register(sub) -> None:
-    from gp3_ros.benchmarks.report import add_report_args
-
     p = sub.add_parser("env", help="world steps/s (random ego) beside highway-env highway-v0",
                        description=__doc__)
     p.add_argument("--town", default=None, help="town (default town01)")
@@ -47,7 +48,7 @@ def _pin_one_core() -> int | None:
 
 
 def bench_world(town, density: str, steps: int, seed: int) -> dict:
-    from gp3_ros.agents.autopilot import RandomAgent  # deferred: numpy, SUMO (`gp3 --help`)
+    # deferred: `gp3 --help` imports this module (see gp3_ros/cli/main.py)
     from gp3_ros.world.world import TIMER_KEYS, DrivingWorld
 
     world = DrivingWorld(None, town, density, seed)
@@ -81,6 +82,7 @@ def bench_world(town, density: str, steps: int, seed: int) -> dict:
 
 
 def bench_highway(steps: int, seed: int) -> dict:
+    # gymnasium: loaded on first use, not when this module is imported
     import gymnasium as gym
 
     try:
@@ -106,8 +108,7 @@ def bench_highway(steps: int, seed: int) -> dict:
 
 
 def run(args) -> int:
-    from gp3_ros.benchmarks.report import finish
-    from gp3_ros.core.errors import InputError
+    # deferred: `gp3 --help` imports this module (see gp3_ros/cli/main.py)
     from gp3_ros.world.towns import resolve_town
 
     if args.steps < 1 or args.highway_steps < 0:

@@ -16,6 +16,7 @@ import itertools
 import time
 from pathlib import Path
 
+from gp3_ros.agents.autopilot import make_agent
 from gp3_ros.benchmarks.report import add_report_args, finish
 from gp3_ros.cli.common import add_seed, log, non_negative_int, positive_int, progress
 from gp3_ros.core.episodes import run_episodes
@@ -52,7 +53,6 @@ def run(args) -> int:
     import cv2  # deferred, as torch: `gp3 --help` must not wait for them
 
     cv2.setNumThreads(1)
-    from gp3_ros.agents.autopilot import make_agent
     from gp3_ros.observation.builder import ObservationBuilder, load_observation_config
     from gp3_ros.observation.static_map import StaticMap
     from gp3_ros.world.towns import resolve_town

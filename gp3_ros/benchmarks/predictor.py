@@ -22,16 +22,24 @@ smaller model or faster arithmetic lowers. Target: under 5 ms.
 
 from __future__ import annotations
 
+import importlib.util
+import subprocess
+import sys
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
+from gp3_ros.benchmarks.report import add_report_args, finish
 from gp3_ros.cli.common import non_negative_int, positive_int, seed_int
+from gp3_ros.core.errors import InputError
+from gp3_ros.core.state import PEDESTRIAN, VEHICLE
+from gp3_ros.prediction.baselines import ConstantVelocityPredictor
+from gp3_ros.prediction.interface import AgentHistories
 
 
 def register(sub) -> None:
-    from gp3_ros.benchmarks.report import add_report_args
-
     p = sub.add_parser("predictor", help="graph predictor inference, one scene, one core",
                        description=__doc__.split("\n\n")[0])
     p.add_argument("--vehicles", type=non_negative_int, default=50, help="vehicles in the scene (default 50)")
@@ -56,9 +64,6 @@ def register(sub) -> None:
 
 def make_scene(n_veh: int, n_ped: int, seed: int = 0, h: int = 8, dt: float = 0.4):
     """A synthetic but plausible scene as AgentHistories (vehicles first)."""
-    from gp3_ros.core.state import PEDESTRIAN, VEHICLE
-    from gp3_ros.prediction.interface import AgentHistories
-
     rng = np.random.default_rng(seed)
     t = np.arange(h - 1, -1, -1)[None, :, None] * dt  # seconds before now
     lane = rng.integers(0, 4, n_veh)
@@ -80,7 +85,7 @@ def make_scene(n_veh: int, n_ped: int, seed: int = 0, h: int = 8, dt: float = 0.
 
 def build_predictor():
     """GraphPredictor with the shipped weights; fresh models of the config where missing."""
-    from gp3_ros.core.errors import InputError
+    # torch (via gp3_ros.prediction): loaded on first use, not at import
     from gp3_ros.prediction.graph import load_predictor_config
     from gp3_ros.prediction.graph.model import GraphTrajectron
     from gp3_ros.prediction.graph.predictor import GraphPredictor, ModelRunner
@@ -103,9 +108,8 @@ def _products_floor(gp, scene, repeats: int) -> dict:
     output head's (rows x horizon x hidden -> 5 K), fp32, at the shapes
     :func:`.graph.fast.decode_joint` uses (rows = targets x inference modes, padded to the
     largest model); their FLOPs and the rate reached."""
+    # torch: loaded on first use, not when this module is imported
     import torch
-
-    from gp3_ros.core.state import PEDESTRIAN, VEHICLE
 
     rows = [int((scene.agent_class == c).sum()) * gp.runners[c].cfg.inference_modes
             for c in (VEHICLE, PEDESTRIAN) if c in gp.runners and (scene.agent_class == c).any()]
@@ -145,9 +149,9 @@ def _products_floor(gp, scene, repeats: int) -> dict:
 def _variants(gp, scene, repeats: int) -> dict:
     """Median process CPU ms of the fast path with the fp32 / bf16 decoder and the native /
     PyTorch cell, the four taking turns on the same models (and max abs xy vs the reference)."""
+    # torch: loaded on first use, not when this module is imported
     import torch
 
-    from gp3_ros.core.state import PEDESTRIAN, VEHICLE
     from gp3_ros.prediction.graph import native
     from gp3_ros.prediction.graph.predictor import GraphPredictor
 
@@ -188,16 +192,8 @@ def _baseline_rev(gp, scene, rev: str, repeats: int) -> dict:
     """Median process CPU ms of this tree's fast path and of revision ``rev``'s (its
     ``fast.py`` and ``predictor.py`` from ``git show``, the rest of the package shared), taking
     turns (A, B, B, A, ...) on the same models and scene, and the max abs xy between the two."""
-    import importlib.util
-    import subprocess
-    import sys
-    import tempfile
-    from pathlib import Path
-
+    # torch: loaded on first use, not when this module is imported
     import torch
-
-    from gp3_ros.core.errors import InputError
-    from gp3_ros.core.state import PEDESTRIAN, VEHICLE
 
     root = Path(__file__).resolve().parents[2]
     tag = "".join(ch for ch in rev if ch.isalnum())[:12] or "rev"
@@ -244,12 +240,8 @@ def _baseline_rev(gp, scene, rev: str, repeats: int) -> dict:
 
 
 def run(args) -> int:
+    # torch: loaded on first use, not when this module is imported
     import torch
-
-    from gp3_ros.benchmarks.report import finish
-    from gp3_ros.core.errors import InputError
-    from gp3_ros.core.state import PEDESTRIAN, VEHICLE
-    from gp3_ros.prediction.baselines import ConstantVelocityPredictor
 
     if args.repeats < 1 or args.vehicles < 0 or args.pedestrians < 0:
         raise InputError("--repeats must be >= 1 and the agent counts >= 0")

@@ -18,19 +18,24 @@ machine the tail is mostly waiting to be scheduled. Per stage, from the recordin
 
 from __future__ import annotations
 
+import json
+import os
 import time
 from pathlib import Path
 
+import numpy as np
+
+from gp3_ros.agents import POLICY_AGENTS
 from gp3_ros.benchmarks.report import add_report_args, finish
 from gp3_ros.cli.common import add_seed, log, non_negative_int, positive_int
+from gp3_ros.core.errors import InputError
+from gp3_ros.core.paths import cache_dir
 
 P99_TARGET_MS = 25.0
 RSS_TARGET_MB = 2048.0
 
 
 def register(sub) -> None:
-    from gp3_ros.agents import POLICY_AGENTS
-
     p = sub.add_parser("stack", help="latency and memory of the ROS 2 node stack",
                        description=__doc__)
     g = p.add_mutually_exclusive_group()
@@ -73,8 +78,6 @@ def register(sub) -> None:
 
 def busy_processes(limit: int = 6) -> list[dict]:
     """Other processes with CPU time in the last ~0.5 s (pid, name, share of one core, nice)."""
-    import os
-
     def snapshot() -> dict[int, tuple[int, str, int]]:
         out = {}
         for d in os.listdir("/proc"):
@@ -105,7 +108,7 @@ STAGE_TOPICS = ("/gp3/ego/state", "/gp3/bev/context_past", "/gp3/prediction/traj
 def stage_times(record: Path, warmup: int) -> dict:
     """Receive time of each stage's message after the objects message of the same step (ms,
     p50 / p99), on the prediction steps and on the others, from the recording."""
-    import numpy as np
+    # mcap: loaded on first use, not when this module is imported
     from mcap.reader import make_reader
 
     from gp3_ros.recording import read_state
@@ -140,10 +143,6 @@ def callback_times(folder: Path) -> dict:
     """Per ``node topic``: p50 / p99 / max of the callbacks' ``wait_ms`` (send to start: DDS
     and waiting for the executor), ``run_ms``, ``preempted_ms`` (wall minus thread CPU) and
     ``gc_ms``, and their count (from :class:`gp3_ros.nodes.common.CallbackTimes`' files)."""
-    import json
-
-    import numpy as np
-
     out = {}
     for path in sorted(folder.glob("callbacks-*.json")):
         for key, cols in json.loads(path.read_text()).items():
@@ -159,12 +158,7 @@ def callback_times(folder: Path) -> dict:
 
 
 def run(args) -> int:
-    import os
-
-    import numpy as np
-
-    from gp3_ros.core.errors import InputError
-    from gp3_ros.core.paths import cache_dir
+    # networkx, gymnasium (via gp3_ros.nodes): loaded on first use, not at import
     from gp3_ros.nodes.launcher import run_stack, tail
     from gp3_ros.world.towns import resolve_town
 

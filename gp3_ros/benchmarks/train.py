@@ -23,18 +23,21 @@ one run with each other.
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
+import json
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
+from gp3_ros.benchmarks.report import add_report_args, finish
 from gp3_ros.cli.common import positive_int
 from gp3_ros.core.cpu import bf16_native
 
 
 def register(sub) -> None:
-    from gp3_ros.benchmarks.report import add_report_args
-
     p = sub.add_parser("train", help="training throughput: collection, update, policy inference",
                        description=__doc__.split("\n\n")[0])
     p.add_argument("--n-envs", type=positive_int, default=2, help="collection workers (default 2)")
@@ -63,8 +66,6 @@ def register(sub) -> None:
 
 
 def _at_least_two(text: str) -> int:
-    import argparse
-
     n = positive_int(text)
     if n < 2:
         raise argparse.ArgumentTypeError(f"--updates {n}: at least 2 (the first cannot overlap)")
@@ -75,10 +76,7 @@ def ppo_throughput(profile: str, updates: int, rollout_steps: int | None, overla
                    init: str, prediction: str) -> dict:
     """Whole PPO updates through :class:`gp3_ros.training.runner.Trainer` in a temporary run
     directory; the figures of its progress lines."""
-    import json
-    import tempfile
-    from pathlib import Path
-
+    # torch, cv2 (via gp3_ros.policy): loaded on first use, not at import
     from gp3_ros.policy.checkpoint import SHIPPED_POLICIES, policy_path
     from gp3_ros.training.config import load_train_config
     from gp3_ros.training.runner import Trainer
@@ -119,6 +117,7 @@ def ppo_throughput(profile: str, updates: int, rollout_steps: int | None, overla
 
 
 def _update_rate(policy_cfg, batch: int, repeats: int = 4) -> float:
+    # torch, cv2: loaded on first use, not when this module is imported
     import torch
 
     from gp3_ros.policy.network import GP3NetPolicy
@@ -143,9 +142,9 @@ def _update_rate(policy_cfg, batch: int, repeats: int = 4) -> float:
 
 
 def run(args) -> int:
+    # torch, cv2, networkx: loaded on first use, not when this module is imported
     import torch
 
-    from gp3_ros.benchmarks.report import finish
     from gp3_ros.env.vector_env import make_vector_env
     from gp3_ros.policy import load_policy_config
     from gp3_ros.policy.network import GP3NetPolicy
