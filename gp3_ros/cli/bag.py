@@ -14,6 +14,7 @@ from pathlib import Path
 
 from gp3_ros.cli.common import (add_json_flag, emit_json, float_range, int_range, log,
                                 progress)
+from gp3_ros.core.errors import InputError
 
 
 def register(sub) -> None:
@@ -50,6 +51,7 @@ def register(sub) -> None:
 
 
 def run_info(args) -> int:
+    # mcap (via gp3_ros.recording): loaded on first use, not at import
     from gp3_ros.recording.info import bag_info, format_info
 
     info = bag_info(args.path)
@@ -61,7 +63,7 @@ def run_info(args) -> int:
 
 
 def run_render(args) -> int:
-    from gp3_ros.core.errors import InputError
+    # mcap (via gp3_ros.recording): loaded on first use, not at import
     from gp3_ros.recording.render import render_recording
 
     if args.out is None and args.frames is None:

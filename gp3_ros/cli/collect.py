@@ -22,6 +22,7 @@ import itertools
 import shutil
 from pathlib import Path
 
+from gp3_ros.agents.autopilot import AutopilotAgent
 from gp3_ros.cli.common import (add_json_flag, add_quiet_flag, emit_json, log, positive_int,
                                 progress, seed_int, set_quiet)
 from gp3_ros.core.episodes import run_episodes
@@ -78,7 +79,7 @@ def _clear_partial(part_dir: Path, name: str) -> None:
 def collect_unit(out: Path, part: str, town, density: str, seed: int, steps: int, cfg,
                  max_frames: int, bar_update=None) -> dict:
     """Drive one unit and write its episodes; returns counts. Ctrl-C flushes and re-raises."""
-    from gp3_ros.agents.autopilot import AutopilotAgent  # deferred: numpy, SUMO (see run)
+    # deferred: `gp3 --help` imports this module (see gp3_ros/cli/main.py)
     from gp3_ros.world.trajectory_log import TrajectoryLog
     from gp3_ros.world.world import DrivingWorld
 

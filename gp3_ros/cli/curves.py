@@ -9,6 +9,7 @@ import argparse
 from pathlib import Path
 
 from gp3_ros.cli.common import log, positive_int
+from gp3_ros.core.errors import InputError
 
 
 def register(sub) -> None:
@@ -23,7 +24,7 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from gp3_ros.core.errors import InputError
+    # heavy imports stay inside run: `gp3 --help` imports every subcommand module
     from gp3_ros.training.curves import plot_runs
 
     runs = {}

@@ -22,6 +22,7 @@ from gp3_ros.cli.common import (add_json_flag, add_quiet_flag, emit_json, int_ra
                                 positive_int, progress, seed_int, set_quiet)
 from gp3_ros.core.episodes import run_episodes
 from gp3_ros.core.errors import Gp3Error, InputError
+from gp3_ros.evaluation.config import load_evaluation_config
 
 
 def register(sub) -> None:
@@ -61,7 +62,6 @@ def run(args) -> int:
     # deferred: the world, the conditions and the metrics load numpy, shapely and SUMO's tools,
     # which `gp3 --help` (it imports every subcommand module) must not wait for
     from gp3_ros.evaluation.conditions import ConditionLayer
-    from gp3_ros.evaluation.config import load_evaluation_config
     from gp3_ros.evaluation.runner import one_torch_thread
     from gp3_ros.metrics.driving import aggregate, format_table, route_metrics
     from gp3_ros.world.demand import density_names

@@ -20,6 +20,8 @@ from pathlib import Path
 from gp3_ros.cli.common import (add_json_flag, emit_json, int_range, log, positive_int,
                                 progress)
 from gp3_ros.cli.train_predictor import HORIZON_RANGE
+from gp3_ros.core.errors import InputError
+from gp3_ros.core.paths import models_dir, share_dir
 
 
 def register(sub) -> None:
@@ -52,8 +54,6 @@ def register(sub) -> None:
 
 def resolve_model_path(spec: str, cfg) -> tuple[Path, str | None]:
     """'vehicle' / 'pedestrian' -> the shipped file; anything else is a path."""
-    from gp3_ros.core.paths import share_dir
-
     if spec in ("vehicle", "pedestrian"):
         rel = getattr(cfg.inference, f"{spec}_weights")
         p = Path(rel)
@@ -70,10 +70,9 @@ def benchmark_models_dir(models_root: Path, horizon: int | None, config_horizon:
 
 
 def run(args) -> int:
+    # heavy imports stay inside run: `gp3 --help` imports every subcommand module
     import torch
 
-    from gp3_ros.core.errors import InputError
-    from gp3_ros.core.paths import models_dir
     from gp3_ros.prediction import datasets as D
     from gp3_ros.prediction.checkpoint import load_checkpoint
     from gp3_ros.prediction.graph import load_predictor_config

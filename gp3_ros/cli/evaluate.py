@@ -32,6 +32,7 @@ from gp3_ros.cli.common import (add_json_flag, add_quiet_flag, emit_json, int_ra
 from gp3_ros.core.console import progress_bar
 from gp3_ros.core.errors import InputError
 from gp3_ros.core.files import write_json_atomic
+from gp3_ros.evaluation.config import load_evaluation_config
 from gp3_ros.evaluation.suites import CELL_KEYS, Venue, build_jobs, checkpoint_tag
 from gp3_ros.policy.checkpoint import SHIPPED_POLICIES, policy_path
 
@@ -114,7 +115,6 @@ def resolve_agents(names: list[str], checkpoint: Path | None) -> list[tuple[str,
 def run(args) -> int:
     # deferred: the runner loads the world, the conditions and the metrics (numpy, shapely,
     # SUMO's tools), which `gp3 --help` (it imports every subcommand module) must not wait for
-    from gp3_ros.evaluation.config import load_evaluation_config
     from gp3_ros.evaluation.runner import RunSettings, run_jobs
     from gp3_ros.evaluation.summary import summarize
     from gp3_ros.world.demand import density_names

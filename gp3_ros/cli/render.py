@@ -9,6 +9,9 @@ from __future__ import annotations
 import itertools
 from pathlib import Path
 
+import numpy as np
+
+from gp3_ros.agents.autopilot import make_agent
 from gp3_ros.cli.common import (add_json_flag, add_quiet_flag, add_seed, emit_json, log,
                                 non_negative_int, progress, set_quiet)
 from gp3_ros.core.episodes import run_episodes
@@ -53,9 +56,6 @@ def run(args) -> int:
     if args.out.suffix.lower() != ".png":
         raise InputError(f"--out {str(args.out)!r} must end in .png")
     # deferred: numpy, OpenCV, gymnasium and SUMO's tools, which `gp3 --help` must not wait for
-    import numpy as np
-
-    from gp3_ros.agents.autopilot import make_agent
     from gp3_ros.observation.builder import ObservationBuilder, load_observation_config
     from gp3_ros.observation.render import save_observation
     from gp3_ros.observation.static_map import StaticMap

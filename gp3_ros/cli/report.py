@@ -37,6 +37,7 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
+    # heavy imports stay inside run: `gp3 --help` imports every subcommand module
     from gp3_ros.evaluation.report import write_report
 
     if args.all_agents and args.agents:

@@ -22,13 +22,14 @@ import argparse
 import time
 from pathlib import Path
 
+from gp3_ros.agents import POLICY_AGENTS
 from gp3_ros.cli.common import (add_json_flag, emit_json, float_range, log, non_negative_int,
                                 positive_int, seed_int)
+from gp3_ros.core.errors import InputError
+from gp3_ros.core.paths import cache_dir
 
 
 def register(sub) -> None:
-    from gp3_ros.agents import POLICY_AGENTS
-
     p = sub.add_parser("stack", help="drive routes with the ROS 2 nodes as separate processes",
                        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--agent", default="gp3", choices=list(POLICY_AGENTS),
@@ -80,8 +81,7 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from gp3_ros.core.errors import InputError
-    from gp3_ros.core.paths import cache_dir
+    # heavy imports stay inside run: `gp3 --help` imports every subcommand module
     from gp3_ros.metrics.driving import RouteRecord, aggregate, format_table, route_metrics
     from gp3_ros.nodes.launcher import run_stack, tail
     from gp3_ros.world.towns import resolve_town

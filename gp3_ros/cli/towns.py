@@ -11,7 +11,8 @@ from __future__ import annotations
 import argparse
 
 from gp3_ros.cli.common import (add_json_flag, add_quiet_flag, emit_json, log, positive_int,
-                                progress)
+                                progress, set_quiet)
+from gp3_ros.core.errors import InputError
 
 
 def register(sub) -> None:
@@ -40,6 +41,7 @@ def register(sub) -> None:
 
 
 def _row(town, demand_cfg) -> dict:
+    # deferred: `gp3 --help` imports this module (see gp3_ros/cli/main.py)
     from gp3_ros.world.demand import target_counts
     from gp3_ros.world.net_checks import junction_handling
     from gp3_ros.world.network import junction_type_counts
@@ -96,10 +98,8 @@ def _table(rows: list[dict]) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    from gp3_ros.cli.common import set_quiet
-
     set_quiet(args.quiet)
-    from gp3_ros.core.errors import InputError
+    # heavy imports stay inside run: `gp3 --help` imports every subcommand module
     from gp3_ros.world import towns as T
 
     cfg = T.load_towns_config(args.config)

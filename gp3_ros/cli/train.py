@@ -11,6 +11,7 @@ continues the run exactly.
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from gp3_ros.cli.common import (add_json_flag, emit_json, log, non_negative_int, positive_int,
@@ -58,8 +59,7 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    import sys
-
+    # heavy imports stay inside run: `gp3 --help` imports every subcommand module
     from gp3_ros.policy.config import load_policy_config
     from gp3_ros.training.config import load_train_config
     from gp3_ros.training.runner import Trainer

@@ -12,6 +12,8 @@ import dataclasses
 from pathlib import Path
 
 from gp3_ros.cli.common import add_json_flag, emit_json, int_range, log, positive_int, seed_int
+from gp3_ros.core.config import to_dict
+from gp3_ros.core.errors import InputError
 
 #: accepted --horizon values (the model config's own bounds, ModelConfig.horizon)
 HORIZON_RANGE = (1, 50)
@@ -42,10 +44,9 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
+    # heavy imports stay inside run: `gp3 --help` imports every subcommand module
     import torch
 
-    from gp3_ros.core.config import to_dict
-    from gp3_ros.core.errors import InputError
     from gp3_ros.prediction import datasets as D
     from gp3_ros.prediction.graph import load_predictor_config
     from gp3_ros.prediction.graph.training import train
