@@ -10,7 +10,6 @@ label store, the vector env's transfer). Torch-free: the env imports it.
 
 from __future__ import annotations
 
-import cv2
 import numpy as np
 
 from gp3_ros.core.errors import InputError
@@ -26,4 +25,7 @@ def network_layout(bev: np.ndarray) -> np.ndarray:
         raise InputError(f"bev has shape {bev.shape} {bev.dtype}, expected (C, H, W) uint8")
     if bev.shape[0] > 512:  # cv2's channel limit (CV_CN_MAX)
         return np.ascontiguousarray(bev.transpose(1, 2, 0))
+    # cv2: loaded on first use, so `gp3 --help` (which reaches this module) does not wait for it
+    import cv2
+
     return cv2.merge(list(bev)).reshape(bev.shape[1], bev.shape[2], bev.shape[0])
