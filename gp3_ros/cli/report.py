@@ -2,9 +2,11 @@
 
 RESULTS are ``gp3 evaluate --out`` folders (or their ``--json`` outputs), of any suites; several of
 one suite are merged. Writes ``--out DIR/report.md`` (Markdown tables: SR and DS per town per
-agent, every metric per town, conditions per town, the NoCrash ablation; mean ± std over seeds)
-and one PNG per suite (success-rate bars with std error bars). ``--json`` prints the paths and
-the recomputed cells.
+agent, every metric per town, conditions per town, the NoCrash ablation; each cell with its 95 %
+interval over routes, Wilson for success rate) and one PNG per suite (success-rate bars with
+those intervals); with ``--reference`` a paired table (per-route differences and their standard
+error). Only the agents that ship are shown unless ``--agent`` / ``--all-agents`` say otherwise.
+``--json`` prints the paths and the recomputed cells.
 """
 
 from __future__ import annotations
