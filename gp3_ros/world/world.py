@@ -228,7 +228,6 @@ class DrivingWorld:
         extra: list[str] = []
         feeder = None
         if self.route_files:  # the user's demand (the ego's mission route is still ours)
-
             self.demand = None
             routes = [ego_base_type_file(), *self.route_files]
             # load the files whole: SUMO otherwise drops (with a warning we silence) every
