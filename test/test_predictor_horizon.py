@@ -15,15 +15,16 @@ import torch
 
 from gp3_ros.cli.eval_predictor import benchmark_models_dir
 from gp3_ros.cli.main import main as gp3
+from gp3_ros.core.state import PEDESTRIAN
 from gp3_ros.prediction import datasets as D
 from gp3_ros.prediction.checkpoint import load_checkpoint, read_checkpoint
 from gp3_ros.prediction.graph.evaluation import model_outputs
+from eth_ucy_scene import write_crowd_scene
 
 torch.set_num_threads(1)
 
 REPO = Path(__file__).resolve().parents[1]
 SHIPPED_12 = REPO / "models" / "predictor" / "eth_ucy_12"
-ETH_UCY = REPO.parent / "shared" / "datasets" / "eth_ucy"
 
 
 @pytest.mark.parametrize("command", [
@@ -138,14 +139,16 @@ def test_default_benchmark_models_dir_follows_the_horizon():
 
 
 @pytest.mark.parametrize("split", D.ETH_UCY_SPLITS)
-def test_shipped_12_step_models_load_and_predict_12_steps(split):
+def test_shipped_12_step_models_load_and_predict_12_steps(split, tmp_path):
     path = SHIPPED_12 / f"{split}.pt"
     model, mc, cls, obj = load_checkpoint(path)
     assert cls == "pedestrian" and (mc.history, mc.horizon, mc.dt) == (8, 12, 0.4)
     assert obj["meta"]["split"] == split and obj["meta"]["source"] == "eth_ucy"
     assert "optimizer" not in obj and "train_state" not in obj
-    ws = D.load_eth_ucy(ETH_UCY, split, "test", mc.history, mc.horizon, mc.edge_radius,
-                        mc.max_neighbours)
+    scene = write_crowd_scene(tmp_path / "crowd.txt")  # CI has no dataset: a synthetic crowd
+    ws = D.extract_windows(D.read_eth_ucy_file(scene), mc.history, mc.horizon, mc.edge_radius,
+                           mc.max_neighbours, PEDESTRIAN, [PEDESTRIAN])
+    assert len(ws) >= 64
     ws = ws.subset(np.arange(min(64, len(ws))))
     out = model_outputs(model, ws, 4, torch.Generator().manual_seed(0), with_nll=False)
     assert out["xy"].shape == (len(ws), 12, 2) and out["samples"].shape == (len(ws), 4, 12, 2)

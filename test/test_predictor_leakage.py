@@ -3,7 +3,8 @@
 Trajectron++'s public ETH/UCY preprocessing took velocities and accelerations with central
 differences over the whole track, so the inputs at "now" held the next two positions (its
 best-of-20 went from 0.21 / 0.41 to about 0.32 / 0.55 m once fixed, docs/predictor.md). Here every
-future position of real ETH/UCY windows (8 observed -> 12 predicted) is replaced and the window
+future position of ETH/UCY-format windows (8 observed -> 12 predicted; a synthetic crowd, as CI
+has no dataset: test/eth_ucy_scene.py) is replaced and the window
 extraction (neighbour choice, neighbour histories), the model's inputs (node state p, v, a,
 heading frame, edge sums, last velocity), its outputs (most likely trajectory, its blend with
 constant velocity where the checkpoint has one, sigma, samples) and the baselines' must not move;
@@ -26,12 +27,11 @@ from gp3_ros.prediction.baselines import (ConstantAccelerationPredictor,
 from gp3_ros.prediction.checkpoint import load_checkpoint
 from gp3_ros.prediction.graph.evaluation import baseline_outputs, model_outputs, window_tensors
 from gp3_ros.prediction.graph.model import backward_states
+from eth_ucy_scene import write_crowd_scene
 
 torch.set_num_threads(1)
 
 REPO = Path(__file__).resolve().parents[1]
-ETH_UCY = REPO.parent / "shared" / "datasets" / "eth_ucy"
-SCENE = ETH_UCY / "eth" / "test" / "biwi_eth.txt"
 HISTORY, HORIZON = 8, 12
 N_WINDOWS = 96
 
@@ -52,16 +52,21 @@ def _with_new_future(ws: D.WindowSet, seed: int = 1) -> D.WindowSet:
 
 
 @pytest.fixture(scope="module")
-def windows() -> D.WindowSet:
-    ws = _scene_windows(D.read_eth_ucy_file(SCENE))
+def scene(tmp_path_factory) -> Path:
+    return write_crowd_scene(tmp_path_factory.mktemp("eth_ucy") / "crowd.txt")
+
+
+@pytest.fixture(scope="module")
+def windows(scene) -> D.WindowSet:
+    ws = _scene_windows(D.read_eth_ucy_file(scene))
     idx = np.linspace(0, len(ws) - 1, N_WINDOWS).astype(np.int64)
     return ws.subset(idx)
 
 
-def test_window_extraction_uses_observed_positions_only():
+def test_window_extraction_uses_observed_positions_only(scene):
     """Moving every agent after frame ``t`` leaves the windows at ``t`` as they were except their
     targets' futures: neighbours are chosen, ordered and recorded from the history."""
-    grid = D.read_eth_ucy_file(SCENE)
+    grid = D.read_eth_ucy_file(scene)
     ws = _scene_windows(grid)
     counts = np.bincount(ws.frame - grid.frame0)
     t = int(np.argmax(counts))  # the frame (grid index) with the most targets
@@ -104,12 +109,12 @@ def _shipped(rel: str) -> Path:
 
 
 @pytest.mark.parametrize("checkpoint", ["eth_ucy_12/eth.pt", "eth_ucy/eth.pt"])
-def test_model_inputs_and_outputs_ignore_the_future(windows, checkpoint):
+def test_model_inputs_and_outputs_ignore_the_future(windows, scene, checkpoint):
     """The shipped 8 -> 12 model and the 8 -> 7 one (whose ``cv_blend`` reads the history too)."""
     model, mc, _, obj = load_checkpoint(_shipped(checkpoint))
     ws = windows
     if mc.horizon != ws.horizon:
-        ws = _scene_windows(D.read_eth_ucy_file(SCENE), mc.horizon)
+        ws = _scene_windows(D.read_eth_ucy_file(scene), mc.horizon)
         ws = ws.subset(np.linspace(0, len(ws) - 1, N_WINDOWS).astype(np.int64))
     if checkpoint.startswith("eth_ucy/"):
         assert obj.get("cv_blend") is not None  # the blend path is covered

@@ -18,6 +18,8 @@ SCRIPT = textwrap.dedent("""
         release.wait()  # never set: only the interrupt can end the wait
         return {}
 
+    # a shell's background job starts with SIGINT ignored, and Python then keeps it ignored
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     # the kernel hands the signal to a thread that does not block it, not to the main
     # thread; Python runs its handler in the main thread at that thread's next bytecode
     signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
