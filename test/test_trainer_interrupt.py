@@ -9,7 +9,7 @@ import sys
 import textwrap
 
 SCRIPT = textwrap.dedent("""
-    import os, signal, threading
+    import signal, threading, time
     from gp3_ros.training.runner import _Background
 
     release = threading.Event()
@@ -18,13 +18,18 @@ SCRIPT = textwrap.dedent("""
         release.wait()  # never set: only the interrupt can end the wait
         return {}
 
-    # a shell's background job starts with SIGINT ignored, and Python then keeps it ignored
+    def ctrl_c_on_another_thread():  # the kernel handed the SIGINT to this thread
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+        time.sleep(0.5)
+        signal.pthread_kill(threading.get_ident(), signal.SIGINT)
+
+    # Python's handler (a shell's background job starts with SIGINT ignored, and a parent may
+    # hand down a blocked mask); the main thread blocks SIGINT, so only the other thread takes
+    # it and Python runs the handler in the main thread at that thread's next bytecode
     signal.signal(signal.SIGINT, signal.default_int_handler)
-    # the kernel hands the signal to a thread that does not block it, not to the main
-    # thread; Python runs its handler in the main thread at that thread's next bytecode
     signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
     bg = _Background(rollout)
-    threading.Timer(0.5, os.kill, (os.getpid(), signal.SIGINT)).start()
+    threading.Thread(target=ctrl_c_on_another_thread, daemon=True).start()
     try:
         bg.result()
         print("finished")
