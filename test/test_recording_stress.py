@@ -37,7 +37,8 @@ CHILD = textwrap.dedent("""
     head = bytes(4)  # CDR encapsulation header; payload: sequence number then filler
     zeros, noise = bytes(120_000), os.urandom(60_000)
     i, flushed = 0, -1
-    print("ready", flush=True)
+    say = lambda line: os.write(1, (line + "\\n").encode())  # one write(2): a kill cannot split it
+    say("ready")
     while not stop.requested:
         topic = "/tab" if i % 3 == 2 else "/img"
         body = noise if i % 4 == 1 else (zeros if topic == "/img" else noise[:500])
@@ -46,9 +47,9 @@ CHILD = textwrap.dedent("""
         now = bag.writer.flushed_count + sum(bag.closed_counts.values())
         if now != flushed:
             flushed = now
-            print("flushed", now, flush=True)
+            say(f"flushed {now}")
     bag.close()
-    print("closed", i, flush=True)
+    say(f"closed {i}")
 """)
 
 
@@ -84,8 +85,9 @@ def run_one(tmp_path: Path, k: int, sig: int, delay: float, split: bool) -> None
     finally:
         if proc.poll() is None:
             proc.kill()
-    flushed = [int(x.split()[1]) for x in lines.splitlines() if x.startswith("flushed")]
-    closed = [int(x.split()[1]) for x in lines.splitlines() if x.startswith("closed")]
+    whole = [x.split() for x in lines.splitlines(keepends=True) if x.endswith("\n")]
+    flushed = [int(x[1]) for x in whole if x[0] == "flushed"]
+    closed = [int(x[1]) for x in whole if x[0] == "closed"]
     a, b, has_meta = sequence_numbers(out)
     what = f"recording {k}: {signal.Signals(sig).name} after {delay:.2f} s, split={split}"
     assert a == b, what
