@@ -6,7 +6,8 @@ recorder), ``run_dir`` (where the run's parameter file goes), ``lag_steps`` (the
 ``prediction.lag_steps``; empty: the policy's). The parameter file is made by the
 same code as ``gp3 stack`` (gp3_ros.nodes.launcher.prepare_run: config/nodes.yaml plus the run's
 values, the policy's observation config and O_f mode), and the Fast DDS profile with a large
-shared-memory segment is set for every node. Each node gets ``respawn``, ``respawn_delay`` and its
+shared-memory segment and the malloc settings of ``gp3 stack`` (``MALLOC_ENV``) are set for every
+node. Each node gets ``respawn``, ``respawn_delay`` and its
 niceness (``nice``, as a ``nice -n`` prefix) from its section of the run's parameter file, as
 ``gp3 stack`` supervises them (gp3_ros.nodes.supervisor). The launch ends when the bridge has
 driven its routes.
@@ -29,7 +30,7 @@ ARGUMENTS = {"town": "town01", "routes": "5", "policy": "gp3", "seed": "0", "den
 
 def _nodes(context):
     from gp3_ros.core.paths import config_dir
-    from gp3_ros.nodes.launcher import prepare_run
+    from gp3_ros.nodes.launcher import MALLOC_ENV, prepare_run
     from gp3_ros.nodes.settings import load_nodes_config
 
     arg = {k: LaunchConfiguration(k).perform(context) for k in ARGUMENTS}
@@ -42,6 +43,7 @@ def _nodes(context):
     actions = [SetEnvironmentVariable("FASTRTPS_DEFAULT_PROFILES_FILE",
                                       os.environ.get("FASTRTPS_DEFAULT_PROFILES_FILE",
                                                      str(config_dir() / "fastdds_shm.xml")))]
+    actions += [SetEnvironmentVariable(k, os.environ.get(k, v)) for k, v in MALLOC_ENV.items()]
     cfg = load_nodes_config(params)
 
     def node(name):

@@ -50,11 +50,22 @@ _PAGE = os.sysconf("SC_PAGE_SIZE")
 _TICK = os.sysconf("SC_CLK_TCK")
 
 
+#: glibc malloc of the node processes (unless set): blocks up to 16 MiB come from the heap and
+#: freed memory stays there, instead of a fresh mmap per large block. Every layer image a node
+#: sends or receives is several such blocks (serialised, deserialised, the Python array); fresh
+#: pages cost a page fault each (374 a 553 KB message, measured): 1.2 ms of CPU per received
+#: image (2.8 -> 1.6 ms a message in rclpy, docs/ros.md "Speed").
+MALLOC_ENV = {"MALLOC_MMAP_THRESHOLD_": str(16 * 2 ** 20),
+              "MALLOC_TRIM_THRESHOLD_": str(64 * 2 ** 20)}
+
+
 def stack_env(base: dict | None = None) -> dict:
     """The environment of the nodes: the Fast DDS profile with a shared-memory segment large
-    enough for the layer images (unless one is set), unbuffered logs."""
+    enough for the layer images and :data:`MALLOC_ENV` (each unless set), unbuffered logs."""
     env = dict(os.environ if base is None else base)
     env.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(config_dir() / "fastdds_shm.xml"))
+    for key, value in MALLOC_ENV.items():
+        env.setdefault(key, value)
     env["PYTHONUNBUFFERED"] = "1"
     return env
 

@@ -71,6 +71,24 @@ class FallbackFuture:
                                                    self.gen.config.steps), ego)
 
 
+def stack_layers(parts: list[np.ndarray]) -> np.ndarray:
+    """The (C, H, W) uint8 layer stacks ``parts`` concatenated in channel order: equal to
+    ``np.concatenate(parts)``, but stored channels-last (a transposed view of (H, W, C)), the
+    policy network's layout, which the policy then takes without converting. The layers come
+    channels-last in their messages: one interleaving copy (cv2.merge) where np.concatenate of
+    the transposed views is a strided one (0.9 against 1.4 ms, plus 0.3 ms for the policy's
+    conversion, for 15 + 6 x 192 x 192)."""
+    if len(parts) == 1:
+        return parts[0]
+    # cv2: loaded on first use, not when this module is imported
+    import cv2
+
+    hwc = [np.ascontiguousarray(p.transpose(1, 2, 0)) for p in parts]
+    c = sum(p.shape[2] for p in hwc)
+    h, w = hwc[0].shape[:2]
+    return cv2.merge(hwc).reshape(h, w, c).transpose(2, 0, 1)
+
+
 class PlannerCore:
     """See the module docstring. ``params``: :class:`~gp3_ros.nodes.settings.PlannerConfig`;
     ``command(ns, action)`` publishes; ``acted(ns, bev)`` is told every observation acted on
@@ -175,8 +193,7 @@ class PlannerCore:
 
     def _act(self, ns: int, slot: dict, future) -> None:
         ego = slot["ego"][0]
-        parts = [slot["layers"]] + ([future] if future is not None else [])
-        bev = np.concatenate(parts, axis=0)
+        bev = stack_layers([slot["layers"]] + ([future] if future is not None else []))
         try:
             action = np.asarray(self.act(ego, bev), np.float64)
         except InputError as e:

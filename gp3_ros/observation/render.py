@@ -23,42 +23,50 @@ def _group(channels: list[str], prefix: str) -> list[int]:
 
 def composite(bev: np.ndarray, channels: list[str], geom: BevGeometry, light_values: dict[str, int],
               ego_size: tuple[float, float] = (4.5, 1.9)) -> np.ndarray:
-    """(H, W, 3) float RGB in [0, 1] of an observation."""
+    """(H, W, 3) float RGB in [0, 1] of an observation.
+
+    Each layer is blended only where it is non-zero (elsewhere its blend weight is 0 and the
+    pixel stays as it is, bit for bit), so the cost follows the drawn pixels, not the crop: the
+    planner draws it for ``/gp3/viz/bev`` on its one thread (about 50 ms drawing every pixel of
+    every layer in float64, which delayed the next step's command, docs/ros.md)."""
     h, w = bev.shape[1:]
     img = np.zeros((h, w, 3))
-    m = bev.astype(float) / 255.0
+    flat = img.reshape(-1, 3)  # a view: pixels as rows
 
     def paint(mask: np.ndarray, rgb, alpha=1.0) -> None:
-        a = np.clip(mask, 0, 1)[..., None] * alpha
-        img[:] = img * (1 - a) + np.asarray(rgb, float) * a
+        at = np.flatnonzero(mask)
+        if at.size:
+            flat[at] = flat[at] * (1 - alpha) + np.asarray(rgb, float) * alpha
 
     idx = {n: i for i, n in enumerate(channels)}
     if "road" in idx:
-        paint(m[idx["road"]] > 0, (0.33, 0.33, 0.33))
+        paint(bev[idx["road"]] > 0, (0.33, 0.33, 0.33))
     if "sidewalks" in idx:
-        paint(m[idx["sidewalks"]] > 0, (0.18, 0.2, 0.24))
+        paint(bev[idx["sidewalks"]] > 0, (0.18, 0.2, 0.24))
     if "route" in idx:
-        paint(m[idx["route"]] > 0, (0.25, 0.42, 0.75), 0.55)
+        paint(bev[idx["route"]] > 0, (0.25, 0.42, 0.75), 0.55)
     if "lane_boundaries" in idx:
-        lane = m[idx["lane_boundaries"]]
-        paint(lane > 0, (0.85, 0.85, 0.85), 0.9)
+        paint(bev[idx["lane_boundaries"]] > 0, (0.85, 0.85, 0.85), 0.9)
     fut = _group(channels, "future")
     if fut:
-        heat = m[fut].max(axis=0)
-        # cv2, matplotlib: loaded on first use, not when this module is imported
-        from matplotlib import colormaps
+        peak = bev[fut].max(axis=0)
+        on = np.flatnonzero(peak)
+        if on.size:
+            heat = peak.reshape(-1)[on] / 255.0
+            # cv2, matplotlib: loaded on first use, not when this module is imported
+            from matplotlib import colormaps
 
-        rgb = colormaps["inferno"](0.35 + 0.65 * heat)[..., :3]
-        a = (heat * 0.85)[..., None]
-        img[:] = img * (1 - a) + rgb * a
+            rgb = colormaps["inferno"](0.35 + 0.65 * heat)[..., :3]
+            a = (heat * 0.85)[..., None]
+            flat[on] = flat[on] * (1 - a) + rgb * a
     veh = _group(channels, "vehicles_")
     for j, i in enumerate(veh):  # oldest first, the current frame last and brightest
         f = (j + 1) / len(veh)
-        paint(m[i] > 0, (0.15 + 0.05 * f, 0.35 + 0.4 * f, 0.55 + 0.45 * f), 0.35 + 0.65 * f)
+        paint(bev[i] > 0, (0.15 + 0.05 * f, 0.35 + 0.4 * f, 0.55 + 0.45 * f), 0.35 + 0.65 * f)
     ped = _group(channels, "pedestrians_")
     for j, i in enumerate(ped):
         f = (j + 1) / len(ped)
-        paint(m[i] > 0, (0.95, 0.3, 0.95), 0.3 + 0.7 * f)
+        paint(bev[i] > 0, (0.95, 0.3, 0.95), 0.3 + 0.7 * f)
     lights = _group(channels, "lights_")
     if lights:
         v = bev[lights[-1]]

@@ -23,6 +23,9 @@ def network_layout(bev: np.ndarray) -> np.ndarray:
     bev = np.asarray(bev)
     if bev.ndim != 3 or bev.dtype != np.uint8:
         raise InputError(f"bev has shape {bev.shape} {bev.dtype}, expected (C, H, W) uint8")
+    hwc = bev.transpose(1, 2, 0)
+    if hwc.flags.c_contiguous:  # stored channels-last already (a view): nothing to convert
+        return hwc
     if bev.shape[0] > 512:  # cv2's channel limit (CV_CN_MAX)
         return np.ascontiguousarray(bev.transpose(1, 2, 0))
     # cv2: loaded on first use, so `gp3 --help` (which reaches this module) does not wait for it
