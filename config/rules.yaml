@@ -100,6 +100,18 @@ assigned_speed:
   yield_box_speed_mps: 5.0
   # foe lanes are watched up to this far before the conflict point, m [5.0, 500.0]
   yield_lookback_m: 60.0
+  # wait for a gap before a lane change of the route: a vehicle beside the ego or closing from behind on the lane changed into holds it before the change (the yield ramp)
+  merge_enabled: true
+  # a follower on the lane changed into keeps at least this time gap behind the ego, s [0.0, 10.0]
+  merge_time_gap_s: 1.0
+  # ... plus this standstill gap (SUMO's minGap), m [0.0, 50.0]
+  merge_min_gap_m: 2.5
+  # ... plus the distance a faster follower brakes at this to the ego's speed (SUMO's default decel), m/s^2 [0.5, 15.0]
+  merge_follower_decel_mps2: 4.5
+  # followers are looked for this far behind the ego on the lane changed into (its centre line extended straight back before its start), m [5.0, 500.0]
+  merge_lookback_m: 60.0
+  # once the ego front is this far into the lane change it completes it (no more waiting), m [0.0, 50.0]
+  merge_commit_m: 2.0
 
 # the paper's reward terms
 reward:

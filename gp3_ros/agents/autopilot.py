@@ -88,7 +88,9 @@ class RouteFollowerAgent:
     the same circle at any speed, and the rounded path holds the ramp at 3-14 m/s, while a
     lateral-acceleration cap slowed ordinary turns too (docs/policy.md). ``LABEL_VERSION`` 3:
     labels of version 2 differ in bends and cannot be converted (the label files hold no
-    route).
+    route). Version 4: v_assigned waits for a gap before the route's lane changes (the merge
+    rule, :mod:`gp3_ros.rules.assigned_speed`); labels of version 3 differ where a follower
+    closed in on the lane changed into, and cannot be converted either.
     """
 
     #: speed P-gain (acc per m/s of error) of the labels
@@ -96,8 +98,9 @@ class RouteFollowerAgent:
     #: v_assigned at or below this (m/s) is a demand to stop: full brake
     STOP_TARGET_MPS = 0.05
     #: the version of the labels this expert gives (label files record it; version 1 is
-    #: converted to 2 on load: gp3_ros.training.dagger.upgrade_follower_labels; 3 rounds bends)
-    LABEL_VERSION = 3
+    #: converted to 2 on load: gp3_ros.training.dagger.upgrade_follower_labels; 3 rounds bends;
+    #: 4 waits for a gap before a lane change)
+    LABEL_VERSION = 4
     #: the pursued path bends at no less than the turning radius times this
     RADIUS_MARGIN = 1.1
     #: the path's curvature at a point: the circle through the points this far (m) before and

@@ -25,6 +25,15 @@ measured effect are in docs/reward_and_infractions.md:
   kerb (sidewalk, walking area: ``RoadIndex.pedestrian_exposed`` is false) only within
   ``pedestrian_kerb_half_width_m`` (the ego's own width); where they are now and where they will
   be after ``pedestrian_predict_s`` at their velocity. One at the front bumper gives d = 0.
+- merge: a lane change of the route (:func:`lane_changes`: the route blends from one lane of an
+  edge to its neighbour over the middle half of the edge) is started only with a gap on the
+  lane changed into: no vehicle beside the ego there, and every follower behind it at least
+  ``merge_min_gap_m + v_f merge_time_gap_s + max(v_f^2 - v_ego^2, 0) / (2
+  merge_follower_decel_mps2)`` behind the ego's rear (SUMO's drivers cannot see that the ego is
+  about to change lanes, so a faster one closing from behind would run into it); d = the point
+  where the ego's side would reach into that lane - s_front, with the yield ramp; once the ego
+  front is ``merge_commit_m`` past it (or cannot stop before it at ``yield_ego_decel_mps2``)
+  the ego completes the change.
 - light: a route stop line (``route.light_events``) whose current colour is red (or yellow, with
   ``yellow_is_hazard``), not yet passed by the ego front; d = s_line - s_front.
 - stop sign: a route stop-sign line (or a light line showing a turn on red, ``s``) not yet
@@ -235,8 +244,9 @@ def assigned_speed_detail(index: RoadIndex, route: MissionRoute, projection: Rou
                           light_stops_by_line: np.ndarray | None = None
                           ) -> tuple[float, str, float]:
     """``(v_assigned, limiting cause, its distance)``; cause in limit (speed limit or v_max),
-    turn, vehicle, yield, pedestrian, light, stop_sign. ``light_stops_by_line`` (bool (M,),
-    ``RoadIndex.light_stops``): light lines showing a turn on red, stop lines like a sign's."""
+    turn, vehicle, box, yield, merge, pedestrian, light, stop_sign. ``light_stops_by_line``
+    (bool (M,), ``RoadIndex.light_stops``): light lines showing a turn on red, stop lines like a
+    sign's."""
     c = config.assigned_speed
     i = min(projection.index + 1, len(route.speed_limit) - 1)
     v_lim = float(min(route.speed_limit[i], c.v_max_mps))
@@ -318,11 +328,112 @@ def assigned_speed_detail(index: RoadIndex, route: MissionRoute, projection: Rou
                              light_states_by_line, c, c.horizon_m)
             if d is not None:
                 consider("yield", np.array([d]), c.yield_stop_m, c.yield_slow_m)
+    if best > 0.0 and c.merge_enabled and index is not None:
+        d = merge_wait(route, projection, ego, vehicles, index, c)
+        if d is not None:
+            consider("merge", np.array([d]), c.yield_stop_m, c.yield_slow_m)
     if best > 0.0:
         consider("pedestrian", _pedestrians_in_the_way(
             index, peds, peds_found, c.pedestrian_kerb_half_width_m, ego),
             c.pedestrian_stop_m, c.pedestrian_slow_m)
     return max(best, 0.0), cause, cause_d
+
+
+class LaneChange:
+    """One lane change of a route: the blend from ``from_lane`` to ``lane`` (same edge) runs
+    over route arc lengths ``[s_begin, s_end]``; ``target`` is ``lane``'s centre line extended
+    straight back by ``lookback`` m (a MissionRoute, for its projection); ``blend_s`` /
+    ``blend_offset``: the route's points in the blend and their distance to that centre line."""
+
+    __slots__ = ("s_begin", "s_end", "from_lane", "lane", "half_width", "target", "blend_s",
+                 "blend_offset")
+
+    def __init__(self, s_begin, s_end, from_lane, lane, half_width, target, blend_s,
+                 blend_offset):
+        self.s_begin, self.s_end = s_begin, s_end
+        self.from_lane, self.lane, self.half_width, self.target = (from_lane, lane, half_width,
+                                                                   target)
+        self.blend_s, self.blend_offset = blend_s, blend_offset
+
+    def s_enter(self, ego_width: float) -> float:
+        """Route arc length where the ego's side first reaches into the lane changed into."""
+        inside = np.flatnonzero(self.blend_offset < self.half_width + ego_width / 2.0)
+        return float(self.blend_s[inside[0]]) if len(inside) else self.s_end
+
+
+def lane_changes(route: MissionRoute, index: RoadIndex, lookback: float) -> list[LaneChange]:
+    """The route's lane changes, in route order (cached on the route).
+
+    ``build_route`` blends a lane change over the middle half of its edge and labels the blend's
+    second half with the new lane, so a change is where ``lane_ids`` switches between two lanes
+    of one normal edge; it begins a quarter of the lane's length before that point."""
+    key = ("lane_changes", float(lookback))
+    cache = route.__dict__.setdefault("_rules_cache", {})
+    hit = cache.get(key)
+    if hit is not None:
+        return hit
+    out = []
+    ids = route.lane_ids
+    for i in np.flatnonzero(ids[1:] != ids[:-1]) + 1:
+        a, b = index.lanes.get(ids[i - 1]), index.lanes.get(ids[i])
+        if a is None or b is None or a.internal or b.internal or a.edge != b.edge:
+            continue
+        quarter = 0.25 * a.length
+        shape = np.asarray(b.shape, dtype=np.float64)
+        head = shape[1] - shape[0]
+        head = head / max(float(np.hypot(*head)), 1e-9)
+        xy = np.vstack([shape[0] - lookback * head, shape])
+        seg = np.hypot(*np.diff(xy, axis=0).T)
+        keep = np.concatenate([[True], seg > 1e-6])
+        xy = xy[keep]
+        s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))])
+        target = MissionRoute(edges=[b.edge], lanes=[b.id], xy=xy, s=s,
+                              speed_limit=np.full(len(xy), b.speed),
+                              lane_ids=np.full(len(xy), b.id, dtype=object))
+        s0, s1 = float(route.s[i]) - quarter, float(route.s[i]) + quarter
+        blend = np.flatnonzero((route.s >= s0) & (route.s <= s1))
+        offset = np.abs(target.project_many(route.xy[blend])[1])
+        out.append(LaneChange(s0, s1, a.id, b.id, 0.5 * b.width, target, route.s[blend], offset))
+    cache[key] = out
+    return out
+
+
+def merge_wait(route: MissionRoute, projection: RouteProjection, ego: EgoState,
+               vehicles: AgentArray, index: RoadIndex, c) -> float | None:
+    """Distance from the ego front to where its side would reach into the lane of the next
+    lane change (:meth:`LaneChange.s_enter`) when it must wait there (no gap on that lane), or
+    None (no change near, a gap, or already committed)."""
+    s_front = projection.s + ego.length / 2.0
+    v_e = max(float(ego.speed), 0.0)
+    for ch in lane_changes(route, index, c.merge_lookback_m):
+        if s_front > ch.s_end:
+            continue
+        d = ch.s_enter(ego.width) - s_front
+        if d < -c.merge_commit_m or d < v_e * v_e / (2.0 * c.yield_ego_decel_mps2) - \
+                c.merge_commit_m:
+            continue  # under way, passed, or too late to stop before it: completed
+        if d > c.yield_slow_m or len(vehicles) == 0:
+            return None
+        dx, dy = vehicles.xy[:, 0] - ego.x, vehicles.xy[:, 1] - ego.y
+        near = np.flatnonzero(dx * dx + dy * dy < (c.merge_lookback_m + ego.length + 10.0) ** 2)
+        if len(near) == 0:
+            return None
+        t = ch.target
+        s_v, lat_v, seg, _ = t.project_many(vehicles.xy[near])
+        s_e = float(t.project_many(np.array([[ego.x, ego.y]]))[0][0])
+        aligned = np.cos(vehicles.yaw[near] - t._seg_yaw[seg]) > 0.5
+        half_len = np.maximum(vehicles.length[near], 0.0) / 2.0
+        on_lane = aligned & (np.abs(lat_v) < ch.half_width)
+        behind = s_v - half_len < s_e + ego.length / 2.0  # not wholly ahead of the ego front
+        cand = on_lane & behind & (s_v > s_e - c.merge_lookback_m)
+        if not cand.any():
+            return None
+        gap = (s_e - ego.length / 2.0) - (s_v[cand] + half_len[cand])  # follower front to rear
+        v_f = np.maximum(vehicles.speed[near][cand], 0.0)
+        need = c.merge_min_gap_m + v_f * c.merge_time_gap_s + \
+            np.maximum(v_f * v_f - v_e * v_e, 0.0) / (2.0 * c.merge_follower_decel_mps2)
+        return max(d, 0.0) if bool((gap < need).any()) else None
+    return None
 
 
 def _stop_obeyed(d: np.ndarray, distance_since_stop: float, config) -> np.ndarray:

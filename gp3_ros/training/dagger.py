@@ -142,7 +142,8 @@ def upgrade_follower_labels(actions: np.ndarray, measurements: np.ndarray,
     +1 means v_assigned > v + 1/gain, never a stop. Version 2 -> 3, the steering along the route
     rounded to the car's turning radius, cannot be redone (a label file holds no route): the
     steering of older files is kept as labelled (it differs in tight bends, 0.7-1.7 % of the
-    states sampled, docs/policy.md)."""
+    states sampled, docs/policy.md); nor can 3 -> 4, the wait before a lane change without a
+    gap (the lane changes and the other vehicles are not in the file)."""
     out = np.array(actions, np.float32, copy=True)
     if version >= 2 or not len(out):
         return out
