@@ -109,3 +109,20 @@ def test_fit_blend_bad_input_is_one_line(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "eth.pt is missing" in err[0]
     assert not (tmp_path / "out").exists()
+
+
+def test_fit_blend_refuses_sub_models_of_another_horizon(tmp_path, capsys):
+    """A 12-step split model blended from 7-step folds would get the wrong intercepts (or, with
+    one intercept, silently a blend fitted for another horizon): a one-line error, nothing
+    written."""
+    eth_ucy_like(tmp_path / "eth_ucy")
+    split_and_nested_models(tmp_path / "models", tmp_path / "nested")
+    cfg12 = small_config(neighbour_classes=["pedestrian"], edge_radius=3.0, inference_modes=3,
+                         horizon=12)
+    save_checkpoint(tmp_path / "models" / "hotel.pt", "pedestrian", cfg12, _perturbed(cfg12, 5))
+    assert gp3(["fit-blend", "--eth-ucy", str(tmp_path / "eth_ucy"), "--nested-models",
+                str(tmp_path / "nested"), "--models-dir", str(tmp_path / "models"),
+                "--nested-roots", str(tmp_path / "roots"), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "hotel-eth.pt predicts 7 steps" in err[0] and err[0].endswith(" 12")
+    assert not (tmp_path / "out").exists()

@@ -303,6 +303,22 @@ def split_test_inputs(eth_ucy, split: str, model_dirs: list[Path]) -> tuple[dict
                                                        cfg.max_neighbours))
 
 
+def check_fold_horizons(models_dir: Path, nested_models: Path, folds) -> None:
+    """Every present sub-model predicts its split model's horizon: a blend's intercepts are
+    per step, and one fitted on 7-step folds would be written silently into a 12-step model
+    where it has a single intercept. Checked before anything is fitted or written."""
+    for split in ETH_UCY_SPLITS:
+        want = load_checkpoint(models_dir / f"{split}.pt")[1].horizon
+        for sp, scene, _ in folds:
+            sub = nested_models / f"{split}-{scene}.pt"
+            if sp != split or not sub.is_file():
+                continue
+            got = load_checkpoint(sub)[1].horizon
+            if got != want:
+                raise InputError(f"--nested-models: sub-model {sub} predicts {got} steps, the "
+                                 f"split model {models_dir / f'{split}.pt'} {want}")
+
+
 def fit_blends(eth_ucy, nested_models, models_dir, out_dir, nested_roots=None,
                steps: int = 400, command: str = "gp3 fit-blend",
                log: Callable[[str], None] = lambda s: None) -> dict:
@@ -317,6 +333,7 @@ def fit_blends(eth_ucy, nested_models, models_dir, out_dir, nested_roots=None,
         if not (models_dir / f"{split}.pt").is_file():
             raise InputError(f"--models-dir {models_dir}: {split}.pt is missing")
     folds = nested_scene_roots(eth_ucy, roots)
+    check_fold_horizons(models_dir, nested_models, folds)
     report = {"selection": "per split: the blend with the smallest mean, over the four nested "
                            "folds of its training scenes, of ADE / ADE_CV + FDE / FDE_CV; the "
                            "split's test scene is not used while fitting or choosing",
