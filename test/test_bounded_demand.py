@@ -69,7 +69,7 @@ def test_agents_stay_within_the_radius_of_the_routes(city):
     seen = 0
     for k in range(600):  # 120 s, the region moves to the second route half-way
         if k == 300:
-            region_before = feeder.region
+            region_before, fed_before = feeder.region, feeder._n
             feeder.cover(ts, [second.edges], ses.time)
             route = shapely.union_all(_route_lines(feeder.table, [second.edges]))
         ses.step()
@@ -89,15 +89,22 @@ def test_agents_stay_within_the_radius_of_the_routes(city):
                 seen += 1
                 assert any(road in r for r in regions), (p, road)
     assert seen > 50 and feeder.added_vehicles > 10 and feeder.added_persons > 10
-    # and long after the move nobody is left far from the second route
+    # and long after the move nobody is left far from the second route but people fed before
+    # the move, still walking their run through the first region (a walk of several hundred
+    # metres takes minutes)
     for _ in range(900):
         ses.step()
-    xy = [ts.vehicle.getPosition(v) for v in ts.vehicle.getIDList()] + \
-        [ts.person.getPosition(p) for p in ts.person.getIDList()]
-    assert xy
-    far = max(shapely.Point(p).distance(route) for p in xy)
+    agents = [(v, ts.vehicle.getPosition(v), ts.vehicle.getRoadID(v), False)
+              for v in ts.vehicle.getIDList()] + \
+        [(p, ts.person.getPosition(p), ts.person.getRoadID(p), True)
+         for p in ts.person.getIDList()]
+    assert agents
     longest = float(feeder.table.length.max())
-    assert far <= RADIUS + longest
+    for aid, xy, road, person in agents:
+        if shapely.Point(xy).distance(route) <= RADIUS + longest:
+            continue
+        assert person and int(aid.rsplit(".", 1)[1]) <= fed_before, (aid, road)
+        assert road.startswith(":") or road in region_before, (aid, road)
     ses.close()
 
 

@@ -49,11 +49,20 @@ from gp3_ros.world.town_config import DemandSection, load_towns_config
 
 # Bump when the generation below changes its output for the same inputs.
 DEMAND_VERSION = 13
+# Bump when the generation for user networks (only) changes its output: the shipped towns' keys
+# stay as they are.
+USER_DEMAND_VERSION = 2
 _log = logging.getLogger("gp3_ros.demand")
 _MAX_CALIBRATION_ROUNDS = 5
 _PERSON_COST = 0.3  # SUMO's cost of a walking person relative to a driving vehicle (measured)
 _MIN_CALIBRATION_SPAN_S = 60.0  # a calibration run shorter than this measures nothing
 _CALIBRATION_TOLERANCE = 0.12  # relative error on the present count that is accepted
+#: a single-pass draw (user networks) asks for this many times the trips it needs, (vehicles,
+#: people): duarouter finds no route for some, and people without a safe edge are left out
+#: (kept: 97 % of the vehicles and 77 % of the people drawn on an 8,000-edge city); a second
+#: draw for a shortfall costs another randomTrips run (its read of the network, 10-15 CPU-s
+#: there), where more trips in the one draw cost little
+_OVERDRAW = (1.1, 1.4)
 
 
 @dataclass
@@ -143,12 +152,22 @@ def target_counts(town: Town, density: str, cfg: DemandSection | None = None) ->
 def _random_trips(net: Path, out: Path, *, seed: int, begin: float, end: float, period: float,
                   prefix: str, persons: bool, min_distance: float, cfg: DemandSection,
                   random_departpos: bool, what: str,
-                  max_distance: float | None = None) -> list[ET.Element]:
+                  max_distance: float | None = None, single_pass: bool = False
+                  ) -> list[ET.Element]:
     """Routed trips (``<vehicle>``/``<person>`` elements plus ``<vType>``) from randomTrips.py,
-    at least ``min_distance`` and at most ``max_distance`` (straight line) long."""
+    at least ``min_distance`` and at most ``max_distance`` (straight line) long.
+
+    ``single_pass`` (user networks): duarouter routes the drawn trips once and the unroutable
+    ones are left out, where ``--validate`` routes them up to three times more (it validates,
+    redraws the share that failed, routes the whole set again: 3.3x the routing of one pass on
+    an 8,000-edge city); and a walk through an unsafe junction or along a road lane is cut to
+    its longest safe part instead of dropping the person (an 8,000-edge city kept 32 % of the
+    people drawn, and redrawing the rest four times took most of its demand build)."""
     trips, routes = out / f"{prefix}.trips.xml", out / f"{prefix}.rou.xml"
     args = [sys.executable, str(sumo_home() / "tools" / "randomTrips.py"), "-n", str(net),
-            "-o", trips.name, "-r", routes.name, "--validate", "--seed", str(seed),
+            "-o", trips.name, "-r", routes.name,
+            "--no-validate" if single_pass else "--validate",
+            "--seed", str(seed),
             "-b", f"{begin:.3f}", "-e", f"{end:.3f}", "-p", f"{period:.6f}",
             "--min-distance", f"{min_distance:.1f}", "--prefix", prefix,
             "--fringe-factor", f"{cfg.fringe_factor}"]
@@ -175,35 +194,63 @@ def _random_trips(net: Path, out: Path, *, seed: int, begin: float, end: float, 
         bad_nodes = {_junction_of(w) for w in _unsafe_walking_areas(net)}
         ends = _edge_nodes(net) if bad_nodes else {}
 
-        def ok(el: ET.Element) -> bool:
-            for w in el.iter("walk"):
-                ids = w.get("edges", "").split()
-                if not all(e in safe for e in ids):
-                    return False
-                for a, b in zip(ids, ids[1:]):
-                    if (ends.get(a, set()) & ends.get(b, set())) & bad_nodes:
-                        return False
-            return True
-
-        elements = [el for el in elements if el.tag != "person" or ok(el)]
+        elements = [el for el in elements if el.tag != "person"
+                    or _safe_walk(el, safe, ends, bad_nodes, cut=single_pass)]
     for p in (trips, routes, out / f"{prefix}.rou.alt.xml"):
         if p.exists():
             p.unlink()
     return elements
 
 
+def _safe_walk(person: ET.Element, safe: set[str], ends: dict[str, set[str]],
+               bad_nodes: set[str], cut: bool) -> bool:
+    """Whether ``person`` may be kept: each walk only on ``safe`` edges and through no junction
+    of ``bad_nodes`` (consecutive edges meeting there). With ``cut`` a single walk that is not
+    is cut (in place) to its longest safe run of edges, dropping the depart / arrival position
+    of an edge it no longer starts / ends on; a person with no safe edge is not kept."""
+    walks = list(person.iter("walk"))
+    for w in walks:
+        ids = w.get("edges", "").split()
+        if not ids:
+            continue
+        runs: list[list[str]] = [[]]
+        for e in ids:
+            if e not in safe:
+                runs.append([])
+                continue
+            if runs[-1] and ends.get(runs[-1][-1], set()) & ends.get(e, set()) & bad_nodes:
+                runs.append([])
+            runs[-1].append(e)
+        runs = [r for r in runs if r]
+        if runs == [ids]:
+            continue
+        if not cut or len(walks) != 1 or not runs:
+            return False
+        best = max(runs, key=len)  # the first of the longest
+        if best[0] != ids[0]:
+            person.attrib.pop("departPos", None)
+        if best[-1] != ids[-1]:
+            w.attrib.pop("arrivalPos", None)
+        w.set("edges", " ".join(best))
+    return True
+
+
 def _draw(net: Path, out: Path, *, seed: int, begin: float, end: float, period: float,
           prefix: str, persons: bool, cfg: DemandSection, random_departpos: bool,
-          what: str, max_distance: float | None = None) -> list[ET.Element]:
+          what: str, max_distance: float | None = None,
+          single_pass: bool = False) -> list[ET.Element]:
     """Like :func:`_random_trips`, halving the minimum trip distance until trips can be drawn
     (too few, or none: randomTrips then fails)."""
     dist = cfg.min_trip_m if max_distance is None else min(cfg.min_trip_m, 0.5 * max_distance)
+    over = _OVERDRAW[1 if persons else 0]
     while True:
         try:
-            els = _random_trips(net, out, seed=seed, begin=begin, end=end, period=period,
+            # single pass: a share of the trips finds no route; ask for that many more
+            els = _random_trips(net, out, seed=seed, begin=begin, end=end,
+                                period=period / over if single_pass else period,
                                 prefix=prefix, persons=persons, min_distance=dist, cfg=cfg,
                                 random_departpos=random_departpos, what=what,
-                                max_distance=max_distance)
+                                max_distance=max_distance, single_pass=single_pass)
         except InputError as e:
             # randomTrips gives up when no trip of that length fits the network (a network
             # smaller than min_trip_m): shorter trips, as for a network that yields too few.
@@ -213,6 +260,19 @@ def _draw(net: Path, out: Path, *, seed: int, begin: float, end: float, period: 
             continue
         agents = [e for e in els if e.tag != "vType"]
         wanted = int((end - begin) / period)
+        if single_pass:
+            _log.info("%s: %d %s of %d drawn kept (%d needed)", what, len(agents),
+                      "people" if persons else "vehicles", math.ceil(wanted * over), wanted)
+        if single_pass and 0 < len(agents) < wanted:
+            # Some trips have no route (a sidewalk network in pieces, one-way streets): draw
+            # the shortfall once more, scaled by the share this draw kept.
+            more = math.ceil(1.1 * (wanted - len(agents)) * wanted * over / len(agents))
+            els += _random_trips(net, out, seed=seed + 1_000_003, begin=begin, end=end,
+                                 period=(end - begin) / more, prefix=f"{prefix}x",
+                                 persons=persons, min_distance=dist, cfg=cfg,
+                                 random_departpos=random_departpos, what=what,
+                                 max_distance=max_distance, single_pass=True)
+            agents = [e for e in els if e.tag != "vType"]
         if len(agents) >= 0.5 * wanted or dist < 10.0:
             return els
         dist /= 2.0
@@ -521,17 +581,65 @@ def _jammed(rows: list[dict[str, float]], n_target: int, t0: float) -> bool:
 # The public entry point
 # --------------------------------------------------------------------------------------------
 
-def _demand_key(town: Town, density: str, seed: int, cfg: DemandSection) -> str:
+def _demand_key(town: Town, density: str, seed: int | None, cfg: DemandSection) -> str:
+    """The cache directory name of a demand; ``seed=None``: of a user network's trip pool."""
     body = {"cfg": dataclasses.asdict(cfg), "v": DEMAND_VERSION, "sumo": sumo_version()}
     unsafe = _unsafe_walking_areas(town.net_path)
     if unsafe:  # no walks through them (the key changes only where the demand does)
         body["unsafe_walking_areas"] = [3, *sorted(unsafe)]
     if town.kind == "custom":  # user networks: the bounded generation of `user_demand`
         body["user"] = dataclasses.asdict(load_towns_config().user_demand)
+        body["user_v"] = USER_DEMAND_VERSION
     payload = json.dumps(body, sort_keys=True)
     h = hashlib.sha256(payload.encode()).hexdigest()[:10]
     nv, npd = target_counts(town, density, cfg)
-    return f"{town.name}-{town.net_sha256[:12]}-{density}-v{nv}-p{npd}-s{seed}-{h}"
+    variant = "pool" if seed is None else f"s{seed}"
+    return f"{town.name}-{town.net_sha256[:12]}-{density}-v{nv}-p{npd}-{variant}-{h}"
+
+
+def _draw_parts(net: Path, out: Path, parts: dict[str, dict[str, Any]], cfg: DemandSection,
+                what: str, *, extra: int, max_walk_m: float | None, single_pass: bool
+                ) -> dict[str, list[ET.Element]]:
+    """Each part's initial population (plus ``extra`` trips for the flow's pool) in one draw,
+    the agent types in parallel (separate randomTrips / duarouter processes)."""
+    with ThreadPoolExecutor(max_workers=max(1, len(parts))) as pool_ex:
+        draws = {key: pool_ex.submit(
+            _draw, net, out, seed=p["seeds"][0], begin=0.0, end=1.0,
+            period=1.0 / (p["n"] + extra), prefix=f"{key}0_", persons=p["persons"], cfg=cfg,
+            random_departpos=True, what=what,
+            max_distance=max_walk_m if p["persons"] else None, single_pass=single_pass)
+            for key, p in parts.items()}
+        return {key: d.result() for key, d in draws.items()}
+
+
+def _trip_pool(town: Town, density: str, cfg: DemandSection, parts: dict[str, dict[str, Any]],
+               what: str, user: Any) -> dict[str, list[ET.Element]]:
+    """The routed trips of a user network's demand, drawn once for all its variants (the seeds
+    of variant 0) and cached beside the demand under ``<demand key with 'pool' for the
+    seed>``."""
+    final = cache_dir() / "demand" / _demand_key(town, density, None, cfg)
+    names = {key: f"{key}_pool.rou.xml" for key in parts}
+
+    def build(tmp: Path) -> None:
+        first = _part_seeds(0)  # the draw of variant 0
+        at_seed0 = {key: dict(p, seeds=(first[0 if key == "veh" else 2], None))
+                    for key, p in parts.items()}
+        drawn = _draw_parts(town.net_path, tmp, at_seed0, cfg, what, extra=user.flow_pool,
+                            max_walk_m=user.max_walk_m, single_pass=True)
+        for key, els in drawn.items():
+            root = ET.Element("routes")
+            root.extend(els)
+            write_atomic(tmp / names[key], lambda f, r=root: ET.ElementTree(r).write(
+                f, encoding="UTF-8", xml_declaration=True))
+
+    build_once(final, lambda d: all((d / n).is_file() for n in names.values()), build)
+    return {key: list(ET.parse(final / n).getroot()) for key, n in names.items()}
+
+
+def _part_seeds(seed: int) -> tuple[int, int, int, int]:
+    """(vehicles' initial draw, vehicles' flow, people's initial draw, people's flow)."""
+    s = [(seed * 4 + k) % (2**31 - 1) for k in range(4)]
+    return s[0], s[1], s[2], s[3]
 
 
 def _generate(town: Town, density: str, seed: int, cfg: DemandSection, out: Path) -> Demand:
@@ -545,7 +653,7 @@ def _generate(town: Town, density: str, seed: int, cfg: DemandSection, out: Path
     edges = _edge_times(net) if (nv or npd) else {}
     what = f"demand for {town.name} ({density}, seed {seed})"
     # Each part has its own seed stream; the same (town, density, seed) always gives the same files.
-    s_veh0, s_veh, s_ped0, s_ped = ((seed * 4 + k) % (2**31 - 1) for k in range(4))
+    s_veh0, s_veh, s_ped0, s_ped = _part_seeds(seed)
 
     parts: dict[str, dict[str, Any]] = {}
     if nv:
@@ -558,16 +666,21 @@ def _generate(town: Town, density: str, seed: int, cfg: DemandSection, out: Path
     # (on a user network, plus the flow's pool of routes in the same draw). The agent types are
     # drawn in parallel (separate randomTrips / duarouter processes).
 
-    extra = user.flow_pool if user is not None else 0
-    with ThreadPoolExecutor(max_workers=max(1, len(parts))) as pool_ex:
-        draws = {key: pool_ex.submit(
-            _draw, net, out, seed=p["seeds"][0], begin=0.0, end=1.0,
-            period=1.0 / (p["n"] + extra), prefix=f"{key}0_", persons=p["persons"], cfg=cfg,
-            random_departpos=True, what=what,
-            max_distance=user.max_walk_m if user is not None and p["persons"] else None)
-            for key, p in parts.items()}
-        for key, p in parts.items():
-            p["initial"] = draws[key].result()
+    if user is None:
+        drawn = _draw_parts(net, out, parts, cfg, what, extra=0, max_walk_m=None,
+                            single_pass=False)
+    else:
+        # One routed draw serves every demand variant (seed) of the network: variants differ in
+        # which trips start at once, where along their routes, and the flow's order; routing
+        # thousands of trips again per variant is what a large network cannot afford.
+        drawn = _trip_pool(town, density, cfg, parts, what, user)
+    for key, p in parts.items():
+        p["initial"] = drawn[key]
+        if user is not None:
+            vtypes = [e for e in drawn[key] if e.tag == "vType"]
+            agents = [e for e in drawn[key] if e.tag != "vType"]
+            rng = random.Random(f"pool-{p['seeds'][0]}")  # its own stream, per variant
+            p["initial"] = vtypes + rng.sample(agents, len(agents))
     for key in list(parts):
         p = parts[key]
         if not any(e.tag != "vType" for e in p["initial"]):
