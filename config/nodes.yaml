@@ -24,6 +24,7 @@ sim_bridge_node:
     publish_viz: true  # publish the object markers for viewers
     clock_out: ""  # keep the current stamp and step count in this file, rewritten in place every step, for the launcher's reports of node exits (empty: none)
     nice: 0  # launcher: the niceness the node runs at (0-19; higher yields the CPU to the nodes on the command's critical path)
+    realtime_priority: 10  # SCHED_FIFO priority of the node's threads (1-99; 0: the normal scheduler, with nice): the command's critical path then never waits for a core behind other work; where the system refuses it (no CAP_SYS_NICE / rtprio limit) the node says so and runs normally
 # tracked objects -> predictions
 trajectory_prediction_node:
   ros__parameters:
@@ -34,6 +35,7 @@ trajectory_prediction_node:
     respawn: true  # launcher: start the node again when it exits while the run goes on (launch_ros respawn)
     respawn_delay: 1.0  # launcher: seconds between the exit and the new start (launch_ros respawn_delay)
     nice: 0  # launcher: the niceness the node runs at (0-19; higher yields the CPU to the nodes on the command's critical path)
+    realtime_priority: 10  # SCHED_FIFO priority of the node's threads (1-99; 0: the normal scheduler, with nice): the command's critical path then never waits for a core behind other work; where the system refuses it (no CAP_SYS_NICE / rtprio limit) the node says so and runs normally
 # predictions + ego -> O_f layers
 future_mask_node:
   ros__parameters:
@@ -43,6 +45,7 @@ future_mask_node:
     respawn: true  # launcher: start the node again when it exits while the run goes on (launch_ros respawn)
     respawn_delay: 1.0  # launcher: seconds between the exit and the new start (launch_ros respawn_delay)
     nice: 0  # launcher: the niceness the node runs at (0-19; higher yields the CPU to the nodes on the command's critical path)
+    realtime_priority: 10  # SCHED_FIFO priority of the node's threads (1-99; 0: the normal scheduler, with nice): the command's critical path then never waits for a core behind other work; where the system refuses it (no CAP_SYS_NICE / rtprio limit) the node says so and runs normally
 # layers + ego -> command
 planner_node:
   ros__parameters:
@@ -58,6 +61,7 @@ planner_node:
     respawn: false  # launcher: start the node again when it exits while the run goes on (launch_ros respawn)
     respawn_delay: 1.0  # launcher: seconds between the exit and the new start (launch_ros respawn_delay)
     nice: 0  # launcher: the niceness the node runs at (0-19; higher yields the CPU to the nodes on the command's critical path)
+    realtime_priority: 10  # SCHED_FIFO priority of the node's threads (1-99; 0: the normal scheduler, with nice): the command's critical path then never waits for a core behind other work; where the system refuses it (no CAP_SYS_NICE / rtprio limit) the node says so and runs normally
 # topics -> MCAP
 recorder_node:
   ros__parameters:
@@ -72,3 +76,4 @@ recorder_node:
     respawn: true  # launcher: start the node again when it exits while the run goes on (launch_ros respawn)
     respawn_delay: 1.0  # launcher: seconds between the exit and the new start (launch_ros respawn_delay)
     nice: 10  # launcher: the niceness the node runs at (0-19; higher yields the CPU to the nodes on the command's critical path)
+    realtime_priority: 1  # SCHED_FIFO priority of the node's threads (1-99; 0: the normal scheduler, with nice): the command's critical path then never waits for a core behind other work; where the system refuses it (no CAP_SYS_NICE / rtprio limit) the node says so and runs normally

@@ -8,11 +8,13 @@ the latency from the bridge publishing step t to it receiving the command for st
 (``p50_ms``, ``p99_ms``, ``mean_ms``, ``max_ms``; the first ``--warmup`` steps, which include the
 nodes' first-call set-up, are left out), wall-clock ``steps_per_s`` (lockstep: the whole loop of
 world step + prediction + O_f + policy), and per node the CPU share (CPU seconds / wall seconds
-of its life, 1.0 = one core) and the peak resident memory, summed in ``rss_mb_total``. Targets:
+of its life, 1.0 = one core), the peak resident memory, summed in ``rss_mb_total``, and the
+scheduler its threads ran under (``"fifo <priority>"`` when its ``realtime_priority`` was applied,
+else ``"other"``). Targets:
 p99 under 25 ms (a quarter of the 100 ms control period) and under 2 GB resident in all.
 The machine's conditions go with the figures: ``load_before`` / ``load_after`` (1-minute load
 averages) and ``busy_processes`` (other processes using CPU when the run began), since on a shared
-machine the tail is mostly waiting to be scheduled. Per stage, from the recording's receive times
+machine the tail is mostly waiting to be scheduled. Per stage, from the recording's send times
 (``stages_ms``: p50 / p99 after the objects message of the same step, prediction steps apart).
 """
 
@@ -106,8 +108,11 @@ STAGE_TOPICS = ("/gp3/ego/state", "/gp3/bev/context_past", "/gp3/prediction/traj
 
 
 def stage_times(record: Path, warmup: int) -> dict:
-    """Receive time of each stage's message after the objects message of the same step (ms,
-    p50 / p99), on the prediction steps and on the others, from the recording."""
+    """Send time (the DDS source timestamp, the recording's publish_time) of each stage's
+    message after the objects message of the same step (ms, p50 / p99), on the prediction steps
+    and on the others, from the recording. Send times, not the recorder's receive times: the
+    recorder runs below the critical path's priority and takes its messages when a core is
+    free."""
     # mcap: loaded on first use, not when this module is imported
     from mcap.reader import make_reader
 
@@ -122,7 +127,7 @@ def stage_times(record: Path, warmup: int) -> dict:
                 # every header starts the CDR payload: 4 bytes encapsulation, sec, nanosec
                 sec = int.from_bytes(msg.data[4:8], "little", signed=True)
                 nsec = int.from_bytes(msg.data[8:12], "little")
-                first[channel.topic].setdefault(sec * 10 ** 9 + nsec, msg.log_time)
+                first[channel.topic].setdefault(sec * 10 ** 9 + nsec, msg.publish_time)
     objects = first["/gp3/perception/objects"]
     stamps = sorted(objects)[warmup:]
     predicted = set(first["/gp3/prediction/trajectories"])
@@ -201,8 +206,8 @@ def run(args) -> int:
     lat = np.asarray(result.latency_ms[args.warmup:], float)
     if lat.size == 0:
         raise InputError(f"--steps {args.steps} leaves no step after --warmup {args.warmup}")
-    nodes = {name: {"cpu_share": u["cpu_share"], "rss_mb": u["rss_mb"]}
-             for name, u in result.usage.items()}
+    nodes = {name: {"cpu_share": u["cpu_share"], "rss_mb": u["rss_mb"],
+                    "scheduler": u.get("scheduler", "")} for name, u in result.usage.items()}
     rss_total = float(sum(u["rss_mb"] for u in nodes.values()))
     driving_s = float(np.sum(result.latency_ms)) / 1e3
     p99 = float(np.percentile(lat, 99))
@@ -231,5 +236,6 @@ def run(args) -> int:
                 f", {result.deadline_misses} deadline misses of {result.steps} steps at 10 Hz"),
              f"resident memory {rss_total:.0f} MB in all (target {RSS_TARGET_MB:g})",
              f"load average {load_before:.1f} before, {load_after:.1f} after"]
-    lines += [f"  {n}: cpu {u['cpu_share']:.2f}, {u['rss_mb']:.0f} MB" for n, u in nodes.items()]
+    lines += [f"  {n}: cpu {u['cpu_share']:.2f}, {u['rss_mb']:.0f} MB, {u['scheduler']}"
+              for n, u in nodes.items()]
     return finish(args, "stack", figures, lines)

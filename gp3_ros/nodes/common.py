@@ -149,6 +149,10 @@ class Gp3Node(Node):
     def __init__(self, name: str):
         super().__init__(name)
         self.params = declare_config(self, node_defaults(name))
+        # before any subscription: a node awaited by the bridge is scheduled as it will run
+        # (a recorder still normally scheduled while the others run SCHED_FIFO flat out lost
+        # the first seconds of the run); main applies it again to the threads made since
+        apply_realtime(getattr(self.params, "realtime_priority", 0))
         self.finished = Future()
         self.exit_code = 0
         self._diag = self.create_publisher(message_class(DIAGNOSTICS.type_name),
@@ -231,6 +235,41 @@ class Gp3Node(Node):
         """Release what the node holds (files, the world) before it is destroyed."""
 
 
+def apply_realtime(priority: int, pid: int = 0) -> str:
+    """Every thread of process ``pid`` (0: this one; the DDS threads included) to SCHED_FIFO at
+    ``priority`` (0: leave the scheduler as it is), with SCHED_RESET_ON_FORK so that a child
+    process starts normal again. Returns what the threads run under now, for the log: ``"fifo
+    <priority>"``, ``"other"``, or ``"other (<why>)"`` where the system refused (no
+    CAP_SYS_NICE / rtprio limit): the node runs on, normally scheduled.
+
+    Why: on the 2 shared cores the command's latency was mostly the wait for a core behind
+    other work (the PPO trainer's nice 19 does not hold across sessions: each session is its
+    own CFS group, kernel autogroup). Measured (gp3 bench stack, docs/ros.md "Speed"): p99 84-88
+    -> 20-24 ms at load 7-8. RT throttling (kernel.sched_rt_runtime_us, 95 % by default) still
+    leaves the other work its share."""
+    if priority <= 0:
+        return "other"
+    folder = f"/proc/{pid or os.getpid()}/task"
+    try:
+        for tid in sorted(int(t) for t in os.listdir(folder)):
+            os.sched_setscheduler(tid, os.SCHED_FIFO | os.SCHED_RESET_ON_FORK,
+                                  os.sched_param(priority))
+    except PermissionError as e:
+        return f"other ({e.strerror or e}: SCHED_FIFO needs CAP_SYS_NICE or an rtprio limit)"
+    except (OSError, AttributeError) as e:
+        return f"other ({e})"
+    return f"fifo {priority}"
+
+
+def realtime(priority: int, logger) -> None:
+    """:func:`apply_realtime` for a node's process, said in its log."""
+    got = apply_realtime(priority)
+    if priority > 0 and not got.startswith("fifo"):
+        logger.warning(f"realtime_priority {priority} not applied: {got}")
+    elif priority > 0:
+        logger.info(f"scheduling: SCHED_FIFO priority {priority}")
+
+
 def freeze_heap() -> None:
     """After the nodes are made: collect once, then move every object alive (modules, torch,
     the world, the maps) to the collector's permanent generation, so that the collections
@@ -270,6 +309,7 @@ def node_main(factory: Callable[[], Gp3Node], name: str, description: str
         try:
             node = factory()
             freeze_heap()
+            realtime(node.params.realtime_priority, node.get_logger())
             executor.add_node(node)
             executor.spin_until_future_complete(node.finished)
         except Gp3Error as e:

@@ -58,7 +58,7 @@ def main(argv: list[str] | None = None) -> int:
     import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
-    from gp3_ros.nodes.common import freeze_heap
+    from gp3_ros.nodes.common import freeze_heap, realtime
 
     rclpy.init(args=argv)
     executor = SingleThreadedExecutor()
@@ -68,6 +68,8 @@ def main(argv: list[str] | None = None) -> int:
         make_nodes(names, executor, nodes)
         freeze_heap()
         bridge = nodes["sim_bridge_node"]
+        # one thread serves every node: the highest priority any of them asks for
+        realtime(max(n.params.realtime_priority for n in nodes.values()), bridge.get_logger())
         executor.spin_until_future_complete(bridge.finished)
         code = bridge.exit_code
         # what the bridge's last step sent still reaches the recorder and the others

@@ -94,7 +94,8 @@ VIZ_PREDICTIONS = Topic("/gp3/viz/predictions", "visualization_msgs/msg/MarkerAr
 VIZ_FUTURE = Topic("/gp3/viz/future_occupancy", "nav_msgs/msg/OccupancyGrid", "future_mask_node",
                    FRAME_MAP, "10 Hz",
                    doc="max over the O_f layers, 0..100, placed on the map under the crop")
-VIZ_BEV = Topic("/gp3/viz/bev", "sensor_msgs/msg/Image", "planner_node", FRAME_BEV, "10 Hz",
+VIZ_BEV = Topic("/gp3/viz/bev", "sensor_msgs/msg/Image", "planner_node", FRAME_BEV,
+                "1 Hz (viz_every_steps)",
                 doc="rgb8 colour composite of the observation the planner drove from")
 
 TOPICS: list[Topic] = [CLOCK, ODOMETRY, EGO_STATE, OBJECTS, ROUTE, STOP_LINES, CONTEXT_PAST,

@@ -79,29 +79,42 @@ class NodeProcess:
     rss_mb_max: float = 0.0
     started: float = field(default_factory=time.monotonic)
     ended: float | None = None
+    scheduler: str = ""  # of its main thread when last sampled: "fifo <priority>" or "other"
 
     def sample(self) -> None:
-        """CPU seconds and resident MB from /proc (kept when the process is gone)."""
+        """CPU seconds, resident MB and scheduler from /proc (kept when the process is gone)."""
         try:
             stat = Path(f"/proc/{self.proc.pid}/stat").read_text()
             fields = stat[stat.rindex(")") + 2:].split()
             self.cpu_s = (int(fields[11]) + int(fields[12])) / _TICK
             rss = int(fields[21]) * _PAGE / 2 ** 20
             self.rss_mb_max = max(self.rss_mb_max, rss)
+            self.scheduler = scheduler_name(int(fields[38]), int(fields[37]))
         except (OSError, ValueError, IndexError):
             pass
 
     def usage(self) -> dict:
         wall = (self.ended or time.monotonic()) - self.started
         return {"cpu_s": round(self.cpu_s, 3), "cpu_share": round(self.cpu_s / max(wall, 1e-9), 4),
-                "rss_mb": round(self.rss_mb_max, 1), "exit_code": self.proc.returncode}
+                "rss_mb": round(self.rss_mb_max, 1), "exit_code": self.proc.returncode,
+                "scheduler": self.scheduler}
+
+
+def scheduler_name(policy: int, rt_priority: int) -> str:
+    """/proc/<pid>/stat's policy and rt_priority as ``"fifo 10"``, ``"rr 5"`` or ``"other"``."""
+    policy &= ~getattr(os, "SCHED_RESET_ON_FORK", 0)
+    kind = {getattr(os, "SCHED_FIFO", 1): "fifo", getattr(os, "SCHED_RR", 2): "rr"}.get(policy)
+    return f"{kind} {rt_priority}" if kind else "other"
 
 
 def start_node(name: str, params_file: Path, log_dir: Path, env: dict,
                extra_ros_args: list[str] | None = None, nice: int = 0, append: bool = False,
-               module: str | None = None, args: list[str] | None = None) -> NodeProcess:
+               module: str | None = None, args: list[str] | None = None,
+               realtime: int = 0) -> NodeProcess:
     """Start node ``name`` (``python -m <its module>``) with the run's parameter file; its output
-    goes to ``<log_dir>/<name>.log`` (appended to for a respawn)."""
+    goes to ``<log_dir>/<name>.log`` (appended to for a respawn). ``realtime`` > 0: the process
+    starts SCHED_FIFO at that priority (where permitted; the node applies its own
+    ``realtime_priority`` to all its threads once it is up in any case)."""
     log = log_dir / f"{name}.log"
     out = open(log, "a" if append else "w")
     if append:
@@ -110,17 +123,37 @@ def start_node(name: str, params_file: Path, log_dir: Path, env: dict,
     cmd = ([sys.executable, "-m", module or NODE_MODULES[name]] + list(args or [])
            + ["--ros-args", "--params-file", str(params_file)] + list(extra_ros_args or []))
     proc = subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT, env=env,
-                            start_new_session=True, preexec_fn=_child_setup(nice))
+                            start_new_session=True, preexec_fn=_child_setup(nice, realtime))
     out.close()
     return NodeProcess(name, proc, log)
 
 
-def _child_setup(nice: int) -> Callable[[], None]:
+def _child_setup(nice: int, realtime: int = 0) -> Callable[[], None]:
     def setup() -> None:
         _default_sigint()
         if nice:
             os.nice(nice)
+            set_autogroup_nice(nice)
+        if realtime > 0:
+            try:
+                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(realtime))
+            except OSError:
+                pass  # not permitted: the node says so when it applies realtime_priority
     return setup
+
+
+def set_autogroup_nice(nice: int, pid: int = 0) -> bool:
+    """The niceness of ``pid``'s session as a whole (kernel autogroup; 0: this process). Each
+    node is started in a session of its own, and where autogroup is on (the default of most
+    distributions) CFS shares the CPU between sessions first: a process's own nice then only
+    weighs against its own session, so a node's ``nice`` yields nothing to the other nodes
+    unless its session gets it too. False where there is no autogroup (nothing to do)."""
+    try:
+        with open(f"/proc/{pid or 'self'}/autogroup", "w") as f:
+            f.write(str(int(nice)))
+        return True
+    except OSError:
+        return False
 
 
 def _default_sigint() -> None:
@@ -273,6 +306,9 @@ def run_stack(run_dir: str | Path, *, env: dict | None = None, timeout_s: float 
     def nice_of(name: str) -> int:
         return int(getattr(getattr(cfg, name).ros__parameters, "nice", 0))
 
+    def realtime_of(name: str) -> int:
+        return int(getattr(getattr(cfg, name).ros__parameters, "realtime_priority", 0))
+
     if compose:
         def start(name: str, restart: bool) -> NodeProcess:
             return start_node(CONTAINER, params, run_dir, env, append=restart,
@@ -281,7 +317,10 @@ def run_stack(run_dir: str | Path, *, env: dict | None = None, timeout_s: float 
         policies = {CONTAINER: RespawnPolicy(False)}
     else:
         def start(name: str, restart: bool) -> NodeProcess:
-            return start_node(name, params, run_dir, env, nice=nice_of(name), append=restart)
+            # a node joining a running stack starts at its priority: the others (SCHED_FIFO,
+            # lockstep as fast as they can) would otherwise starve its start-up
+            return start_node(name, params, run_dir, env, nice=nice_of(name), append=restart,
+                              realtime=realtime_of(name) if restart else 0)
         order, bridge_name = names, "sim_bridge_node"
         policies = respawn_policies(cfg, names[:-1])
 

@@ -64,6 +64,9 @@ class PlannerNode(Gp3Node):
         self.pub = self.publisher(C.COMMAND)
         self.viz = self.publisher(C.VIZ_BEV) if p.publish_viz else None
         self._viz_count = 0
+        if self.viz is not None:  # its first O_f heat imports matplotlib (0.1 s): now, not mid-run
+            self._composite(np.full((len(self.channel_names), self.geom.height,
+                                     self.geom.width), 255, np.uint8))
         self.core = PlannerCore(
             p, lambda ego, bev: self.policy.act(bev, M.measurements(ego)), self.n_future,
             self.policy.prediction != "none" and self.n_future > 0, fallback, self.status,
@@ -115,11 +118,14 @@ class PlannerNode(Gp3Node):
         if self._viz_count % self.params.viz_every_steps:
             return
 
+        self.viz.publish(M.rgb_image(self._composite(bev), ns))
+
+    def _composite(self, bev: np.ndarray) -> np.ndarray:
         p = self.ocfg.past
         values = {"green": p.green_value, "yellow": p.yellow_value, "red": p.red_value}
         if not p.stop_signs_channel:
             values["stop_sign"] = p.stop_sign_value
-        self.viz.publish(M.rgb_image(composite(bev, self.channel_names, self.geom, values), ns))
+        return composite(bev, self.channel_names, self.geom, values)
 
 
 main = node_main(PlannerNode, "planner_node", __doc__.split("\n")[0])

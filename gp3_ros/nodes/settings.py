@@ -34,6 +34,16 @@ def nice_param(default: int = 0):
                  "to the nodes on the command's critical path)", lo=0, hi=19)
 
 
+def realtime_priority_param(default: int):
+    """``realtime_priority``: applied by the node itself at start
+    (:func:`gp3_ros.nodes.common.apply_realtime`), so under ``gp3 stack`` and ``ros2 launch``
+    alike."""
+    return param(default, "SCHED_FIFO priority of the node's threads (1-99; 0: the normal "
+                 "scheduler, with nice): the command's critical path then never waits for a core "
+                 "behind other work; where the system refuses it (no CAP_SYS_NICE / rtprio "
+                 "limit) the node says so and runs normally", lo=0, hi=99)
+
+
 @dataclass
 class BridgeConfig:
     town: str = param("town01", "town to drive (see `gp3 towns`); ignored when net is set")
@@ -72,6 +82,7 @@ class BridgeConfig:
                            "in place every step, for the launcher's reports of node exits "
                            "(empty: none)")
     nice: int = nice_param(0)
+    realtime_priority: int = realtime_priority_param(10)
 
 
 @dataclass
@@ -86,6 +97,7 @@ class PredictionNodeConfig:
     respawn: bool = respawn_param(True)
     respawn_delay: float = respawn_delay_param()
     nice: int = nice_param(0)
+    realtime_priority: int = realtime_priority_param(10)
 
 
 @dataclass
@@ -98,6 +110,7 @@ class FutureMaskConfig:
     respawn: bool = respawn_param(True)
     respawn_delay: float = respawn_delay_param()
     nice: int = nice_param(0)
+    realtime_priority: int = realtime_priority_param(10)
 
 
 @dataclass
@@ -124,6 +137,7 @@ class PlannerConfig:
     respawn: bool = respawn_param(False)
     respawn_delay: float = respawn_delay_param()
     nice: int = nice_param(0)
+    realtime_priority: int = realtime_priority_param(10)
     def validate(self) -> None:
         if self.prediction_wait_s >= self.input_timeout_s:
             raise ConfigError(f"prediction_wait_s = {self.prediction_wait_s} must be below "
@@ -152,6 +166,7 @@ class RecorderConfig:
     respawn: bool = respawn_param(True)
     respawn_delay: float = respawn_delay_param()
     nice: int = nice_param(10)
+    realtime_priority: int = realtime_priority_param(1)
 
 
 def _ros(cls, doc):
