@@ -1,17 +1,20 @@
 #!/usr/bin/env bash
 # The stack's command latency (issue 21), on a quiet machine: the figures of docs/ros.md, Speed.
 #
-#   bash studies/stack_latency.sh [OUT_DIR]      (default reports/stack_latency; about 5 minutes)
+#   bash studies/stack_latency.sh [OUT_DIR]      (default reports/stack_latency; about 3 minutes)
 #
-# Six runs of `gp3 bench stack` (about 40 s each when quiet; on a loaded machine the last are
-# skipped rather than the total passing 6 minutes) (300 lockstep steps on town01 `regular`, the shipped gp3 policy,
-# every node and the recorder, per-callback timings), one after the other:
+# Six runs of `gp3 bench stack` (20-60 s each; on a loaded machine the last are skipped rather
+# than the total passing 6 minutes) (300 lockstep steps on town01 `regular`, the shipped gp3
+# policy, every node and the recorder at their config/nodes.yaml realtime_priority, per-callback
+# timings), one after the other:
 #   processes / composed (--compose) x prediction.lag_steps 0 (the shipped policy's) / 1,
 #   then --mode realtime (10 Hz, deadline misses) for processes and composed with lag 1.
 # Each writes OUT_DIR/<name>.json (its --report); the table at the end is p50 / p90 / p99 / max,
 # steps/s or deadline misses, and the 1-minute load average before and after each run (a figure
-# is a quiet-machine figure only when that load stays well under 1). The background PPO run, if
-# one is going, is left alone: say it was running when you quote the figures.
+# is a quiet-machine figure only when that load stays well under 1; with SCHED_FIFO the load of
+# other work shows as the kernel's 50 ms fair-server stalls, docs/ros.md "Speed"). The
+# background PPO run, if one is going, is left alone: say it was running when you quote the
+# figures.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${1:-reports/stack_latency}
