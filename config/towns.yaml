@@ -64,7 +64,10 @@ demand:
   pedestrian_speed: 1.2
 
 # Background traffic on a user's network (`--net`, any size; docs/towns.md "User networks"):
-# the same density rule and route files, generated in bounded time.
+# the same density rule and route files, generated in bounded time. The trips are drawn and
+# routed once per network and density (one duarouter pass; a walk through an unsafe junction is
+# cut to its safe part, not redrawn) and serve every demand variant (world.yaml
+# demand_variants): a variant is a seeded choice among them, not another city-wide routing run.
 user_demand:
   # routed trips drawn once per agent type besides the initial population, reused by the steady
   # flow (a calibration round then needs no new randomTrips / duarouter run)

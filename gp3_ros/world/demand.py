@@ -158,9 +158,9 @@ def _random_trips(net: Path, out: Path, *, seed: int, begin: float, end: float, 
     at least ``min_distance`` and at most ``max_distance`` (straight line) long.
 
     ``single_pass`` (user networks): duarouter routes the drawn trips once and the unroutable
-    ones are left out, where ``--validate`` routes them up to three times more (it validates,
-    redraws the share that failed, routes the whole set again: 3.3x the routing of one pass on
-    an 8,000-edge city); and a walk through an unsafe junction or along a road lane is cut to
+    ones are left out, where ``--validate`` routes them again to validate, redraws the share
+    that failed and routes the whole set once more (four duarouter runs on an 8,000-edge city);
+    and a walk through an unsafe junction or along a road lane is cut to
     its longest safe part instead of dropping the person (an 8,000-edge city kept 32 % of the
     people drawn, and redrawing the rest four times took most of its demand build)."""
     trips, routes = out / f"{prefix}.trips.xml", out / f"{prefix}.rou.xml"
