@@ -108,9 +108,12 @@ def junction_net(directory: Path, kind: str) -> Path:
 def osm_like_city(directory: Path, edges: int = 8000, seed: int = 1) -> Path:
     """A network shaped like an OpenStreetMap city import: a random planar street graph
     (netgenerate --rand) with one-way streets, 1-3 lanes, a seeded mix of junction types
-    (signals, stops, right-before-left, unregulated, ...) and level crossings (a short rail line
-    through a road node of type rail_crossing), compiled by netconvert with sidewalks and
-    crossings. ``edges``: about this many road edges."""
+    (signals, stops, right-before-left, ...) and level crossings (a short rail line through a
+    road node of type rail_crossing), compiled by netconvert with sidewalks and crossings.
+    ``edges``: about this many road edges. No ``unregulated`` or ``traffic_light_unregulated``
+    junctions: netconvert's OpenStreetMap import makes neither, and at both SUMO's drivers do not
+    yield inside the junction, so SUMO's own driver collides there by design (a route of the
+    scale run ended so at an unregulated junction); junction_net() covers each type alone."""
     directory.mkdir(parents=True, exist_ok=True)
     rng = random.Random(seed)
     gen = directory / "city_gen"
@@ -130,7 +133,7 @@ def osm_like_city(directory: Path, edges: int = 8000, seed: int = 1) -> Path:
         degree.setdefault(e["to"], set()).add(e["from"])
     mix = [("traffic_light", 0.15), ("priority_stop", 0.1), ("allway_stop", 0.05),
            ("right_before_left", 0.25), ("traffic_light_right_on_red", 0.03),
-           ("traffic_light_unregulated", 0.01), ("unregulated", 0.01), ("zipper", 0.0)]
+           ("zipper", 0.0)]  # the rest: priority (one draw per node: the mix stays seeded)
     by_id = {n["id"]: n for n in nodes}
     for n in nodes:
         n.pop("type", None)
