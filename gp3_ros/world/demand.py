@@ -344,6 +344,16 @@ def _unsafe_walking_areas(net: Path) -> set[str]:
     key = (str(net), Path(net).stat().st_mtime)
     if key in _UNSAFE:
         return _UNSAFE[key]
+    # Kept on disk per file content: the demand's cache key needs it, and on an 8,000-edge city
+    # the geometry takes 6 CPU-s of every run's start (reading the file's hash: 0.05 s).
+    h = hashlib.sha256()
+    with open(net, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    kept = cache_dir() / "walking_areas" / f"{h.hexdigest()[:24]}-v{_UNSAFE_VERSION}.json"
+    if kept.is_file():
+        _UNSAFE[key] = frozenset(json.loads(kept.read_text()))
+        return _UNSAFE[key]
     walks: dict[str, list[tuple[str, list]]] = {}
     lanes: dict[str, list] = {}
 
@@ -378,10 +388,12 @@ def _unsafe_walking_areas(net: Path) -> set[str]:
                     gap.intersection(b).area for b in lanes.get(j, [])) > _HULL_GAP_ON_LANES_M2:
                 out.add(eid)
     _UNSAFE[key] = frozenset(out)
+    write_json_atomic(kept, sorted(out))
     return _UNSAFE[key]
 
 
 _UNSAFE: dict[tuple[str, float], frozenset] = {}
+_UNSAFE_VERSION = 1  # bump when _unsafe_walking_areas flags other walking areas
 
 
 def _junction_of(walking_area: str) -> str:
