@@ -90,3 +90,19 @@ def test_demand_variants_of_a_user_network_share_one_routed_draw(city, monkeypat
         ids = w.get("edges").split()
         assert set(ids) <= safe
         assert not any(ends[a] & ends[b] & bad for a, b in zip(ids, ids[1:]))
+
+
+def test_unsafe_walking_areas_are_kept_per_file_content(city, monkeypatch, tmp_path):
+    # the demand's cache key needs them at every start; on a large city they cost seconds
+    first = D._unsafe_walking_areas(city.net_path)
+    assert list((tmp_path / "cache" / "walking_areas").glob("*.json"))
+    D._UNSAFE.clear()
+
+    def no_parse(*a, **k):
+        raise AssertionError("the network was parsed again")
+
+    monkeypatch.setattr(D.ET, "iterparse", no_parse)
+    assert D._unsafe_walking_areas(city.net_path) == first
+    copy = tmp_path / "copy.net.xml"  # another path, the same content: the same entry
+    copy.write_bytes(city.net_path.read_bytes())
+    assert D._unsafe_walking_areas(copy) == first
