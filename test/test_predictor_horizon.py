@@ -153,3 +153,12 @@ def test_shipped_12_step_models_load_and_predict_12_steps(split, tmp_path):
     out = model_outputs(model, ws, 4, torch.Generator().manual_seed(0), with_nll=False)
     assert out["xy"].shape == (len(ws), 12, 2) and out["samples"].shape == (len(ws), 4, 12, 2)
     assert np.isfinite(out["xy"]).all()
+    # the blend with constant velocity, fitted for 12 steps, moves only the most likely trajectory
+    blend = model.cv_blend
+    assert blend is not None and obj["meta"]["cv_blend"]["command"].startswith("gp3 fit-blend ")
+    assert len(blend.b) in (1, 12) and (blend.b_across is None or len(blend.b_across) == len(blend.b))
+    model.cv_blend = None
+    bare = model_outputs(model, ws, 4, torch.Generator().manual_seed(0), with_nll=False)
+    assert np.array_equal(out["samples"], bare["samples"])
+    assert np.array_equal(out["sigma"], bare["sigma"])
+    assert not np.allclose(out["xy"], bare["xy"])

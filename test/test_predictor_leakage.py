@@ -110,14 +110,14 @@ def _shipped(rel: str) -> Path:
 
 @pytest.mark.parametrize("checkpoint", ["eth_ucy_12/eth.pt", "eth_ucy/eth.pt"])
 def test_model_inputs_and_outputs_ignore_the_future(windows, scene, checkpoint):
-    """The shipped 8 -> 12 model and the 8 -> 7 one (whose ``cv_blend`` reads the history too)."""
+    """The shipped 8 -> 12 model and the 8 -> 7 one, each with its ``cv_blend`` (fitted on
+    training scenes only; it reads the history too)."""
     model, mc, _, obj = load_checkpoint(_shipped(checkpoint))
     ws = windows
     if mc.horizon != ws.horizon:
         ws = _scene_windows(D.read_eth_ucy_file(scene), mc.horizon)
         ws = ws.subset(np.linspace(0, len(ws) - 1, N_WINDOWS).astype(np.int64))
-    if checkpoint.startswith("eth_ucy/"):
-        assert obj.get("cv_blend") is not None  # the blend path is covered
+    assert obj.get("cv_blend") is not None  # the blend path is covered
     other = _with_new_future(ws)
 
     ta, tb = window_tensors(ws), window_tensors(other)

@@ -1,21 +1,27 @@
 # Provenance of models/predictor/eth_ucy_12/hotel.pt: what made it, on what data, how far it trained, what it measures.
 # The sha256 is checked by test/test_model_provenance.py.
 file: eth_ucy_12/hotel.pt
-sha256: 3774686b5ed402f14bf65872beeb816c66c0ca80769ca74909596a8a350cdb6a
+sha256: 585481e499993a4d627619dcce1c2abd8a3c0848af1f1fea120e68b4ab11407d
 kind: gp3_ros.predictor
 class: pedestrian
 horizon: 12
 summary: pedestrian model of the ETH/UCY leave-one-out split hotel at the field's protocol, 8 observed -> 12 predicted
-  steps of 0.4 s (4.8 s); no blend with constant velocity (docs/predictor.md)
+  steps of 0.4 s (4.8 s), with the per step axes blend with constant velocity (cv_blend) fitted on nested leave-one-scene-out
+  folds of its training scenes
 command:
 - gp3 train-predictor --class pedestrian --eth-ucy ../shared/datasets/eth_ucy --split hotel --horizon 12 --out .cache/train_runs/eth_ucy_12/hotel.pt
   --steps 4500 --seed 0
-- cp .cache/train_runs/eth_ucy_12/hotel.pt models/predictor/eth_ucy_12/hotel.pt
+- 'gp3 fit-blend --eth-ucy ../shared/datasets/eth_ucy --nested-models .cache/train_runs/eth_ucy_12/nested4500 --nested-roots
+  .cache/train_runs/eth_ucy_12/nested_roots --models-dir .cache/train_runs/eth_ucy_12/shipped_4500 --out .cache/train_runs/eth_ucy_12/blend4500
+  --report reports/predictor_nested_axes_eth_ucy_12.json   (the 10 nested sub-models, 4500 steps each at --horizon
+  12: docs/predictor.md)'
+- cp .cache/train_runs/eth_ucy_12/blend4500/hotel.pt models/predictor/eth_ucy_12/hotel.pt
 data:
   source: eth_ucy
   split: hotel
   trained_on: ../shared/datasets/eth_ucy/hotel/train
   selected_on: hotel/val
+  blend_fitted_on: nested folds of hotel's train / val files (each training scene held out in turn), never hotel/test
   reported_on: hotel/test (the held-out scene)
   n_train_windows: 29676
   n_val_windows: 3000
@@ -29,9 +35,14 @@ metrics:
     ade: 0.4517
     fde: 1.0011
     mse: 0.6024
+  blend_kind: per_step_axes_blend
+  blend_fold_score: 1.9457
   test:
     windows: 1197
     most_likely_ade_fde:
+    - 0.3224
+    - 0.6189
+    model_alone_ade_fde:
     - 0.3224
     - 0.6138
     best_of_20_ade_fde:
@@ -45,6 +56,14 @@ metrics:
     constant_acceleration_ade_fde:
     - 1.6228
     - 4.1435
+    paired_ade_diff_to_cv:
+    - 0.003
+    - 0.0012
   commands:
   - gp3 eval-predictor --benchmark eth-ucy --data ../shared/datasets/eth_ucy --horizon 12 --json   (reports/predictor_eth_ucy_12.json)
+  - gp3 fit-blend --eth-ucy ../shared/datasets/eth_ucy --nested-models .cache/train_runs/eth_ucy_12/nested4500 --nested-roots
+    .cache/train_runs/eth_ucy_12/nested_roots --models-dir .cache/train_runs/eth_ucy_12/shipped_4500 --out .cache/train_runs/eth_ucy_12/blend4500
+    --report reports/predictor_nested_axes_eth_ucy_12.json
+  - python -m studies.blend_paired_se reports/predictor_nested_axes_eth_ucy_12.json ../shared/datasets/eth_ucy .cache/train_runs/eth_ucy_12/shipped_4500
+    --blend per_step_axes_blend   (reports/predictor_nested_axes_eth_ucy_12_paired_se.json)
 docs: docs/predictor.md

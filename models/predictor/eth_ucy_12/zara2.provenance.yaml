@@ -1,21 +1,27 @@
 # Provenance of models/predictor/eth_ucy_12/zara2.pt: what made it, on what data, how far it trained, what it measures.
 # The sha256 is checked by test/test_model_provenance.py.
 file: eth_ucy_12/zara2.pt
-sha256: 78b4c59df575713351fca4167b82151754da1bc9e59884592e8d5f6428b9b928
+sha256: b9ddc278d7e2b435b0e021bc028cd978b58d937dcc15f0e869cfdfb101310234
 kind: gp3_ros.predictor
 class: pedestrian
 horizon: 12
 summary: pedestrian model of the ETH/UCY leave-one-out split zara2 at the field's protocol, 8 observed -> 12 predicted
-  steps of 0.4 s (4.8 s); no blend with constant velocity (docs/predictor.md)
+  steps of 0.4 s (4.8 s), with the per step axes blend with constant velocity (cv_blend) fitted on nested leave-one-scene-out
+  folds of its training scenes
 command:
 - gp3 train-predictor --class pedestrian --eth-ucy ../shared/datasets/eth_ucy --split zara2 --horizon 12 --out .cache/train_runs/eth_ucy_12/zara2.pt
   --steps 2500 --seed 0
-- cp .cache/train_runs/eth_ucy_12/zara2.pt models/predictor/eth_ucy_12/zara2.pt
+- 'gp3 fit-blend --eth-ucy ../shared/datasets/eth_ucy --nested-models .cache/train_runs/eth_ucy_12/nested4500 --nested-roots
+  .cache/train_runs/eth_ucy_12/nested_roots --models-dir .cache/train_runs/eth_ucy_12/shipped_4500 --out .cache/train_runs/eth_ucy_12/blend4500
+  --report reports/predictor_nested_axes_eth_ucy_12.json   (the 10 nested sub-models, 4500 steps each at --horizon
+  12: docs/predictor.md)'
+- cp .cache/train_runs/eth_ucy_12/blend4500/zara2.pt models/predictor/eth_ucy_12/zara2.pt
 data:
   source: eth_ucy
   split: zara2
   trained_on: ../shared/datasets/eth_ucy/zara2/train
   selected_on: zara2/val
+  blend_fitted_on: nested folds of zara2's train / val files (each training scene held out in turn), never zara2/test
   reported_on: zara2/test (the held-out scene)
   n_train_windows: 26076
   n_val_windows: 3000
@@ -32,9 +38,14 @@ metrics:
     ade: 0.497
     fde: 1.0757
     mse: 0.6695
+  blend_kind: per_step_axes_blend
+  blend_fold_score: 1.9526
   test:
     windows: 5910
     most_likely_ade_fde:
+    - 0.32
+    - 0.7124
+    model_alone_ade_fde:
     - 0.3202
     - 0.7107
     best_of_20_ade_fde:
@@ -48,6 +59,14 @@ metrics:
     constant_acceleration_ade_fde:
     - 0.5947
     - 1.5253
+    paired_ade_diff_to_cv:
+    - -0.0039
+    - 0.001
   commands:
   - gp3 eval-predictor --benchmark eth-ucy --data ../shared/datasets/eth_ucy --horizon 12 --json   (reports/predictor_eth_ucy_12.json)
+  - gp3 fit-blend --eth-ucy ../shared/datasets/eth_ucy --nested-models .cache/train_runs/eth_ucy_12/nested4500 --nested-roots
+    .cache/train_runs/eth_ucy_12/nested_roots --models-dir .cache/train_runs/eth_ucy_12/shipped_4500 --out .cache/train_runs/eth_ucy_12/blend4500
+    --report reports/predictor_nested_axes_eth_ucy_12.json
+  - python -m studies.blend_paired_se reports/predictor_nested_axes_eth_ucy_12.json ../shared/datasets/eth_ucy .cache/train_runs/eth_ucy_12/shipped_4500
+    --blend per_step_axes_blend   (reports/predictor_nested_axes_eth_ucy_12_paired_se.json)
 docs: docs/predictor.md
