@@ -134,11 +134,11 @@ class RouteFollowerAgent:
         ``MAX_ROUNDING_PASSES``). Elsewhere the path is the route. Cached on the route (a new
         route is a new object; every follower of it shares the path), so a label stays a
         function of the state."""
-        key = (float(min_radius), self.CURVATURE_CHORD_M, self.MAX_ROUNDING_PASSES)
-        cache = route.__dict__.setdefault("_follower_reference", {})
-        hit = cache.get(key)
-        if hit is not None:
-            return hit
+        return route.derived(("follower_reference", float(min_radius), self.CURVATURE_CHORD_M,
+                              self.MAX_ROUNDING_PASSES),
+                             lambda: self._rounded(route, float(min_radius)))
+
+    def _rounded(self, route, min_radius: float) -> tuple[np.ndarray, np.ndarray]:
         xy = np.array(route.xy, dtype=np.float64, copy=True)
         n = len(xy)
         spacing = float(np.median(np.diff(route.s))) if n > 1 else 1.0
@@ -156,8 +156,7 @@ class RouteFollowerAgent:
                 i = np.flatnonzero(move)
                 xy[i] += 0.5 * (0.5 * (xy[i - 1] + xy[i + 1]) - xy[i])
                 kappa = chord_curvature(xy, k)
-        cache[key] = (xy, kappa)
-        return cache[key]
+        return xy, kappa
 
     def act(self, state, info: dict | None = None) -> np.ndarray:
         w = self.world

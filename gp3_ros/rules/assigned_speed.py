@@ -66,11 +66,11 @@ _X, _Y = np.array([1.0, 0.0]), np.array([0.0, 1.0])
 def _turn_envelope(route: MissionRoute, horizon: float, decel: float, v_max: float):
     """Per route point i: min over points j ahead within ``horizon`` of
     sqrt(min(limit_j, v_max)^2 + 2 decel (s_j - s_i)) and that distance; cached on the route."""
-    key = (horizon, decel, v_max)
-    cache = route.__dict__.setdefault("_turn_env_cache", {})
-    hit = cache.get(key)
-    if hit is not None:
-        return hit
+    return route.derived(("turn_envelope", horizon, decel, v_max),
+                         lambda: _compute_turn_envelope(route, horizon, decel, v_max))
+
+
+def _compute_turn_envelope(route: MissionRoute, horizon: float, decel: float, v_max: float):
     s, lim = route.s, np.minimum(route.speed_limit, v_max)
     n = len(s)
     env = lim.copy()
@@ -86,7 +86,6 @@ def _turn_envelope(route: MissionRoute, horizon: float, decel: float, v_max: flo
         env[:-k][better] = v[better]
         env_d[:-k][better] = d[better]
         k += 1
-    cache[key] = (env, env_d)
     return env, env_d
 
 
@@ -367,11 +366,12 @@ def lane_changes(route: MissionRoute, index: RoadIndex, lookback: float) -> list
     ``build_route`` blends a lane change over the middle half of its edge and labels the blend's
     second half with the new lane, so a change is where ``lane_ids`` switches between two lanes
     of one normal edge; it begins a quarter of the lane's length before that point."""
-    key = ("lane_changes", float(lookback))
-    cache = route.__dict__.setdefault("_rules_cache", {})
-    hit = cache.get(key)
-    if hit is not None:
-        return hit
+    return route.derived(("lane_changes", float(lookback)),
+                         lambda: _find_lane_changes(route, index, lookback))
+
+
+def _find_lane_changes(route: MissionRoute, index: RoadIndex, lookback: float
+                       ) -> list[LaneChange]:
     out = []
     ids = route.lane_ids
     for i in np.flatnonzero(ids[1:] != ids[:-1]) + 1:
@@ -394,7 +394,6 @@ def lane_changes(route: MissionRoute, index: RoadIndex, lookback: float) -> list
         blend = np.flatnonzero((route.s >= s0) & (route.s <= s1))
         offset = np.abs(target.project_many(route.xy[blend])[1])
         out.append(LaneChange(s0, s1, a.id, b.id, 0.5 * b.width, target, route.s[blend], offset))
-    cache[key] = out
     return out
 
 

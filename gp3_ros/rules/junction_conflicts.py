@@ -333,11 +333,11 @@ def route_passages(route, conflicts: JunctionConflicts) -> RoutePassages:
     """``[(s_entry, s_exit, LinkConflicts)]`` of every junction link along ``route`` that has
     foes: the route arc lengths where it enters the via-lane and leaves the junction's internal
     lanes. Cached on the route."""
-    key = ("_passages", id(conflicts))
-    cache = route.__dict__.setdefault("_junction_conflict_cache", {})
-    hit = cache.get(key)
-    if hit is not None:
-        return hit
+    return route.derived(("junction_passages", id(conflicts)),
+                         lambda: _find_passages(route, conflicts))
+
+
+def _find_passages(route, conflicts: JunctionConflicts) -> RoutePassages:
     out = []
     lane_ids = route.lane_ids
     index = conflicts.index
@@ -357,8 +357,7 @@ def route_passages(route, conflicts: JunctionConflicts) -> RoutePassages:
             i = max(j, i + 1)
         else:
             i += 1
-    hit = cache[key] = RoutePassages(out)
-    return hit
+    return RoutePassages(out)
 
 
 def box_blocked(passages, s_front: float, ego_speed: float, ego_length: float,

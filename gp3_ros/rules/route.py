@@ -161,6 +161,15 @@ class MissionRoute:
         return RouteProjection(s=float(s[0]), lateral=lat0, heading=float(self._seg_yaw[i]),
                                index=i, distance=d0, deviation=float(np.sqrt(off * off + along)))
 
+    def derived(self, key, make):
+        """``make()``, computed once per route and ``key`` and kept on the route: what the rules
+        and the expert derive from its geometry (turn envelope, lane changes, junction passages,
+        the rounded path). A route is never changed in place (a new route is a new object)."""
+        store = self.__dict__.setdefault("_derived", {})
+        if key not in store:
+            store[key] = make()
+        return store[key]
+
     def point_at(self, s: float) -> np.ndarray:
         """Centre-line point at arc length ``s`` (clamped to the route)."""
         s = float(np.clip(s, 0.0, self.length))
