@@ -18,6 +18,10 @@ build:
   highway_min_speed: 21.9
   # time limit for one netgenerate / netconvert call in s
   timeout_s: 120.0
+  # rebuild with a <prohibition> per pair of junction links that netconvert makes no foes
+  # although their paths cross or pass within 2 m (neither of SUMO's drivers yields and SUMO's own
+  # driver collides there; town03 has 12, the other towns none and are built once, unchanged)
+  protect_links: true
 
 demand:
   # NoCrash-style agents present at once on the reference town (CARLA Town01: regular 20/50,
@@ -152,6 +156,12 @@ towns:
       speed: 13.89
       lanes: 2
       junction_mix: {traffic_light: 0.3, allway_stop: 0.25, priority_stop: 0.25}
+    # an all-red interval after each yellow: its irregular junctions have long turning lanes
+    # (junction 72: 24.9 m) whose merge points lie in the other link's path; a car caught
+    # inside by the light change waits there and the newly released link hits it (SUMO's own
+    # driver did; test/test_sumo_merge_waiting_point.py). 4 s: a car crawling through at
+    # 2.5 m/s clears the last 9 m (docs/world.md)
+    netconvert: ["--tls.allred.time", "4"]
   town04:
     kind: mixed
     description: "a two-lane highway with two interchanges, one joined to an urban grid (Town04-like)"

@@ -187,80 +187,19 @@ def osm_like_city(directory: Path, edges: int = 8000, seed: int = 1, protect_lin
     return protect_links_build(directory / "city", nodes, edge_list, opts, history)
 
 
-#: link direction -> how strongly it turns across traffic (the more, the more it yields)
-_TURN_RANK = {"s": 0, "r": 1, "R": 2, "l": 3, "L": 4, "t": 5}
-#: rebuilds before giving up: a prohibition makes a pair foes without moving any lane, so one
-#: rebuild fixes almost every pair found; the pairs netconvert ignores a prohibition for take one
-#: more (a lane link deleted) or two (the movement deleted)
-MAX_PROTECT_ROUNDS = 4
-
-
-def _yielder(pair: dict, priority: dict) -> str:
-    """Which link of an unprotected pair ("a" or "b") is to yield: the minor one (its state is
-    not major M/O), else the one turning more across traffic (a left turn before a right turn
-    before straight on), else the one from the lower-priority road, else (deterministically) the
-    one with the larger (from, to) edge ids."""
-    def key(x: str):
-        major = pair[f"state_{x}"] in ("M", "O")
-        return (not major, _TURN_RANK.get(pair[f"dir_{x}"], 0),
-                -priority.get(pair[f"from_edge_{x}"], 0),
-                (pair[f"from_edge_{x}"], pair[f"to_edge_{x}"]))
-    return "a" if key("a") > key("b") else "b"
-
-
 def protect_links_build(prefix: Path, nodes: list[dict], edges: list[dict], opts=(),
                         history: list | None = None) -> Path:
-    """netconvert ``nodes`` / ``edges`` and rebuild with a connection file of ``<prohibition>``s
-    (``prefix``.con.xml) until no pair of links is left that SUMO's request matrix does not
-    protect although their paths meet (gp3_ros.rules.junction_conflicts.unprotected_link_pairs).
-    Where netconvert ignores a prohibition, a ``<delete>`` of the link that turns more (the lane
-    link, then the movement). Deterministic: the entries are sorted and each pair's yielder is a
-    function of the pair (:func:`_yielder`)."""
-    from gp3_ros.rules.junction_conflicts import unprotected_link_pairs
+    """netconvert ``nodes`` / ``edges`` through gp3_ros.world.link_protection.protect_links:
+    rebuilt with a connection file of ``<prohibition>``s (``prefix``.con.xml) until no pair of
+    links is left that SUMO's request matrix does not protect although their paths meet."""
+    from gp3_ros.world.link_protection import protect_links
+
+    def build(con: Path | None) -> Path:
+        extra = ("--connection-files", str(con)) if con is not None else ()
+        return netconvert(prefix, nodes, edges, *opts, *extra)
 
     priority = {e["id"]: int(e.get("priority", 0)) for e in edges}
-    con = prefix.with_name(prefix.name + ".con.xml")
-    prohibitions: set[tuple[str, str]] = set()  # (prohibitor, prohibited) "from->to" edges
-    deletions: set[tuple[str, ...]] = set()  # (from, to[, fromLane, toLane])
-    tried_del: set[tuple[str, ...]] = set()
-    out = netconvert(prefix, nodes, edges, *opts)
-    for rebuilds in range(MAX_PROTECT_ROUNDS + 1):
-        pairs = unprotected_link_pairs(out)
-        if history is not None:
-            history.append(len(pairs))
-        if not pairs:
-            return out
-        if rebuilds == MAX_PROTECT_ROUNDS:
-            break
-        tried = set(prohibitions)  # those of earlier builds
-        for p in pairs:
-            y = _yielder(p, priority)
-            o = "b" if y == "a" else "a"
-            rule = (f"{p[f'from_edge_{o}']}->{p[f'to_edge_{o}']}",
-                    f"{p[f'from_edge_{y}']}->{p[f'to_edge_{y}']}")
-            if rule not in tried:
-                prohibitions.add(rule)
-                continue
-            # netconvert ignored the prohibition (it does for two links from one edge, and for
-            # two into adjacent lanes of one edge, a turnaround among them): delete the lane
-            # link that turns more; where netconvert put it back (its lane had no other link),
-            # the whole movement.
-            x = max("ab", key=lambda x: (_TURN_RANK.get(p[f"dir_{x}"], 0), x == y))
-            lane_link = (p[f"from_edge_{x}"], p[f"to_edge_{x}"],
-                         p[f"from_lane_{x}"].rsplit("_", 1)[1],
-                         p[f"to_lane_{x}"].rsplit("_", 1)[1])
-            deletions.add(lane_link if lane_link not in tried_del else lane_link[:2])
-        tried_del |= deletions
-        root = ET.Element("connections")
-        for prohibitor, prohibited in sorted(prohibitions):
-            ET.SubElement(root, "prohibition", {"prohibitor": prohibitor,
-                                                "prohibited": prohibited})
-        for d in sorted(deletions):
-            ET.SubElement(root, "delete", dict(zip(("from", "to", "fromLane", "toLane"), d)))
-        ET.ElementTree(root).write(con)
-        out = netconvert(prefix, nodes, edges, *opts, "--connection-files", str(con))
-    raise RuntimeError(f"{out}: {len(pairs)} unprotected link pair(s) left after "
-                       f"{MAX_PROTECT_ROUNDS} rebuilds with prohibitions (first: {pairs[0]})")
+    return protect_links(build, prefix.with_name(prefix.name + ".con.xml"), priority, history)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -12,7 +12,8 @@ from pathlib import Path
 import pytest
 
 from gp3_ros.rules.junction_conflicts import UNPROTECTED_CLEARANCE_M, unprotected_link_pairs
-from junction_nets import _yielder, junction_net, osm_like_city
+from gp3_ros.world.link_protection import yielder
+from junction_nets import junction_net, osm_like_city
 
 # The priority junction of junction_net(): link 10 (WC->CE) and 1 (NC->CS) go straight across
 # each other; 9 (WC->CS, a right turn) merges with 1 into lane CS_0. netconvert makes both pairs
@@ -82,15 +83,43 @@ def town03_cache(tmp_path_factory) -> Path:
     return tmp_path_factory.mktemp("gp3_cache")
 
 
+def _town03(protect_links: bool):
+    """town03 as shipped, or built without its link protection (what netconvert alone makes)."""
+    import dataclasses
+
+    from gp3_ros.world.town_config import load_towns_config
+    from gp3_ros.world.towns import get_town
+
+    cfg = load_towns_config()
+    if not protect_links:
+        cfg = dataclasses.replace(cfg, build=dataclasses.replace(cfg.build, protect_links=False))
+    return get_town("town03", cfg)
+
+
+def test_town03_is_built_with_its_links_protected(town03_cache, monkeypatch):
+    monkeypatch.setenv("GP3_CACHE", str(town03_cache))
+    town = _town03(protect_links=True)
+    assert unprotected_link_pairs(town.net_path) == []
+    con = ET.parse(town.net_path.with_name("town03.con.xml")).getroot()
+    rules = {(p.get("prohibitor"), p.get("prohibited")) for p in con.iter("prohibition")}
+    # junction 216: the left turn out of -570 into -217 goes first, the right turn 217 -> 570
+    # that crossed it (SUMO's own driver collided there, issue 22) now yields
+    assert ("-570->-217", "217->570") in rules
+    assert len(rules) >= 10 and not list(con.iter("delete"))
+    # and the towns that have no such pair are built as netconvert makes them: no file
+    from gp3_ros.world.towns import get_town
+
+    assert not get_town("town02").net_path.with_name("town02.con.xml").exists()
+
+
 def test_town03_junction_216_is_flagged_and_its_dual_turn_lanes_are_not(town03_cache,
                                                                          monkeypatch):
     import shapely
     from gp3_ros.rules.junction_conflicts import JunctionConflicts
     from gp3_ros.rules.road_index import RoadIndex
-    from gp3_ros.world.towns import get_town
 
     monkeypatch.setenv("GP3_CACHE", str(town03_cache))  # the town and the index's geometry
-    index = RoadIndex.from_net(get_town("town03").net_path)
+    index = RoadIndex.from_net(_town03(protect_links=False).net_path)  # netconvert's own
     pairs = unprotected_link_pairs(index)
     at_216 = [p for p in pairs if p["junction"] == "216"]
     # the right turn 217 -> 570 and the left turn out of 570 into 217 cross, no foes
@@ -130,10 +159,10 @@ def test_the_minor_link_else_the_left_turn_yields():
         return {"state_a": state_a, "dir_a": dir_a, "from_edge_a": "A", "to_edge_a": "B",
                 "state_b": state_b, "dir_b": dir_b, "from_edge_b": "C", "to_edge_b": "D"}
 
-    assert _yielder(pair("M", "l", "m", "r"), {}) == "b"  # minor right turn before major left
-    assert _yielder(pair("m", "l", "m", "r"), {}) == "a"  # junction 54849's pair: left yields
-    assert _yielder(pair("=", "r", "=", "l"), {}) == "b"
-    assert _yielder(pair("o", "s", "o", "s"), {"A": 1, "C": 2}) == "a"  # the minor road's
+    assert yielder(pair("M", "l", "m", "r"), {}) == "b"  # minor right turn before major left
+    assert yielder(pair("m", "l", "m", "r"), {}) == "a"  # junction 54849's pair: left yields
+    assert yielder(pair("=", "r", "=", "l"), {}) == "b"
+    assert yielder(pair("o", "s", "o", "s"), {"A": 1, "C": 2}) == "a"  # the minor road's
 
 
 def test_the_city_generator_leaves_no_unprotected_pair(tmp_path):

@@ -12,7 +12,8 @@ Definitions (constants in ``config/rules.yaml``, section ``infractions``):
   corner grazing a few cm, where SUMO's own driver waits at a merge, is no collision), separating-axis test over the 4 box axes, vectorised over all agents after a
   bounding-circle pre-filter. Agents near a grade crossing (bridge) that cross the ego's heading
   at more than 30 deg are on the other level and ignored (``RoadIndex.grade_separated``).
-  Pedestrian boxes are at least ``pedestrian_min_size_m`` square. A pedestrian whose centre is
+  A pedestrian is a disc, its diameter its length or width and at least
+  ``pedestrian_min_size_m`` (:func:`discs_touch_box`). A pedestrian whose centre is
   neither on a crossing nor on a normal vehicle lane (sidewalk, walking area, junction corner;
   ``RoadIndex.pedestrian_exposed``) is hit only by the ego box shrunk by
   ``pedestrian_kerb_inset_m`` on every side (the kerb overhang ``collision_layout`` tolerates
@@ -129,6 +130,36 @@ def boxes_overlap(c: np.ndarray, yaw: float, length: float, width: float, centre
     return ~sep
 
 
+def discs_touch_box(c: np.ndarray, yaw: float, length: float, width: float,
+                    centres: np.ndarray, radii: np.ndarray) -> np.ndarray:
+    """bool (N,): does box (c, yaw, length, width) overlap or touch each of N discs? A person is
+    a disc: a standing person's heading (SUMO's angle of where it last walked) says nothing
+    about where its body is, and a box turned with it reaches 41 % further at 45 degrees."""
+    centres = np.asarray(centres, dtype=np.float64).reshape(-1, 2)
+    d = centres - np.asarray(c, dtype=np.float64).reshape(1, 2)
+    ca, sa = np.cos(yaw), np.sin(yaw)
+    out_lon = np.maximum(np.abs(d[:, 0] * ca + d[:, 1] * sa) - length / 2.0, 0.0)
+    out_lat = np.maximum(np.abs(-d[:, 0] * sa + d[:, 1] * ca) - width / 2.0, 0.0)
+    return out_lon ** 2 + out_lat ** 2 <= np.asarray(radii, dtype=np.float64) ** 2
+
+
+def pedestrians_hit(c: np.ndarray, yaw: float, length: float, width: float,
+                    centres: np.ndarray, radii: np.ndarray, at_kerb: np.ndarray,
+                    kerb_inset: float) -> np.ndarray:
+    """bool (N,): which of N pedestrian discs a vehicle box hits: the box itself for one on a
+    crossing or a vehicle lane, the box less ``kerb_inset`` on every side for one at the kerb
+    (``at_kerb``). The ego's collision rule, and the cover probe's test of SUMO's own drivers
+    (gp3_ros.world.pedestrian_cover)."""
+    hit = discs_touch_box(c, yaw, length, width, centres, radii)
+    kerb = hit & np.asarray(at_kerb, bool)
+    if kerb.any() and kerb_inset > 0:
+        hit[kerb] = discs_touch_box(c, yaw, max(length - 2 * kerb_inset, 0.0),
+                                    max(width - 2 * kerb_inset, 0.0),
+                                    np.asarray(centres).reshape(-1, 2)[kerb],
+                                    np.asarray(radii)[kerb])
+    return hit
+
+
 def ego_corners(ego: EgoState, inset: float = 0.0) -> np.ndarray:
     """(4, 2) corners of the ego box, each moved ``inset`` into the box along both axes."""
     hl = max(ego.length / 2.0 - inset, 0.0)
@@ -204,26 +235,23 @@ class InfractionMonitor:
         if len(near) and len(self.index.grade_crossings):
             near = near[~self.index.grade_separated(agents.xy[near], agents.yaw[near], ego.yaw)]
         hits: set = set()
+        if len(near) and kind == "collision_pedestrian":
+            # Off crossings and lanes only the ego box less the tolerated kerb overhang counts.
+            at_kerb = ~self.index.pedestrian_exposed(agents.xy[near])
+            lanes = inp.pedestrian_lanes
+            if lanes is not None and (callable(lanes) or len(lanes) == len(agents)):
+                get = lanes if callable(lanes) else lanes.__getitem__
+                for j, a in enumerate(near):
+                    li = self.index.lanes.get(get(int(a)) or "")
+                    if li is not None:
+                        at_kerb[j] = not (li.function == "crossing" or li.vehicle)
+            near = near[pedestrians_hit(ego.xy, ego.yaw, ego.length, ego.width, agents.xy[near],
+                                        0.5 * np.maximum(length[near], width[near]), at_kerb,
+                                        self.cfg.pedestrian_kerb_inset_m)]
+        elif len(near):
+            near = near[boxes_overlap(ego.xy, ego.yaw, ego.length, ego.width, agents.xy[near],
+                                      agents.yaw[near], length[near], width[near])]
         if len(near):
-            hit = boxes_overlap(ego.xy, ego.yaw, ego.length, ego.width, agents.xy[near],
-                                agents.yaw[near], length[near], width[near])
-            near = near[hit]
-            inset = self.cfg.pedestrian_kerb_inset_m
-            if kind == "collision_pedestrian" and len(near) and inset > 0:
-                # Off crossings and lanes only the ego box less the tolerated kerb overhang counts.
-                off = ~self.index.pedestrian_exposed(agents.xy[near])
-                lanes = inp.pedestrian_lanes
-                if lanes is not None and (callable(lanes) or len(lanes) == len(agents)):
-                    get = lanes if callable(lanes) else lanes.__getitem__
-                    for j, a in enumerate(near):
-                        li = self.index.lanes.get(get(int(a)) or "")
-                        if li is not None:
-                            off[j] = not (li.function == "crossing" or li.vehicle)
-                if off.any():
-                    deep = boxes_overlap(ego.xy, ego.yaw, max(ego.length - 2 * inset, 0.0),
-                                         max(ego.width - 2 * inset, 0.0), agents.xy[near],
-                                         agents.yaw[near], length[near], width[near])
-                    near = near[~off | deep]
             hits = set(int(i) for i in agents.ids[near])
         for aid in sorted(hits - self._touching[kind]):
             out.append(Infraction(kind, inp.time, ego.x, ego.y, f"agent {aid}"))

@@ -21,12 +21,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from gp3_ros.core.errors import ConfigError
+from gp3_ros.world.link_protection import UnprotectedLinksLeft, protect_links
 from gp3_ros.world.network import Town, net_stats, sha256_file
 from gp3_ros.world.sumo_tools import run_tool, sumo_home, sumo_version
 from gp3_ros.world.town_config import TownRecipe, TownsConfig, load_towns_config
 
 # Bump when the build pipeline below changes the output for the same recipe.
-BUILD_VERSION = 5
+BUILD_VERSION = 6  # 6: junction links protected (link_protection)
 
 
 def recipe_hash(name: str, cfg: TownsConfig | None = None) -> str:
@@ -254,8 +255,21 @@ def build_town(name: str, cfg: TownsConfig, out: Path) -> Town:
     if recipe.highway is not None:
         args += b.netconvert_highway
     args += recipe.netconvert
-    run_tool(args, out, f"{what}: netconvert", b.timeout_s, ConfigError)
-    _strip_header(net)
+
+    def netconvert(con: Path | None) -> Path:
+        extra = ["--connection-files", con.name] if con is not None else []
+        run_tool(args + extra, out, f"{what}: netconvert", b.timeout_s, ConfigError)
+        _strip_header(net)
+        return net
+
+    if b.protect_links:
+        priority = {eid: int(e.get("priority", 0)) for eid, e in plain.edges.items()}
+        try:
+            protect_links(netconvert, out / f"{name}.con.xml", priority)
+        except UnprotectedLinksLeft as e:
+            raise ConfigError(f"{what}: {e}") from None
+    else:
+        netconvert(None)
     for tmp_file in out.iterdir():  # keep only the net and the plain inputs
         if tmp_file.name.startswith("urban"):
             tmp_file.unlink()

@@ -128,6 +128,10 @@ class BuildSection:
         21.9, "edges at least this fast (m/s) count as highway when counting ramps", lo=5.0, hi=60.0)
     timeout_s: float = param(120.0, "time limit for one netgenerate / netconvert call in s",
                              lo=5.0, hi=3600.0)
+    protect_links: bool = param(
+        True, "rebuild with a <prohibition> per pair of junction links that netconvert makes no "
+        "foes although their paths meet (gp3_ros.world.link_protection); the towns without such "
+        "pairs are built once, as netconvert makes them")
 
 
 @dataclass
