@@ -526,3 +526,39 @@ def test_a_corner_grazing_a_few_cm_is_no_vehicle_collision(grid):
     assert hits(0.0, sharp) == ["collision_vehicle"]  # the rectangles do touch
     assert hits(0.0, CFG) == []
     assert hits(0.3, CFG) == ["collision_vehicle"]  # 0.3 m further in: a collision
+
+
+def test_a_car_slid_sideways_at_rest_is_judged_along_its_lane(grid):
+    """RiLSA example 2, seed 50 (issue 22's second sweep): SUMO's sublane model slid a stopped
+    car from lane 0 into lane 1 at its stop line, and its angle turned 34.5 degrees with the
+    slide; the box turned about its front reached into lane 0, where SUMO's driver passed. SUMO
+    holds the car along lane 1 and counts no contact: on a normal lane the box follows the lane."""
+    from gp3_ros.core.state import AgentArray as A
+
+    lane = grid.lanes["A0A1_1"]
+    a, b = lane.shape[0], lane.shape[-1]
+    along = (b - a) / np.hypot(*(b - a))
+    right = np.array([along[1], -along[0]])
+    theta = float(np.arctan2(along[1], along[0]))
+    front = a + 0.6 * (b - a)
+    phi = theta + np.radians(34.5)  # SUMO's angle after the slide
+    centre = front - 2.5 * np.array([np.cos(phi), np.sin(phi)])
+    veh = A(np.array([11]), centre[None], np.array([phi]), np.zeros(1), np.array([5.0]),
+            np.array([1.8]))
+    beside = front - 4.12 * along + 3.3 * right  # the ego passing in the lane to the right
+    ego = ego_at(*beside, theta, 13.9, 4.5, 1.8)
+    internal = next(k for k, li in grid.lanes.items() if li.internal and li.vehicle)
+
+    def hits(lanes, ego=ego):
+        mon = InfractionMonitor(grid, CFG)
+        mon.reset(None)
+        out = mon.step(StepInput(0.0, ego, "", veh, A.empty(), {},
+                                 RouteProjection(0.0, 0.0, 0.0, 0, 0.0), 0.0,
+                                 vehicle_lanes=lanes))
+        return [i.kind for i in out if i.kind == "collision_vehicle"]
+
+    assert hits(None) == ["collision_vehicle"]  # SUMO's angle: the box reaches the ego
+    assert hits(lambda i: "A0A1_1") == []  # along its lane: 1.15 m apart
+    assert hits(lambda i: internal) == ["collision_vehicle"]  # inside a junction: SUMO's angle
+    behind = ego_at(*(front - 7.0 * along), theta, 5.0, 4.5, 1.8)  # nose into its rear
+    assert hits(lambda i: "A0A1_1", behind) == ["collision_vehicle"]

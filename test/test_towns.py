@@ -121,6 +121,18 @@ def test_town03_mixes_junction_types(built):
     assert len(lanes) > 1  # roads of different widths: irregular, not a copy of town01
 
 
+def test_town03_signals_clear_their_junctions_with_an_all_red(built):
+    # its recipe's --tls.allred.time 4: a car caught inside junction 72 by the change waits at
+    # its merge's waiting point in the other link's path (test_sumo_merge_waiting_point.py)
+    for name, allred in (("town03", True), ("town01", False)):
+        for tl in ET.parse(built[name].net_path).getroot().iter("tlLogic"):
+            phases = [(p.get("state").lower(), float(p.get("duration"))) for p in tl.iter("phase")]
+            clear = [k for k, (state, _) in enumerate(phases) if set(state) == {"r"}]
+            assert bool(clear) == allred, (name, tl.get("id"))
+            for k in clear:  # after a yellow, for 4 s
+                assert phases[k][1] == 4.0 and "y" in phases[k - 1][0], (name, tl.get("id"))
+
+
 def test_highway_has_ramps_and_no_pedestrians(built):
     town = built["town06"]
     net = _sumolib_net(town)

@@ -101,6 +101,10 @@ class StepInput:
     # touching the ego). A person on a walking area or sidewalk lane is at the kerb whatever its
     # 2-D position says.
     pedestrian_lanes: object = None
+    # Optional, the same for vehicles (vehicle.getLaneID), asked only for the few within reach
+    # of the ego: a vehicle on a normal lane is judged as SUMO holds it there, a box along the
+    # lane's centre line from its front (its lateral offset kept), not turned by SUMO's angle.
+    vehicle_lanes: object = None
 
 
 def boxes_overlap(c: np.ndarray, yaw: float, length: float, width: float, centres: np.ndarray,
@@ -230,6 +234,8 @@ class InfractionMonitor:
                                       width=max(ego.width - 2 * tol, 0.0))
         r_ego = 0.5 * np.hypot(ego.length, ego.width)
         reach = r_ego + 0.5 * np.hypot(length, width)
+        if kind == "collision_vehicle" and inp.vehicle_lanes is not None:
+            reach = reach + 0.5 * length  # its box along its lane pivots about its front
         d = np.hypot(agents.xy[:, 0] - ego.x, agents.xy[:, 1] - ego.y)
         near = np.flatnonzero(d <= reach)
         if len(near) and len(self.index.grade_crossings):
@@ -249,13 +255,38 @@ class InfractionMonitor:
                                         0.5 * np.maximum(length[near], width[near]), at_kerb,
                                         self.cfg.pedestrian_kerb_inset_m)]
         elif len(near):
-            near = near[boxes_overlap(ego.xy, ego.yaw, ego.length, ego.width, agents.xy[near],
-                                      agents.yaw[near], length[near], width[near])]
+            xy, yaw = agents.xy[near], agents.yaw[near]
+            if inp.vehicle_lanes is not None:
+                xy, yaw = self._along_lanes(near, agents, inp.vehicle_lanes)
+            near = near[boxes_overlap(ego.xy, ego.yaw, ego.length, ego.width, xy, yaw,
+                                      length[near], width[near])]
         if len(near):
             hits = set(int(i) for i in agents.ids[near])
         for aid in sorted(hits - self._touching[kind]):
             out.append(Infraction(kind, inp.time, ego.x, ego.y, f"agent {aid}"))
         self._touching[kind] = hits
+
+    def _along_lanes(self, near: np.ndarray, agents: AgentArray, lanes
+                     ) -> tuple[np.ndarray, np.ndarray]:
+        """(centres, yaws) of the vehicles ``near`` the ego, those SUMO has on a normal lane
+        as boxes along that lane from their fronts. SUMO holds a vehicle on a normal lane as its
+        extent along the lane at a lateral offset, and its sublane model slides a stopped car
+        sideways into the next lane, its angle turning with the slide (RiLSA 2: 34 degrees at
+        rest, the box pivoted about its front into the ego's lane, no contact in SUMO).
+        Vehicles inside junctions keep SUMO's angle (their lanes curve and cross)."""
+        get = lanes if callable(lanes) else lanes.__getitem__
+        xy, yaw = agents.xy[near].copy(), agents.yaw[near].copy()
+        for j, a in enumerate(near):
+            li = self.index.lanes.get(get(int(a)) or "")
+            if li is None or li.internal or not li.vehicle:
+                continue
+            half = 0.5 * float(agents.length[a])
+            front = xy[j] + half * np.array([np.cos(yaw[j]), np.sin(yaw[j])])
+            along = self.index.lane_tangent(li.id, front)
+            if np.isfinite(along):
+                yaw[j] = along
+                xy[j] = front - half * np.array([np.cos(along), np.sin(along)])
+        return xy, yaw
 
     def _judge(self, via: str, inp: StepInput, how: str, any_link: bool = False
                ) -> Infraction | None:

@@ -355,7 +355,7 @@ class DrivingWorld:
                 state.stop_signs, *self.rules.turn_on_red_lines(state, hazard_route, hazard_proj,
                                                                 self._light_stops))
         infractions = self.rules.infractions(state, lane, self._tls, proj, v_assigned,
-                                             self._person_lane)
+                                             self._person_lane, self._vehicle_lane)
         # progress_m (the carl reward's completion): arc length beyond the route's best so far,
         # at most the distance driven (not the spawn offset at the start, nor a projection jump)
         reward, terms = self.rules.reward(
@@ -589,6 +589,7 @@ class DrivingWorld:
                        e.width)
         veh, per = ses.nearby()
         self._person_names = per.sumo_ids
+        self._vehicle_names = veh.sumo_ids
         lane = ts.vehicle.getLaneID(EGO_ID)
         self._tls = ses.tls_states((cx, cy), self.cfg.signal_read_radius_m)
         lights = StopLines(self.index.light_lines, self.index.light_states(self._tls))
@@ -615,6 +616,11 @@ class DrivingWorld:
         st = np.concatenate([stops.state, np.where(obeyed, LIGHT_GREEN, LIGHT_RED)
                              .astype(np.int8)])
         return StopLines(seg, st)
+
+    def _vehicle_lane(self, i: int) -> str:
+        """SUMO lane of the i-th vehicle of the current state (asked only for the few whose box
+        is within reach of the ego: the monitor judges one on a normal lane along that lane)."""
+        return self.session.ts.vehicle.getLaneID(self._vehicle_names[i])
 
     def _person_lane(self, i: int) -> str:
         """SUMO lane of the i-th pedestrian of the current state (asked only for the few that
@@ -803,9 +809,10 @@ class _Rules:
         return np.flatnonzero(np.isin(self.index.stop_lane, self.index.stop_lane[lines]))
 
     def infractions(self, state: WorldState, lane: str, tls: dict, proj, v_assigned: float,
-                    pedestrian_lane=None) -> list:
+                    pedestrian_lane=None, vehicle_lane=None) -> list:
         si = self.mod.StepInput(state.time, state.ego, lane, state.vehicles, state.pedestrians,
-                                tls, proj, v_assigned, pedestrian_lanes=pedestrian_lane)
+                                tls, proj, v_assigned, pedestrian_lanes=pedestrian_lane,
+                                vehicle_lanes=vehicle_lane)
         return list(self.monitor.step(si))
 
     def reward(self, ego, proj, v_assigned, steer, prev_steer, infractions, **route_progress):
