@@ -557,8 +557,11 @@ def test_a_car_slid_sideways_at_rest_is_judged_along_its_lane(grid):
                                  vehicle_lanes=lanes))
         return [i.kind for i in out if i.kind == "collision_vehicle"]
 
+    pos = 0.6 * lane.length
     assert hits(None) == ["collision_vehicle"]  # SUMO's angle: the box reaches the ego
-    assert hits(lambda i: "A0A1_1") == []  # along its lane: 1.15 m apart
-    assert hits(lambda i: internal) == ["collision_vehicle"]  # inside a junction: SUMO's angle
+    assert hits(lambda i: ("A0A1_1", pos)) == []  # along its lane: 1.15 m apart
+    # inside a junction, or its rear still on the lane before: SUMO's angle (a curve's chord)
+    assert hits(lambda i: (internal, 3.0)) == ["collision_vehicle"]
+    assert hits(lambda i: ("A0A1_1", 4.0)) == ["collision_vehicle"]
     behind = ego_at(*(front - 7.0 * along), theta, 5.0, 4.5, 1.8)  # nose into its rear
-    assert hits(lambda i: "A0A1_1", behind) == ["collision_vehicle"]
+    assert hits(lambda i: ("A0A1_1", pos), behind) == ["collision_vehicle"]

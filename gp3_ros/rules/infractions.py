@@ -101,9 +101,9 @@ class StepInput:
     # touching the ego). A person on a walking area or sidewalk lane is at the kerb whatever its
     # 2-D position says.
     pedestrian_lanes: object = None
-    # Optional, the same for vehicles (vehicle.getLaneID), asked only for the few within reach
-    # of the ego: a vehicle on a normal lane is judged as SUMO holds it there, a box along the
-    # lane's centre line from its front (its lateral offset kept), not turned by SUMO's angle.
+    # Optional, for vehicles: callable(i) -> (SUMO lane id, position along it), asked only for
+    # the few within reach of the ego: a vehicle wholly on a normal lane is judged as SUMO holds
+    # it there, a box along the lane's centre line from its front, not turned by SUMO's angle.
     vehicle_lanes: object = None
 
 
@@ -273,13 +273,15 @@ class InfractionMonitor:
         extent along the lane at a lateral offset, and its sublane model slides a stopped car
         sideways into the next lane, its angle turning with the slide (RiLSA 2: 34 degrees at
         rest, the box pivoted about its front into the ego's lane, no contact in SUMO).
-        Vehicles inside junctions keep SUMO's angle (their lanes curve and cross)."""
+        A vehicle inside a junction, or whose rear is still on the lane before (its position
+        along the lane less than its length), keeps SUMO's angle: its body follows the curve."""
         get = lanes if callable(lanes) else lanes.__getitem__
         xy, yaw = agents.xy[near].copy(), agents.yaw[near].copy()
         for j, a in enumerate(near):
-            li = self.index.lanes.get(get(int(a)) or "")
-            if li is None or li.internal or not li.vehicle:
-                continue
+            lane, pos = get(int(a)) or ("", 0.0)
+            li = self.index.lanes.get(lane)
+            if li is None or li.internal or not li.vehicle or pos < float(agents.length[a]):
+                continue  # inside a junction, or its rear still on the lane before
             half = 0.5 * float(agents.length[a])
             front = xy[j] + half * np.array([np.cos(yaw[j]), np.sin(yaw[j])])
             along = self.index.lane_tangent(li.id, front)

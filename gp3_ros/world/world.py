@@ -617,10 +617,13 @@ class DrivingWorld:
                              .astype(np.int8)])
         return StopLines(seg, st)
 
-    def _vehicle_lane(self, i: int) -> str:
-        """SUMO lane of the i-th vehicle of the current state (asked only for the few whose box
-        is within reach of the ego: the monitor judges one on a normal lane along that lane)."""
-        return self.session.ts.vehicle.getLaneID(self._vehicle_names[i])
+    def _vehicle_lane(self, i: int) -> tuple[str, float]:
+        """SUMO lane of the i-th vehicle of the current state and its position along it (asked
+        only for the few within reach of the ego: the monitor judges one wholly on a normal lane
+        along that lane)."""
+        v = self.session.ts.vehicle
+        name = self._vehicle_names[i]
+        return v.getLaneID(name), v.getLanePosition(name)
 
     def _person_lane(self, i: int) -> str:
         """SUMO lane of the i-th pedestrian of the current state (asked only for the few that
