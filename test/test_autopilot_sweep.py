@@ -1,8 +1,9 @@
-"""No collision is charged to SUMO's own driver (issue 22): a few routes of the 100-route sweep
-(``gp3 drive --agent autopilot --routes N --density regular --seed 0`` on sumolib's RiLSA
-networks and the generated towns, docs/world.md), the one that collided among them: town04's
-second route, where SUMO's driver waits at a merge with its corner 8 cm into the merging car's
-path (rules.yaml ``vehicle_contact_tolerance_m``)."""
+"""No collision is charged to SUMO's own driver (issue 22): a few routes of the sweeps (``gp3
+drive --agent autopilot --routes N --density regular --seed 0 / 50`` on sumolib's RiLSA networks
+and the generated towns, and the comparison suite; docs/world.md), those that collided before
+their cause was fixed among them: town04's second route (a merge's 8 cm corner graze,
+``vehicle_contact_tolerance_m``), RiLSA 2's first at seed 50 (a car slid sideways at rest) and
+town02's dense route 7 (a car leaving a bend)."""
 
 from pathlib import Path
 
@@ -16,10 +17,10 @@ from gp3_ros.world.world import DrivingWorld
 RILSA = Path(sumo.SUMO_HOME) / "tools" / "sumolib" / "scenario" / "scenarios"
 
 
-def _routes(town, n_routes, seed=0, max_steps=4000):
+def _routes(town, n_routes, seed=0, max_steps=4000, density="regular"):
     """The route logs of ``n_routes`` autopilot routes, episodes back to back from ``seed``, as
     ``gp3 drive`` drives them."""
-    world = DrivingWorld(town=town, density="regular", seed=seed, ego_driver="sumo")
+    world = DrivingWorld(town=town, density=density, seed=seed, ego_driver="sumo")
     logs = []
     try:
         episode = seed
@@ -41,12 +42,16 @@ def _routes(town, n_routes, seed=0, max_steps=4000):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("town, n_routes", [
-    ("town04", 2),
-    (str(RILSA / "RealWorld" / "RiLSA_example1" / "rilsa1.net.xml"), 2),
+@pytest.mark.parametrize("town, n_routes, seed, density", [
+    ("town04", 2, 0, "regular"),
+    (str(RILSA / "RealWorld" / "RiLSA_example1" / "rilsa1.net.xml"), 2, 0, "regular"),
+    # a car SUMO's sublane model slid sideways at rest, its angle turned 34 degrees
+    (str(RILSA / "RealWorld" / "RiLSA_example2" / "rilsa2.net.xml"), 1, 50, "regular"),
+    # a car leaving a bend (the comparison suite's dense route 7): its box follows the curve
+    ("town02", 1, 7, "dense"),
 ])
-def test_the_autopilot_is_charged_no_collision(town, n_routes):
-    logs = _routes(town, n_routes)
+def test_the_autopilot_is_charged_no_collision(town, n_routes, seed, density):
+    logs = _routes(town, n_routes, seed, density=density)
     hits = [(i, inf.kind, inf.detail) for i, log in enumerate(logs) for inf in log.infractions
             if inf.kind in COLLISION_KINDS]
     assert hits == []
