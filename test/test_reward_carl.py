@@ -18,7 +18,8 @@ from gp3_ros.rules.route import RouteProjection
 from gp3_ros.training.config import TrainConfig, load_train_config
 
 CFG = load_rules_config()
-LIVE_STATE = Path(__file__).resolve().parents[1] / "training_state" / "gp3h_ppo" / "state.pt"
+#: the live run's resume state, whichever run lives in training_state/ (at most one)
+LIVE_STATES = sorted((Path(__file__).resolve().parents[1] / "training_state").glob("*/state.pt"))
 
 
 def carl(**kw):
@@ -169,14 +170,19 @@ def test_trainer_gives_its_workers_the_profiles_reward(tmp_path, monkeypatch):
                 log=lambda s: None)._make_envs()
 
 
-@pytest.mark.skipif(not LIVE_STATE.is_file(), reason="no live run's state in training_state/")
+@pytest.mark.skipif(not LIVE_STATES, reason="no live run's state in training_state/")
 def test_the_live_runs_saved_config_still_resumes():
-    # What Trainer._load_state compares (its run section aside); read-only on training_state/.
-    obj = torch.load(LIVE_STATE, weights_only=False, map_location="cpu")
+    # What Trainer._load_state compares (its run section aside): the saved config is a shipped
+    # profile's as it reads now, so `gp3 train --profile P --resume` continues it. Read-only.
+    from gp3_ros.training.config import profile_names
+
+    assert len(LIVE_STATES) == 1  # one run at a time (training_state/README.md)
+    obj = torch.load(LIVE_STATES[0], weights_only=False, map_location="cpu")
     saved = from_dict(TrainConfig, obj["config"], "config")
-    fresh = load_train_config(profile="cpu-ppo-heads")
-    assert dataclasses.replace(saved, run=fresh.run) == fresh
-    assert saved.env.reward_kind == "paper"
+    matches = [name for name in profile_names()
+               if dataclasses.replace(saved, run=load_train_config(profile=name).run)
+               == load_train_config(profile=name)]
+    assert matches, f"{LIVE_STATES[0]}: its config is no shipped profile's any more"
 
 
 def test_the_world_pays_the_route_completion_it_records():
