@@ -152,8 +152,8 @@ def pedestrians_hit(c: np.ndarray, yaw: float, length: float, width: float,
                     kerb_inset: float) -> np.ndarray:
     """bool (N,): which of N pedestrian discs a vehicle box hits: the box itself for one on a
     crossing or a vehicle lane, the box less ``kerb_inset`` on every side for one at the kerb
-    (``at_kerb``). The ego's collision rule, and the cover probe's test of SUMO's own drivers
-    (gp3_ros.world.pedestrian_cover)."""
+    (``at_kerb``). The ego's collision rule, and the test studies/pedestrian_cover.py applies
+    to SUMO's own drivers."""
     hit = discs_touch_box(c, yaw, length, width, centres, radii)
     kerb = hit & np.asarray(at_kerb, bool)
     if kerb.any() and kerb_inset > 0:
