@@ -7,7 +7,7 @@
 # update, decaying KL anchor, overlapped collection) so that a run against the live one compares
 # the reward alone; CaRL's own PPO settings (GAE lambda 0.95, clip 0.1, 3 epochs) are left out
 # for the same reason. The critic warms up 5 updates instead of 3: the warm start's value head
-# learnt the paper's return, not this one. Not yet measured.
+# learnt the paper's return, not this one. The run `gp3carl_ppo` trains with it (docs/policy.md).
 env:
   n_envs: 4
   reward_kind: carl
