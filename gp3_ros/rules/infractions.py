@@ -242,7 +242,12 @@ class InfractionMonitor:
             near = near[~self.index.grade_separated(agents.xy[near], agents.yaw[near], ego.yaw)]
         hits: set = set()
         if len(near) and kind == "collision_pedestrian":
-            # Off crossings and lanes only the ego box less the tolerated kerb overhang counts.
+            radii = 0.5 * np.maximum(length, width)
+            near = near[discs_touch_box(ego.xy, ego.yaw, ego.length, ego.width, agents.xy[near],
+                                        radii[near])]
+        if len(near) and kind == "collision_pedestrian":
+            # Off crossings and lanes only the ego box less the tolerated kerb overhang counts;
+            # SUMO's lane is asked only of the people the full box touches.
             at_kerb = ~self.index.pedestrian_exposed(agents.xy[near])
             lanes = inp.pedestrian_lanes
             if lanes is not None and (callable(lanes) or len(lanes) == len(agents)):
@@ -252,9 +257,8 @@ class InfractionMonitor:
                     if li is not None:
                         at_kerb[j] = not (li.function == "crossing" or li.vehicle)
             near = near[pedestrians_hit(ego.xy, ego.yaw, ego.length, ego.width, agents.xy[near],
-                                        0.5 * np.maximum(length[near], width[near]), at_kerb,
-                                        self.cfg.pedestrian_kerb_inset_m)]
-        elif len(near):
+                                        radii[near], at_kerb, self.cfg.pedestrian_kerb_inset_m)]
+        elif len(near) and kind == "collision_vehicle":
             xy, yaw = agents.xy[near], agents.yaw[near]
             if inp.vehicle_lanes is not None:
                 xy, yaw = self._along_lanes(near, agents, inp.vehicle_lanes)
