@@ -14,10 +14,10 @@ sim_bridge_node:
     mode: lockstep  # lockstep: the world advances when the command for the current step has arrived (reproducible); realtime: rate_hz wall clock with the latest command
     rate_hz: 10.0  # step rate in realtime mode (Hz)
     command_timeout_s: 60.0  # lockstep: give up (exit 1) when the command for a step has not come within this time (s)
-    startup_timeout_s: 120.0  # give up when the awaited subscribers have not appeared within this time (s)
-    await_subscribers: [/gp3/ego/state=3, /gp3/perception/objects=2, /gp3/bev/context_past=1, /gp3/prediction/trajectories=1, /gp3/bev/future=1]  # topic=count: start the world only when each topic has that many subscribers (the whole stack is up)
-    await_publishers: [/gp3/control/command=1, /gp3/prediction/trajectories=1, /gp3/bev/future=1]  # topic=count: ... and each of these topics has that many publishers
-    startup_settle_s: 2.0  # wait this long after everything is up before the first step, so that every match has completed (s; 0.5 s left a recorder unmatched with the planner for the first 52 steps in a fresh clone's CI)
+    startup_timeout_s: 120.0  # give up when the awaited matches and publishers have not come within this time (s)
+    await_matched: [/gp3/ego/state=3, /gp3/perception/objects=2, /gp3/bev/context_past=1]  # topic=count: before it takes any input, wait until this node's publisher of each topic has matched that many subscriptions, so that every node downstream, the recorder included, gets its first message (a match is what DDS delivers to; a subscription in the graph may not be matched yet)
+    await_publishers: [/gp3/control/command=1, /gp3/prediction/trajectories=1, /gp3/bev/future=1]  # topic=count: start the world only when, besides, each of these topics has that many publishers in the graph (the whole stack is up)
+    startup_settle_s: 2.0  # wait this long after everything is up before the first step, so that the subscriptions' side of every match completes too (s)
     world_config: ""  # world.yaml overrides (empty: the shipped config/world.yaml)
     observation_config: ""  # observation.yaml the policy was trained with (empty: the shipped config/observation.yaml)
     routes_out: ""  # write the finished routes and the step latencies to this JSON file, rewritten atomically after every route (empty: none)
@@ -34,6 +34,8 @@ trajectory_prediction_node:
     publish_viz: true  # publish the predicted paths as markers
     respawn: true  # launcher: start the node again when it exits while the run goes on (launch_ros respawn)
     respawn_delay: 1.0  # launcher: seconds between the exit and the new start (launch_ros respawn_delay)
+    await_matched: []  # topic=count: before it takes any input, wait until this node's publisher of each topic has matched that many subscriptions, so that every node downstream, the recorder included, gets its first message (a match is what DDS delivers to; a subscription in the graph may not be matched yet)
+    await_timeout_s: 120.0  # stop waiting for the await_matched subscriptions after this long and run on, saying which are missing (s)
     nice: 0  # launcher: the niceness the node runs at (0-19; higher yields the CPU to the nodes on the command's critical path)
     realtime_priority: 10  # SCHED_FIFO priority of the node's threads (1-99; 0: the normal scheduler, with nice): the command's critical path then never waits for a core behind other work; where the system refuses it (no CAP_SYS_NICE / rtprio limit) the node says so and runs normally
 # predictions + ego -> O_f layers
@@ -44,6 +46,8 @@ future_mask_node:
     publish_viz: true  # publish the O_f maximum as an OccupancyGrid
     respawn: true  # launcher: start the node again when it exits while the run goes on (launch_ros respawn)
     respawn_delay: 1.0  # launcher: seconds between the exit and the new start (launch_ros respawn_delay)
+    await_matched: []  # topic=count: before it takes any input, wait until this node's publisher of each topic has matched that many subscriptions, so that every node downstream, the recorder included, gets its first message (a match is what DDS delivers to; a subscription in the graph may not be matched yet)
+    await_timeout_s: 120.0  # stop waiting for the await_matched subscriptions after this long and run on, saying which are missing (s)
     nice: 0  # launcher: the niceness the node runs at (0-19; higher yields the CPU to the nodes on the command's critical path)
     realtime_priority: 10  # SCHED_FIFO priority of the node's threads (1-99; 0: the normal scheduler, with nice): the command's critical path then never waits for a core behind other work; where the system refuses it (no CAP_SYS_NICE / rtprio limit) the node says so and runs normally
 # layers + ego -> command
@@ -60,6 +64,8 @@ planner_node:
     viz_every_steps: 10  # publish the composite every this many steps (it costs about as much as the policy's forward pass)
     respawn: false  # launcher: start the node again when it exits while the run goes on (launch_ros respawn)
     respawn_delay: 1.0  # launcher: seconds between the exit and the new start (launch_ros respawn_delay)
+    await_matched: []  # topic=count: before it takes any input, wait until this node's publisher of each topic has matched that many subscriptions, so that every node downstream, the recorder included, gets its first message (a match is what DDS delivers to; a subscription in the graph may not be matched yet)
+    await_timeout_s: 120.0  # stop waiting for the await_matched subscriptions after this long and run on, saying which are missing (s)
     nice: 0  # launcher: the niceness the node runs at (0-19; higher yields the CPU to the nodes on the command's critical path)
     realtime_priority: 10  # SCHED_FIFO priority of the node's threads (1-99; 0: the normal scheduler, with nice): the command's critical path then never waits for a core behind other work; where the system refuses it (no CAP_SYS_NICE / rtprio limit) the node says so and runs normally
 # topics -> MCAP
@@ -75,5 +81,7 @@ recorder_node:
     chunk_size_kb: 1024  # end a chunk when it reaches this size (KiB)
     respawn: true  # launcher: start the node again when it exits while the run goes on (launch_ros respawn)
     respawn_delay: 1.0  # launcher: seconds between the exit and the new start (launch_ros respawn_delay)
+    await_matched: []  # topic=count: before it takes any input, wait until this node's publisher of each topic has matched that many subscriptions, so that every node downstream, the recorder included, gets its first message (a match is what DDS delivers to; a subscription in the graph may not be matched yet)
+    await_timeout_s: 120.0  # stop waiting for the await_matched subscriptions after this long and run on, saying which are missing (s)
     nice: 10  # launcher: the niceness the node runs at (0-19; higher yields the CPU to the nodes on the command's critical path)
     realtime_priority: 1  # SCHED_FIFO priority of the node's threads (1-99; 0: the normal scheduler, with nice): the command's critical path then never waits for a core behind other work; where the system refuses it (no CAP_SYS_NICE / rtprio limit) the node says so and runs normally

@@ -10,6 +10,8 @@ import subprocess
 import sys
 from types import SimpleNamespace
 
+import pytest
+
 from gp3_ros.core.files import write_json_atomic
 from gp3_ros.nodes.launcher import StackResult, recording_gaps, run_losses
 from gp3_ros.nodes.supervisor import RespawnPolicy, Supervisor
@@ -129,20 +131,55 @@ def test_what_a_run_lost(tmp_path):
     assert run_losses(result(interrupted=True), sup, rec, False) == []
 
 
-def test_the_bridge_waits_for_the_recorder_on_every_topic_it_records_of_a_step():
-    """A recorder still discovering the command topic when the world starts misses the first
-    steps' commands (42 of 300 once, under load): the bridge waits for its subscription."""
+def test_every_node_awaits_the_matches_of_each_subscriber_of_its_topics_in_the_run():
+    """A recorder slow to discover the planner under load missed the first 42, 52 and 47
+    commands of 300 while the graph already listed its subscription: each node's publishers
+    wait for the matches of every node of the run that takes their topic."""
     from gp3_ros.nodes import contract as C
-    from gp3_ros.nodes.launcher import await_lists
+    from gp3_ros.nodes.launcher import await_matched_lists
+    from gp3_ros.nodes.settings import NodesConfig
 
-    subs, _ = await_lists(["sim_bridge_node", "trajectory_prediction_node", "future_mask_node",
-                           "planner_node", "recorder_node"])
-    counts = dict(x.split("=") for x in subs)
-    assert counts[C.COMMAND.name] == "2"  # the bridge and the recorder
-    assert counts[C.EGO_STATE.name] == "4"
-    subs, _ = await_lists(["sim_bridge_node", "trajectory_prediction_node", "future_mask_node",
-                           "planner_node"])
-    assert C.COMMAND.name not in dict(x.split("=") for x in subs)
+    stack = ["trajectory_prediction_node", "future_mask_node", "planner_node", "sim_bridge_node"]
+    lists = await_matched_lists(stack + ["recorder_node"], [t.name for t in C.TOPICS])
+    counts = {n: dict(x.split("=") for x in v) for n, v in lists.items()}
+    assert counts["planner_node"][C.COMMAND.name] == "2"  # the bridge and the recorder
+    assert counts["sim_bridge_node"][C.EGO_STATE.name] == "4"
+    assert counts["trajectory_prediction_node"][C.PREDICTIONS.name] == "2"
+    assert counts["future_mask_node"][C.FUTURE.name] == "2"
+    assert all(counts[n][C.DIAGNOSTICS.name] == "1" for n in stack)  # the recorder's
+    assert C.DIAGNOSTICS.name not in counts["recorder_node"]  # its own subscription
+    # recording only the commands: the others wait for no recorder
+    lists = await_matched_lists(stack + ["recorder_node"], [C.COMMAND.name])
+    assert dict(x.split("=") for x in lists["sim_bridge_node"])[C.EGO_STATE.name] == "3"
+    assert dict(x.split("=") for x in lists["planner_node"])[C.COMMAND.name] == "2"
+    # without a recorder the stack's lists are the bridge's documented defaults
+    lists = await_matched_lists(stack)
+    assert lists["sim_bridge_node"] == NodesConfig().sim_bridge_node.ros__parameters.await_matched
+    assert lists["planner_node"] == [f"{C.COMMAND.name}=1"]
+
+
+def test_a_publisher_short_of_its_matches_is_named_and_a_bad_entry_is_refused():
+    from gp3_ros.core.config import from_dict
+    from gp3_ros.core.errors import ConfigError
+    from gp3_ros.nodes.common import Gp3Node
+    from gp3_ros.nodes.settings import NodesConfig
+
+    class Pub:
+        def __init__(self, topic, matched):
+            self.topic_name, self.matched = topic, matched
+
+        def get_subscription_count(self):
+            return self.matched
+
+    node = SimpleNamespace(publishers=[Pub("/gp3/control/command", 1), Pub("/diagnostics", 1)])
+    wanted = {"/gp3/control/command": 2, "/diagnostics": 1, "/gp3/viz/bev": 1}
+    assert Gp3Node.unmatched(node, wanted) == {"/gp3/control/command": "1/2 matched"}
+    node.publishers[0].matched = 2
+    assert Gp3Node.unmatched(node, wanted) == {}  # /gp3/viz/bev: not published, not awaited
+    for bad in ("/gp3/control/command", "/nope=1", "/gp3/control/command=x"):
+        with pytest.raises(ConfigError, match="await_matched entry"):
+            from_dict(NodesConfig, {"planner_node": {"ros__parameters": {
+                "await_matched": [bad]}}})
 
 
 def test_a_recording_without_a_topic_the_run_published_is_a_loss(tmp_path):
@@ -168,3 +205,13 @@ def test_a_recording_without_a_topic_the_run_published_is_a_loss(tmp_path):
     assert {C.FUTURE.name, C.PREDICTIONS.name} == {x.split(" of ")[1].split(",")[0] for x in lost}
     del sup.nodes["future_mask_node"], sup.nodes["trajectory_prediction_node"]
     assert run_losses(result(steps=42, commands=42), sup, rec, False) == []  # not in the run
+    # a recording short of the run's commands (its first steps') is a loss too
+    counts[C.COMMAND.name] = 30
+    write_json_atomic(tmp_path / "run.mcap.recorder.json",
+                      {"state": "closed", "gaps": [], "topic_counts": counts})
+    lost = run_losses(result(steps=42, commands=42), sup, rec, False)
+    assert lost == [f"the recording {rec} has 30 {C.COMMAND.name} messages of the run's 42"]
+    counts[C.COMMAND.name] = 45  # 42 and 3 safe stops
+    write_json_atomic(tmp_path / "run.mcap.recorder.json",
+                      {"state": "closed", "gaps": [], "topic_counts": counts})
+    assert run_losses(result(steps=42, commands=42), sup, rec, False) == []

@@ -122,14 +122,20 @@ def test_realtime_steps_on_ticks_and_counts_deadline_misses(tmp_path):
     assert loop.done and loop.deadline_misses == 3 and loop.commands == 1
 
 
-def test_the_gate_opens_when_the_counts_hold_for_the_settle_time():
-    counts = {"/a": 0}
-    gate = StartupGate({"/a": 2}, {}, 0.5, 10.0, now=0.0)
-    subs = lambda t: counts[t]  # noqa: E731
-    assert gate.check(subs, subs, 1.0) == "wait"
-    counts["/a"] = 2
-    assert gate.check(subs, subs, 2.0) == "wait"
-    assert gate.check(subs, subs, 2.6) == "go"
-    counts["/a"] = 1
-    assert gate.check(subs, subs, 11.0) == "timeout"
-    assert gate.missing(subs, subs) == {"/a": "1/2 subscribers"}
+def test_the_gate_opens_when_the_matches_and_publishers_hold_for_the_settle_time():
+    matched, pubs = {"/a": 0}, {"/b": 0}
+    gate = StartupGate({"/a": 2}, {"/b": 1}, 0.5, 10.0, now=0.0)
+
+    def unmatched(wanted):
+        return {t: f"{matched[t]}/{n} matched" for t, n in wanted.items() if matched[t] < n}
+
+    count_pubs = pubs.__getitem__
+    assert gate.check(unmatched, count_pubs, 1.0) == "wait"
+    matched["/a"] = 2
+    assert gate.check(unmatched, count_pubs, 1.5) == "wait"  # no publisher of /b yet
+    pubs["/b"] = 1
+    assert gate.check(unmatched, count_pubs, 2.0) == "wait"
+    assert gate.check(unmatched, count_pubs, 2.6) == "go"
+    matched["/a"] = 1
+    assert gate.check(unmatched, count_pubs, 11.0) == "timeout"
+    assert gate.missing(unmatched, count_pubs) == {"/a": "1/2 matched"}

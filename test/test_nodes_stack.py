@@ -275,7 +275,7 @@ def test_recorder_killed_leaves_a_file_rosbags_reads(tmp_path):
     cfg = to_dict(load_nodes_config())
     b = cfg["sim_bridge_node"]["ros__parameters"]
     b.update(mode="realtime", rate_hz=20.0, max_steps=400, seed=SEED,
-             await_subscribers=["/clock=1", "/gp3/ego/state=1"], await_publishers=["/clock=1"])
+             await_matched=["/clock=1", "/gp3/ego/state=1"], await_publishers=["/clock=1"])
     r = cfg["recorder_node"]["ros__parameters"]
     r.update(output=str(rec), flush_interval_s=0.2)
     params = tmp_path / "nodes.yaml"

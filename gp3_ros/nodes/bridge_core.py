@@ -1,14 +1,15 @@
 """The simulator bridge's logic, without DDS: the start-up handshake, stepping, the episode loop.
 
-``sim_bridge_node`` converts and calls: the graph counts go to :class:`StartupGate`, commands to
-:meth:`BridgeLoop.on_command`, its timers to :meth:`BridgeLoop.realtime_tick` /
-:meth:`BridgeLoop.overdue`; :class:`BridgeLoop` calls back ``publish(state, step, episode, ns)``
-for every new world state and ``route_ended(record, metrics, ns)`` for every finished route.
-Lockstep (default) advances the world when the command stamped with the current step arrives;
-realtime advances on the wall clock with the latest command (a safe stop until one has come) and
-counts the steps whose own command had not come in time (deadline misses). Episodes run back to
-back on the one episode loop (:class:`~gp3_ros.core.episodes.EpisodeLoop`; episode k uses
-seed + k); stamps continue across episodes so that they only grow.
+``sim_bridge_node`` converts and calls: its matches and the graph counts go to
+:class:`StartupGate`, commands to :meth:`BridgeLoop.on_command`, its timers to
+:meth:`BridgeLoop.realtime_tick` / :meth:`BridgeLoop.overdue`; :class:`BridgeLoop` calls back
+``publish(state, step, episode, ns)`` for every new world state and ``route_ended(record,
+metrics, ns)`` for every finished route. Lockstep (default) advances the world when the command
+stamped with the current step arrives; realtime advances on the wall clock with the latest
+command (a safe stop until one has come) and counts the steps whose own command had not come in
+time (deadline misses). Episodes run back to back on the one episode loop
+(:class:`~gp3_ros.core.episodes.EpisodeLoop`; episode k uses seed + k); stamps continue across
+episodes so that they only grow.
 """
 
 from __future__ import annotations
@@ -24,21 +25,23 @@ from gp3_ros.nodes.contract import STEP_NS, STOP_ACTION, time_to_ns
 
 
 class StartupGate:
-    """Start the world only when the whole stack is up: every awaited topic has its count of
-    subscribers and publishers, and has kept it for ``settle_s`` (so that every match has
-    completed); give up after ``timeout_s``."""
+    """Start the world only when the whole stack is up: the bridge's publishers have matched
+    their awaited subscriptions (``matched``: topic -> count), every awaited topic of the others
+    has its count of publishers in the graph, and both have held for ``settle_s`` (so that the
+    subscriptions' side of every match completes too); give up after ``timeout_s``."""
 
-    def __init__(self, subscribers: dict[str, int], publishers: dict[str, int], settle_s: float,
+    def __init__(self, matched: dict[str, int], publishers: dict[str, int], settle_s: float,
                  timeout_s: float, now: float):
-        self.subscribers, self.publishers = dict(subscribers), dict(publishers)
+        self.matched, self.publishers = dict(matched), dict(publishers)
         self.settle_s, self.timeout_s = float(settle_s), float(timeout_s)
         self.started = now
         self._ready_at: float | None = None
 
-    def check(self, count_subscribers: Callable[[str], int],
+    def check(self, unmatched: Callable[[dict[str, int]], dict[str, str]],
               count_publishers: Callable[[str], int], now: float) -> str:
-        """``"go"``, ``"wait"`` or ``"timeout"``."""
-        ready = (all(count_subscribers(t) >= n for t, n in self.subscribers.items())
+        """``"go"``, ``"wait"`` or ``"timeout"``. ``unmatched(wanted)``: the bridge's publishers
+        short of their matches (:meth:`gp3_ros.nodes.common.Gp3Node.unmatched`)."""
+        ready = (not unmatched(self.matched)
                  and all(count_publishers(t) >= n for t, n in self.publishers.items()))
         if not ready:
             self._ready_at = None
@@ -47,10 +50,10 @@ class StartupGate:
             self._ready_at = now
         return "go" if now - self._ready_at >= self.settle_s else "wait"
 
-    def missing(self, count_subscribers, count_publishers) -> dict[str, str]:
-        out = {t: f"{count_subscribers(t)}/{n} subscribers" for t, n in self.subscribers.items()}
+    def missing(self, unmatched, count_publishers) -> dict[str, str]:
+        out = dict(unmatched(self.matched))
         out.update({t: f"{count_publishers(t)}/{n} publishers"
-                    for t, n in self.publishers.items()})
+                    for t, n in self.publishers.items() if count_publishers(t) < n})
         return out
 
 

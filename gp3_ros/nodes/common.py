@@ -20,7 +20,9 @@ from typing import Any, Callable
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.exceptions import ParameterUninitializedException
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.task import Future
 
@@ -30,7 +32,7 @@ from gp3_ros.core.files import write_atomic
 from gp3_ros.nodes import contract as C
 from gp3_ros.nodes import messages
 from gp3_ros.nodes.contract import DIAGNOSTICS, Topic
-from gp3_ros.nodes.settings import node_defaults
+from gp3_ros.nodes.settings import node_defaults, parse_await
 from gp3_ros.nodes.status import StatusReporter
 from gp3_ros.nodes.sync import StepFeed, StepInputs
 
@@ -68,8 +70,14 @@ def declare_config(node: Node, defaults: Any) -> Any:
     for key, (value, doc) in flat.items():
         desc = ParameterDescriptor(description=doc, type=_ptype(value))
         try:
-            node.declare_parameter(key, value, desc)
-            got = node.get_parameter(key).value
+            if value == []:  # an empty list has no type of its own (nor has `[]` in a file)
+                node.declare_parameter(key, Parameter.Type.STRING_ARRAY, desc)
+                got = node.get_parameter(key).value if node.has_parameter(key) else []
+            else:
+                node.declare_parameter(key, value, desc)
+                got = node.get_parameter(key).value
+        except ParameterUninitializedException:
+            got = []
         except Exception as e:  # rclpy's InvalidParameterTypeException and friends
             raise ConfigError(f"{node.get_name()}: parameter {key}: {str(e).splitlines()[0]}"
                               ) from None
@@ -145,6 +153,9 @@ class Gp3Node(Node):
     #: True: the status is ticked with the stamps of the inputs (sim time); False: the 1 Hz
     #: wall-clock timer ticks it (a node without stamped inputs, such as the recorder)
     stamped_status = False
+    #: True: the node waits for its ``await_matched`` itself while it spins (the bridge's
+    #: start-up gate); False: :func:`node_main` waits before it spins (:meth:`wait_matched`)
+    gates_its_start = False
 
     def __init__(self, name: str):
         super().__init__(name)
@@ -165,6 +176,36 @@ class Gp3Node(Node):
     @property
     def rejected(self) -> int:
         return self.status.rejected
+
+    def unmatched(self, wanted: dict[str, int]) -> dict[str, str]:
+        """``{topic: "k/n matched"}`` for each of this node's publishers that has matched fewer
+        subscriptions than ``wanted`` asks (a topic it does not publish, such as a viz topic
+        with ``publish_viz: false``, is not awaited). A match is the writer's: what DDS sends
+        to and keeps for a reliable reader, unlike a subscription that is only in the graph."""
+        have = {p.topic_name: p for p in self.publishers}
+        out = {}
+        for topic, n in wanted.items():
+            if topic in have and have[topic].get_subscription_count() < n:
+                out[topic] = f"{have[topic].get_subscription_count()}/{n} matched"
+        return out
+
+    def wait_matched(self) -> bool:
+        """Block (before the node spins) until its publishers have the matches of its
+        ``await_matched``, at most ``await_timeout_s``; what comes in meanwhile waits in the
+        subscriptions' queues. False (and said in the log) at the time-out."""
+        wanted = parse_await(self.params.await_matched, "await_matched")
+        start = time.monotonic()
+        while (missing := self.unmatched(wanted)) and \
+                time.monotonic() - start < self.params.await_timeout_s:
+            time.sleep(0.01)
+        if missing:
+            self.get_logger().error(f"running on without every match after "
+                                    f"{self.params.await_timeout_s:g} s: {missing}")
+            return False
+        if wanted:
+            self.get_logger().info(f"matched {len(wanted)} publishers in "
+                                   f"{time.monotonic() - start:.2f} s")
+        return True
 
     def publisher(self, t: Topic):
         return self.create_publisher(message_class(t.type_name), t.name, qos(t))
@@ -310,6 +351,8 @@ def node_main(factory: Callable[[], Gp3Node], name: str, description: str
             node = factory()
             freeze_heap()
             realtime(node.params.realtime_priority, node.get_logger())
+            if not node.gates_its_start:
+                node.wait_matched()
             executor.add_node(node)
             executor.spin_until_future_complete(node.finished)
         except Gp3Error as e:

@@ -70,6 +70,9 @@ def main(argv: list[str] | None = None) -> int:
         bridge = nodes["sim_bridge_node"]
         # one thread serves every node: the highest priority any of them asks for
         realtime(max(n.params.realtime_priority for n in nodes.values()), bridge.get_logger())
+        for n in nodes.values():
+            if not n.gates_its_start:
+                n.wait_matched()
         executor.spin_until_future_complete(bridge.finished)
         code = bridge.exit_code
         # what the bridge's last step sent still reaches the recorder and the others

@@ -198,19 +198,41 @@ class StackResult:
     deadline_misses: int = 0  # realtime: steps stepped without their own command
 
 
-def await_lists(nodes: list[str]) -> tuple[list[str], list[str]]:
-    """The bridge's await_subscribers / await_publishers for the nodes of a run."""
-    rec = 1 if "recorder_node" in nodes else 0
-    has = {n: (1 if n in nodes else 0) for n in NODE_MODULES}
-    pred, fut, plan = (has["trajectory_prediction_node"], has["future_mask_node"],
-                       has["planner_node"])
-    # the command: the bridge itself and the recorder, so that a recording misses no step's
-    # command (a recorder slow to discover it under load once lost the first 42 of 300)
-    subs = {C.EGO_STATE.name: pred + fut + plan + rec, C.OBJECTS.name: pred + plan + rec,
-            C.CONTEXT_PAST.name: plan + rec, C.PREDICTIONS.name: fut + rec,
-            C.FUTURE.name: plan + rec, C.COMMAND.name: (1 + rec) if rec else 0}
-    pubs = {C.COMMAND.name: plan, C.PREDICTIONS.name: pred, C.FUTURE.name: fut}
-    return ([f"{k}={v}" for k, v in subs.items() if v], [f"{k}={v}" for k, v in pubs.items() if v])
+#: what each node subscribes to (the recorder: the topics it records)
+SUBSCRIBES = {"sim_bridge_node": (C.COMMAND.name,),
+              "trajectory_prediction_node": (C.EGO_STATE.name, C.OBJECTS.name),
+              "future_mask_node": (C.EGO_STATE.name, C.PREDICTIONS.name),
+              "planner_node": (C.EGO_STATE.name, C.OBJECTS.name, C.CONTEXT_PAST.name,
+                               C.FUTURE.name)}
+
+
+def publishes(node: str) -> list[str]:
+    """The contract topics ``node`` publishes (every node its status on /diagnostics)."""
+    return [t.name for t in C.TOPICS if t.publisher in (node, "-")]
+
+
+def await_matched_lists(nodes: list[str], recorded: list[str] = ()) -> dict[str, list[str]]:
+    """Each node's ``await_matched`` for a run of ``nodes``: for every topic it publishes, the
+    number of the run's other nodes that subscribe to it (the recorder to the ``recorded``
+    topics). Each node then takes no input before its publishers have matched them all, so no
+    subscriber misses a node's first message: with the graph's counts alone, a recorder slow to
+    discover the planner under load missed the first 42, 52 and 47 commands of 300 in three
+    fresh-clone CI runs."""
+    subs = {n: set(SUBSCRIBES.get(n, ())) for n in nodes}
+    if "recorder_node" in subs:
+        subs["recorder_node"] = set(recorded)
+    out = {}
+    for n in nodes:
+        counts = {t: sum(t in subs[m] for m in nodes if m != n) for t in publishes(n)}
+        out[n] = [f"{t}={k}" for t, k in counts.items() if k]
+    return out
+
+
+def await_publishers_list(nodes: list[str]) -> list[str]:
+    """The bridge's ``await_publishers``: the topics it needs of the others, in the graph."""
+    has = {C.COMMAND.name: "planner_node", C.PREDICTIONS.name: "trajectory_prediction_node",
+           C.FUTURE.name: "future_mask_node"}
+    return [f"{t}=1" for t, n in has.items() if n in nodes]
 
 
 def write_run_config(run_dir: Path, cfg: NodesConfig) -> Path:
@@ -252,12 +274,12 @@ def prepare_run(run_dir: str | Path, *, policy: str = "gp3", town: str | None = 
     names = ["trajectory_prediction_node", "future_mask_node", "planner_node"]
     if record:
         names.insert(0, "recorder_node")
-    subs, pubs = await_lists(names)
     bridge = dict(town=town or cfg.sim_bridge_node.ros__parameters.town, net=net or "",
                   density=density, seed=int(seed), routes=int(routes), max_steps=int(max_steps),
                   mode=mode, observation_config=str(obs_yaml),
-                  routes_out=str(run_dir / "routes.json"), await_subscribers=subs,
-                  await_publishers=pubs, clock_out=str(run_dir / "sim_clock"))
+                  routes_out=str(run_dir / "routes.json"),
+                  await_publishers=await_publishers_list(names),
+                  clock_out=str(run_dir / "sim_clock"))
     values = {"sim_bridge_node": bridge,
               "trajectory_prediction_node": dict(predictor=prediction,
                                                  observation_config=str(obs_yaml)),
@@ -272,7 +294,17 @@ def prepare_run(run_dir: str | Path, *, policy: str = "gp3", town: str | None = 
         section = getattr(cfg, node).ros__parameters
         setattr(getattr(cfg, node), "ros__parameters", dataclasses.replace(section, **vals))
     cfg = from_dict(NodesConfig, to_dict(cfg))  # the run's values are validated here too
-    return write_run_config(run_dir, cfg), names + ["sim_bridge_node"]
+    names = names + ["sim_bridge_node"]
+    from gp3_ros.recording import select_topics  # mcap: loaded on first use, not at import
+
+    r = cfg.recorder_node.ros__parameters
+    recorded = select_topics([t.name for t in C.TOPICS], r.topics, [r.exclude]) if record else []
+    for node, wanted in await_matched_lists(names, recorded).items():
+        if "await_matched" not in (overrides or {}).get(node, {}):
+            section = getattr(cfg, node).ros__parameters
+            setattr(getattr(cfg, node), "ros__parameters",
+                    dataclasses.replace(section, await_matched=wanted))
+    return write_run_config(run_dir, cfg), names
 
 
 def respawn_policies(cfg: NodesConfig, names: list[str]) -> dict[str, RespawnPolicy]:
@@ -436,6 +468,10 @@ def run_losses(result: StackResult, sup: Supervisor, record: str | Path | None,
         for topic in silent_topics(record, set(sup.nodes), result.steps):
             lost.append(f"the recording {record} has no message of {topic}, which the run "
                         "published (the recorder never matched its publisher)")
+        if not gaps and not sup.exits_of("recorder_node"):
+            for topic, (got, sent) in short_topics(record, set(sup.nodes), result).items():
+                lost.append(f"the recording {record} has {got} {topic} messages of the "
+                            f"run's {sent}")
         if not gaps and sup.exits_of("recorder_node") and \
                 any(e["event"] == "respawned" and e["node"] == "recorder_node"
                     for e in sup.events):
@@ -465,6 +501,25 @@ def silent_topics(record: str | Path, nodes: set[str], steps: int) -> list[str]:
                  "trajectory_prediction_node": [C.PREDICTIONS]}
     return [t.name for n, topics in each_step.items() if n in nodes for t in topics
             if counts.get(t.name, 0) == 0]
+
+
+def short_topics(record: str | Path, nodes: set[str], result: StackResult
+                 ) -> dict[str, tuple[int, int]]:
+    """``{topic: (recorded, sent)}`` for the topics of which a recording whose recorder ran
+    throughout holds fewer messages than the run sent: one ego state a step, and a command for
+    every step whose command reached the bridge (the planner sends one more for each safe stop,
+    so this finds the losses the safe stops do not outnumber)."""
+    from gp3_ros.recording import read_state
+
+    try:
+        counts = (read_state(record) or {}).get("topic_counts")
+    except Gp3Error:
+        return {}
+    if not counts:
+        return {}
+    sent = {C.EGO_STATE.name: result.steps if "sim_bridge_node" in nodes else 0,
+            C.COMMAND.name: result.commands if "planner_node" in nodes else 0}
+    return {t: (counts.get(t, 0), n) for t, n in sent.items() if 0 < counts.get(t, 0) < n}
 
 
 def recording_gaps(record: str | Path) -> list[dict]:

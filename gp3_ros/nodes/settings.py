@@ -15,6 +15,7 @@ from pathlib import Path
 
 from gp3_ros.core.config import load_config, param, section
 from gp3_ros.core.errors import ConfigError
+from gp3_ros.nodes.contract import BY_NAME
 
 
 def respawn_param(default: bool):
@@ -44,8 +45,45 @@ def realtime_priority_param(default: int):
                  "limit) the node says so and runs normally", lo=0, hi=99)
 
 
+def await_matched_param(default: list[str] | None = None):
+    """``await_matched``: set by the launcher for the nodes it starts
+    (:func:`gp3_ros.nodes.launcher.await_matched_lists`); by hand, it is empty but for the
+    bridge's."""
+    return param(list(default or []), "topic=count: before it takes any input, wait until "
+                 "this node's publisher of each topic has matched that many subscriptions, so "
+                 "that every node downstream, the recorder included, gets its first message "
+                 "(a match is what DDS delivers to; a subscription in the graph may not be "
+                 "matched yet)")
+
+
+def await_timeout_param():
+    return param(120.0, "stop waiting for the await_matched subscriptions after this long and "
+                 "run on, saying which are missing (s)", lo=0.0, hi=86400.0)
+
+
+def parse_await(entries: list[str], field: str) -> dict[str, int]:
+    """``["topic=count", ...]`` -> ``{topic: count}``; a topic must be the contract's."""
+    out = {}
+    for e in entries:
+        name, sep, count = str(e).partition("=")
+        if not sep or not count.isdigit() or name not in BY_NAME:
+            raise ConfigError(f"{field} entry {e!r} must be topic=count with a topic of the "
+                              "contract (msg_docs/topics.md)")
+        out[name] = int(count)
+    return out
+
+
+class AwaitsMatches:
+    """The validation of ``await_matched`` (and ``await_publishers`` where there is one)."""
+
+    def validate(self) -> None:
+        parse_await(self.await_matched, "await_matched")
+        if hasattr(self, "await_publishers"):
+            parse_await(self.await_publishers, "await_publishers")
+
+
 @dataclass
-class BridgeConfig:
+class BridgeConfig(AwaitsMatches):
     town: str = param("town01", "town to drive (see `gp3 towns`); ignored when net is set")
     net: str = param("", "a SUMO .net.xml to drive instead of a town")
     density: str = param("regular", "background traffic: empty, regular or dense",
@@ -59,19 +97,17 @@ class BridgeConfig:
     rate_hz: float = param(10.0, "step rate in realtime mode (Hz)", lo=0.1, hi=1000.0)
     command_timeout_s: float = param(60.0, "lockstep: give up (exit 1) when the command for a "
                                      "step has not come within this time (s)", lo=0.1, hi=86400.0)
-    startup_timeout_s: float = param(120.0, "give up when the awaited subscribers have not "
-                                     "appeared within this time (s)", lo=0.1, hi=86400.0)
-    await_subscribers: list[str] = param(
-        ["/gp3/ego/state=3", "/gp3/perception/objects=2", "/gp3/bev/context_past=1",
-         "/gp3/prediction/trajectories=1", "/gp3/bev/future=1"],
-        "topic=count: start the world only when each topic has that many subscribers (the "
-        "whole stack is up)")
+    startup_timeout_s: float = param(120.0, "give up when the awaited matches and publishers "
+                                     "have not come within this time (s)", lo=0.1, hi=86400.0)
+    await_matched: list[str] = await_matched_param(
+        ["/gp3/ego/state=3", "/gp3/perception/objects=2", "/gp3/bev/context_past=1"])
     await_publishers: list[str] = param(
         ["/gp3/control/command=1", "/gp3/prediction/trajectories=1", "/gp3/bev/future=1"],
-        "topic=count: ... and each of these topics has that many publishers")
+        "topic=count: start the world only when, besides, each of these topics has that many "
+        "publishers in the graph (the whole stack is up)")
     startup_settle_s: float = param(2.0, "wait this long after everything is up before the "
-                                    "first step, so that every match has completed (s)",
-                                    lo=0.0, hi=60.0)
+                                    "first step, so that the subscriptions' side of every match "
+                                    "completes too (s)", lo=0.0, hi=60.0)
     world_config: str = param("", "world.yaml overrides (empty: the shipped config/world.yaml)")
     observation_config: str = param("", "observation.yaml the policy was trained with (empty: "
                                     "the shipped config/observation.yaml)")
@@ -86,7 +122,7 @@ class BridgeConfig:
 
 
 @dataclass
-class PredictionNodeConfig:
+class PredictionNodeConfig(AwaitsMatches):
     predictor: str = param("graph", "graph: the shipped learned models; cv: constant velocity; "
                            "none: predict nobody (O_f stays empty)",
                            choices=["graph", "cv", "none"])
@@ -96,12 +132,14 @@ class PredictionNodeConfig:
     publish_viz: bool = param(True, "publish the predicted paths as markers")
     respawn: bool = respawn_param(True)
     respawn_delay: float = respawn_delay_param()
+    await_matched: list[str] = await_matched_param()
+    await_timeout_s: float = await_timeout_param()
     nice: int = nice_param(0)
     realtime_priority: int = realtime_priority_param(10)
 
 
 @dataclass
-class FutureMaskConfig:
+class FutureMaskConfig(AwaitsMatches):
     observation_config: str = param("", "observation.yaml (crop, O_f, cadence; empty: shipped)")
     match: str = param("exact", "exact: O_f of step t waits for the prediction of its cadence "
                        "step (lockstep, bit for bit the offline O_f); latest: the newest "
@@ -109,12 +147,14 @@ class FutureMaskConfig:
     publish_viz: bool = param(True, "publish the O_f maximum as an OccupancyGrid")
     respawn: bool = respawn_param(True)
     respawn_delay: float = respawn_delay_param()
+    await_matched: list[str] = await_matched_param()
+    await_timeout_s: float = await_timeout_param()
     nice: int = nice_param(0)
     realtime_priority: int = realtime_priority_param(10)
 
 
 @dataclass
-class PlannerConfig:
+class PlannerConfig(AwaitsMatches):
     policy: str = param("gp3", "shipped policy name (gp3, gp3-no-prediction, gp3-cv, imitation) "
                         "or a policy checkpoint path")
     observation_config: str = param("", "observation.yaml the inputs are made with, checked "
@@ -136,16 +176,20 @@ class PlannerConfig:
 
     respawn: bool = respawn_param(False)
     respawn_delay: float = respawn_delay_param()
+    await_matched: list[str] = await_matched_param()
+    await_timeout_s: float = await_timeout_param()
     nice: int = nice_param(0)
     realtime_priority: int = realtime_priority_param(10)
+
     def validate(self) -> None:
+        super().validate()
         if self.prediction_wait_s >= self.input_timeout_s:
             raise ConfigError(f"prediction_wait_s = {self.prediction_wait_s} must be below "
                               f"input_timeout_s = {self.input_timeout_s}")
 
 
 @dataclass
-class RecorderConfig:
+class RecorderConfig(AwaitsMatches):
     output: str = param("gp3_stack.mcap", "a .mcap file, or a rosbag2 bag directory (any other "
                         "path; split by max_bag_size / max_bag_duration)")
     topics: list[str] = param(["*"], "regular expressions of the contract topics to record, "
@@ -165,6 +209,8 @@ class RecorderConfig:
                                hi=1 << 20)
     respawn: bool = respawn_param(True)
     respawn_delay: float = respawn_delay_param()
+    await_matched: list[str] = await_matched_param()
+    await_timeout_s: float = await_timeout_param()
     nice: int = nice_param(10)
     realtime_priority: int = realtime_priority_param(1)
 

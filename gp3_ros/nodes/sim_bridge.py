@@ -20,25 +20,16 @@ from gp3_ros.nodes import contract as C
 from gp3_ros.nodes import messages as M
 from gp3_ros.nodes.bridge_core import BridgeLoop, StartupGate
 from gp3_ros.nodes.common import Gp3Node, node_main
+from gp3_ros.nodes.settings import parse_await
 from gp3_ros.nodes.sim_clock import SimClockWriter
 from gp3_ros.observation.builder import load_observation_config, make_observation_builder
 from gp3_ros.world.towns import resolve_town
 from gp3_ros.world.world import DrivingWorld, load_world_config
 
 
-def parse_await(entries: list[str], what: str) -> dict[str, int]:
-    out = {}
-    for e in entries:
-        name, sep, count = e.partition("=")
-        if not sep or not count.isdigit() or name not in C.BY_NAME:
-            raise InputError(f"{what} entry {e!r} must be topic=count with a topic of the "
-                             "contract")
-        out[name] = int(count)
-    return out
-
-
 class SimBridgeNode(Gp3Node):
     stamped_status = True
+    gates_its_start = True
 
     def __init__(self) -> None:
         super().__init__("sim_bridge_node")
@@ -53,7 +44,7 @@ class SimBridgeNode(Gp3Node):
         # O_c + O_p only: the builder keeps the past frames, no track histories (the
         # prediction node and the planner's fallback keep the process's one, nodes/tracks.py)
         self.builder = make_observation_builder(self.town, ocfg, track_history=False)
-        self.gate = StartupGate(parse_await(p.await_subscribers, "await_subscribers"),
+        self.gate = StartupGate(parse_await(p.await_matched, "await_matched"),
                                 parse_await(p.await_publishers, "await_publishers"),
                                 p.startup_settle_s, p.startup_timeout_s, time.monotonic())
         self.pub = {t.name: self.publisher(t) for t in
@@ -68,9 +59,9 @@ class SimBridgeNode(Gp3Node):
         self._startup = self.create_timer(0.05, self._try_start)
 
     def _try_start(self) -> None:
-        got = self.gate.check(self.count_subscribers, self.count_publishers, time.monotonic())
+        got = self.gate.check(self.unmatched, self.count_publishers, time.monotonic())
         if got == "timeout":
-            missing = self.gate.missing(self.count_subscribers, self.count_publishers)
+            missing = self.gate.missing(self.unmatched, self.count_publishers)
             self.get_logger().error(f"the stack did not come up: {missing}")
             self.status.set_state("error", "the stack did not come up", 0, missing=missing)
             self.finish(1)
