@@ -1,17 +1,20 @@
 """Where SUMO's own drivers touch SUMO's own people: a plain SUMO run of a demand, no ego, each
 vehicle-person pair on a junction's pedestrian lanes judged by the ego's collision rule
 (``gp3_ros.rules.infractions.pedestrians_hit``: a person is a disc, hit by the full box on a
-crossing, by the box less ``pedestrian_kerb_inset_m`` at the kerb).
+crossing, by the box less ``pedestrian_kerb_inset_m`` at the kerb; one SUMO reports beyond its
+walking area is judged on it, ``onto_walking_area``, unless ``--raw-positions``).
 
 SUMO's drivers yield to people on a crossing, not to people beside it, and SUMO places people
 where its drivers' bodies pass: waiting at a crossing's end on the kerb line that a turning
 car's body (SUMO's box: its front position and the chord to its rear) sweeps over (town03
 junction 72: people at the end of ``:72_c0`` 0.4-0.7 m inside the right-turning car), or walking
 a corner's walking area along a path that leaves it over the turning lane (the grid towns'
-corners). An ego driven there as SUMO drives is charged such a contact (docs/world.md, "No
+corners). By SUMO's reported positions an ego driven there as SUMO drives was charged such a
+contact; judged on the walking area, what is left are people on crossings (docs/world.md, "No
 collision charged to SUMO's driver").
 
-    python -m studies.pedestrian_cover NET ROUTES [ROUTES ...] [--seconds 3600] [--json]
+    python -m studies.pedestrian_cover NET ROUTES [ROUTES ...] [--seconds 3600] [--raw-positions]
+        [--json]
 """
 
 from __future__ import annotations
@@ -25,20 +28,24 @@ import numpy as np
 
 
 def charged_covers(net: str | Path, route_files: list[str | Path], seconds: float, seed: int = 0,
-                   extra: tuple[str, ...] = ()) -> list[dict]:
+                   extra: tuple[str, ...] = (), raw_positions: bool = False) -> list[dict]:
     """Vehicle-person pairs the ego's collision rule would charge, over ``seconds`` of SUMO
     running the demand in ``route_files`` on ``net`` (libsumo, in this process): one dict per
     pair (its deepest moment) with ``vehicle``, ``person``, ``person_lane``, ``vehicle_lane``,
     ``vehicle_speed``, ``t``, ``xy``, ``depth_m`` (the person's centre inside the vehicle's
-    box), sorted by time. Only people on junction lanes (crossings, walking areas) count."""
+    box), sorted by time. Only people on junction lanes (crossings, walking areas) count; one
+    on a walking area is where the rule puts it on that area (``infractions.onto_walking_area``)
+    unless ``raw_positions`` (SUMO's reported position)."""
     import libsumo as ts
 
     from gp3_ros.rules.config import load_rules_config
-    from gp3_ros.rules.infractions import pedestrians_hit
+    from gp3_ros.rules.infractions import onto_walking_area, pedestrians_hit
+    from gp3_ros.rules.road_index import RoadIndex
     from gp3_ros.world.sumo_session import sumo_angle_to_yaw, sumo_args
     from gp3_ros.world.sumo_tools import sumo_home
 
     rules = load_rules_config().infractions
+    lane_infos = RoadIndex.from_net(net).lanes
     min_size, inset = rules.pedestrian_min_size_m, rules.pedestrian_kerb_inset_m
     ts.start([str(sumo_home() / "bin" / "sumo"), *sumo_args(net, route_files, seed, extra=extra)])
     pairs: dict[tuple[str, str], dict] = {}
@@ -54,6 +61,11 @@ def charged_covers(net: str | Path, route_files: list[str | Path], seconds: floa
             if not on_junction:
                 continue
             pxy = np.array([ts.person.getPosition(pids[i]) for i in on_junction])
+            if not raw_positions:  # as the ego's rule judges them
+                for k, i in enumerate(on_junction):
+                    li = lane_infos.get(lanes[i])
+                    if li is not None and li.function == "walkingarea":
+                        pxy[k] = onto_walking_area(pxy[k], li.shape, 0.5 * li.width)
             radii = np.array([0.5 * max(ts.person.getLength(pids[i]),
                                         ts.person.getWidth(pids[i]), min_size)
                               for i in on_junction])
@@ -103,6 +115,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0, help="SUMO's --seed")
     ap.add_argument("--sumo-option", action="append", default=[], metavar="OPT=VALUE",
                     help="an extra SUMO option, e.g. --sumo-option=--pedestrian.model=striping")
+    ap.add_argument("--raw-positions", action="store_true",
+                    help="judge people on walking areas at SUMO's reported position, not where "
+                         "the ego's rule puts them on the area")
     ap.add_argument("--json", action="store_true", help="one JSON object on stdout")
     a = ap.parse_args(argv)
     for path in (a.net, *a.routes):
@@ -110,12 +125,14 @@ def main(argv: list[str] | None = None) -> int:
             print(f"pedestrian_cover: error: {path}: no such file", file=sys.stderr)
             return 2
     events = charged_covers(a.net, a.routes, a.seconds, a.seed,
-                            tuple(x for o in a.sumo_option for x in o.split("=", 1)))
+                            tuple(x for o in a.sumo_option for x in o.split("=", 1)),
+                            raw_positions=a.raw_positions)
     by_junction: dict[str, int] = {}
     for e in events:
         j = junction_of_lane(e["person_lane"])
         by_junction[j] = by_junction.get(j, 0) + 1
-    out = {"net": a.net, "seconds": a.seconds, "seed": a.seed, "pairs": len(events),
+    out = {"net": a.net, "seconds": a.seconds, "seed": a.seed,
+           "raw_positions": a.raw_positions, "pairs": len(events),
            "by_junction": dict(sorted(by_junction.items(), key=lambda kv: (-kv[1], kv[0]))),
            "events": events}
     print(json.dumps(out, indent=None if a.json else 1))

@@ -3,7 +3,8 @@ drive --agent autopilot --routes N --density regular --seed 0 / 50`` on sumolib'
 and the generated towns, and the comparison suite; docs/world.md), those that collided before
 their cause was fixed among them: town04's second route (a merge's 8 cm corner graze,
 ``vehicle_contact_tolerance_m``), RiLSA 2's first at seed 50 (a car slid sideways at rest) and
-town02's dense route 7 (a car leaving a bend)."""
+town02's dense route 7 (a car leaving a bend), town03's route 9 (a person SUMO reports past its
+walking area)."""
 
 from pathlib import Path
 
@@ -49,6 +50,9 @@ def _routes(town, n_routes, seed=0, max_steps=4000, density="regular"):
     (str(RILSA / "RealWorld" / "RiLSA_example2" / "rilsa2.net.xml"), 1, 50, "regular"),
     # a car leaving a bend (the comparison suite's dense route 7): its box follows the curve
     ("town02", 1, 7, "dense"),
+    # the comparison suite's route 9: a person waiting at junction 348 whom SUMO reports past
+    # the walking area's kerb, in the right-turn lane the ego takes
+    ("town03", 1, 9, "regular"),
 ])
 def test_the_autopilot_is_charged_no_collision(town, n_routes, seed, density):
     logs = _routes(town, n_routes, seed, density=density)

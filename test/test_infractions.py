@@ -500,6 +500,37 @@ def test_pedestrian_lane_from_sumo_decides_kerb_or_crossing(grid):
     assert out == [] and asked == [0]
 
 
+def test_a_person_sumo_reports_past_its_walking_area_is_judged_on_the_area(grid):
+    """SUMO's lateral offset on a walking area can report a waiting person beyond the kerb
+    (town03 junction 348: 0.67 m, in the right-turning cars' path): the rule judges the person
+    on the walking area SUMO has it on, so a car passing 0.3 m from the reported position, 0.9 m
+    from the kerb, covers no one; a person SUMO has on a crossing there is hit."""
+    from gp3_ros.rules.infractions import onto_walking_area
+
+    wa = next(li for li in grid.lanes.values() if li.function == "walkingarea"
+              and len(li.shape) >= 4)
+    a, b = wa.shape[0], wa.shape[1]
+    m, t = 0.5 * (a + b), (b - a) / np.hypot(*(b - a))
+    n = np.array([t[1], -t[0]])
+    if np.allclose(onto_walking_area(m + 0.1 * n, wa.shape), m + 0.1 * n):
+        n = -n  # the outward normal of that edge
+    person = m + 0.6 * n
+    assert np.allclose(onto_walking_area(person, wa.shape, 0.5 * wa.width), m)
+    proj = RouteProjection(0.0, 0.0, np.pi / 2, 0, 0.0)
+
+    def hit(lane):
+        mon = InfractionMonitor(grid, CFG)
+        mon.reset(None)
+        c = person + 0.3 * n
+        ego = ego_at(c[0], c[1], float(np.arctan2(t[1], t[0])), 3.0)
+        out = mon.step(StepInput(0.0, ego, "", AgentArray.empty(), agents([person], 0.0, 0.0, 0.0),
+                                 {}, proj, 3.0, pedestrian_lanes=[lane]))
+        return "collision_pedestrian" in [i.kind for i in out]
+
+    assert not hit(wa.id)
+    assert hit(next(li.id for li in grid.lanes.values() if li.function == "crossing"))
+
+
 def test_a_corner_grazing_a_few_cm_is_no_vehicle_collision(grid):
     """town04, seed 0 (issue 22's sweep): SUMO's driver waits at a merge's internal junction and
     the merging car's rear corner passes 8 cm into the ego's front: SUMO reports no collision.

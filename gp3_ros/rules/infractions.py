@@ -21,7 +21,8 @@ Definitions (constants in ``config/rules.yaml``, section ``infractions``):
   of tight turning lanes and into the ends of crossings, and a turning car's side sweeps over
   them there without any contact in SUMO. When the world passes ``pedestrian_lanes`` (SUMO's
   lane of each person), a person on a walking area or sidewalk lane is at the kerb whatever
-  its position, one on a crossing or vehicle lane is exposed.
+  its position, one on a crossing or vehicle lane is exposed, and one SUMO reports beyond its
+  walking area is judged on it (:func:`onto_walking_area`).
 - ``collision_layout``: one of the ego box's 4 corners, each moved ``layout_corner_inset_m`` into
   the box, is off the drivable area (vehicle lanes + junctions; sidewalks are not road). With
   ``layout_check: centre`` only the box centre is tested.
@@ -147,6 +148,35 @@ def discs_touch_box(c: np.ndarray, yaw: float, length: float, width: float,
     return out_lon ** 2 + out_lat ** 2 <= np.asarray(radii, dtype=np.float64) ** 2
 
 
+def onto_walking_area(xy: np.ndarray, outline: np.ndarray, max_shift: float = np.inf
+                      ) -> np.ndarray:
+    """``xy`` (2,) if it lies inside the walking area ``outline`` (its SUMO lane shape, a
+    polygon, even-odd), else the nearest point of the outline if that is within ``max_shift``
+    (else ``xy``: a position that far off is not the walking area's). SUMO walks a person
+    across a walking area on a path with a lateral offset up to half the area's lane width
+    (``max_shift``; 4 m wide), which at a corner where the area narrows puts the position it
+    reports beyond the kerb, in the turning lane (town03 junction 348: 0.67 m past it, where the
+    right-turning cars pass); the person is on the walking area all the same, and SUMO's drivers
+    drive as if it were."""
+    p = np.asarray(xy, dtype=np.float64).reshape(2)
+    poly = np.asarray(outline, dtype=np.float64).reshape(-1, 2)
+    if len(poly) < 3:
+        return p
+    a, b = poly, np.roll(poly, -1, axis=0)
+    crosses = ((a[:, 1] > p[1]) != (b[:, 1] > p[1])) & (
+        p[0] < a[:, 0] + (p[1] - a[:, 1]) * (b[:, 0] - a[:, 0])
+        / np.where(b[:, 1] != a[:, 1], b[:, 1] - a[:, 1], 1.0))
+    if np.count_nonzero(crosses) % 2 == 1:
+        return p
+    ab = b - a
+    t = np.clip(np.einsum("ij,ij->i", p - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab),
+                                                               1e-12), 0.0, 1.0)
+    q = a + t[:, None] * ab
+    dist = np.hypot(*(q - p).T)
+    k = int(np.argmin(dist))
+    return q[k] if dist[k] <= max_shift else p
+
+
 def pedestrians_hit(c: np.ndarray, yaw: float, length: float, width: float,
                     centres: np.ndarray, radii: np.ndarray, at_kerb: np.ndarray,
                     kerb_inset: float) -> np.ndarray:
@@ -247,8 +277,10 @@ class InfractionMonitor:
                                         radii[near])]
         if len(near) and kind == "collision_pedestrian":
             # Off crossings and lanes only the ego box less the tolerated kerb overhang counts;
-            # SUMO's lane is asked only of the people the full box touches.
-            at_kerb = ~self.index.pedestrian_exposed(agents.xy[near])
+            # SUMO's lane is asked only of the people the full box touches. A person SUMO has on
+            # a walking area is judged where it is on that area (:func:`onto_walking_area`).
+            xy = agents.xy[near].copy()
+            at_kerb = ~self.index.pedestrian_exposed(xy)
             lanes = inp.pedestrian_lanes
             if lanes is not None and (callable(lanes) or len(lanes) == len(agents)):
                 get = lanes if callable(lanes) else lanes.__getitem__
@@ -256,7 +288,9 @@ class InfractionMonitor:
                     li = self.index.lanes.get(get(int(a)) or "")
                     if li is not None:
                         at_kerb[j] = not (li.function == "crossing" or li.vehicle)
-            near = near[pedestrians_hit(ego.xy, ego.yaw, ego.length, ego.width, agents.xy[near],
+                        if li.function == "walkingarea":
+                            xy[j] = onto_walking_area(xy[j], li.shape, 0.5 * li.width)
+            near = near[pedestrians_hit(ego.xy, ego.yaw, ego.length, ego.width, xy,
                                         radii[near], at_kerb, self.cfg.pedestrian_kerb_inset_m)]
         elif len(near) and kind == "collision_vehicle":
             xy, yaw = agents.xy[near], agents.yaw[near]
