@@ -5,9 +5,15 @@ recorder being killed. Messages collect in memory; :meth:`McapBagWriter.flush` (
 exceeds ``chunk_size`` bytes uncompressed, at least every ``flush_interval_s``, and at close)
 compresses them into one chunk (zstd by default, lz4 or none, as rosbag2's MCAP storage does) and
 writes the chunk, its message indexes and then the file's tail (data end, summary with the chunk
-indexes, footer, magic) at the end of the data section in ONE positioned write. So at any moment
-the file on disk is a readable MCAP holding every message up to the last flush: rosbags, which
-refuses a file without a valid footer, reads a recording whose recorder got SIGKILL.
+indexes, footer, magic) at the end of the data section in one positioned write, after a copy of
+the previous tail has been written beyond where the new one will end, and then cuts the file at
+the new tail's end. SIGKILL can cut a large write short between two pages: cut in the chunk's
+write, the file still ends with the previous tail, whose indexes name only what the previous
+flush wrote, and rosbags (which refuses a file without a valid footer) reads every message up
+to it. The one write that is not covered so is the copy of the tail itself, the only one that
+extends the file before the cut: a SIGKILL inside it (a window the tail's size, up to a few
+hundred KB after an hour, where it was the chunk's and the tail's) still leaves a file whose
+end is no footer (the messages are all on disk; the next flush's tail is missing).
 
 State changes only after a write succeeded: a flush builds every byte it will write from the
 committed state, writes them, and only then replaces the committed state in one assignment. A
@@ -287,10 +293,17 @@ class McapBagWriter:
         tail = self._tail(data_end, new["chunk_indexes"], new["chunk_count"], new["counts"],
                           new["message_count"], new["start_ns"], new["end_ns"],
                           s.metadata_indexes, s.metadata_count)
-        self._pwrite(data + tail, s.data_end)
         file_end = data_end + len(tail)
-        if s.file_end > file_end:
-            os.ftruncate(self._fd, file_end)
+        if self._tail_written:
+            # SIGKILL lands between the pages of a large write (a short write), so the new bytes
+            # go over the old tail only once a copy of that tail ends the file beyond them: a
+            # write cut short leaves the last flush's file, read from its end (the bytes between
+            # are in no index); the cut to the new tail's end is one call.
+            self._pwrite(self._tail(file_end, s.chunk_indexes, s.chunk_count, s.counts,
+                                    s.message_count, s.start_ns, s.end_ns, s.metadata_indexes,
+                                    s.metadata_count), file_end)
+        self._pwrite(data + tail, s.data_end)
+        os.ftruncate(self._fd, file_end)
         rest = s.messages[len(messages):]
         self._state = _Committed(  # the commit: one assignment
             data_end=data_end, file_end=file_end, metadata_indexes=s.metadata_indexes,
