@@ -136,7 +136,7 @@ def test_every_node_awaits_the_matches_of_each_subscriber_of_its_topics_in_the_r
     commands of 300 while the graph already listed its subscription: each node's publishers
     wait for the matches of every node of the run that takes their topic."""
     from gp3_ros.nodes import contract as C
-    from gp3_ros.nodes.launcher import await_matched_lists
+    from gp3_ros.nodes.launcher import await_matched_lists, await_publishers_list
     from gp3_ros.nodes.settings import NodesConfig
 
     stack = ["trajectory_prediction_node", "future_mask_node", "planner_node", "sim_bridge_node"]
@@ -154,7 +154,10 @@ def test_every_node_awaits_the_matches_of_each_subscriber_of_its_topics_in_the_r
     assert dict(x.split("=") for x in lists["planner_node"])[C.COMMAND.name] == "2"
     # without a recorder the stack's lists are the bridge's documented defaults
     lists = await_matched_lists(stack)
-    assert lists["sim_bridge_node"] == NodesConfig().sim_bridge_node.ros__parameters.await_matched
+    bridge = NodesConfig().sim_bridge_node.ros__parameters
+    assert lists["sim_bridge_node"] == bridge.await_matched
+    assert await_publishers_list(stack) == bridge.await_publishers
+    assert await_publishers_list(["planner_node", "sim_bridge_node"]) == [f"{C.COMMAND.name}=1"]
     assert lists["planner_node"] == [f"{C.COMMAND.name}=1"]
 
 

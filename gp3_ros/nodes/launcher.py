@@ -229,10 +229,8 @@ def await_matched_lists(nodes: list[str], recorded: list[str] = ()) -> dict[str,
 
 
 def await_publishers_list(nodes: list[str]) -> list[str]:
-    """The bridge's ``await_publishers``: the topics it needs of the others, in the graph."""
-    has = {C.COMMAND.name: "planner_node", C.PREDICTIONS.name: "trajectory_prediction_node",
-           C.FUTURE.name: "future_mask_node"}
-    return [f"{t}=1" for t, n in has.items() if n in nodes]
+    """The bridge's ``await_publishers``: the others' outputs of a step, in the graph."""
+    return [f"{t.name}=1" for t in (C.COMMAND, C.PREDICTIONS, C.FUTURE) if t.publisher in nodes]
 
 
 def write_run_config(run_dir: Path, cfg: NodesConfig) -> Path:
